@@ -1,0 +1,68 @@
+cmake_minimum_required(VERSION 3.20)
+project(granpack VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+option(GRANPACK_NATIVE "Tune for the build machine (-march=native); results stay bitwise reproducible only on the same CPU" OFF)
+option(GRANPACK_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(GRANPACK_BUILD_BENCH "Build the Google Benchmark kernels" ON)
+
+add_compile_options(-Wall -Wextra -Wpedantic)
+# errno from sqrt/exp is never read; without it the compiler may vectorise math in the force loops.
+# No -ffast-math: NaN and infinity detection is part of the stability governor.
+set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG -fno-math-errno")
+if(GRANPACK_NATIVE)
+  add_compile_options(-march=native)
+endif()
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(nlohmann_json 3.11 REQUIRED)
+find_package(spdlog REQUIRED)
+find_package(SQLite3 REQUIRED)
+find_package(Threads REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib>=0.11)
+
+# --- engine: pure computation, JSON in and out, no HTTP/SQL
+file(GLOB GRANPACK_ENGINE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/engine/src/*.cpp)
+add_library(granpack_engine STATIC ${GRANPACK_ENGINE_SOURCES})
+target_include_directories(granpack_engine PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/engine/include)
+target_link_libraries(granpack_engine PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json)
+target_compile_definitions(granpack_engine PUBLIC GRANPACK_VERSION="${PROJECT_VERSION}"
+  GRANPACK_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
+
+# --- service: store (SQLite), queue, worker pool, HTTP API
+file(GLOB GRANPACK_SERVER_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/server/*.cpp)
+if(GRANPACK_SERVER_SOURCES)
+  add_library(granpack_server STATIC ${GRANPACK_SERVER_SOURCES})
+  target_include_directories(granpack_server PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/server)
+  target_link_libraries(granpack_server PUBLIC granpack_engine SQLite::SQLite3 PkgConfig::HTTPLIB
+    spdlog::spdlog Threads::Threads)
+  target_compile_definitions(granpack_server PUBLIC GRANPACK_SCHEMA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/schema")
+endif()
+
+# --- client: the `granpack` command
+file(GLOB GRANPACK_CLIENT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/client/*.cpp)
+add_executable(granpack ${GRANPACK_CLIENT_SOURCES})
+target_include_directories(granpack PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/client)
+target_link_libraries(granpack PRIVATE granpack_engine spdlog::spdlog Threads::Threads)
+if(TARGET granpack_server)
+  target_link_libraries(granpack PRIVATE granpack_server)
+endif()
+
+if(GRANPACK_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(GRANPACK_BUILD_BENCH)
+  find_package(benchmark QUIET)
+  if(benchmark_FOUND AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/bench/CMakeLists.txt)
+    add_subdirectory(bench)
+  endif()
+endif()

@@ -1,0 +1,119 @@
+#pragma once
+// The description of a scene (what to simulate), kept apart from the code that simulates it.
+// All quantities are SI. JSON input may give a number (SI) or a string with a unit ("7 um").
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <nlohmann/json.hpp>
+
+#include "granpack/vec.hpp"
+
+namespace granpack {
+
+struct Box {
+  // The box spans [0, lx] × [0, ly] × [0, lz]; walls on all six faces; gravity along −z.
+  double lx = 80e-6, ly = 80e-6, lz = 100e-6;
+};
+
+enum class DistributionKind { Gaussian, Levy, Uniform };
+
+struct SizeDistributionSpec {
+  DistributionKind kind = DistributionKind::Gaussian;
+  std::string name = "gaussian";  // "gaussian", "levy-I", "levy-II", "uniform", or "levy" (custom)
+  double r_min = 1e-6, r_max = 7e-6;
+  double mean = 4e-6, std_dev = 1.5e-6;  // Gaussian, before truncation
+  double location = 0.0, scale = 0.0;     // Lévy μ and c
+};
+
+struct Material {
+  double youngs_modulus = 1e8;        // Y [Pa]
+  double poisson_ratio = 0.3;         // ν (the paper's ξ)
+  double density = 2500.0 / 3.14159265358979323846;  // ρ [kg/m³]
+  double damping_time = 0.05e-6;      // γn [s] in eq. 3
+  double friction = 0.3;              // μ (the paper's γt)
+  double rolling_friction = 0.002;    // μr (the paper's γr), dimensionless
+};
+
+struct Cohesion {
+  double epsilon = 0.0;        // LJ well depth [J]
+  double cutoff_factor = 3.0;  // cutoff at cutoff_factor·(Ri+Rj); the paper uses 3
+  bool force_shifted = false;  // subtract F(rc) so the force is continuous at the cutoff
+};
+
+struct InitialConfiguration {
+  enum class Kind { Placement, File } kind = Kind::Placement;
+  std::uint64_t max_tries = 50'000'000;  // placement: total position/radius draws allowed
+  std::string path;                      // file: lines "x y z r [vx vy vz wx wy wz]"
+  double length_unit = 1.0;              // file: metres per length unit in the file
+  double velocity_unit = 1.0;            // file: (m/s) per velocity unit in the file
+};
+
+struct TimeStep {
+  bool automatic = true;
+  double value = 0.0;            // requested dt [s] when not automatic
+  double safety_factor = 0.05;   // auto dt = factor × the smallest stability limit
+  bool allow_unstable = false;   // run a dt above a limit anyway (demonstration only)
+};
+
+struct SettleCriterion {
+  double kinetic_energy_per_particle = 1e-20;  // [J]: KE/N below this ...
+  double phi_change = 1e-3;                    // ... and |Δφ| over `window` below this ...
+  double window = 2e-4;                        // [s]
+  double min_time = 1e-3;                      // [s] never call it settled before this
+};
+
+struct RunLength {
+  enum class Kind { Time, Steps, UntilSettled } kind = Kind::UntilSettled;
+  double time = 0.04;           // Kind::Time: simulated time [s]; UntilSettled: upper bound
+  std::int64_t steps = 0;       // Kind::Steps
+  SettleCriterion settle;
+};
+
+struct Outputs {
+  bool series = true;
+  bool rdf = true;
+  bool configuration = true;
+};
+
+struct Scene {
+  std::string name = "scene";
+  Box box;
+  int n = 5000;
+  SizeDistributionSpec size_distribution;
+  Material material;
+  Cohesion cohesion;
+  Vec3 gravity{0.0, 0.0, -9.81};
+  InitialConfiguration initial;
+  TimeStep dt;
+  RunLength run;
+  double sample_interval = 2e-5;       // [s] between φ/z/KE samples
+  double skin = 0.5e-6;                // [m] Verlet skin
+  double inner_box_margin = 5e-6;      // [m] inner measurement box offset
+  double contact_tolerance = 0.0;      // τ: a contact is r ≤ (1+τ)(Ri+Rj) for z
+  double rdf_shell_width = 0.1e-6;     // δr [m]
+  int rdf_shells = 150;                // N_r
+  std::int64_t checkpoint_every = 0;   // steps; 0 = never
+  int threads = 1;
+  std::uint64_t seed = 1;
+  Outputs outputs;
+};
+
+// Names of the built-in presets ("paper-literal", "paper", "paper-fast").
+const std::vector<std::string>& preset_names();
+// The JSON of a built-in preset; throws InputError for an unknown name.
+nlohmann::json preset_json(const std::string& name);
+
+// Parses and validates a scene. A "preset" key starts from that preset and the other keys
+// override it (objects merge key by key). Throws InputError naming the field, the value and
+// the allowed range for any bad input (unknown field, wrong type, non-finite, out of range).
+// Relative file paths resolve against `base_dir`.
+Scene parse_scene(const nlohmann::json& j, const std::string& base_dir = ".");
+
+// The canonical JSON of a parsed scene: every field explicit, SI numbers. parse_scene of it
+// gives the same scene; its dump is what run hashes are made from.
+nlohmann::json to_json(const Scene& s);
+
+// Size distributions by their paper name: "gaussian", "levy-I", "levy-II", "uniform".
+SizeDistributionSpec named_distribution(const std::string& name, double r_min = 1e-6, double r_max = 7e-6);
+
+}  // namespace granpack

@@ -1,0 +1,20 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+# One executable per test file, so a suite can be built and run on its own.
+# Files named test_service_*.cpp link the service library as well.
+file(GLOB GRANPACK_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
+foreach(src ${GRANPACK_TEST_SOURCES})
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(${name} ${src})
+  target_link_libraries(${name} PRIVATE granpack_engine GTest::gtest GTest::gtest_main)
+  if(name MATCHES "^test_service_")
+    target_link_libraries(${name} PRIVATE granpack_server)
+  endif()
+  target_compile_definitions(${name} PRIVATE
+    GRANPACK_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data"
+    GRANPACK_EXAMPLES_DIR="${CMAKE_SOURCE_DIR}/examples"
+    GRANPACK_BINARY="$<TARGET_FILE:granpack>")
+  add_dependencies(${name} granpack)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
+endforeach()
