@@ -3,10 +3,12 @@
 // The service and the CLI know the engine only through run_scene().
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <string>
 #include <vector>
 #include <nlohmann/json.hpp>
 
+#include "granpack/observables.hpp"
 #include "granpack/packing.hpp"
 #include "granpack/scene.hpp"
 
@@ -37,12 +39,6 @@ struct SeriesSample {
   double coordination_number;   // inner box
   double ke_translational;      // [J] per particle
   double ke_rotational;         // [J] per particle
-};
-
-struct RdfResult {
-  std::vector<double> r;           // shell centres [m]
-  std::vector<double> g_paper;     // eqs. 14–15: normalised so that Σ g = 1
-  std::vector<double> g_ideal;     // conventional g(r), → 1 for an ideal gas
 };
 
 struct StabilityLimits {
@@ -76,6 +72,59 @@ struct RunResult {
   RdfResult rdf;
   Packing final_packing;
 };
+
+struct EnergyBreakdown {  // whole system [J]
+  double kinetic_translational = 0, kinetic_rotational = 0;
+  double gravitational = 0;   // m g·(−z) relative to z = 0
+  double elastic = 0;         // Hertz: (4/15) E √R̄ δ^{5/2} per contact, walls included
+  double cohesive = 0;        // LJ potential of pairs within the cutoff (shift included)
+  double total() const { return kinetic_translational + kinetic_rotational + gravitational + elastic + cohesive; }
+};
+
+// The stepping engine. Particle i's state after n steps: position at t_n, velocity and spin
+// at t_n (leapfrog half-step velocities are kept internally and synchronised on read).
+class SimulationImpl;
+class Simulation {
+ public:
+  // Validates the scene against the stability governor (throws InputError when a requested
+  // dt is refused) and sets up the state from `initial` (velocities/spins may be empty).
+  Simulation(const Scene& scene, const Packing& initial);
+  ~Simulation();
+  Simulation(Simulation&&) noexcept;
+  Simulation& operator=(Simulation&&) noexcept;
+
+  void step(std::int64_t n = 1);  // throws SimulationError on a blow-up
+
+  double time() const;
+  std::int64_t step_count() const;
+  double dt() const;
+  const StabilityLimits& limits() const;
+  std::size_t size() const;
+
+  Packing state() const;          // positions, radii, synchronised velocities and spins
+  const Vec3List& positions() const;
+  const std::vector<double>& radii() const;
+  const std::vector<double>& masses() const;
+  Vec3 velocity(std::size_t i) const;   // synchronised to t_n
+  Vec3 spin(std::size_t i) const;       // synchronised to t_n
+  Vec3 force(std::size_t i) const;      // total force at t_n (contacts, cohesion, walls, gravity)
+  std::size_t contact_count() const;    // touching particle pairs at t_n
+  std::size_t wall_contact_count() const;
+  double max_overlap_ratio() const;     // largest δn / min(Ri, Rj) among contacts (walls: δ/R)
+  EnergyBreakdown energy() const;
+
+  // Exact restart: the full state (positions, half-step velocities, spins, contact
+  // histories, step, time) to a file; from_checkpoint continues bitwise identically.
+  void write_checkpoint(const std::string& path) const;
+  static Simulation from_checkpoint(const Scene& scene, const std::string& path);
+
+ private:
+  explicit Simulation(std::unique_ptr<SimulationImpl> impl);
+  std::unique_ptr<SimulationImpl> impl_;
+};
+
+// Computes the stability limits of a scene (before step 1) and the dt it would run with.
+StabilityLimits stability_limits(const Scene& scene, const Packing& initial);
 
 // Runs one scene. Throws InputError before any work for bad input (including a dt the
 // stability governor refuses), SimulationError on a blow-up, Cancelled when asked to stop.

@@ -1,0 +1,5 @@
+#include "granpack/simulation.hpp"
+
+namespace granpack {
+const char* engine_version() { return GRANPACK_VERSION; }
+}  // namespace granpack
