@@ -1,0 +1,216 @@
+#include "granpack/units.hpp"
+
+#include <array>
+#include <charconv>
+#include <cmath>
+#include <utility>
+
+#include "granpack/errors.hpp"
+
+namespace granpack {
+namespace {
+
+struct UnitEntry {
+  const char* name;
+  Dimension dimension;
+  double factor;  // SI value of one unit
+};
+
+// Plain (ASCII) spellings only; micro signs and superscripts are folded to these first.
+constexpr std::array<UnitEntry, 26> kUnits{{
+    {"m", Dimension::Length, 1.0},
+    {"mm", Dimension::Length, 1e-3},
+    {"um", Dimension::Length, 1e-6},
+    {"nm", Dimension::Length, 1e-9},
+    {"s", Dimension::Time, 1.0},
+    {"ms", Dimension::Time, 1e-3},
+    {"us", Dimension::Time, 1e-6},
+    {"ns", Dimension::Time, 1e-9},
+    {"J", Dimension::Energy, 1.0},
+    {"uJ", Dimension::Energy, 1e-6},
+    {"nJ", Dimension::Energy, 1e-9},
+    {"pJ", Dimension::Energy, 1e-12},
+    {"fJ", Dimension::Energy, 1e-15},
+    {"aJ", Dimension::Energy, 1e-18},
+    {"zJ", Dimension::Energy, 1e-21},
+    {"Pa", Dimension::Pressure, 1.0},
+    {"kPa", Dimension::Pressure, 1e3},
+    {"MPa", Dimension::Pressure, 1e6},
+    {"GPa", Dimension::Pressure, 1e9},
+    {"N/m2", Dimension::Pressure, 1.0},
+    {"kg/m3", Dimension::Density, 1.0},
+    {"g/cm3", Dimension::Density, 1e3},
+    {"m/s2", Dimension::Acceleration, 1.0},
+    {"m/s", Dimension::Velocity, 1.0},
+    {"mm/s", Dimension::Velocity, 1e-3},
+    {"um/s", Dimension::Velocity, 1e-6},
+}};
+
+// "µm", "μm" -> "um"; "m³", "m^3" -> "m3"; "m/s²", "m/s^2" -> "m/s2".
+std::string fold_unit(std::string_view unit) {
+  static constexpr std::array<std::pair<std::string_view, char>, 6> kFolds{{
+      {"\xC2\xB5", 'u'},  // MICRO SIGN
+      {"\xCE\xBC", 'u'},  // GREEK SMALL LETTER MU
+      {"\xC2\xB3", '3'},  // SUPERSCRIPT THREE
+      {"\xC2\xB2", '2'},  // SUPERSCRIPT TWO
+      {"^3", '3'},
+      {"^2", '2'},
+  }};
+  std::string out;
+  out.reserve(unit.size());
+  while (!unit.empty()) {
+    bool folded = false;
+    for (const auto& [from, to] : kFolds) {
+      if (unit.substr(0, from.size()) == from) {
+        out.push_back(to);
+        unit.remove_prefix(from.size());
+        folded = true;
+        break;
+      }
+    }
+    if (!folded) {
+      out.push_back(unit.front());
+      unit.remove_prefix(1);
+    }
+  }
+  return out;
+}
+
+const UnitEntry* find_unit(std::string_view unit) {
+  const std::string folded = fold_unit(unit);
+  for (const auto& e : kUnits)
+    if (folded == e.name) return &e;
+  return nullptr;
+}
+
+std::string unit_list(Dimension d) {
+  std::string out;
+  for (const auto& name : unit_names(d)) {
+    if (!out.empty()) out += ", ";
+    out += name;
+  }
+  return out;
+}
+
+bool is_blank(char c) { return c == ' ' || c == '\t' || c == '\n' || c == '\r'; }
+
+std::string_view trim(std::string_view s) {
+  while (!s.empty() && is_blank(s.front())) s.remove_prefix(1);
+  while (!s.empty() && is_blank(s.back())) s.remove_suffix(1);
+  return s;
+}
+
+std::string quoted(std::string_view s) { return "'" + std::string(s) + "'"; }
+
+}  // namespace
+
+const char* dimension_name(Dimension d) {
+  switch (d) {
+    case Dimension::Length: return "length";
+    case Dimension::Time: return "time";
+    case Dimension::Energy: return "energy";
+    case Dimension::Pressure: return "pressure";
+    case Dimension::Density: return "density";
+    case Dimension::Acceleration: return "acceleration";
+    case Dimension::Velocity: return "velocity";
+  }
+  return "?";
+}
+
+const char* si_unit(Dimension d) {
+  switch (d) {
+    case Dimension::Length: return "m";
+    case Dimension::Time: return "s";
+    case Dimension::Energy: return "J";
+    case Dimension::Pressure: return "Pa";
+    case Dimension::Density: return "kg/m3";
+    case Dimension::Acceleration: return "m/s2";
+    case Dimension::Velocity: return "m/s";
+  }
+  return "?";
+}
+
+std::vector<std::string> unit_names(Dimension d) {
+  std::vector<std::string> names;
+  for (const auto& e : kUnits)
+    if (e.dimension == d) names.emplace_back(e.name);
+  return names;
+}
+
+std::optional<double> unit_factor(std::string_view unit, Dimension d) {
+  const UnitEntry* e = find_unit(unit);
+  if (e == nullptr || e->dimension != d) return std::nullopt;
+  return e->factor;
+}
+
+std::optional<Dimension> unit_dimension(std::string_view unit) {
+  const UnitEntry* e = find_unit(unit);
+  if (e == nullptr) return std::nullopt;
+  return e->dimension;
+}
+
+double parse_quantity_text(std::string_view text, Dimension d, const std::string& field) {
+  const std::string_view body = trim(text);
+  const std::string expected = std::string("a ") + dimension_name(d) + " such as '1.5 " +
+                               unit_names(d).front() + "' (units: " + unit_list(d) +
+                               "), or a plain number in " + si_unit(d);
+  std::string_view number_part = body;
+  if (!number_part.empty() && number_part.front() == '+') number_part.remove_prefix(1);
+  double value = 0;
+  const auto [end, ec] = std::from_chars(number_part.data(), number_part.data() + number_part.size(), value);
+  if (ec == std::errc::result_out_of_range)
+    throw InputError(field, quoted(text) + " is not a finite number; expected " + expected);
+  if (ec != std::errc() || end == number_part.data())
+    throw InputError(field, quoted(text) + " does not start with a number; expected " + expected);
+  if (!std::isfinite(value))
+    throw InputError(field, quoted(text) + " is not a finite number; expected " + expected);
+  const std::string_view unit = trim(std::string_view(end, number_part.data() + number_part.size() - end));
+  if (unit.empty()) throw InputError(field, quoted(text) + " has no unit; expected " + expected);
+  const UnitEntry* e = find_unit(unit);
+  if (e == nullptr) throw InputError(field, quoted(text) + ": unknown unit " + quoted(unit) + "; expected " + expected);
+  if (e->dimension != d)
+    throw InputError(field, quoted(text) + " is a " + dimension_name(e->dimension) + ", not a " +
+                                dimension_name(d) + "; expected " + expected);
+  const double si = value * e->factor;
+  if (!std::isfinite(si)) throw InputError(field, quoted(text) + " is not a finite number in SI units");
+  return si;
+}
+
+double parse_quantity(const nlohmann::json& value, Dimension d, const std::string& field) {
+  if (value.is_string()) return parse_quantity_text(value.get_ref<const std::string&>(), d, field);
+  if (value.is_number()) {
+    const double x = value.get<double>();
+    if (!std::isfinite(x)) throw InputError(field, format_number(x) + " is not a finite number");
+    return x;
+  }
+  throw InputError(field, "expected a " + std::string(dimension_name(d)) + " (a number in " + si_unit(d) +
+                              " or a string such as '1.5 " + unit_names(d).front() + "'), got " +
+                              std::string(value.type_name()) + " " + value.dump());
+}
+
+double parse_number(const nlohmann::json& value, const std::string& field) {
+  if (value.is_number()) {
+    const double x = value.get<double>();
+    if (!std::isfinite(x)) throw InputError(field, format_number(x) + " is not a finite number");
+    return x;
+  }
+  throw InputError(field, "expected a plain number, got " + std::string(value.type_name()) + " " + value.dump());
+}
+
+std::string format_number(double x) {
+  if (std::isnan(x)) return "nan";
+  if (std::isinf(x)) return x > 0 ? "inf" : "-inf";
+  char buf[64];
+  const auto [end, ec] = std::to_chars(buf, buf + sizeof buf, x);
+  if (ec != std::errc()) return "?";
+  return std::string(buf, end);
+}
+
+std::string describe_quantity(const nlohmann::json& given, double si_value, Dimension d) {
+  const std::string si_text = format_number(si_value) + " " + si_unit(d);
+  if (given.is_string()) return given.get_ref<const std::string&>() + " (= " + si_text + ")";
+  if (given.is_number()) return si_text;
+  return given.dump();
+}
+
+}  // namespace granpack
