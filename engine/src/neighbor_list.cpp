@@ -1,0 +1,80 @@
+#include "granpack/neighbor_list.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+
+namespace granpack {
+
+void CellGrid::build(const Vec3List& x, const Box& box, double cell_size, std::size_t max_cells) {
+  const double lengths[3] = {box.lx, box.ly, box.lz};
+  std::size_t total = 1;
+  double size = cell_size;
+  // Grow the cells until the grid fits the budget (a huge box with tiny spheres).
+  for (;;) {
+    total = 1;
+    for (int d = 0; d < 3; ++d) {
+      dims_[d] = std::max(1, static_cast<int>(lengths[d] / size));
+      total *= static_cast<std::size_t>(dims_[d]);
+    }
+    if (total <= std::max<std::size_t>(max_cells, 1)) break;
+    size *= 1.26;
+  }
+  for (int d = 0; d < 3; ++d) inv_size_[d] = dims_[d] / lengths[d];
+
+  cell_start_.assign(total + 1, 0);
+  std::vector<std::uint32_t> cell(x.size());
+  for (std::size_t i = 0; i < x.size(); ++i) {
+    cell[i] = static_cast<std::uint32_t>(cell_of(x[i]));
+    ++cell_start_[cell[i] + 1];
+  }
+  std::partial_sum(cell_start_.begin(), cell_start_.end(), cell_start_.begin());
+  sorted_.resize(x.size());
+  std::vector<std::uint32_t> fill(cell_start_.begin(), cell_start_.end() - 1);
+  for (std::size_t i = 0; i < x.size(); ++i) sorted_[fill[cell[i]]++] = static_cast<std::uint32_t>(i);
+}
+
+std::size_t CellGrid::cell_of(const Vec3& p) const {
+  const int cx = clamp_index(p.x(), 0), cy = clamp_index(p.y(), 1), cz = clamp_index(p.z(), 2);
+  return (static_cast<std::size_t>(cz) * dims_[1] + cy) * dims_[0] + cx;
+}
+
+void build_half_list(const Vec3List& x, const std::vector<double>& r, const Box& box, double factor, double skin,
+                     CellGrid& grid, std::vector<PairIndex>& out) {
+  out.clear();
+  if (x.empty()) return;
+  const double r_min = *std::min_element(r.begin(), r.end());
+  // Cells sized for the smallest pair's reach: small spheres (the many) scan ~27 cells,
+  // large ones scan more cells but are few.
+  grid.build(x, box, factor * 2.0 * r_min + skin, 4 * x.size() + 64);
+  for (std::uint32_t i = 0; i < x.size(); ++i) {
+    const double ri = r[i];
+    const double reach = factor * 2.0 * ri + skin;
+    const Vec3 lo = x[i].array() - reach, hi = x[i].array() + reach;
+    const Vec3 xi = x[i];
+    const std::size_t first = out.size();
+    grid.for_each_in_range(lo, hi, [&](std::uint32_t j) {
+      const double rj = r[j];
+      if (rj > ri || (rj == ri && j <= i)) return;
+      const double cut = factor * (ri + rj) + skin;
+      if ((xi - x[j]).squaredNorm() < cut * cut) out.push_back({i, j});
+    });
+    // Cell visiting order is not index order; sort so the list (and force sums) do not
+    // depend on the grid's shape.
+    std::sort(out.begin() + static_cast<std::ptrdiff_t>(first), out.end(),
+              [](const PairIndex& a, const PairIndex& b) { return a.j < b.j; });
+  }
+}
+
+std::vector<std::uint32_t> cell_order(const Vec3List& x, const Box& box, double cell_size) {
+  CellGrid grid;
+  grid.build(x, box, cell_size, x.size() + 64);
+  std::vector<std::uint32_t> order(x.size());
+  std::iota(order.begin(), order.end(), 0u);
+  std::vector<std::size_t> key(x.size());
+  for (std::size_t i = 0; i < x.size(); ++i) key[i] = grid.cell_of(x[i]);
+  std::stable_sort(order.begin(), order.end(), [&](std::uint32_t a, std::uint32_t b) { return key[a] < key[b]; });
+  return order;
+}
+
+}  // namespace granpack

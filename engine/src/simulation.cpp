@@ -1,0 +1,636 @@
+#include "granpack/simulation.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <fstream>
+#include <limits>
+#include <sstream>
+#include <unordered_map>
+
+#include "granpack/contact_law.hpp"
+#include "granpack/errors.hpp"
+#include "granpack/neighbor_list.hpp"
+
+namespace granpack {
+
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+// A run stops with an error when an overlap exceeds this fraction of the smaller radius:
+// Hertz theory is meaningless there and it only happens when dt is far too large.
+constexpr double kMaxOverlapRatio = 0.10;
+
+struct ContactEntry {
+  std::uint32_t i, j;
+  Vec3 history;  // Mindlin tangential displacement δt, lives from touch to separation
+};
+
+struct WallEntry {
+  std::uint32_t i;
+  std::uint32_t wall;  // 0: x=0, 1: x=lx, 2: y=0, 3: y=ly, 4: z=0, 5: z=lz
+  Vec3 history;
+};
+
+double sphere_mass(double density, double r) { return density * (4.0 / 3.0) * kPi * r * r * r; }
+
+Vec3 wall_normal(std::uint32_t wall) {
+  Vec3 n = Vec3::Zero();
+  n[wall / 2] = (wall % 2 == 0) ? 1.0 : -1.0;  // points into the box
+  return n;
+}
+
+std::string fmt_g(double v) {
+  std::ostringstream o;
+  o.precision(3);
+  o << v;
+  return o.str();
+}
+
+}  // namespace
+
+StabilityLimits stability_limits(const Scene& scene, const Packing& initial) {
+  StabilityLimits lim;
+  const Material& mat = scene.material;
+  const double E = mat.youngs_modulus / (1.0 - mat.poisson_ratio * mat.poisson_ratio);
+  double r_min = std::numeric_limits<double>::infinity();
+  for (double r : initial.radius) r_min = std::min(r_min, r);
+  if (!std::isfinite(r_min)) r_min = scene.size_distribution.r_min;
+  double v0 = 0;
+  for (const Vec3& v : initial.velocity) v0 = std::max(v0, v.norm());
+  const double m = sphere_mass(mat.density, r_min);
+  // Free fall over the whole box height on top of the fastest initial speed; two such
+  // spheres can meet head-on, so a pair's relative speed is twice that.
+  const double g = scene.gravity.norm();
+  const double v_fall = std::sqrt(v0 * v0 + 2.0 * g * scene.box.lz);
+
+  struct Case {
+    double mbar, rbar, v;
+  };
+  // The stiffest contacts are those of the smallest spheres (M̄/k ∝ R^{5/2}): a pair of
+  // them, and one against a wall.
+  Case pair{m / 2.0, r_min / 2.0, 2.0 * v_fall};
+  Case wall{m, r_min, v_fall};
+  const bool cohesive = scene.cohesion.epsilon > 0.0;
+  if (cohesive) pair.v = std::sqrt(pair.v * pair.v + 2.0 * scene.cohesion.epsilon / pair.mbar);
+  lim.max_impact_speed = pair.v;
+
+  lim.hertz_collision_time = std::numeric_limits<double>::infinity();
+  lim.damping_limit = std::numeric_limits<double>::infinity();
+  double hertz_limit = std::numeric_limits<double>::infinity();
+  for (const Case& c : {pair, wall}) {
+    const double k = (2.0 / 3.0) * E * std::sqrt(c.rbar);  // F = k δ^{3/2}
+    const double v = std::max(c.v, 1e-12);
+    const double delta_max = std::pow(5.0 * c.mbar * v * v / (4.0 * k), 0.4);
+    const double tc = 3.218 * std::pow(c.mbar / k, 0.4) * std::pow(v, -0.2);
+    // Leapfrog is stable for ω dt < 2, with ω² = (dF/dδ)/M̄ at the deepest overlap.
+    const double omega = std::sqrt(1.5 * k * std::sqrt(delta_max) / c.mbar);
+    lim.hertz_collision_time = std::min(lim.hertz_collision_time, tc);
+    hertz_limit = std::min(hertz_limit, 2.0 / omega);
+    if (mat.damping_time > 0) {
+      const double damping = mat.damping_time * E * std::sqrt(c.rbar) * std::sqrt(delta_max);
+      lim.damping_limit = std::min(lim.damping_limit, 2.0 * c.mbar / damping);
+    }
+  }
+  lim.lj_limit = std::numeric_limits<double>::infinity();
+  if (cohesive) {
+    // The LJ well is stiffest at its minimum (contact): −dF/dr = 72 ε / (Ri+Rj)².
+    const double k_lj = 72.0 * scene.cohesion.epsilon / (4.0 * r_min * r_min);
+    lim.lj_limit = 2.0 / std::sqrt(k_lj / pair.mbar);
+  }
+  lim.dt_max = hertz_limit;
+  lim.limiting = "hertz";
+  if (lim.damping_limit < lim.dt_max) {
+    lim.dt_max = lim.damping_limit;
+    lim.limiting = "damping";
+  }
+  if (lim.lj_limit < lim.dt_max) {
+    lim.dt_max = lim.lj_limit;
+    lim.limiting = "lj";
+  }
+  lim.dt_chosen = scene.dt.automatic ? scene.dt.safety_factor * lim.dt_max : scene.dt.value;
+  // Keep the Hertz limit itself for messages (collision time is the diagnostic of eq. 9).
+  return lim;
+}
+
+namespace {
+
+// Refuses a requested dt above any stability limit, naming each and the factor.
+void check_requested_dt(const Scene& scene, const StabilityLimits& lim, double hertz_limit) {
+  if (scene.dt.automatic || scene.dt.allow_unstable) return;
+  const double dt = scene.dt.value;
+  std::string violated;
+  auto check = [&](const char* name, double limit) {
+    if (std::isfinite(limit) && dt > limit) {
+      if (!violated.empty()) violated += "; ";
+      violated += std::string(name) + " " + fmt_g(limit) + " s (dt is " + fmt_g(dt / limit) + "x over)";
+    }
+  };
+  check("Hertz contact stability limit 2/omega", hertz_limit);
+  check("viscous damping limit 2*Mbar/c", lim.damping_limit);
+  check("LJ well stability limit", lim.lj_limit);
+  if (!violated.empty()) {
+    throw InputError("dt", "requested dt " + fmt_g(dt) + " s exceeds the stability limits of this scene: " + violated +
+                               ". \"dt\": \"auto\" would use " + fmt_g(scene.dt.safety_factor * lim.dt_max) +
+                               " s (safety factor " + fmt_g(scene.dt.safety_factor) +
+                               "); set \"allow_unstable\": true to run it anyway");
+  }
+}
+
+double hertz_stability_limit(const Scene& scene, const Packing& initial) {
+  // Recomputed without damping or LJ so that messages can name the Hertz limit alone.
+  Scene s = scene;
+  s.material.damping_time = 0;
+  s.cohesion.epsilon = 0;
+  return stability_limits(s, initial).dt_max;
+}
+
+}  // namespace
+
+class SimulationImpl {
+ public:
+  Scene scene;
+  ContactConstants cc;
+  StabilityLimits lim;
+  double dt = 0;
+  bool tangential = false, rolling = false, cohesive = false;
+  double cutoff_factor = 1.0;
+
+  Vec3List x, v, w, f, t;  // v, w: half-step values v_{n+1/2}; f, t: at t_n
+  std::vector<double> r, m, inv_m, inv_i, roll;
+  std::vector<std::uint32_t> id;
+  Vec3List x_ref;
+  std::vector<ContactEntry> contacts;
+  std::vector<PairIndex> cohesion;
+  std::vector<WallEntry> walls;
+  CellGrid grid;
+  std::vector<PairIndex> scratch;
+
+  std::int64_t steps = 0;
+  std::int64_t rebuilds = 0;
+  double max_overlap = 0;
+  std::size_t touching = 0, wall_touching = 0;
+
+  SimulationImpl() = default;
+
+  SimulationImpl(const Scene& s, const Packing& p) : scene(s) {
+    const std::size_t n = p.size();
+    if (n == 0) throw InputError("n", "a scene needs at least one sphere");
+    lim = stability_limits(s, p);
+    check_requested_dt(s, lim, hertz_stability_limit(s, p));
+    dt = lim.dt_chosen;
+    setup_constants();
+    x = p.position;
+    r = p.radius;
+    v = p.velocity.empty() ? Vec3List(n, Vec3::Zero()) : p.velocity;
+    w = p.spin.empty() ? Vec3List(n, Vec3::Zero()) : p.spin;
+    id.resize(n);
+    for (std::size_t i = 0; i < n; ++i) id[i] = static_cast<std::uint32_t>(i);
+    setup_masses();
+    f.assign(n, Vec3::Zero());
+    t.assign(n, Vec3::Zero());
+    roll.assign(n, 0.0);
+    rebuild();
+    compute_forces(false);
+    check_forces();
+    // Proper leapfrog start: a half kick takes v_0 to v_{1/2}.
+    kick(0.5 * dt);
+  }
+
+  void setup_constants() {
+    const Material& mat = scene.material;
+    cc = make_contact_constants(mat.youngs_modulus, mat.poisson_ratio, mat.damping_time, mat.friction,
+                                mat.rolling_friction);
+    tangential = mat.friction > 0;   // μ = 0: no history, no torque
+    rolling = mat.rolling_friction > 0;
+    cohesive = scene.cohesion.epsilon > 0;  // ε = 0: no cohesion list at all
+    cutoff_factor = scene.cohesion.cutoff_factor;
+  }
+
+  void setup_masses() {
+    const std::size_t n = r.size();
+    m.resize(n);
+    inv_m.resize(n);
+    inv_i.resize(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      m[i] = sphere_mass(scene.material.density, r[i]);
+      inv_m[i] = 1.0 / m[i];
+      inv_i[i] = 1.0 / (0.4 * m[i] * r[i] * r[i]);
+    }
+  }
+
+  static std::uint64_t pair_key(std::uint32_t a, std::uint32_t b) {
+    if (a > b) std::swap(a, b);
+    return (static_cast<std::uint64_t>(a) << 32) | b;
+  }
+
+  template <class T>
+  static void permute(std::vector<T>& a, const std::vector<std::uint32_t>& order) {
+    std::vector<T> out(a.size());
+    for (std::size_t k = 0; k < order.size(); ++k) out[k] = a[order[k]];
+    a.swap(out);
+  }
+
+  void rebuild() {
+    // Histories survive the rebuild keyed by the spheres' permanent ids.
+    std::unordered_map<std::uint64_t, Vec3> kept;
+    if (tangential) {
+      for (const ContactEntry& e : contacts)
+        if (e.history.squaredNorm() > 0) kept.emplace(pair_key(id[e.i], id[e.j]), e.history);
+      for (const WallEntry& e : walls)
+        if (e.history.squaredNorm() > 0) kept.emplace((static_cast<std::uint64_t>(e.wall + 1) << 40) | id[e.i], e.history);
+    }
+    // Order the spheres by cell so that neighbours sit close in memory.
+    const double r_min = *std::min_element(r.begin(), r.end());
+    const auto order = cell_order(x, scene.box, 2.0 * r_min + scene.skin);
+    permute(x, order);
+    permute(v, order);
+    permute(w, order);
+    permute(f, order);
+    permute(t, order);
+    permute(r, order);
+    permute(m, order);
+    permute(inv_m, order);
+    permute(inv_i, order);
+    permute(id, order);
+
+    const double skin = scene.skin;
+    contacts.clear();
+    cohesion.clear();
+    if (cohesive) {
+      build_half_list(x, r, scene.box, cutoff_factor, skin, grid, cohesion);
+      // The contact list is the short end of the cohesion list.
+      for (const PairIndex& p : cohesion) {
+        const double cut = r[p.i] + r[p.j] + skin;
+        if ((x[p.i] - x[p.j]).squaredNorm() < cut * cut) contacts.push_back({p.i, p.j, Vec3::Zero()});
+      }
+    } else {
+      build_half_list(x, r, scene.box, 1.0, skin, grid, scratch);
+      contacts.reserve(scratch.size());
+      for (const PairIndex& p : scratch) contacts.push_back({p.i, p.j, Vec3::Zero()});
+    }
+    walls.clear();
+    const double len[3] = {scene.box.lx, scene.box.ly, scene.box.lz};
+    for (std::uint32_t i = 0; i < x.size(); ++i) {
+      const double reach = r[i] + skin;
+      for (int d = 0; d < 3; ++d) {
+        if (x[i][d] < reach) walls.push_back({i, static_cast<std::uint32_t>(2 * d), Vec3::Zero()});
+        if (len[d] - x[i][d] < reach) walls.push_back({i, static_cast<std::uint32_t>(2 * d + 1), Vec3::Zero()});
+      }
+    }
+    if (!kept.empty()) {
+      for (ContactEntry& e : contacts) {
+        const auto it = kept.find(pair_key(id[e.i], id[e.j]));
+        if (it != kept.end()) e.history = it->second;
+      }
+      for (WallEntry& e : walls) {
+        const auto it = kept.find((static_cast<std::uint64_t>(e.wall + 1) << 40) | id[e.i]);
+        if (it != kept.end()) e.history = it->second;
+      }
+    }
+    x_ref = x;
+    ++rebuilds;
+  }
+
+  // One contact, shared by sphere–sphere and sphere–wall (for a wall: rj = 0 in the
+  // contact-point velocity, wj = 0, R̄ = Ri). Returns the force on i; adds torques.
+  Vec3 contact_force(const Vec3& n, double delta, double rbar, const Vec3& vij, std::uint32_t i, double rj,
+                     const Vec3& wj, Vec3& history, bool advance, Vec3* torque_j) {
+    const double vn = vij.dot(n);
+    const double fn = hertz_normal_force(cc.E, std::sqrt(rbar), delta, vn, cc.gamma_n);
+    Vec3 force = fn * n;
+    if (tangential) {
+      rotate_into_tangent_plane(history, n);
+      if (advance) {
+        // v here is the half-step velocity v_{n+1/2} (leapfrog): exactly the velocity of
+        // the interval just drifted, so history += v_t·dt is the displacement increment.
+        const Vec3 vc = contact_point_velocity(vij, n, r[i], w[i], rj, wj);
+        history += (vc - vc.dot(n) * n) * dt;
+      }
+      const Vec3 ft = mindlin_tangential_force(history, fn, delta, cc.mu, cc.slip_ratio);
+      force += ft;
+      const Vec3 arm = n.cross(ft);
+      t[i] -= r[i] * arm;
+      if (torque_j) *torque_j -= rj * arm;
+    }
+    if (rolling) roll[i] += rolling_resistance_torque(cc.mu_r, r[i], fn);
+    return force;
+  }
+
+  void compute_forces(bool advance) {
+    const std::size_t n = x.size();
+    for (std::size_t i = 0; i < n; ++i) {
+      f[i] = m[i] * scene.gravity;
+      t[i].setZero();
+      roll[i] = 0.0;
+    }
+    max_overlap = 0;
+    touching = 0;
+    wall_touching = 0;
+    for (ContactEntry& e : contacts) {
+      const Vec3 d = x[e.i] - x[e.j];
+      const double sum_r = r[e.i] + r[e.j];
+      const double r2 = d.squaredNorm();
+      if (r2 >= sum_r * sum_r) {
+        e.history.setZero();  // separated: the tangential spring is gone
+        continue;
+      }
+      const double dist = std::sqrt(r2);
+      const Vec3 nij = d / dist;
+      const double delta = sum_r - dist;
+      max_overlap = std::max(max_overlap, delta / std::min(r[e.i], r[e.j]));
+      ++touching;
+      Vec3 tj = Vec3::Zero();
+      const double ri = r[e.i], rj = r[e.j];
+      const Vec3 force = contact_force(nij, delta, ri * rj / sum_r, v[e.i] - v[e.j], e.i, rj, w[e.j], e.history,
+                                       advance, &tj);
+      if (rolling) roll[e.j] += rolling_resistance_torque(cc.mu_r, rj, force.dot(nij));
+      f[e.i] += force;
+      f[e.j] -= force;
+      t[e.j] += tj;
+    }
+    if (cohesive) {
+      const double eps = scene.cohesion.epsilon;
+      const bool shifted = scene.cohesion.force_shifted;
+      for (const PairIndex& p : cohesion) {
+        const Vec3 d = x[p.i] - x[p.j];
+        const double sum_r = r[p.i] + r[p.j];
+        const double rc = cutoff_factor * sum_r;
+        const double r2 = d.squaredNorm();
+        if (r2 <= sum_r * sum_r || r2 >= rc * rc) continue;
+        const double dist = std::sqrt(r2);
+        const Vec3 force = (cohesion_force(eps, sum_r, dist, rc, shifted) / dist) * d;
+        f[p.i] += force;
+        f[p.j] -= force;
+      }
+    }
+    const double len[3] = {scene.box.lx, scene.box.ly, scene.box.lz};
+    const Vec3 still = Vec3::Zero();
+    for (WallEntry& e : walls) {
+      const int axis = static_cast<int>(e.wall / 2);
+      const double gap = (e.wall % 2 == 0) ? x[e.i][axis] : len[axis] - x[e.i][axis];
+      const double delta = r[e.i] - gap;
+      if (delta <= 0) {
+        e.history.setZero();
+        continue;
+      }
+      max_overlap = std::max(max_overlap, delta / r[e.i]);
+      ++wall_touching;
+      f[e.i] += contact_force(wall_normal(e.wall), delta, r[e.i], v[e.i], e.i, 0.0, still, e.history, advance,
+                              nullptr);
+    }
+  }
+
+  void check_forces() const {
+    if (max_overlap > kMaxOverlapRatio) {
+      throw SimulationError("blow-up at step " + std::to_string(steps) + " (t = " + fmt_g(steps * dt) +
+                            " s): an overlap reached " + fmt_g(100 * max_overlap) +
+                            "% of the smaller radius (limit 10%); dt " + fmt_g(dt) + " s is too large for this scene");
+    }
+  }
+
+  // v += h·a, ω += h·τ/I, then the rolling resistance takes up to h·Σ μr R |F_n| / I off |ω|
+  // without reversing it (a Coulomb-like limiter).
+  void kick(double h) {
+    const std::size_t n = x.size();
+    for (std::size_t i = 0; i < n; ++i) v[i] += (h * inv_m[i]) * f[i];
+    if (tangential) {
+      for (std::size_t i = 0; i < n; ++i) w[i] += (h * inv_i[i]) * t[i];
+    }
+    if (rolling) {
+      for (std::size_t i = 0; i < n; ++i) {
+        if (roll[i] == 0.0) continue;
+        const double wn = w[i].norm();
+        const double dw = h * roll[i] * inv_i[i];
+        if (wn <= dw) w[i].setZero();
+        else w[i] *= (wn - dw) / wn;
+      }
+    }
+  }
+
+  void step_once() {
+    const std::size_t n = x.size();
+    const double half_skin2 = 0.25 * scene.skin * scene.skin;
+    bool need_rebuild = false;
+    const double len[3] = {scene.box.lx, scene.box.ly, scene.box.lz};
+    for (std::size_t i = 0; i < n; ++i) {
+      x[i] += dt * v[i];
+      if ((x[i] - x_ref[i]).squaredNorm() > half_skin2) need_rebuild = true;
+    }
+    for (std::size_t i = 0; i < n; ++i) {
+      for (int d = 0; d < 3; ++d) {
+        if (!(x[i][d] >= 0.0 && x[i][d] <= len[d])) {  // also catches NaN
+          throw SimulationError("blow-up at step " + std::to_string(steps + 1) + " (t = " + fmt_g((steps + 1) * dt) +
+                                " s): sphere " + std::to_string(id[i]) +
+                                (std::isfinite(x[i][d]) ? " left the box" : " has a non-finite position"));
+        }
+      }
+    }
+    if (need_rebuild) rebuild();
+    compute_forces(true);
+    check_forces();
+    kick(dt);
+    ++steps;
+    double s = 0;
+    for (std::size_t i = 0; i < n; ++i) s += v[i].squaredNorm() + w[i].squaredNorm();
+    if (!std::isfinite(s))
+      throw SimulationError("blow-up at step " + std::to_string(steps) + ": a non-finite velocity or spin");
+  }
+
+  Vec3 sync_velocity(std::size_t k) const { return v[k] - (0.5 * dt * inv_m[k]) * f[k]; }
+  Vec3 sync_spin(std::size_t k) const { return tangential ? Vec3(w[k] - (0.5 * dt * inv_i[k]) * t[k]) : w[k]; }
+
+  std::vector<std::size_t> slot_of_id() const {
+    std::vector<std::size_t> slot(id.size());
+    for (std::size_t k = 0; k < id.size(); ++k) slot[id[k]] = k;
+    return slot;
+  }
+};
+
+// ---------------------------------------------------------------- Simulation
+
+Simulation::Simulation(const Scene& scene, const Packing& initial)
+    : impl_(std::make_unique<SimulationImpl>(scene, initial)) {}
+Simulation::Simulation(std::unique_ptr<SimulationImpl> impl) : impl_(std::move(impl)) {}
+Simulation::~Simulation() = default;
+Simulation::Simulation(Simulation&&) noexcept = default;
+Simulation& Simulation::operator=(Simulation&&) noexcept = default;
+
+void Simulation::step(std::int64_t n) {
+  for (std::int64_t k = 0; k < n; ++k) impl_->step_once();
+}
+
+double Simulation::time() const { return static_cast<double>(impl_->steps) * impl_->dt; }
+std::int64_t Simulation::step_count() const { return impl_->steps; }
+double Simulation::dt() const { return impl_->dt; }
+const StabilityLimits& Simulation::limits() const { return impl_->lim; }
+std::size_t Simulation::size() const { return impl_->x.size(); }
+
+Packing Simulation::state() const {
+  const SimulationImpl& s = *impl_;
+  Packing p;
+  const std::size_t n = s.x.size();
+  p.position.resize(n);
+  p.radius.resize(n);
+  p.velocity.resize(n);
+  p.spin.resize(n);
+  for (std::size_t k = 0; k < n; ++k) {
+    const std::uint32_t i = s.id[k];
+    p.position[i] = s.x[k];
+    p.radius[i] = s.r[k];
+    p.velocity[i] = s.sync_velocity(k);
+    p.spin[i] = s.sync_spin(k);
+  }
+  return p;
+}
+
+const Vec3List& Simulation::positions() const { return impl_->x; }
+const std::vector<double>& Simulation::radii() const { return impl_->r; }
+const std::vector<double>& Simulation::masses() const { return impl_->m; }
+Vec3 Simulation::velocity(std::size_t i) const { return impl_->sync_velocity(impl_->slot_of_id()[i]); }
+Vec3 Simulation::spin(std::size_t i) const { return impl_->sync_spin(impl_->slot_of_id()[i]); }
+Vec3 Simulation::force(std::size_t i) const { return impl_->f[impl_->slot_of_id()[i]]; }
+std::size_t Simulation::contact_count() const { return impl_->touching; }
+std::size_t Simulation::wall_contact_count() const { return impl_->wall_touching; }
+double Simulation::max_overlap_ratio() const { return impl_->max_overlap; }
+
+EnergyBreakdown Simulation::energy() const {
+  const SimulationImpl& s = *impl_;
+  EnergyBreakdown e;
+  for (std::size_t k = 0; k < s.x.size(); ++k) {
+    e.kinetic_translational += 0.5 * s.m[k] * s.sync_velocity(k).squaredNorm();
+    e.kinetic_rotational += 0.5 * (1.0 / s.inv_i[k]) * s.sync_spin(k).squaredNorm();
+    e.gravitational -= s.m[k] * s.scene.gravity.dot(s.x[k]);
+  }
+  for (const ContactEntry& c : s.contacts) {
+    const double sum_r = s.r[c.i] + s.r[c.j];
+    const double dist = (s.x[c.i] - s.x[c.j]).norm();
+    if (dist < sum_r) {
+      e.elastic += hertz_elastic_energy(s.cc.E, std::sqrt(s.r[c.i] * s.r[c.j] / sum_r), sum_r - dist);
+    }
+  }
+  const double len[3] = {s.scene.box.lx, s.scene.box.ly, s.scene.box.lz};
+  for (const WallEntry& c : s.walls) {
+    const int axis = static_cast<int>(c.wall / 2);
+    const double gap = (c.wall % 2 == 0) ? s.x[c.i][axis] : len[axis] - s.x[c.i][axis];
+    if (gap < s.r[c.i]) e.elastic += hertz_elastic_energy(s.cc.E, std::sqrt(s.r[c.i]), s.r[c.i] - gap);
+  }
+  if (s.cohesive) {
+    for (const PairIndex& p : s.cohesion) {
+      const double sum_r = s.r[p.i] + s.r[p.j];
+      const double dist = (s.x[p.i] - s.x[p.j]).norm();
+      e.cohesive += cohesion_energy(s.scene.cohesion.epsilon, sum_r, dist, s.cutoff_factor * sum_r,
+                                    s.scene.cohesion.force_shifted);
+    }
+  }
+  return e;
+}
+
+// ---------------------------------------------------------------- checkpoints
+// Binary, native endianness (a checkpoint continues a run on the same kind of machine).
+namespace {
+
+constexpr char kMagic[8] = {'G', 'P', 'C', 'K', 'P', 'T', '0', '1'};
+
+struct Writer {
+  std::ofstream out;
+  template <class T>
+  void pod(const T& value) {
+    out.write(reinterpret_cast<const char*>(&value), sizeof(T));
+  }
+  template <class T>
+  void vec(const std::vector<T>& a) {
+    pod<std::uint64_t>(a.size());
+    out.write(reinterpret_cast<const char*>(a.data()), static_cast<std::streamsize>(a.size() * sizeof(T)));
+  }
+};
+
+struct Reader {
+  std::ifstream in;
+  std::string path;
+  template <class T>
+  T pod() {
+    T value;
+    in.read(reinterpret_cast<char*>(&value), sizeof(T));
+    if (!in) throw InputError("checkpoint", path + " is truncated or unreadable");
+    return value;
+  }
+  template <class T>
+  void vec(std::vector<T>& a) {
+    const auto size = pod<std::uint64_t>();
+    if (size > (1ULL << 34)) throw InputError("checkpoint", path + " is corrupt");
+    a.resize(size);
+    in.read(reinterpret_cast<char*>(a.data()), static_cast<std::streamsize>(size * sizeof(T)));
+    if (!in) throw InputError("checkpoint", path + " is truncated");
+  }
+};
+
+}  // namespace
+
+void Simulation::write_checkpoint(const std::string& path) const {
+  const SimulationImpl& s = *impl_;
+  const std::string tmp = path + ".tmp";
+  {
+    Writer w{std::ofstream(tmp, std::ios::binary | std::ios::trunc)};
+    if (!w.out) throw SimulationError("cannot write checkpoint " + tmp);
+    w.out.write(kMagic, sizeof kMagic);
+    w.pod(s.steps);
+    w.pod(s.rebuilds);
+    w.pod(s.dt);
+    for (double value : {s.lim.hertz_collision_time, s.lim.damping_limit, s.lim.lj_limit, s.lim.max_impact_speed,
+                         s.lim.dt_max, s.lim.dt_chosen})
+      w.pod(value);
+    w.pod<std::uint64_t>(s.lim.limiting.size());
+    w.out.write(s.lim.limiting.data(), static_cast<std::streamsize>(s.lim.limiting.size()));
+    w.vec(s.x);
+    w.vec(s.v);
+    w.vec(s.w);
+    w.vec(s.f);
+    w.vec(s.t);
+    w.vec(s.r);
+    w.vec(s.id);
+    w.vec(s.x_ref);
+    w.vec(s.contacts);
+    w.vec(s.cohesion);
+    w.vec(s.walls);
+    if (!w.out) throw SimulationError("cannot write checkpoint " + tmp);
+  }
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) throw SimulationError("cannot move checkpoint into " + path);
+}
+
+Simulation Simulation::from_checkpoint(const Scene& scene, const std::string& path) {
+  Reader rd{std::ifstream(path, std::ios::binary), path};
+  if (!rd.in) throw InputError("checkpoint", "cannot open " + path);
+  char magic[8];
+  rd.in.read(magic, sizeof magic);
+  if (!rd.in || std::memcmp(magic, kMagic, sizeof magic) != 0)
+    throw InputError("checkpoint", path + " is not a granpack checkpoint");
+  auto impl = std::make_unique<SimulationImpl>();
+  SimulationImpl& s = *impl;
+  s.scene = scene;
+  s.setup_constants();
+  s.steps = rd.pod<std::int64_t>();
+  s.rebuilds = rd.pod<std::int64_t>();
+  s.dt = rd.pod<double>();
+  for (double* value : {&s.lim.hertz_collision_time, &s.lim.damping_limit, &s.lim.lj_limit, &s.lim.max_impact_speed,
+                        &s.lim.dt_max, &s.lim.dt_chosen})
+    *value = rd.pod<double>();
+  s.lim.limiting.resize(std::min<std::uint64_t>(rd.pod<std::uint64_t>(), 64));
+  rd.in.read(s.lim.limiting.data(), static_cast<std::streamsize>(s.lim.limiting.size()));
+  rd.vec(s.x);
+  rd.vec(s.v);
+  rd.vec(s.w);
+  rd.vec(s.f);
+  rd.vec(s.t);
+  rd.vec(s.r);
+  rd.vec(s.id);
+  rd.vec(s.x_ref);
+  rd.vec(s.contacts);
+  rd.vec(s.cohesion);
+  rd.vec(s.walls);
+  s.setup_masses();
+  s.roll.assign(s.x.size(), 0.0);
+  return Simulation(std::move(impl));
+}
+
+}  // namespace granpack
