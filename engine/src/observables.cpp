@@ -1,0 +1,387 @@
+#include "granpack/observables.hpp"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstdint>
+#include <numbers>
+#include <stdexcept>
+#include <string>
+
+namespace granpack {
+namespace {
+
+constexpr double kPi = std::numbers::pi;
+
+// ---------------------------------------------------------------------------------------------
+// Exact ball ∩ box volume.
+//
+// For the unit ball centred at the origin let T(a, b, c), a, b, c ≥ 0, be the volume of the part
+// with x > a, y > b, z > c. A slice at height z is a disc of radius ρ = √(1 − z²) cut by the
+// quadrant x > a, y > b; when the corner (a, b) is inside the disc its area is
+//   Q = ab − ½a√(ρ² − a²) − ½b√(ρ² − b²) + ½ρ²(π/2 − asin(a/ρ) − asin(b/ρ)),
+// and T = ∫_c^h Q dz with h = √(1 − a² − b²) (above h the corner is outside the disc, Q = 0).
+// Every term integrates in closed form; the only non-elementary-looking one is
+// ∫ (1 − z²) asin(a/√(1 − z²)) dz, done by parts: with k² = 1 − a², the remaining integrand is
+// (a/3)[(z² − 2) + 2/(1 − z²)]/√(k² − z²), whose last piece integrates to
+// (2/3)·atan(a z/√(k² − z²)) (substitute z = k sin θ).
+
+// At the upper limit z = h the square roots below are exactly b and a; computing them as
+// √(1 − a² − h²) would cancel to ~1e-8, so callers pass them in. The arcsines are written
+// as atan2 of the same roots for the same reason.
+struct SliceRoots {
+  double sa;  // √(1 − a² − z²)
+  double sb;  // √(1 − b² − z²)
+};
+
+// ∫ √(k² − z²) dz with k² = k2 and s = √(k² − z²).
+double integral_sqrt(double k2, double z, double s) {
+  return 0.5 * (z * s + k2 * std::atan2(z, s));
+}
+
+// ∫ (1 − z²) asin(a/√(1 − z²)) dz for a ≥ 0, with s = √(1 − a² − z²).
+double integral_area_asin(double a, double z, double s) {
+  if (a == 0.0) return 0.0;
+  const double k2 = 1.0 - a * a;
+  const double v = z - z * z * z / 3.0;
+  const double u = std::atan2(a, s);   // asin(a/√(1 − z²)): a² + s² = 1 − z²
+  const double as = std::atan2(z, s);  // asin(z/k): z² + s² = k²
+  return v * u - (a / 6.0) * (k2 * as - z * s) + (2.0 * a / 3.0) * as -
+         (2.0 / 3.0) * std::atan2(a * z, s);
+}
+
+// Antiderivative of Q(a, b, √(1 − z²)) in z.
+double corner_slice_antiderivative(double a, double b, double z, const SliceRoots& q) {
+  return a * b * z - 0.5 * a * integral_sqrt(1.0 - a * a, z, q.sa) -
+         0.5 * b * integral_sqrt(1.0 - b * b, z, q.sb) + 0.25 * kPi * (z - z * z * z / 3.0) -
+         0.5 * integral_area_asin(a, z, q.sa) - 0.5 * integral_area_asin(b, z, q.sb);
+}
+
+// T(a, b, c): unit ball ∩ {x > a, y > b, z > c}, a, b, c ≥ 0.
+double unit_ball_corner_volume(double a, double b, double c) {
+  const double h2 = 1.0 - a * a - b * b;
+  if (h2 <= c * c) return 0.0;
+  const double h = std::sqrt(h2);
+  const SliceRoots top{b, a};
+  const SliceRoots bottom{std::sqrt(std::max(0.0, 1.0 - a * a - c * c)),
+                          std::sqrt(std::max(0.0, 1.0 - b * b - c * c))};
+  return std::max(0.0, corner_slice_antiderivative(a, b, h, top) -
+                           corner_slice_antiderivative(a, b, c, bottom));
+}
+
+// The indicator of [α, β] ⊂ [−1, 1] on one axis as Σ w·1[|x-part| > t] with t ∈ [0, 1):
+// the ball is symmetric under x → −x, so a negative half interval is reflected onto x > 0.
+struct AxisTerms {
+  std::array<double, 3> weight{};
+  std::array<double, 3> threshold{};
+  int count = 0;
+  void add(double w, double t) {
+    if (t >= 1.0) return;  // the ball has nothing beyond |x| = 1
+    weight[count] = w;
+    threshold[count] = t;
+    ++count;
+  }
+};
+
+AxisTerms axis_terms(double alpha, double beta) {
+  AxisTerms terms;
+  if (alpha >= 0.0) {
+    terms.add(1.0, alpha);
+    terms.add(-1.0, beta);
+  } else if (beta <= 0.0) {
+    terms.add(1.0, -beta);
+    terms.add(-1.0, -alpha);
+  } else {
+    terms.add(2.0, 0.0);
+    terms.add(-1.0, -alpha);
+    terms.add(-1.0, beta);
+  }
+  return terms;
+}
+
+// ---------------------------------------------------------------------------------------------
+// A uniform cell grid over the bounding box of a set of points (counting sort), for pair
+// searches up to a cutoff in O(N). Cells are at least `min_cell` wide, and the grid never has
+// many more cells than points, so memory stays O(N) for sparse sets too.
+class CellGrid {
+ public:
+  CellGrid(const Vec3List& x, double min_cell) {
+    if (x.empty()) return;
+    lo_ = x[0];
+    Vec3 hi = x[0];
+    for (const Vec3& p : x) {
+      lo_ = lo_.cwiseMin(p);
+      hi = hi.cwiseMax(p);
+    }
+    const Vec3 extent = hi - lo_;
+    const double max_cells = 8.0 * static_cast<double>(x.size()) + 64.0;
+    double cell = std::max(min_cell, 1e-12 * std::max(1.0, extent.maxCoeff()));
+    for (;;) {
+      double total = 1.0;
+      for (int d = 0; d < 3; ++d) {
+        n_[d] = std::max<std::int64_t>(1, static_cast<std::int64_t>(std::floor(extent[d] / cell)));
+        total *= static_cast<double>(n_[d]);
+      }
+      if (total <= max_cells) break;
+      cell *= 1.25;
+    }
+    for (int d = 0; d < 3; ++d)
+      inv_size_[d] = extent[d] > 0.0 ? static_cast<double>(n_[d]) / extent[d] : 0.0;
+
+    const std::int64_t cells = n_[0] * n_[1] * n_[2];
+    start_.assign(static_cast<std::size_t>(cells) + 1, 0);
+    std::vector<std::int64_t> cell_of_point(x.size());
+    for (std::size_t i = 0; i < x.size(); ++i) {
+      cell_of_point[i] = flat(cell_index(x[i]));
+      ++start_[static_cast<std::size_t>(cell_of_point[i]) + 1];
+    }
+    for (std::size_t c = 1; c < start_.size(); ++c) start_[c] += start_[c - 1];
+    points_.resize(x.size());
+    std::vector<std::int64_t> fill(start_.begin(), start_.end() - 1);
+    for (std::size_t i = 0; i < x.size(); ++i)
+      points_[static_cast<std::size_t>(fill[static_cast<std::size_t>(cell_of_point[i])]++)] =
+          static_cast<int>(i);
+  }
+
+  // Calls f(j) for every point j in the cells that overlap the cube of half-width `reach`
+  // around p (a superset of the points within `reach` of p).
+  template <class F>
+  void for_each_near(const Vec3& p, double reach, F&& f) const {
+    if (points_.empty()) return;
+    const std::array<std::int64_t, 3> a = cell_index(p - Vec3::Constant(reach));
+    const std::array<std::int64_t, 3> b = cell_index(p + Vec3::Constant(reach));
+    for (std::int64_t k = a[2]; k <= b[2]; ++k)
+      for (std::int64_t j = a[1]; j <= b[1]; ++j) {
+        const std::int64_t row = (k * n_[1] + j) * n_[0];
+        const auto first = static_cast<std::size_t>(start_[static_cast<std::size_t>(row + a[0])]);
+        const auto last = static_cast<std::size_t>(start_[static_cast<std::size_t>(row + b[0]) + 1]);
+        for (std::size_t q = first; q < last; ++q) f(points_[q]);
+      }
+  }
+
+ private:
+  std::array<std::int64_t, 3> cell_index(const Vec3& p) const {
+    std::array<std::int64_t, 3> c{};
+    for (int d = 0; d < 3; ++d) {
+      const double s = std::floor((p[d] - lo_[d]) * inv_size_[d]);
+      c[d] = static_cast<std::int64_t>(std::clamp(s, 0.0, static_cast<double>(n_[d] - 1)));
+    }
+    return c;
+  }
+  std::int64_t flat(const std::array<std::int64_t, 3>& c) const {
+    return (c[2] * n_[1] + c[1]) * n_[0] + c[0];
+  }
+
+  Vec3 lo_ = Vec3::Zero();
+  std::array<std::int64_t, 3> n_{1, 1, 1};
+  Vec3 inv_size_ = Vec3::Zero();
+  std::vector<std::int64_t> start_;
+  std::vector<int> points_;
+};
+
+void require_same_size(std::size_t a, std::size_t b, const char* what) {
+  if (a != b)
+    throw std::invalid_argument(std::string(what) + ": sizes differ (" + std::to_string(a) +
+                                " vs " + std::to_string(b) + ")");
+}
+
+bool in_closed_box(const Vec3& p, const Vec3& lo, const Vec3& hi) {
+  return (p.array() >= lo.array()).all() && (p.array() <= hi.array()).all();
+}
+
+}  // namespace
+
+double sphere_box_intersection_volume(const Vec3& c, double r, const Vec3& lo, const Vec3& hi) {
+  if (!(r > 0.0)) return 0.0;
+  // Box faces in ball units, clipped to the ball's bounding cube.
+  std::array<double, 3> alpha{}, beta{};
+  bool whole = true;
+  for (int d = 0; d < 3; ++d) {
+    alpha[d] = std::clamp((lo[d] - c[d]) / r, -1.0, 1.0);
+    beta[d] = std::clamp((hi[d] - c[d]) / r, -1.0, 1.0);
+    if (!(alpha[d] < beta[d])) return 0.0;
+    whole = whole && alpha[d] == -1.0 && beta[d] == 1.0;
+  }
+  const double ball = 4.0 / 3.0 * kPi * r * r * r;
+  if (whole) return ball;
+
+  const AxisTerms tx = axis_terms(alpha[0], beta[0]);
+  const AxisTerms ty = axis_terms(alpha[1], beta[1]);
+  const AxisTerms tz = axis_terms(alpha[2], beta[2]);
+  double unit = 0.0;
+  for (int i = 0; i < tx.count; ++i)
+    for (int j = 0; j < ty.count; ++j)
+      for (int k = 0; k < tz.count; ++k)
+        unit += tx.weight[i] * ty.weight[j] * tz.weight[k] *
+                unit_ball_corner_volume(tx.threshold[i], ty.threshold[j], tz.threshold[k]);
+  const double v = unit * r * r * r;
+  // Rounding can leave ±1e-16 of the ball outside the physical range.
+  return std::clamp(v, 0.0, ball);
+}
+
+double InnerBox::volume() const {
+  const Vec3 side = (hi - lo).cwiseMax(0.0);
+  return side.prod();
+}
+
+bool InnerBox::contains(const Vec3& p) const { return !empty() && in_closed_box(p, lo, hi); }
+
+InnerBox inner_measurement_box(const Box& box, const Vec3List& x, const std::vector<double>& r,
+                               double margin) {
+  require_same_size(x.size(), r.size(), "inner_measurement_box");
+  if (!(margin >= 0.0)) throw std::invalid_argument("inner_measurement_box: margin must be ≥ 0");
+  InnerBox b;
+  b.lo = Vec3::Constant(margin);
+  if (x.empty()) {
+    b.hi = b.lo;
+    return b;
+  }
+  double top = x[0].z() + r[0];
+  for (std::size_t i = 1; i < x.size(); ++i) top = std::max(top, x[i].z() + r[i]);
+  b.hi = Vec3(box.lx - margin, box.ly - margin, top - margin);
+  if (!((b.hi.array() > b.lo.array()).all())) b.hi = b.lo;
+  return b;
+}
+
+double packing_fraction(const Vec3List& x, const std::vector<double>& r, const InnerBox& b) {
+  require_same_size(x.size(), r.size(), "packing_fraction");
+  const double volume = b.volume();
+  if (!(volume > 0.0)) return 0.0;
+  double inside = 0.0;
+  for (std::size_t i = 0; i < x.size(); ++i) {
+    const Vec3 reach = Vec3::Constant(r[i]);
+    // Whole spheres, the common case in the bulk, skip the closed form.
+    if (((x[i] - reach).array() >= b.lo.array()).all() && ((x[i] + reach).array() <= b.hi.array()).all())
+      inside += 4.0 / 3.0 * kPi * r[i] * r[i] * r[i];
+    else
+      inside += sphere_box_intersection_volume(x[i], r[i], b.lo, b.hi);
+  }
+  return inside / volume;
+}
+
+Coordination coordination_number(const Vec3List& x, const std::vector<double>& r, const Box& box,
+                                 const InnerBox& inner, double tolerance) {
+  require_same_size(x.size(), r.size(), "coordination_number");
+  if (!(tolerance > -1.0)) throw std::invalid_argument("coordination_number: tolerance must be > -1");
+  Coordination out;
+  if (x.empty() || inner.empty()) return out;
+  const double scale = 1.0 + tolerance;
+  const double r_max = *std::max_element(r.begin(), r.end());
+  const CellGrid grid(x, scale * 2.0 * r_max);
+
+  std::int64_t contacts = 0, contacts_non_rattlers = 0, wall_contacts = 0;
+  for (std::size_t i = 0; i < x.size(); ++i) {
+    if (!inner.contains(x[i])) continue;
+    const Vec3& xi = x[i];
+    const double ri = r[i];
+    int zi = 0;
+    grid.for_each_near(xi, scale * (ri + r_max), [&](int j) {
+      if (static_cast<std::size_t>(j) == i) return;
+      const double reach = scale * (ri + r[static_cast<std::size_t>(j)]);
+      if ((x[static_cast<std::size_t>(j)] - xi).squaredNorm() <= reach * reach) ++zi;
+    });
+    const double wall_reach = scale * ri;
+    const std::array<double, 6> wall_distance{xi.x(), box.lx - xi.x(), xi.y(),
+                                              box.ly - xi.y(), xi.z(), box.lz - xi.z()};
+    for (double d : wall_distance)
+      if (d <= wall_reach) ++wall_contacts;
+    ++out.particles;
+    contacts += zi;
+    if (zi < 2)
+      ++out.rattlers;
+    else
+      contacts_non_rattlers += zi;
+  }
+  if (out.particles > 0) {
+    out.mean = static_cast<double>(contacts) / out.particles;
+    out.wall_contacts_per_particle = static_cast<double>(wall_contacts) / out.particles;
+  }
+  const int non_rattlers = out.particles - out.rattlers;
+  if (non_rattlers > 0) out.mean_without_rattlers = static_cast<double>(contacts_non_rattlers) / non_rattlers;
+  return out;
+}
+
+KineticEnergy kinetic_energy_per_particle(const Vec3List& v, const Vec3List& w,
+                                          const std::vector<double>& mass,
+                                          const std::vector<double>& radius) {
+  const std::size_t n = mass.size();
+  if (!v.empty()) require_same_size(v.size(), n, "kinetic_energy_per_particle (velocity)");
+  if (!w.empty()) {
+    require_same_size(w.size(), n, "kinetic_energy_per_particle (spin)");
+    require_same_size(radius.size(), n, "kinetic_energy_per_particle (radius)");
+  }
+  KineticEnergy out;
+  if (n == 0) return out;
+  double translational = 0.0, rotational = 0.0;
+  for (std::size_t i = 0; i < n; ++i) {
+    if (!v.empty()) translational += 0.5 * mass[i] * v[i].squaredNorm();
+    if (!w.empty()) rotational += 0.5 * (0.4 * mass[i] * radius[i] * radius[i]) * w[i].squaredNorm();
+  }
+  out.translational = translational / static_cast<double>(n);
+  out.rotational = rotational / static_cast<double>(n);
+  return out;
+}
+
+RdfResult radial_distribution(const Vec3List& x, const InnerBox& reference, const Vec3& container_lo,
+                              const Vec3& container_hi, double shell_width, int shells) {
+  if (!(shell_width > 0.0)) throw std::invalid_argument("radial_distribution: shell width must be > 0");
+  if (shells <= 0) throw std::invalid_argument("radial_distribution: shells must be > 0");
+  const auto ns = static_cast<std::size_t>(shells);
+  RdfResult out;
+  out.r.resize(ns);
+  out.g_paper.assign(ns, 0.0);
+  out.g_ideal.assign(ns, 0.0);
+  for (std::size_t i = 0; i < ns; ++i) out.r[i] = (static_cast<double>(i) + 0.5) * shell_width;
+  if (x.empty() || reference.empty()) return out;
+
+  const double r_cut = shell_width * shells;
+  const CellGrid grid(x, r_cut);
+  std::vector<std::int64_t> count(ns, 0);
+  std::vector<double> expected_volume(ns, 0.0);  // Σ_ref |shell ∩ container|
+  std::vector<double> ball(ns + 1, 0.0);
+  const bool container_ok = (container_hi.array() > container_lo.array()).all();
+
+  for (std::size_t i = 0; i < x.size(); ++i) {
+    if (!reference.contains(x[i])) continue;
+    const Vec3& xi = x[i];
+    grid.for_each_near(xi, r_cut, [&](int j) {
+      if (static_cast<std::size_t>(j) == i) return;
+      const double d = (x[static_cast<std::size_t>(j)] - xi).norm();
+      const auto shell = static_cast<std::size_t>(d / shell_width);
+      if (d < r_cut && shell < ns) ++count[shell];
+    });
+    if (!container_ok) continue;
+    for (std::size_t k = 1; k <= ns; ++k) {
+      const double radius = shell_width * static_cast<double>(k);
+      const Vec3 reach = Vec3::Constant(radius);
+      if (((xi - reach).array() >= container_lo.array()).all() &&
+          ((xi + reach).array() <= container_hi.array()).all())
+        ball[k] = 4.0 / 3.0 * kPi * radius * radius * radius;
+      else
+        ball[k] = sphere_box_intersection_volume(xi, radius, container_lo, container_hi);
+      expected_volume[k - 1] += ball[k] - ball[k - 1];
+    }
+  }
+
+  double z = 0.0;
+  for (std::size_t k = 0; k < ns; ++k) {
+    out.g_paper[k] = static_cast<double>(count[k]) / (4.0 * kPi * out.r[k] * out.r[k] * shell_width);
+    z += out.g_paper[k];
+  }
+  if (z > 0.0)
+    for (double& g : out.g_paper) g /= z;
+
+  if (container_ok) {
+    std::int64_t in_container = 0;
+    for (const Vec3& p : x)
+      if (in_closed_box(p, container_lo, container_hi)) ++in_container;
+    const double density = static_cast<double>(in_container) / (container_hi - container_lo).prod();
+    for (std::size_t k = 0; k < ns; ++k) {
+      const double expected = density * expected_volume[k];
+      if (expected > 0.0) out.g_ideal[k] = static_cast<double>(count[k]) / expected;
+    }
+  }
+  return out;
+}
+
+}  // namespace granpack
