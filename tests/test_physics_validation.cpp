@@ -1,0 +1,607 @@
+// Physics validation of the engine through its public interface (Simulation, run_scene):
+// two-body collisions against Hertz theory and an independent RK4 integration of the pair
+// ODE, bouncing, resting and rolling on the floor, the Lennard-Jones pair of eq. 10, energy
+// conservation of an elastic gas, hard cases for the automatic time step, reproducibility
+// and exact restart. Every reference number is derived in the comment beside its test.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdint>
+#include <filesystem>
+#include <random>
+#include <string>
+#include <vector>
+
+#include <unistd.h>
+
+#include "granpack/errors.hpp"
+#include "granpack/packing.hpp"
+#include "granpack/scene.hpp"
+#include "granpack/simulation.hpp"
+#include "physics_validation_support.hpp"
+
+namespace granpack {
+namespace {
+
+using namespace granpack::validation;
+
+const Vec3 kNoGravity{0.0, 0.0, 0.0};
+const Vec3 kGravity{0.0, 0.0, -9.81};
+constexpr double kG = 9.81;
+
+// ---------------------------------------------------------------------------------------
+// Head-on pair collisions along x, far from every wall.
+
+struct PairCollision {
+  double contact_time = 0;  // touch to separation [s]
+  double peak_overlap = 0;  // [m]
+  double restitution = 0;   // relative separation speed after / approach speed before
+  bool separated = false;
+};
+
+// Spheres 0 (left) and 1 (right) approach with relative speed v and zero total momentum.
+// δ(t_n) = R0 + R1 − (x1 − x0) is read after every step; touch and separation are located
+// by linear interpolation of δ between steps (δ is linear near δ = 0 to O(δ^{5/2})), the peak
+// by a parabola through the three samples around the largest one.
+PairCollision collide_pair(const Material& material, double r0, double r1, double v, double dt) {
+  const Box box{80e-6, 40e-6, 40e-6};
+  const double m0 = sphere_mass(r0, material.density), m1 = sphere_mass(r1, material.density);
+  const double gap = 30.0 * v * dt;
+  const double xc = 40e-6;
+  Packing p = make_packing({Vec3(xc - r0 - gap / 2, 20e-6, 20e-6), Vec3(xc + r1 + gap / 2, 20e-6, 20e-6)},
+                           {r0, r1}, {Vec3(v * m1 / (m0 + m1), 0, 0), Vec3(-v * m0 / (m0 + m1), 0, 0)});
+  Scene scene = make_scene(box, material, kNoGravity, 2);
+  use_fixed_dt(scene, dt);
+  Simulation sim(scene, p);
+
+  auto overlap = [&] { return r0 + r1 - (sim.positions()[1].x() - sim.positions()[0].x()); };
+  PairCollision out;
+  std::vector<double> delta;
+  double t_in = -1, t_out = -1;
+  double prev = overlap(), prev_t = sim.time();
+  const std::int64_t max_steps = 40 + static_cast<std::int64_t>(20.0 * hertz_contact_time(
+      reduced(m0, m1), hertz_stiffness(material, reduced(r0, r1)), v) / dt);
+  for (std::int64_t n = 0; n < max_steps && t_out < 0; ++n) {
+    sim.step(1);
+    const double d = overlap(), t = sim.time();
+    if (prev <= 0 && d > 0) t_in = prev_t + (t - prev_t) * (-prev) / (d - prev);
+    if (t_in >= 0) delta.push_back(d);
+    if (t_in >= 0 && prev > 0 && d <= 0) t_out = prev_t + (t - prev_t) * prev / (prev - d);
+    prev = d;
+    prev_t = t;
+  }
+  if (t_out < 0 || delta.size() < 3) return out;
+  out.separated = true;
+  out.contact_time = t_out - t_in;
+  std::size_t k = 1;
+  for (std::size_t i = 1; i + 1 < delta.size(); ++i)
+    if (delta[i] > delta[k]) k = i;
+  const double a = delta[k - 1], b = delta[k], c = delta[k + 1];
+  out.peak_overlap = b + 0.125 * (a - c) * (a - c) / (2 * b - a - c);
+  sim.step(10);
+  out.restitution = (sim.velocity(1).x() - sim.velocity(0).x()) / v;
+  return out;
+}
+
+// The prefactor of design.md §5.2 follows from the Hertz force of eq. 3 (see
+// hertz_time_prefactor), and the RK4 reference reproduces the closed forms: this pins the
+// reference solution before any engine number is compared with it.
+TEST(HertzReference, PrefactorAndRk4AgreeWithClosedForm) {
+  EXPECT_NEAR(hertz_time_prefactor(), 3.218, 1e-3);  // 3.21800…; B(2/5,1/2) via Γ
+  const Material m = elastic_material();
+  const double R = 5e-6, M = sphere_mass(R) / 2, k = hertz_stiffness(m, R / 2);
+  for (double v : {0.01, 0.1, 1.0}) {
+    const ContactOdeResult ode = integrate_contact(M, k, 0.0, v);
+    // 3.218 is rounded to 4 digits (3.21800 exactly to 5): relative 1e-4 covers the rounding.
+    EXPECT_NEAR(ode.contact_time / hertz_contact_time(M, k, v), 1.0, 1e-4) << "v = " << v;
+    EXPECT_NEAR(ode.peak_overlap / hertz_peak_overlap(M, k, v), 1.0, 1e-6) << "v = " << v;
+    EXPECT_NEAR(ode.restitution, 1.0, 1e-6) << "v = " << v;
+  }
+}
+
+// (a) Undamped, frictionless Hertz collisions, dt = t_c/400 fixed. Expected (derivation in
+// physics_validation_support.hpp): t_c = 3.218 (M̄/k)^{2/5} v^{−1/5}, δmax = (5M̄v²/4k)^{2/5},
+// e = 1, with k = ⅔E√R̄ (eq. 3), E = Y/(1−ν²), M̄ and R̄ reduced. Tolerances 1 %, 1 %, 1e-3:
+// leapfrog with 400 steps per contact errs by O((π/400)²) ≈ 6e-5 in these quantities.
+TEST(HertzCollision, ElasticHeadOnPairsMatchHertzTheory) {
+  const Material m = elastic_material();
+  struct Case { double r0, r1, v; };
+  for (const Case& c : {Case{5e-6, 5e-6, 0.1}, Case{2e-6, 6e-6, 0.3}, Case{1e-6, 1e-6, 0.05}}) {
+    const double M = reduced(sphere_mass(c.r0), sphere_mass(c.r1));
+    const double k = hertz_stiffness(m, reduced(c.r0, c.r1));
+    const double tc = hertz_contact_time(M, k, c.v), dmax = hertz_peak_overlap(M, k, c.v);
+    const PairCollision got = collide_pair(m, c.r0, c.r1, c.v, tc / 400);
+    ASSERT_TRUE(got.separated) << "R = " << c.r0 << ", " << c.r1 << ": the pair never separated";
+    EXPECT_NEAR(got.contact_time / tc, 1.0, 0.01) << "R = " << c.r0 << ", " << c.r1 << " v = " << c.v
+                                                  << ": t_c " << got.contact_time << " vs " << tc;
+    EXPECT_NEAR(got.peak_overlap / dmax, 1.0, 0.01) << "R = " << c.r0 << ", " << c.r1 << ": δmax "
+                                                    << got.peak_overlap << " vs " << dmax;
+    EXPECT_NEAR(got.restitution, 1.0, 1e-3) << "R = " << c.r0 << ", " << c.r1;
+  }
+}
+
+// (b) Viscoelastic damping of eq. 3 with a small γn = 1 ns (5 µm spheres, Y = 1e8 Pa): the
+// restitution over two decades of impact speed, 0.01–1 m/s.
+// - e against the RK4 integration of M̄δ'' = −max(0, kδ^{3/2} + γnE√R̄ √δ δ') within 1 % of e,
+//   and 1 − e (what the damping controls, ≈ 0.009–0.021 here) within 5 %: a leapfrog that
+//   feeds a half-step-old velocity to the damping term errs by O(dt/t_c) = O(1/400).
+// - Brilliantov et al. (PRE 53, 5382, 1996; Schwager & Pöschel PRE 57, 650, 1998):
+//   1 − e = C1 A α^{2/5} v^{1/5} − C2 (…)² …, C1 = 1.15344, C2 = 0.79826, so the log–log slope
+//   of 1 − e against v is (1/5)(1 − (C2/C1)(1 − e) + …) ≈ 0.197 at 1 − e ≈ 0.015;
+//   the fitted slope must be 1/5 within 0.02.
+TEST(ViscoelasticCollision, RestitutionFollowsPairOdeAndBrilliantovScaling) {
+  Material m = elastic_material();
+  m.damping_time = 1e-9;
+  const double R = 5e-6, M = sphere_mass(R) / 2, k = hertz_stiffness(m, R / 2), c = hertz_damping(m, R / 2);
+  std::vector<double> lv, le, le_ref;
+  for (double v : {0.01, 0.03, 0.1, 0.3, 1.0}) {
+    const double e_ref = integrate_contact(M, k, c, v).restitution;
+    const PairCollision got = collide_pair(m, R, R, v, hertz_contact_time(M, k, v) / 400);
+    ASSERT_TRUE(got.separated) << "v = " << v;
+    EXPECT_NEAR(got.restitution / e_ref, 1.0, 0.01) << "v = " << v << ": e " << got.restitution << " vs " << e_ref;
+    EXPECT_NEAR((1 - got.restitution) / (1 - e_ref), 1.0, 0.05)
+        << "v = " << v << ": 1 − e " << 1 - got.restitution << " vs " << 1 - e_ref;
+    lv.push_back(std::log(v));
+    le.push_back(std::log(std::max(1e-300, 1 - got.restitution)));
+    le_ref.push_back(std::log(1 - e_ref));
+  }
+  auto slope = [&](const std::vector<double>& y) {
+    double mx = 0, my = 0;
+    for (std::size_t i = 0; i < lv.size(); ++i) mx += lv[i] / lv.size(), my += y[i] / lv.size();
+    double sxy = 0, sxx = 0;
+    for (std::size_t i = 0; i < lv.size(); ++i) sxy += (lv[i] - mx) * (y[i] - my), sxx += (lv[i] - mx) * (lv[i] - mx);
+    return sxy / sxx;
+  };
+  EXPECT_NEAR(slope(le_ref), 0.2, 0.02);  // the reference itself obeys the scaling
+  EXPECT_NEAR(slope(le), 0.2, 0.02) << "engine log–log slope of 1 − e vs v";
+}
+
+// ---------------------------------------------------------------------------------------
+// A single sphere and the floor (R̄ = R, M̄ = m for a wall, design.md §5.6).
+
+// (c) A 5 µm sphere (Y = 1e5 Pa, γn = 1 µs, frictionless) dropped from 20 µm above the floor.
+// Between contacts the flight is ballistic, so the n-th impact speed is v_n = √(2 g h_{n−1})
+// from the previous apex height h_{n−1} (gap under the sphere), and the next apex is
+// h_n = (e(v_n) v_n)²/(2g): h_n/h_{n−1} = e(v_n)², where e(v) is the RK4 solution of
+// m δ'' = m g − max(0, kδ^{3/2} + c√δ δ') (gravity acts during the contact too).
+// Tolerance 1 % on each ratio (e ≈ 0.61–0.7; dt = t_c/200 at the first impact, leapfrog error
+// in e ≈ 1e-3; apex located to within g dt²/8 ≈ 1e-15 m).
+TEST(FloorContact, BounceHeightsFallWithPairRestitution) {
+  Material m = elastic_material(1e5);
+  m.damping_time = 1e-6;
+  const double R = 5e-6, mass = sphere_mass(R), k = hertz_stiffness(m, R), c = hertz_damping(m, R);
+  const double h0 = 20e-6;
+  const double dt = hertz_contact_time(mass, k, std::sqrt(2 * kG * h0)) / 200;
+  const Box box{40e-6, 40e-6, 60e-6};
+  Scene scene = make_scene(box, m, kGravity, 1);
+  use_fixed_dt(scene, dt);
+  Simulation sim(scene, make_packing({Vec3(20e-6, 20e-6, R + h0)}, {R}));
+
+  std::vector<double> apex{h0};
+  double top = -1;
+  bool in_contact = false;
+  for (std::int64_t n = 0; n < 2'000'000 && apex.size() < 5; ++n) {
+    sim.step(1);
+    const double gap = sim.positions()[0].z() - R;
+    if (gap < 0) {
+      in_contact = true;
+    } else if (in_contact) {  // just left the floor: look for the next apex
+      in_contact = false;
+      top = gap;
+    } else if (top >= 0) {
+      if (gap < top) {  // descending: the apex was the previous sample
+        apex.push_back(top);
+        top = -1;
+      } else {
+        top = gap;
+      }
+    }
+  }
+  ASSERT_EQ(apex.size(), 5u) << "expected four bounces";
+  for (std::size_t i = 1; i < apex.size(); ++i) {
+    const double v = std::sqrt(2 * kG * apex[i - 1]);
+    const double e = integrate_contact(mass, k, c, v, kG).restitution;
+    EXPECT_NEAR(apex[i] / apex[i - 1] / (e * e), 1.0, 0.01)
+        << "bounce " << i << ": v = " << v << " m/s, h ratio " << apex[i] / apex[i - 1] << " vs e² = " << e * e;
+  }
+}
+
+// (c) The same sphere placed just touching the floor at rest comes to rest where the Hertz
+// force carries its weight: k δ^{3/2} = m g ⇒ δ = (m g / k)^{2/3} (≈ 8.5e-10 m). Heavier
+// damping (γn = 3 µs, damping ratio ≈ 0.2 of the linearised contact) makes it settle within
+// 2 ms; tolerance 2 % (after ~50 decay times the residual oscillation is < 1e-10 of δ).
+TEST(FloorContact, SphereComesToRestAtStaticHertzOverlap) {
+  Material m = elastic_material(1e5);
+  m.damping_time = 3e-6;
+  const double R = 5e-6, mass = sphere_mass(R), k = hertz_stiffness(m, R);
+  const double delta_static = std::pow(mass * kG / k, 2.0 / 3.0);
+  const Box box{40e-6, 40e-6, 40e-6};
+  Scene scene = make_scene(box, m, kGravity, 1);
+  use_fixed_dt(scene, 2e-8);  // linearised period 2π√(m/(1.5kδ^{1/2})) ≈ 4.8e-5 s
+  Simulation sim(scene, make_packing({Vec3(20e-6, 20e-6, R)}, {R}));
+  sim.step(100'000);
+  const double delta = R - sim.positions()[0].z();
+  EXPECT_NEAR(delta / delta_static, 1.0, 0.02) << "δ = " << delta << " vs (mg/k)^{2/3} = " << delta_static;
+  EXPECT_NEAR(sim.max_overlap_ratio() * R / delta_static, 1.0, 0.02);
+  EXPECT_EQ(sim.wall_contact_count(), 1u);
+  // Force balance: the wall's push cancels the weight (total force ≈ 0 at rest).
+  EXPECT_LT(std::abs(sim.force(0).z()), 0.02 * mass * kG);
+}
+
+// (d) A sphere resting on the floor at its static overlap is given v0 = 1 cm/s along x, no
+// spin, μ = 0.3, μr = 0. While it slides, friction μmg decelerates it and spins it up:
+// v = v0 − μgt, ωR = (5/2)μgt, equal at t = 2v0/(7μg) ≈ 0.97 ms, after which it rolls at
+// v = (5/7) v0 with ω_y R = v (rolling along +x on a floor below: contact-point velocity
+// v − ω_y R = 0). The Mindlin spring of eq. 5 has no damping, so after sticking the sphere
+// keeps a tangential elastic oscillation (period ≈ 2.8e-5 s, slip-speed amplitude ≈ μg·δmax
+// scale ~1e-4 m/s); v and ωR are therefore averaged over the last 0.2 ms (≈ 7 periods),
+// which leaves < 0.1 % of that amplitude. Tolerance 1 % on both.
+TEST(FloorContact, SlidingSphereEndsRollingAtFiveSevenths) {
+  Material m = elastic_material(1e5);
+  m.damping_time = 3e-6;
+  m.friction = 0.3;
+  m.rolling_friction = 0.0;
+  const double R = 5e-6, mass = sphere_mass(R), k = hertz_stiffness(m, R);
+  const double delta_static = std::pow(mass * kG / k, 2.0 / 3.0);
+  const double v0 = 0.01;
+  const Box box{200e-6, 40e-6, 40e-6};
+  Scene scene = make_scene(box, m, kGravity, 1);
+  const double dt = 2e-8;
+  use_fixed_dt(scene, dt);
+  Simulation sim(scene, make_packing({Vec3(20e-6, 20e-6, R - delta_static)}, {R}, {Vec3(v0, 0, 0)}));
+  const double t_roll = 2 * v0 / (7 * m.friction * kG);
+  const std::int64_t steps = static_cast<std::int64_t>((t_roll + 1.0e-3) / dt);
+  const std::int64_t window = static_cast<std::int64_t>(2e-4 / dt);
+  sim.step(steps - window);
+  double v_mean = 0, wr_mean = 0;
+  for (std::int64_t n = 0; n < window; ++n) {
+    sim.step(1);
+    v_mean += sim.velocity(0).x() / window;
+    wr_mean += sim.spin(0).y() * R / window;
+  }
+  EXPECT_NEAR(v_mean / (5.0 / 7.0 * v0), 1.0, 0.01) << "v = " << v_mean;
+  EXPECT_NEAR(wr_mean / v_mean, 1.0, 0.01) << "ω R = " << wr_mean << " vs v = " << v_mean;
+  EXPECT_NEAR(sim.positions()[0].z(), R - delta_static, 0.05 * delta_static);  // stayed on the floor
+}
+
+// ---------------------------------------------------------------------------------------
+// Lennard-Jones cohesion, eq. 10.
+
+// Two spheres on the x axis at centre distance r, at rest, gravity off.
+Simulation lj_pair(double r0, double r1, double r, double eps, bool force_shifted = false,
+                   const Material& m = elastic_material()) {
+  const Box box{60e-6, 30e-6, 30e-6};
+  Scene scene = make_scene(box, m, kNoGravity, 2, eps);
+  scene.cohesion.force_shifted = force_shifted;
+  const double x0 = 30e-6 - r / 2;
+  return Simulation(scene, make_packing({Vec3(x0, 15e-6, 15e-6), Vec3(x0 + r, 15e-6, 15e-6)}, {r0, r1}));
+}
+
+// (f) F = −dU/dr: energy().cohesive at r ± h by central differences (h = 1e-5 d, truncation
+// ~h²U'''/6 ≈ 1e-10 of the peak force, round-off ~1e-16 ε/h ≈ 1e-11) against force(0)·n̂,
+// within 1e-6 of the peak attraction; force(0) against eq. 10 within 1e-9 relative; the
+// cohesive energy difference against U(r) − U(r_ref) within 1e-9 ε; beyond the 3(Ri+Rj)
+// cutoff no force and no energy. Unequal radii (1 and 3 µm) check σ = 2^{−1/6}(Ri+Rj).
+// The force-shifted variant (design.md §5.5) must satisfy F = −dU/dr too, with
+// F = F_LJ(r) − F_LJ(rc).
+TEST(LennardJones, ForceIsMinusEnergyGradientAndMatchesEquation10) {
+  const double r0 = 1e-6, r1 = 3e-6, d = r0 + r1, eps = 5e-18, sigma = lj_sigma(r0, r1), rc = 3 * d;
+  // Peak attraction where dF/dr = 0: (σ/r)^6 = 7/26.
+  const double f_peak = std::abs(lj_force(eps, sigma, sigma * std::pow(26.0 / 7.0, 1.0 / 6.0)));
+  for (bool shifted : {false, true}) {
+    const double f_shift = shifted ? lj_force(eps, sigma, rc) : 0.0;
+    const double u_ref = lj_pair(r0, r1, 1.5 * d, eps, shifted).energy().cohesive;
+    for (double s : {1.02, 1.05, 1.12, 1.3, 1.7, 2.2, 2.9}) {
+      const double r = s * d, h = 1e-5 * d;
+      Simulation sim = lj_pair(r0, r1, r, eps, shifted);
+      // n̂ points from 1 to 0, i.e. along −x: the repulsive-positive force on 0 is −F_x.
+      const double f_engine = -sim.force(0).x();
+      const double du = (lj_pair(r0, r1, r + h, eps, shifted).energy().cohesive -
+                         lj_pair(r0, r1, r - h, eps, shifted).energy().cohesive) / (2 * h);
+      const double f_expected = lj_force(eps, sigma, r) - f_shift;
+      EXPECT_NEAR(f_engine, -du, 1e-6 * f_peak) << "shifted " << shifted << ", r/d = " << s;
+      EXPECT_NEAR(f_engine, f_expected, 1e-9 * std::abs(f_expected) + 1e-12 * f_peak)
+          << "shifted " << shifted << ", r/d = " << s;
+      EXPECT_NEAR(sim.force(1).x(), -sim.force(0).x(), 1e-12 * f_peak) << "Newton's third law";
+      EXPECT_NEAR(sim.force(0).y(), 0.0, 1e-12 * f_peak);
+      double du_expected = lj_energy(eps, sigma, r) - lj_energy(eps, sigma, 1.5 * d);
+      if (shifted) du_expected += (r - 1.5 * d) * f_shift;  // U_s = U − U(rc) + (r − rc) F(rc)
+      EXPECT_NEAR(sim.energy().cohesive - u_ref, du_expected, 1e-9 * eps) << "shifted " << shifted << ", r/d = " << s;
+      EXPECT_EQ(sim.contact_count(), 0u);
+    }
+    Simulation beyond = lj_pair(r0, r1, 3.05 * d, eps, shifted);
+    EXPECT_NEAR(beyond.force(0).x(), 0.0, 1e-12 * f_peak) << "beyond the cutoff";
+    EXPECT_NEAR(beyond.energy().cohesive, 0.0, 1e-12 * eps) << "beyond the cutoff";
+  }
+}
+
+// (f) An undamped bound pair: two 1 µm spheres (ε = 5 aJ, γn = μ = μr = 0, no gravity)
+// released at rest at r = 1.05(Ri+Rj). Eq. 10's minimum sits exactly at contact (σ =
+// 2^{−1/6}(Ri+Rj)), so a pair released outside contact cannot oscillate in the well without
+// touching: it falls to contact with kinetic energy U(1.05d) − U(d) = 0.064 ε, bounces
+// elastically on the Hertz force and climbs back to 1.05d, over and over. With no
+// dissipation energy().total() must stay within 1e-4 ε of its start over 1e5 steps (auto
+// dt), sampled at every step; the pair must touch at least twice, and never get farther
+// apart than energy allows.
+TEST(LennardJones, UndampedBoundPairConservesEnergy) {
+  const double R = 1e-6, d = 2 * R, eps = 5e-18, sigma = lj_sigma(R, R);
+  Simulation sim = lj_pair(R, R, 1.05 * d, eps);
+  const double e0 = sim.energy().total();
+  EXPECT_NEAR(sim.energy().cohesive - lj_energy(eps, sigma, 1.05 * d), 0.0, 0.01 * eps)
+      << "cohesive energy at t = 0 (tolerance allows an energy shift at the cutoff, |U(3d)| = 0.0027 ε)";
+  double worst = 0, r_max = 0;
+  int touches = 0;
+  bool touching = false;
+  for (int n = 0; n < 100'000; ++n) {
+    sim.step(1);
+    worst = std::max(worst, std::abs(sim.energy().total() - e0));
+    const double r = sim.positions()[1].x() - sim.positions()[0].x();
+    r_max = std::max(r_max, r);
+    if (sim.contact_count() > 0 && !touching) ++touches;
+    touching = sim.contact_count() > 0;
+  }
+  EXPECT_LE(worst, 1e-4 * eps) << "largest |E − E0| = " << worst / eps << " ε over 1e5 steps, dt = " << sim.dt();
+  EXPECT_GE(touches, 2) << "dt = " << sim.dt();
+  // Energy bounds the excursion: U(r_max) ≤ U(1.05d) + 1e-4 ε with dU/dr = −F(1.05d) ≈ 2.2 ε/d,
+  // so r_max ≤ 1.05d + 1e-4 ε/|F(1.05d)| (≈ 4.6e-5 d).
+  EXPECT_LE(r_max, 1.05 * d + 1e-4 * eps / std::abs(lj_force(eps, sigma, 1.05 * d)));
+}
+
+// (f) A pair released at rest just outside contact (r = 1.01(Ri+Rj), 1 µm spheres, ε = 5 aJ,
+// undamped) falls into contact, rebounds on the Hertz force and returns: after leaving
+// contact it must climb back to r_turn with U(r_turn) = U(1.01d) up to 1e-4 ε, i.e.
+// r_turn ≥ 1.01d − 1e-4 ε/|F(1.01d)|; three such cycles, all finite, overlap ratio < 2 %.
+TEST(LennardJones, PairJustOutsideContactFallsInAndComesBack) {
+  const double R = 1e-6, d = 2 * R, eps = 5e-18, sigma = lj_sigma(R, R);
+  const double r_start = 1.01 * d;
+  Simulation sim = lj_pair(R, R, r_start, eps);
+  const double r_tol = 1e-4 * eps / std::abs(lj_force(eps, sigma, r_start));
+  int cycles = 0;
+  bool was_touching = false;
+  double r_turn = 0;
+  const Box box{60e-6, 30e-6, 30e-6};
+  for (int n = 0; n < 400'000 && cycles < 3; ++n) {
+    sim.step(1);
+    if (!state_is_sane(sim, box, 0.02, "just outside contact")) return;
+    const double r = sim.positions()[1].x() - sim.positions()[0].x();
+    const bool touching = sim.contact_count() > 0;
+    if (was_touching && !touching) r_turn = r;
+    if (!touching && r_turn > 0) {
+      if (r >= r_turn) {
+        r_turn = r;
+      } else {  // turned back: one full cycle
+        EXPECT_GE(r_turn, r_start - r_tol) << "cycle " << cycles << ": turned at r/d = " << r_turn / d;
+        ++cycles;
+        r_turn = 0;
+      }
+    }
+    was_touching = touching;
+  }
+  EXPECT_EQ(cycles, 3) << "the pair did not fall in and come back three times, dt = " << sim.dt();
+}
+
+// ---------------------------------------------------------------------------------------
+// (g) A dissipation-free gas: 1000 spheres, radii uniform on [1, 7] µm, on a 10×10×10 lattice
+// of 16 µm cells (no overlaps, φ ≈ 0.1), Gaussian velocities with 0.05 m/s rms speed, six
+// walls, no gravity, γn = μ = μr = 0, ε = 0, Y = 1e8 Pa, auto dt. Total energy
+// (kinetic + Hertz elastic) must stay within 1e-4 of its start over 1e5 steps.
+// The size; 1e5 steps of it took about N s here in Release (see the report).
+TEST(ElasticGas, ThousandSpheresConserveEnergy) {
+  const int side = 10;
+  const double cell = 16e-6;
+  const Box box{side * cell, side * cell, side * cell};
+  std::mt19937_64 gen(12345);
+  std::uniform_real_distribution<double> radius(1e-6, 7e-6), jitter(-0.5e-6, 0.5e-6);
+  std::normal_distribution<double> velocity(0.0, 0.05 / std::sqrt(3.0));
+  Packing p;
+  for (int i = 0; i < side; ++i)
+    for (int j = 0; j < side; ++j)
+      for (int l = 0; l < side; ++l) {
+        p.position.emplace_back((i + 0.5) * cell + jitter(gen), (j + 0.5) * cell + jitter(gen),
+                                (l + 0.5) * cell + jitter(gen));
+        p.radius.push_back(radius(gen));
+        p.velocity.emplace_back(velocity(gen), velocity(gen), velocity(gen));
+      }
+  Scene scene = make_scene(box, elastic_material(), kNoGravity, p.size());
+  Simulation sim(scene, p);
+  const double e0 = sim.energy().total();
+  double worst = 0;
+  std::size_t contacts_seen = 0;
+  for (int chunk = 0; chunk < 100; ++chunk) {
+    sim.step(1000);
+    worst = std::max(worst, std::abs(sim.energy().total() - e0) / e0);
+    contacts_seen += sim.contact_count() + sim.wall_contact_count();
+  }
+  EXPECT_LE(worst, 1e-4) << "largest relative energy change, dt = " << sim.dt();
+  EXPECT_GT(contacts_seen, 0u) << "the gas must collide for the test to mean anything";
+}
+
+// ---------------------------------------------------------------------------------------
+// (h) Hard cases, paper preset material (Y = 1e8 Pa, ν = 0.3, ρ = 2500/π, γn = 0.05 µs,
+// μ = 0.3, μr = 0.002), gravity on, automatic dt. After every step: no non-finite value, no
+// escape from the box, max_overlap_ratio() ≤ 0.02 (undamped Hertz estimates of the peak
+// overlaps are given per case; all are below 0.011).
+
+void run_hard_case(Simulation& sim, const Box& box, std::int64_t steps, const std::string& name) {
+  for (std::int64_t n = 0; n < steps; ++n) {
+    sim.step(1);
+    if (!state_is_sane(sim, box, 0.02, name)) return;
+  }
+  EXPECT_TRUE(std::isfinite(sim.energy().total())) << name;
+}
+
+// A 1 µm sphere on the floor carrying a 7 µm sphere which carries another 7 µm sphere, all
+// on one vertical line, touching at rest: the small sphere is squeezed between the floor and
+// twice the weight of a big one (2.2e-11 N; static overlap ≈ 5e-11 m, ratio 5e-5), the stiff,
+// light contact next to the heavy ones being the hard part for the time step.
+TEST(HardCases, SmallSphereSqueezedUnderTwoBigOnes) {
+  const Box box{30e-6, 30e-6, 40e-6};
+  Scene scene = make_scene(box, Material{}, kGravity, 3);
+  Simulation sim(scene, make_packing({Vec3(15e-6, 15e-6, 1e-6), Vec3(15e-6, 15e-6, 9e-6), Vec3(15e-6, 15e-6, 23e-6)},
+                                     {1e-6, 7e-6, 7e-6}));
+  run_hard_case(sim, box, 60'000, "squeezed 1 µm sphere");
+  EXPECT_GE(sim.contact_count(), 2u);
+  EXPECT_GE(sim.wall_contact_count(), 1u);
+}
+
+// Impacts at ten times the free-fall speed from 100 µm: v = 10 √(2 g 1e-4 m) = 0.443 m/s.
+// The governor must see the initial velocities (design: it uses the largest initial speed).
+// Undamped peak overlap ratio δmax/R = (5 M̄ v²/(4 k))^{2/5}/R ≈ 0.0104 for a 1 µm sphere on
+// the floor, ≈ 0.008 for a 1 µm sphere on a 1 µm sphere (then pushed into the floor).
+TEST(HardCases, ImpactAtTenTimesFreeFallSpeed) {
+  const double v = 10 * std::sqrt(2 * kG * 100e-6);
+  const Box box{20e-6, 20e-6, 20e-6};
+  {
+    Scene scene = make_scene(box, Material{}, kGravity, 1);
+    Simulation sim(scene, make_packing({Vec3(10e-6, 10e-6, 1.5e-6)}, {1e-6}, {Vec3(0, 0, -v)}));
+    EXPECT_GE(sim.limits().max_impact_speed, v) << "the governor did not see the initial speed";
+    double rebound = 0;
+    for (int n = 0; n < 20'000; ++n) {
+      sim.step(1);
+      if (!state_is_sane(sim, box, 0.02, "1 µm sphere onto the floor")) break;
+      rebound = std::max(rebound, sim.velocity(0).z());
+    }
+    EXPECT_GT(rebound, 0.1 * v) << "the sphere should bounce off the floor (e ≈ 0.1–0.2 expected)";
+  }
+  {
+    Scene scene = make_scene(box, Material{}, kGravity, 2);
+    Simulation sim(scene, make_packing({Vec3(10e-6, 10e-6, 1e-6), Vec3(10e-6, 10e-6, 3.5e-6)}, {1e-6, 1e-6},
+                                       {Vec3(0, 0, 0), Vec3(0, 0, -v)}));
+    EXPECT_GE(sim.limits().max_impact_speed, v) << "the governor did not see the initial speed";
+    run_hard_case(sim, box, 20'000, "1 µm sphere onto a 1 µm sphere on the floor");
+  }
+}
+
+// The strongest cohesion of the paper's range, ε = 25 aJ, between two 1 µm spheres released at
+// rest at r = 1.5(Ri+Rj): they reach contact at √(2·0.832ε/M̄) ≈ 0.16 m/s (U(1.5d) − U(d) =
+// 0.832 ε), peak overlap ratio ≈ 0.004, then stay bound (paper-preset damping).
+TEST(HardCases, StrongCohesionPairReleasedAtOnePointFiveContact) {
+  const Box box{20e-6, 20e-6, 20e-6};
+  Scene scene = make_scene(box, Material{}, kGravity, 2, 25e-18);
+  Simulation sim(scene, make_packing({Vec3(8.5e-6, 10e-6, 10e-6), Vec3(11.5e-6, 10e-6, 10e-6)}, {1e-6, 1e-6}));
+  run_hard_case(sim, box, 30'000, "ε = 25 aJ pair");
+  EXPECT_EQ(sim.contact_count(), 1u) << "the pair should end bound in contact";
+}
+
+// A 1 µm sphere exactly touching the floor and the wall x = 0, and a 3 µm neighbour exactly
+// touching it and the floor (ε = 25 aJ): four contacts starting at δ = 0.
+TEST(HardCases, SphereTouchingWallAndNeighbour) {
+  const Box box{20e-6, 20e-6, 20e-6};
+  Scene scene = make_scene(box, Material{}, kGravity, 2, 25e-18);
+  const double xb = 1e-6 + std::sqrt(16.0 - 4.0) * 1e-6;  // |AB| = 4 µm with Δz = 2 µm
+  Simulation sim(scene, make_packing({Vec3(1e-6, 10e-6, 1e-6), Vec3(xb, 10e-6, 3e-6)}, {1e-6, 3e-6}));
+  run_hard_case(sim, box, 30'000, "touching wall and neighbour");
+  EXPECT_GE(sim.wall_contact_count(), 2u);
+}
+
+// The paper's densest-starting distribution (Lévy II, design.md §5.7–5.8 placement), scaled to
+// a 40 µm box with the paper's number density (5000 in 80×80×100 µm → 500), ε = 25 aJ: placed by
+// run_scene (one step), then stepped from that packing.
+TEST(HardCases, DenseLevyTwoPlacementWithStrongCohesion) {
+  Scene scene;
+  scene.box = Box{40e-6, 40e-6, 40e-6};
+  scene.n = 500;
+  scene.size_distribution = named_distribution("levy-II");
+  scene.cohesion.epsilon = 25e-18;
+  scene.run.kind = RunLength::Kind::Steps;
+  scene.run.steps = 1;
+  scene.outputs.rdf = false;
+  scene.outputs.series = false;
+  const RunResult placed = run_scene(scene, 3);
+  ASSERT_EQ(placed.final_packing.size(), 500u);
+  Simulation sim(scene, placed.final_packing);
+  run_hard_case(sim, scene.box, 10'000, "dense Lévy II, ε = 25 aJ");
+}
+
+// ---------------------------------------------------------------------------------------
+// Reproducibility and exact restart.
+
+// 27 spheres (radii 1–3 µm) on a 3×3×3 lattice with 0.1–4 µm gaps, random velocities
+// (0.3 m/s) and spins (1e5 rad/s), paper material (friction and rolling friction, so contact
+// histories matter), ε = 5 aJ, gravity: many collisions within 2000 steps.
+Packing colliding_cluster(Box& box) {
+  std::mt19937_64 gen(99);
+  std::uniform_real_distribution<double> radius(1e-6, 3e-6), unit(-1.0, 1.0);
+  const double cell = 6.1e-6;
+  box = Box{3 * cell + 2e-6, 3 * cell + 2e-6, 3 * cell + 2e-6};
+  Packing p;
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j)
+      for (int l = 0; l < 3; ++l) {
+        p.position.emplace_back(1e-6 + (i + 0.5) * cell, 1e-6 + (j + 0.5) * cell, 1e-6 + (l + 0.5) * cell);
+        p.radius.push_back(radius(gen));
+        p.velocity.emplace_back(0.3 * unit(gen), 0.3 * unit(gen), 0.3 * unit(gen));
+        p.spin.emplace_back(1e5 * unit(gen), 1e5 * unit(gen), 1e5 * unit(gen));
+      }
+  return p;
+}
+
+int bitwise_mismatches(const Vec3List& a, const Vec3List& b) {
+  if (a.size() != b.size()) return -1;
+  int bad = 0;
+  for (std::size_t i = 0; i < a.size(); ++i)
+    for (int c = 0; c < 3; ++c) bad += a[i][c] != b[i][c];
+  return bad;
+}
+
+TEST(Reproducibility, SameSceneAndSeedGiveBitwiseIdenticalRuns) {
+  Scene scene;
+  scene.box = Box{30e-6, 30e-6, 30e-6};
+  scene.n = 60;
+  scene.cohesion.epsilon = 5e-18;
+  scene.run.kind = RunLength::Kind::Steps;
+  scene.run.steps = 2000;
+  scene.outputs.rdf = false;
+  scene.outputs.series = false;
+  const RunResult a = run_scene(scene, 11), b = run_scene(scene, 11), c = run_scene(scene, 12);
+  ASSERT_EQ(a.final_packing.size(), 60u);
+  EXPECT_EQ(bitwise_mismatches(a.final_packing.position, b.final_packing.position), 0);
+  EXPECT_EQ(bitwise_mismatches(a.final_packing.velocity, b.final_packing.velocity), 0);
+  EXPECT_GT(bitwise_mismatches(a.final_packing.position, c.final_packing.position), 0)
+      << "a different seed should give a different placement";
+
+  Box box;
+  const Packing p = colliding_cluster(box);
+  Scene cluster = make_scene(box, Material{}, kGravity, p.size(), 5e-18);
+  Simulation s1(cluster, p), s2(cluster, p);
+  s1.step(2000);
+  s2.step(2000);
+  EXPECT_EQ(bitwise_mismatches(s1.positions(), s2.positions()), 0);
+}
+
+TEST(Reproducibility, RestartFromCheckpointIsBitwiseIdentical) {
+  Box box;
+  const Packing p = colliding_cluster(box);
+  Scene scene = make_scene(box, Material{}, kGravity, p.size(), 5e-18);
+  Simulation straight(scene, p);
+  std::size_t contacts_at_checkpoint = 0;
+  straight.step(1000);
+  contacts_at_checkpoint = straight.contact_count();
+  straight.step(1000);
+
+  const std::string path = (std::filesystem::temp_directory_path() /
+                            ("granpack_validation_" + std::to_string(::getpid()) + ".checkpoint")).string();
+  Simulation first(scene, p);
+  first.step(1000);
+  first.write_checkpoint(path);
+  Simulation resumed = Simulation::from_checkpoint(scene, path);
+  std::filesystem::remove(path);
+  EXPECT_EQ(resumed.step_count(), 1000);
+  resumed.step(1000);
+
+  EXPECT_GT(contacts_at_checkpoint, 0u) << "the checkpoint should hold live contact histories";
+  EXPECT_EQ(resumed.time(), straight.time());
+  EXPECT_EQ(bitwise_mismatches(resumed.positions(), straight.positions()), 0);
+  Vec3List va, vb, wa, wb;
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    va.push_back(resumed.velocity(i));
+    vb.push_back(straight.velocity(i));
+    wa.push_back(resumed.spin(i));
+    wb.push_back(straight.spin(i));
+  }
+  EXPECT_EQ(bitwise_mismatches(va, vb), 0);
+  EXPECT_EQ(bitwise_mismatches(wa, wb), 0);
+}
+
+}  // namespace
+}  // namespace granpack
