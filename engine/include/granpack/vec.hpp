@@ -1,5 +1,6 @@
 #pragma once
 #include <Eigen/Core>
+#include <Eigen/Geometry>  // cross products
 #include <vector>
 
 namespace granpack {
