@@ -264,13 +264,35 @@ std::optional<SweepRow> Store::sweep(std::int64_t id) {
   });
 }
 
-std::vector<RunRow> Store::runs_of_sweep(std::int64_t sweep_id) {
+std::vector<RunRow> Store::runs_of_sweep(std::int64_t sweep_id, std::optional<RunState> only, bool with_scene) {
   return with_db([&](Database& db) {
     std::vector<RunRow> out;
-    auto q = db.prepare(std::string(kRunSelect) + "WHERE sweep_id = ?1 ORDER BY id");
+    std::string sql = kRunSelect;
+    if (!with_scene) sql.replace(sql.find("scene_json"), 10, "''");
+    sql += only ? "WHERE sweep_id = ?1 AND state = ?2 ORDER BY id" : "WHERE sweep_id = ?1 ORDER BY id";
+    auto q = db.prepare(sql);
     q.bind(1, sweep_id);
+    if (only) q.bind(2, to_string(*only));
     while (q.step()) out.push_back(read_run(q));
     return out;
+  });
+}
+
+StateCounts Store::queue_counts() {
+  return with_db([](Database& db) {
+    StateCounts c;
+    auto q = db.prepare("SELECT state, COUNT(*) FROM runs GROUP BY state");
+    while (q.step()) {
+      const int n = static_cast<int>(q.column_int(1));
+      switch (run_state_from_string(q.column_text(0))) {
+        case RunState::Queued: c.queued = n; break;
+        case RunState::Running: c.running = n; break;
+        case RunState::Done: c.done = n; break;
+        case RunState::Failed: c.failed = n; break;
+        case RunState::Cancelled: c.cancelled = n; break;
+      }
+    }
+    return c;
   });
 }
 

@@ -165,7 +165,10 @@ class Store {
   CreatedSweep create_sweep(const NewSweep& sweep, double now);
   std::vector<SweepRow> list_sweeps();
   std::optional<SweepRow> sweep(std::int64_t id);
-  std::vector<RunRow> runs_of_sweep(std::int64_t sweep_id);
+  // Runs of a sweep, optionally only those in one state; scene_json is left empty unless asked.
+  std::vector<RunRow> runs_of_sweep(std::int64_t sweep_id, std::optional<RunState> only = std::nullopt,
+                                    bool with_scene = false);
+  StateCounts queue_counts();  // all sweeps
   std::optional<RunRow> run(std::int64_t id);
 
   // Leases the oldest queued run to `owner` (after putting expired leases back), by one

@@ -1,0 +1,286 @@
+#include "sweep_spec.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <set>
+
+#include "granpack/errors.hpp"
+#include "granpack/rng.hpp"
+#include "granpack/scene.hpp"
+#include "granpack/simulation.hpp"
+#include "granpack/units.hpp"
+#include "sha256.hpp"
+
+namespace granpack::service {
+
+using nlohmann::json;
+
+namespace {
+
+const std::vector<std::string> kNamedDistributions = {"gaussian", "levy-I", "levy-II", "uniform"};
+
+std::string type_name(const json& j) {
+  if (j.is_null()) return "null";
+  if (j.is_boolean()) return "a boolean";
+  if (j.is_number()) return "a number";
+  if (j.is_string()) return "a string";
+  if (j.is_array()) return "an array";
+  return "an object";
+}
+
+std::string join(const std::vector<std::string>& names) {
+  std::string out;
+  for (const auto& n : names) out += (out.empty() ? "" : ", ") + n;
+  return out;
+}
+
+void check_keys(const json& object, const std::vector<std::string>& allowed, const std::string& prefix) {
+  for (const auto& item : object.items()) {
+    if (std::find(allowed.begin(), allowed.end(), item.key()) == allowed.end()) {
+      throw InputError(prefix + item.key(), "unknown key; allowed: " + join(allowed));
+    }
+  }
+}
+
+int read_int(const json& j, const std::string& field, int lo, int hi) {
+  if (!j.is_number_integer()) throw InputError(field, "must be an integer, got " + type_name(j));
+  const auto v = j.get<std::int64_t>();
+  if (v < lo || v > hi) {
+    throw InputError(field, std::to_string(v) + " is outside [" + std::to_string(lo) + ", " + std::to_string(hi) + "]");
+  }
+  return static_cast<int>(v);
+}
+
+// Where an error the scene parser found sits in the sweep.
+std::string sweep_field_for(const std::string& scene_field, int distribution, int epsilon, bool sweep_has_run) {
+  const auto starts = [&](const char* p) {
+    const std::string prefix(p);
+    return scene_field == prefix || scene_field.rfind(prefix + ".", 0) == 0;
+  };
+  if (starts("size_distribution")) {
+    return "grid.distributions[" + std::to_string(distribution) + "]" + scene_field.substr(17);
+  }
+  if (starts("cohesion.epsilon")) return "grid.epsilon[" + std::to_string(epsilon) + "]";
+  if (starts("run") && sweep_has_run) return scene_field;
+  return "scene." + scene_field;
+}
+
+struct DistributionEntry {
+  std::string label;
+  json size_distribution;  // the override of the scene's size_distribution
+};
+
+DistributionEntry read_distribution(const json& j, int index) {
+  const std::string field = "grid.distributions[" + std::to_string(index) + "]";
+  DistributionEntry entry;
+  if (j.is_string()) {
+    entry.label = j.get<std::string>();
+    if (std::find(kNamedDistributions.begin(), kNamedDistributions.end(), entry.label) == kNamedDistributions.end()) {
+      throw InputError(field, "'" + entry.label + "' is not a named distribution; allowed: " +
+                                  join(kNamedDistributions) + ", or an object {\"label\": ..., \"type\": ...}");
+    }
+    entry.size_distribution = {{"type", entry.label}};
+    return entry;
+  }
+  if (!j.is_object()) throw InputError(field, "must be a distribution name or an object, got " + type_name(j));
+  if (!j.contains("label") || !j["label"].is_string() || j["label"].get<std::string>().empty()) {
+    throw InputError(field + ".label", "a distribution object needs a non-empty string label");
+  }
+  entry.label = j["label"].get<std::string>();
+  entry.size_distribution = j;
+  entry.size_distribution.erase("label");
+  if (!entry.size_distribution.contains("type")) {
+    throw InputError(field + ".type", "a distribution object needs a type (gaussian, levy-I, levy-II, uniform, levy)");
+  }
+  return entry;
+}
+
+// A new distribution type keeps the base scene's radius range, as preset merging does.
+json with_distribution(json scene, const json& distribution) {
+  json fresh = json::object();
+  if (scene.contains("size_distribution") && scene["size_distribution"].is_object()) {
+    const json& base = scene["size_distribution"];
+    for (const char* key : {"r_min", "r_max"}) {
+      if (base.contains(key)) fresh[key] = base[key];
+    }
+  }
+  for (const auto& item : distribution.items()) fresh[item.key()] = item.value();
+  scene["size_distribution"] = fresh;
+  return scene;
+}
+
+}  // namespace
+
+const std::vector<std::string>& sweep_keys() {
+  static const std::vector<std::string> keys = {"name", "scene", "preset", "grid", "seed", "run", "max_attempts"};
+  return keys;
+}
+
+const std::vector<std::string>& sweep_grid_keys() {
+  static const std::vector<std::string> keys = {"distributions", "epsilon", "realizations"};
+  return keys;
+}
+
+std::uint64_t run_seed(std::uint64_t sweep_seed, const std::string& distribution, int realization) {
+  const std::string digest = sha256_hex(distribution);
+  const std::uint64_t distribution_key = std::stoull(digest.substr(0, 16), nullptr, 16);
+  return mix_seed(mix_seed(sweep_seed, distribution_key), static_cast<std::uint64_t>(realization));
+}
+
+std::string parameter_hash(const json& canonical_scene, std::uint64_t seed, const std::string& engine_version) {
+  json scene = canonical_scene;
+  scene.erase("name");
+  const json key = {{"engine_version", engine_version}, {"scene", scene}, {"seed", seed}};
+  return sha256_hex(key.dump());
+}
+
+SweepPlan plan_sweep(const json& spec, const SweepLimits& limits, const std::string& base_dir) {
+  if (!spec.is_object()) throw InputError("", "a sweep must be a JSON object, got " + type_name(spec));
+  check_keys(spec, sweep_keys(), "");
+  SweepPlan plan;
+
+  plan.name = "sweep";
+  if (spec.contains("name")) {
+    if (!spec["name"].is_string()) throw InputError("name", "must be a string, got " + type_name(spec["name"]));
+    plan.name = spec["name"].get<std::string>();
+    if (plan.name.empty() || plan.name.size() > 200) throw InputError("name", "must be 1 to 200 characters");
+  }
+
+  json base;
+  if (spec.contains("scene") == spec.contains("preset")) {
+    throw InputError(spec.contains("scene") ? "preset" : "scene",
+                     "give exactly one of scene (a scene object) and preset (a preset name)");
+  }
+  if (spec.contains("preset")) {
+    if (!spec["preset"].is_string()) throw InputError("preset", "must be a preset name, got " + type_name(spec["preset"]));
+    base = {{"preset", spec["preset"]}};
+  } else {
+    if (!spec["scene"].is_object()) throw InputError("scene", "must be a scene object, got " + type_name(spec["scene"]));
+    base = spec["scene"];
+  }
+
+  if (!spec.contains("grid")) throw InputError("grid", "is required: {distributions, epsilon, realizations}");
+  const json& grid = spec["grid"];
+  if (!grid.is_object()) throw InputError("grid", "must be an object, got " + type_name(grid));
+  check_keys(grid, sweep_grid_keys(), "grid.");
+  for (const auto& key : sweep_grid_keys()) {
+    if (!grid.contains(key)) throw InputError("grid." + key, "is required");
+  }
+
+  const json& distributions = grid["distributions"];
+  if (!distributions.is_array() || distributions.empty()) {
+    throw InputError("grid.distributions", "must be a non-empty array of distribution names or objects");
+  }
+  if (static_cast<int>(distributions.size()) > limits.max_distributions) {
+    throw InputError("grid.distributions", "at most " + std::to_string(limits.max_distributions) + " distributions");
+  }
+  std::vector<DistributionEntry> entries;
+  std::set<std::string> labels;
+  for (std::size_t i = 0; i < distributions.size(); ++i) {
+    entries.push_back(read_distribution(distributions[i], static_cast<int>(i)));
+    if (!labels.insert(entries.back().label).second) {
+      throw InputError("grid.distributions[" + std::to_string(i) + "]",
+                       "label '" + entries.back().label + "' appears twice");
+    }
+    plan.distributions.push_back(entries.back().label);
+  }
+
+  const json& epsilon = grid["epsilon"];
+  if (!epsilon.is_array() || epsilon.empty()) {
+    throw InputError("grid.epsilon", "must be a non-empty array of energies (J, or strings such as \"5 aJ\")");
+  }
+  if (static_cast<int>(epsilon.size()) > limits.max_epsilon_values) {
+    throw InputError("grid.epsilon", "at most " + std::to_string(limits.max_epsilon_values) + " values");
+  }
+  for (std::size_t i = 0; i < epsilon.size(); ++i) {
+    const std::string field = "grid.epsilon[" + std::to_string(i) + "]";
+    const double e = parse_quantity(epsilon[i], Dimension::Energy, field);
+    if (!(e >= 0.0)) throw InputError(field, "must not be negative");
+    if (std::find(plan.epsilon.begin(), plan.epsilon.end(), e) != plan.epsilon.end()) {
+      throw InputError(field, "repeats an earlier value (" + format_number(e) + " J)");
+    }
+    plan.epsilon.push_back(e);
+  }
+
+  plan.realizations = read_int(grid["realizations"], "grid.realizations", 1, limits.max_realizations);
+
+  if (spec.contains("seed")) {
+    const json& s = spec["seed"];
+    if (!s.is_number_unsigned() && !(s.is_number_integer() && s.get<std::int64_t>() >= 0)) {
+      throw InputError("seed", "must be a non-negative integer below 2^64");
+    }
+    plan.seed = s.get<std::uint64_t>();
+  }
+  if (spec.contains("max_attempts")) plan.max_attempts = read_int(spec["max_attempts"], "max_attempts", 1, limits.max_attempts);
+
+  const bool has_run = spec.contains("run");
+  if (has_run) {
+    if (!spec["run"].is_object()) throw InputError("run", "must be an object: {time}, {steps} or {until_settled}");
+    base["run"] = spec["run"];
+  }
+
+  const std::int64_t total = static_cast<std::int64_t>(entries.size()) * static_cast<std::int64_t>(plan.epsilon.size()) *
+                             plan.realizations;
+  if (total > limits.max_runs) {
+    throw InputError("grid", std::to_string(entries.size()) + " distributions × " + std::to_string(plan.epsilon.size()) +
+                                 " ε × " + std::to_string(plan.realizations) + " realizations = " +
+                                 std::to_string(total) + " runs, more than the limit of " +
+                                 std::to_string(limits.max_runs));
+  }
+
+  // The base scene alone first, so its own mistakes are reported as scene.* fields.
+  try {
+    parse_scene(base, base_dir);
+  } catch (const InputError& e) {
+    throw InputError((e.field() == "run" || e.field().rfind("run.", 0) == 0) && has_run ? e.field()
+                                                                                          : "scene." + e.field(),
+                     e.detail());
+  }
+
+  // One canonical scene per (distribution, ε); realizations differ by seed only.
+  std::vector<std::vector<Scene>> scenes(entries.size());
+  for (std::size_t d = 0; d < entries.size(); ++d) {
+    const json with_d = with_distribution(base, entries[d].size_distribution);
+    for (std::size_t k = 0; k < plan.epsilon.size(); ++k) {
+      json scene_json = with_d;
+      if (!scene_json.contains("cohesion") || !scene_json["cohesion"].is_object()) scene_json["cohesion"] = json::object();
+      scene_json["cohesion"]["epsilon"] = plan.epsilon[k];
+      try {
+        scenes[d].push_back(parse_scene(scene_json, base_dir));
+      } catch (const InputError& e) {
+        throw InputError(sweep_field_for(e.field(), static_cast<int>(d), static_cast<int>(k), has_run), e.detail());
+      }
+    }
+  }
+
+  const std::string version = engine_version();
+  for (int r = 0; r < plan.realizations; ++r) {
+    for (std::size_t d = 0; d < entries.size(); ++d) {
+      const std::uint64_t seed = run_seed(plan.seed, entries[d].label, r);
+      for (std::size_t k = 0; k < plan.epsilon.size(); ++k) {
+        Scene scene = scenes[d][k];
+        scene.seed = seed;
+        scene.name = plan.name + "/" + entries[d].label + "/eps" + std::to_string(k) + "/r" + std::to_string(r);
+        const json canonical = to_json(scene);
+        NewRun run;
+        run.distribution = entries[d].label;
+        run.distribution_index = static_cast<int>(d);
+        run.epsilon = plan.epsilon[k];
+        run.epsilon_index = static_cast<int>(k);
+        run.realization = r;
+        run.seed = seed;
+        run.scene_json = canonical.dump();
+        run.param_hash = parameter_hash(canonical, seed, version);
+        plan.runs.push_back(std::move(run));
+      }
+    }
+  }
+
+  plan.spec = spec;
+  plan.spec["name"] = plan.name;
+  plan.spec["seed"] = plan.seed;
+  plan.spec["max_attempts"] = plan.max_attempts;
+  return plan;
+}
+
+}  // namespace granpack::service
