@@ -7,6 +7,7 @@
 
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <filesystem>
 #include <random>
 #include <string>
@@ -117,6 +118,8 @@ TEST(HertzCollision, ElasticHeadOnPairsMatchHertzTheory) {
     EXPECT_NEAR(got.peak_overlap / dmax, 1.0, 0.01) << "R = " << c.r0 << ", " << c.r1 << ": δmax "
                                                     << got.peak_overlap << " vs " << dmax;
     EXPECT_NEAR(got.restitution, 1.0, 1e-3) << "R = " << c.r0 << ", " << c.r1;
+    std::printf("[measured] R = %g, %g m, v = %g m/s: t_c %.6g s (Hertz %.6g), δmax %.6g m (Hertz %.6g), e %.7f\n",
+                c.r0, c.r1, c.v, got.contact_time, tc, got.peak_overlap, dmax, got.restitution);
   }
 }
 
@@ -141,6 +144,7 @@ TEST(ViscoelasticCollision, RestitutionFollowsPairOdeAndBrilliantovScaling) {
     EXPECT_NEAR(got.restitution / e_ref, 1.0, 0.01) << "v = " << v << ": e " << got.restitution << " vs " << e_ref;
     EXPECT_NEAR((1 - got.restitution) / (1 - e_ref), 1.0, 0.05)
         << "v = " << v << ": 1 − e " << 1 - got.restitution << " vs " << 1 - e_ref;
+    std::printf("[measured] v = %g m/s: e %.6f (RK4 %.6f)\n", v, got.restitution, e_ref);
     lv.push_back(std::log(v));
     le.push_back(std::log(std::max(1e-300, 1 - got.restitution)));
     le_ref.push_back(std::log(1 - e_ref));
@@ -154,6 +158,7 @@ TEST(ViscoelasticCollision, RestitutionFollowsPairOdeAndBrilliantovScaling) {
   };
   EXPECT_NEAR(slope(le_ref), 0.2, 0.02);  // the reference itself obeys the scaling
   EXPECT_NEAR(slope(le), 0.2, 0.02) << "engine log–log slope of 1 − e vs v";
+  std::printf("[measured] slope of ln(1 − e) vs ln v: engine %.4f, RK4 %.4f\n", slope(le), slope(le_ref));
 }
 
 // ---------------------------------------------------------------------------------------
@@ -203,6 +208,7 @@ TEST(FloorContact, BounceHeightsFallWithPairRestitution) {
     const double e = integrate_contact(mass, k, c, v, kG).restitution;
     EXPECT_NEAR(apex[i] / apex[i - 1] / (e * e), 1.0, 0.01)
         << "bounce " << i << ": v = " << v << " m/s, h ratio " << apex[i] / apex[i - 1] << " vs e² = " << e * e;
+    std::printf("[measured] bounce %zu: v = %.5g m/s, h ratio %.6f, e(v)² %.6f\n", i, v, apex[i] / apex[i - 1], e * e);
   }
 }
 
@@ -222,6 +228,7 @@ TEST(FloorContact, SphereComesToRestAtStaticHertzOverlap) {
   sim.step(100'000);
   const double delta = R - sim.positions()[0].z();
   EXPECT_NEAR(delta / delta_static, 1.0, 0.02) << "δ = " << delta << " vs (mg/k)^{2/3} = " << delta_static;
+  std::printf("[measured] rest overlap %.6g m vs (mg/k)^{2/3} %.6g m\n", delta, delta_static);
   EXPECT_NEAR(sim.max_overlap_ratio() * R / delta_static, 1.0, 0.02);
   EXPECT_EQ(sim.wall_contact_count(), 1u);
   // Force balance: the wall's push cancels the weight (total force ≈ 0 at rest).
@@ -260,6 +267,7 @@ TEST(FloorContact, SlidingSphereEndsRollingAtFiveSevenths) {
     wr_mean += sim.spin(0).y() * R / window;
   }
   EXPECT_NEAR(v_mean / (5.0 / 7.0 * v0), 1.0, 0.01) << "v = " << v_mean;
+  std::printf("[measured] rolling: v/v0 %.5f (5/7 = %.5f), ωR/v %.5f\n", v_mean / v0, 5.0 / 7.0, wr_mean / v_mean);
   EXPECT_NEAR(wr_mean / v_mean, 1.0, 0.01) << "ω R = " << wr_mean << " vs v = " << v_mean;
   EXPECT_NEAR(sim.positions()[0].z(), R - delta_static, 0.05 * delta_static);  // stayed on the floor
 }
@@ -341,6 +349,7 @@ TEST(LennardJones, UndampedBoundPairConservesEnergy) {
     touching = sim.contact_count() > 0;
   }
   EXPECT_LE(worst, 1e-4 * eps) << "largest |E − E0| = " << worst / eps << " ε over 1e5 steps, dt = " << sim.dt();
+  std::printf("[measured] bound pair: max |E − E0| = %.3g ε, %d touches, dt %.4g s\n", worst / eps, touches, sim.dt());
   EXPECT_GE(touches, 2) << "dt = " << sim.dt();
   // Energy bounds the excursion: U(r_max) ≤ U(1.05d) + 1e-4 ε with dU/dr = −F(1.05d) ≈ 2.2 ε/d,
   // so r_max ≤ 1.05d + 1e-4 ε/|F(1.05d)| (≈ 4.6e-5 d).
@@ -413,6 +422,7 @@ TEST(ElasticGas, ThousandSpheresConserveEnergy) {
     contacts_seen += sim.contact_count() + sim.wall_contact_count();
   }
   EXPECT_LE(worst, 1e-4) << "largest relative energy change, dt = " << sim.dt();
+  std::printf("[measured] gas: max |ΔE|/E0 = %.3g, dt %.4g s\n", worst, sim.dt());
   EXPECT_GT(contacts_seen, 0u) << "the gas must collide for the test to mean anything";
 }
 
@@ -474,13 +484,27 @@ TEST(HardCases, ImpactAtTenTimesFreeFallSpeed) {
 
 // The strongest cohesion of the paper's range, ε = 25 aJ, between two 1 µm spheres released at
 // rest at r = 1.5(Ri+Rj): they reach contact at √(2·0.832ε/M̄) ≈ 0.16 m/s (U(1.5d) − U(d) =
-// 0.832 ε), peak overlap ratio ≈ 0.004, then stay bound (paper-preset damping).
+// 0.832 ε), peak overlap ratio ≈ 0.004, and the paper-preset damping (e ≈ 0.16 at that speed)
+// keeps them bound. The well's minimum is at contact (both forces vanish at r = d), so the
+// pair ends oscillating about δ = 0 and contact_count() may read 0 or 1; what must hold is
+// that it never climbs back beyond 1.25 d after the first contact: that would need
+// U(1.25d) − U(d) = 0.544 ε of rebound energy, e ≥ 0.81.
 TEST(HardCases, StrongCohesionPairReleasedAtOnePointFiveContact) {
   const Box box{20e-6, 20e-6, 20e-6};
+  const double d = 2e-6;
   Scene scene = make_scene(box, Material{}, kGravity, 2, 25e-18);
   Simulation sim(scene, make_packing({Vec3(8.5e-6, 10e-6, 10e-6), Vec3(11.5e-6, 10e-6, 10e-6)}, {1e-6, 1e-6}));
-  run_hard_case(sim, box, 30'000, "ε = 25 aJ pair");
-  EXPECT_EQ(sim.contact_count(), 1u) << "the pair should end bound in contact";
+  bool touched = false;
+  double r_max_after = 0;
+  for (int n = 0; n < 30'000; ++n) {
+    sim.step(1);
+    if (!state_is_sane(sim, box, 0.02, "ε = 25 aJ pair")) return;
+    touched = touched || sim.contact_count() > 0;
+    if (touched) r_max_after = std::max(r_max_after, (sim.positions()[1] - sim.positions()[0]).norm());
+  }
+  EXPECT_TRUE(touched);
+  EXPECT_LT(r_max_after, 1.25 * d) << "the pair was not kept bound";
+  EXPECT_TRUE(std::isfinite(sim.energy().total()));
 }
 
 // A 1 µm sphere exactly touching the floor and the wall x = 0, and a 3 µm neighbour exactly
@@ -516,9 +540,10 @@ TEST(HardCases, DenseLevyTwoPlacementWithStrongCohesion) {
 // ---------------------------------------------------------------------------------------
 // Reproducibility and exact restart.
 
-// 27 spheres (radii 1–3 µm) on a 3×3×3 lattice with 0.1–4 µm gaps, random velocities
-// (0.3 m/s) and spins (1e5 rad/s), paper material (friction and rolling friction, so contact
-// histories matter), ε = 5 aJ, gravity: many collisions within 2000 steps.
+// A 3×3 layer of 3 µm spheres touching the floor (δ = 0 at t = 0, so gravity keeps those wall
+// contacts live), sliding at up to 2 cm/s with spins of up to 1e4 rad/s, under two layers of
+// 1–3 µm spheres with 0.1–4 µm gaps, velocities up to 0.3 m/s and spins up to 1e5 rad/s; paper
+// material (friction and rolling friction, so tangential histories matter), ε = 5 aJ, gravity.
 Packing colliding_cluster(Box& box) {
   std::mt19937_64 gen(99);
   std::uniform_real_distribution<double> radius(1e-6, 3e-6), unit(-1.0, 1.0);
@@ -528,10 +553,18 @@ Packing colliding_cluster(Box& box) {
   for (int i = 0; i < 3; ++i)
     for (int j = 0; j < 3; ++j)
       for (int l = 0; l < 3; ++l) {
-        p.position.emplace_back(1e-6 + (i + 0.5) * cell, 1e-6 + (j + 0.5) * cell, 1e-6 + (l + 0.5) * cell);
-        p.radius.push_back(radius(gen));
-        p.velocity.emplace_back(0.3 * unit(gen), 0.3 * unit(gen), 0.3 * unit(gen));
-        p.spin.emplace_back(1e5 * unit(gen), 1e5 * unit(gen), 1e5 * unit(gen));
+        const double x = 1e-6 + (i + 0.5) * cell, y = 1e-6 + (j + 0.5) * cell;
+        if (l == 0) {
+          p.position.emplace_back(x, y, 3e-6);
+          p.radius.push_back(3e-6);
+          p.velocity.emplace_back(0.02 * unit(gen), 0.02 * unit(gen), 0.0);
+          p.spin.emplace_back(1e4 * unit(gen), 1e4 * unit(gen), 1e4 * unit(gen));
+        } else {
+          p.position.emplace_back(x, y, 1e-6 + (l + 0.5) * cell);
+          p.radius.push_back(radius(gen));
+          p.velocity.emplace_back(0.3 * unit(gen), 0.3 * unit(gen), 0.3 * unit(gen));
+          p.spin.emplace_back(1e5 * unit(gen), 1e5 * unit(gen), 1e5 * unit(gen));
+        }
       }
   return p;
 }
@@ -576,7 +609,9 @@ TEST(Reproducibility, RestartFromCheckpointIsBitwiseIdentical) {
   Simulation straight(scene, p);
   std::size_t contacts_at_checkpoint = 0;
   straight.step(1000);
-  contacts_at_checkpoint = straight.contact_count();
+  contacts_at_checkpoint = straight.contact_count() + straight.wall_contact_count();
+  std::printf("[measured] live contacts at the checkpoint: %zu pairs, %zu wall\n", straight.contact_count(),
+              straight.wall_contact_count());
   straight.step(1000);
 
   const std::string path = (std::filesystem::temp_directory_path() /
