@@ -1,5 +1,199 @@
+// `granpack run SCENE.json --out DIR`: one scene, locally, no server.
+#include <spdlog/spdlog.h>
+#include <unistd.h>
+
 #include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
 #include "commands.hpp"
+#include "granpack/errors.hpp"
+#include "granpack/simulation.hpp"
+#include "output_files.hpp"
+
 namespace granpack::cli {
-int cmd_run(const Args&) { std::fprintf(stderr, "granpack run: being built\n"); return 1; }
+
+namespace fs = std::filesystem;
+
+namespace {
+
+struct RunOptions {
+  std::string scene_arg;
+  std::string out_dir;
+  bool json = false;
+  bool quiet = false;
+  bool force = false;
+  bool has_seed = false;
+  std::uint64_t seed = 0;
+  std::string resume;
+  double progress_interval = 1.0;
+};
+
+void run_usage(std::FILE* out) {
+  std::fprintf(out,
+               "usage: granpack run SCENE.json|PRESET --out DIR [options]\n\n"
+               "  --out DIR          output folder (result.json, series.csv, rdf.csv, final.xyz, final.data)\n"
+               "  --seed N           override the scene's seed\n"
+               "  --json             print the result summary (or the error) as JSON on stdout\n"
+               "  --quiet            no progress line\n"
+               "  --force            replace an existing output folder\n"
+               "  --resume FILE      continue from a checkpoint written by this scene (checkpoint_every)\n"
+               "  --progress-every S seconds between progress lines (default 1)\n\n"
+               "Presets: paper-literal, paper, paper-fast. Exit codes: 0 done, 2 bad input, 1 failure.\n");
+}
+
+// One error shape for every failure: a line on stderr through spdlog, and with --json an
+// object {"error", "field", "detail"} on stdout for scripts.
+int fail(const RunOptions& o, int code, const std::string& kind, const std::string& field, const std::string& detail) {
+  spdlog::error("{}{}{}", field.empty() ? "" : field, field.empty() ? "" : ": ", detail);
+  if (o.json) {
+    nlohmann::json j = {{"error", kind}, {"field", field}, {"detail", detail}};
+    std::printf("%s\n", j.dump().c_str());
+  }
+  return code;
+}
+
+nlohmann::json load_scene_json(const std::string& arg, std::string& base_dir) {
+  if (!fs::exists(arg)) {
+    for (const std::string& name : preset_names()) {
+      if (name == arg) {
+        base_dir = ".";
+        return nlohmann::json{{"preset", name}};
+      }
+    }
+    throw InputError("scene", "no such file or preset '" + arg + "'");
+  }
+  std::ifstream in(arg);
+  if (!in) throw InputError("scene", "cannot read " + arg);
+  base_dir = fs::path(arg).parent_path().string();
+  if (base_dir.empty()) base_dir = ".";
+  try {
+    return nlohmann::json::parse(in);
+  } catch (const nlohmann::json::parse_error& e) {
+    throw InputError("scene", arg + " is not valid JSON: " + e.what());
+  }
+}
+
+void print_progress(const Progress& p, bool tty) {
+  const double ke = p.kinetic_energy_per_particle;
+  char line[256];
+  std::snprintf(line, sizeof line,
+                "t = %8.3f ms  step %9lld  %8.0f steps/s  KE/N = %9.3e J  phi = %.4f  %5.1f%%  ETA %6.0f s",
+                p.sim_time * 1e3, static_cast<long long>(p.step), p.steps_per_second, ke, p.packing_fraction,
+                100.0 * p.fraction_done, p.eta_seconds);
+  if (tty) std::fprintf(stderr, "\r%s", line);
+  else std::fprintf(stderr, "%s\n", line);
+  std::fflush(stderr);
+}
+
+}  // namespace
+
+int cmd_run(const Args& args) {
+  RunOptions o;
+  for (std::size_t k = 0; k < args.size(); ++k) {
+    const std::string& a = args[k];
+    auto value = [&](const char* name) -> std::string {
+      if (k + 1 >= args.size()) throw InputError(name, "needs a value");
+      return args[++k];
+    };
+    try {
+      if (a == "--help" || a == "-h") {
+        run_usage(stdout);
+        return 0;
+      } else if (a == "--out" || a == "-o") {
+        o.out_dir = value("--out");
+      } else if (a == "--json") {
+        o.json = true;
+      } else if (a == "--quiet" || a == "-q") {
+        o.quiet = true;
+      } else if (a == "--force") {
+        o.force = true;
+      } else if (a == "--seed") {
+        o.seed = std::stoull(value("--seed"));
+        o.has_seed = true;
+      } else if (a == "--resume") {
+        o.resume = value("--resume");
+      } else if (a == "--progress-every") {
+        o.progress_interval = std::stod(value("--progress-every"));
+      } else if (!a.empty() && a[0] == '-') {
+        return fail(o, 2, "bad_input", "arguments", "unknown option " + a);
+      } else if (o.scene_arg.empty()) {
+        o.scene_arg = a;
+      } else {
+        return fail(o, 2, "bad_input", "arguments", "unexpected argument " + a);
+      }
+    } catch (const InputError& e) {
+      return fail(o, 2, "bad_input", e.field(), e.detail());
+    } catch (const std::exception&) {
+      return fail(o, 2, "bad_input", a, "needs a number");
+    }
+  }
+  if (o.scene_arg.empty()) {
+    run_usage(stderr);
+    return fail(o, 2, "bad_input", "arguments", "a scene file or preset name is required");
+  }
+  if (o.out_dir.empty()) return fail(o, 2, "bad_input", "--out", "an output folder is required");
+
+  Scene scene;
+  try {
+    std::string base_dir;
+    const nlohmann::json j = load_scene_json(o.scene_arg, base_dir);
+    scene = parse_scene(j, base_dir);
+    if (o.has_seed) scene.seed = o.seed;
+  } catch (const InputError& e) {
+    return fail(o, 2, "bad_input", e.field(), e.detail());
+  }
+  const fs::path out(o.out_dir);
+  if (fs::exists(out) && !fs::is_empty(out) && !o.force)
+    return fail(o, 2, "bad_input", "--out", o.out_dir + " exists and is not empty (use --force to replace it)");
+
+  // Everything is written to a sibling folder first and moved into place only when the run
+  // has finished, so an interrupted or failed run never leaves a folder that looks complete.
+  const fs::path staging = out.parent_path() / (out.filename().string() + ".partial");
+  const bool tty = isatty(fileno(stderr));
+  RunControl control;
+  control.progress_interval = o.progress_interval;
+  if (!o.quiet) control.on_progress = [tty](const Progress& p) { print_progress(p, tty); };
+  control.resume_from = o.resume;
+  if (scene.checkpoint_every > 0) control.checkpoint_dir = (staging / "checkpoint").string();
+
+  RunResult result;
+  try {
+    if (o.resume.empty()) {
+      std::error_code ec;
+      fs::remove_all(staging, ec);
+    }
+    fs::create_directories(staging);
+    if (!o.quiet)
+      spdlog::info("{}: {} spheres, seed {}", scene.name, scene.initial.kind == InitialConfiguration::Kind::File
+                                                              ? std::string("from file")
+                                                              : std::to_string(scene.n),
+                   scene.seed);
+    result = run_scene(scene, scene.seed, control);
+    if (!o.quiet && tty) std::fprintf(stderr, "\n");
+    write_run_outputs(staging, scene, result);
+    std::error_code ec;
+    fs::remove_all(staging / "checkpoint", ec);
+    if (fs::exists(out)) fs::remove_all(out);
+    fs::rename(staging, out);
+  } catch (const InputError& e) {
+    if (!o.quiet && tty) std::fprintf(stderr, "\n");
+    std::error_code ec;
+    if (o.resume.empty()) fs::remove_all(staging, ec);
+    return fail(o, 2, "bad_input", e.field(), e.detail());
+  } catch (const std::exception& e) {
+    if (!o.quiet && tty) std::fprintf(stderr, "\n");
+    return fail(o, 1, "failed", "", e.what());
+  }
+
+  if (o.json) {
+    std::printf("%s\n", to_json(result).dump(2).c_str());
+  } else {
+    std::printf("%s\n", summary_table(scene, result).c_str());
+    std::printf("outputs in %s\n", o.out_dir.c_str());
+  }
+  return 0;
+}
+
 }  // namespace granpack::cli

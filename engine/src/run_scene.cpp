@@ -1,0 +1,249 @@
+// The driver of one run: initial packing, stepping with samples, settle detection,
+// progress, cancel, checkpoints, final observables.
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+
+#include "granpack/configuration_file.hpp"
+#include "granpack/errors.hpp"
+#include "granpack/observables.hpp"
+#include "granpack/placement.hpp"
+#include "granpack/rng.hpp"
+#include "granpack/simulation.hpp"
+#include "granpack/size_distribution.hpp"
+
+namespace granpack {
+
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+double whole_box_fraction(const Packing& p, const Box& box) {
+  double v = 0;
+  for (double r : p.radius) v += (4.0 / 3.0) * kPi * r * r * r;
+  return v / (box.lx * box.ly * box.lz);
+}
+
+struct Observation {
+  SeriesSample sample;
+  InnerBox inner;
+};
+
+// φ, z and KE of the current state. z is skipped (NaN-free zero) when the scene does not ask
+// for it between the ends of the run: model only what a scene needs.
+Observation observe(const Scene& scene, const Packing& state, const std::vector<double>& mass, double time,
+                    bool with_z) {
+  Observation o;
+  o.inner = inner_measurement_box(scene.box, state.position, state.radius, scene.inner_box_margin);
+  o.sample.time = time;
+  o.sample.packing_fraction = packing_fraction(state.position, state.radius, o.inner);
+  o.sample.coordination_number =
+      with_z ? coordination_number(state.position, state.radius, scene.box, o.inner, scene.contact_tolerance).mean
+             : 0.0;
+  const KineticEnergy ke = kinetic_energy_per_particle(state.velocity, state.spin, mass, state.radius);
+  o.sample.ke_translational = ke.translational;
+  o.sample.ke_rotational = ke.rotational;
+  return o;
+}
+
+Packing initial_packing(const Scene& scene, std::uint64_t seed, double& phi_box) {
+  if (scene.initial.kind == InitialConfiguration::Kind::File) {
+    Packing p = read_configuration_file(scene.initial.path, scene.box, scene.initial.length_unit,
+                                        scene.initial.velocity_unit);
+    phi_box = whole_box_fraction(p, scene.box);
+    return p;
+  }
+  Rng rng(seed);
+  const SizeDistribution dist(scene.size_distribution);
+  PlacementResult placed = place_spheres(scene.box, scene.n, dist, rng, scene.initial.max_tries);
+  phi_box = placed.phi_box;
+  return std::move(placed.packing);
+}
+
+nlohmann::json sample_json(const SeriesSample& s) {
+  return {s.time, s.packing_fraction, s.coordination_number, s.ke_translational, s.ke_rotational};
+}
+
+SeriesSample sample_from_json(const nlohmann::json& j) {
+  return {j.at(0).get<double>(), j.at(1).get<double>(), j.at(2).get<double>(), j.at(3).get<double>(),
+          j.at(4).get<double>()};
+}
+
+}  // namespace
+
+RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& control) {
+  using clock = std::chrono::steady_clock;
+  const auto wall_start = clock::now();
+  RunResult result;
+  result.engine_version = engine_version();
+  result.seed = seed;
+
+  Packing initial = initial_packing(scene, seed, result.phi_initial_box);
+  result.radii = radius_stats(initial.radius);
+  std::vector<double> mass(initial.size());
+  for (std::size_t i = 0; i < initial.size(); ++i)
+    mass[i] = scene.material.density * (4.0 / 3.0) * kPi * std::pow(initial.radius[i], 3);
+
+  const bool resume = !control.resume_from.empty();
+  Simulation sim = resume ? Simulation::from_checkpoint(scene, control.resume_from) : Simulation(scene, initial);
+  result.dt = sim.dt();
+  result.limits = sim.limits();
+  const std::size_t n = sim.size();
+
+  const bool with_series_z = scene.outputs.series;
+  if (resume) {
+    std::ifstream in(control.resume_from + ".json");
+    if (!in) throw InputError("checkpoint", "missing driver state " + control.resume_from + ".json");
+    const nlohmann::json j = nlohmann::json::parse(in);
+    result.phi_initial = j.at("phi_initial").get<double>();
+    for (const auto& s : j.at("series")) result.series.push_back(sample_from_json(s));
+  } else {
+    Packing state = sim.state();
+    const Observation first = observe(scene, state, mass, 0.0, true);
+    result.phi_initial = first.sample.packing_fraction;
+    result.series.push_back(first.sample);
+  }
+
+  const RunLength& length = scene.run;
+  const double dt = sim.dt();
+  std::int64_t end_step;
+  if (length.kind == RunLength::Kind::Steps) end_step = length.steps;
+  else end_step = static_cast<std::int64_t>(std::ceil(length.time / dt - 1e-9));
+  const std::int64_t sample_every = std::max<std::int64_t>(1, std::llround(scene.sample_interval / dt));
+  const std::int64_t cancel_every = 256;
+  const bool until_settled = length.kind == RunLength::Kind::UntilSettled;
+  const SettleCriterion& settle = length.settle;
+  const std::int64_t window_samples = std::max<std::int64_t>(1, std::llround(settle.window / (sample_every * dt)));
+
+  auto last_progress = clock::now();
+  const auto stepping_start = clock::now();
+  const std::int64_t first_step = sim.step_count();
+  auto report = [&](bool force) {
+    if (!control.on_progress) return;
+    const auto now = clock::now();
+    if (!force && std::chrono::duration<double>(now - last_progress).count() < control.progress_interval) return;
+    last_progress = now;
+    Progress p;
+    p.step = sim.step_count();
+    p.sim_time = sim.time();
+    p.target_time = end_step * dt;
+    const double elapsed = std::chrono::duration<double>(now - stepping_start).count();
+    const double done_steps = static_cast<double>(p.step - first_step);
+    p.steps_per_second = elapsed > 0 ? done_steps / elapsed : 0;
+    p.fraction_done = end_step > 0 ? static_cast<double>(p.step) / end_step : 1.0;
+    p.eta_seconds = p.steps_per_second > 0 ? (end_step - p.step) / p.steps_per_second : 0;
+    const SeriesSample& last = result.series.back();
+    p.kinetic_energy_per_particle = last.ke_translational + last.ke_rotational;
+    p.packing_fraction = last.packing_fraction;
+    control.on_progress(p);
+  };
+
+  const bool checkpoints = scene.checkpoint_every > 0 && !control.checkpoint_dir.empty();
+  auto write_checkpoint = [&]() {
+    std::filesystem::create_directories(control.checkpoint_dir);
+    const std::string path = (std::filesystem::path(control.checkpoint_dir) / "checkpoint.bin").string();
+    sim.write_checkpoint(path);
+    nlohmann::json j;
+    j["phi_initial"] = result.phi_initial;
+    j["series"] = nlohmann::json::array();
+    for (const auto& s : result.series) j["series"].push_back(sample_json(s));
+    const std::string tmp = path + ".json.tmp";
+    std::ofstream(tmp) << j.dump();
+    std::filesystem::rename(tmp, path + ".json");
+  };
+
+  while (sim.step_count() < end_step && !result.settled) {
+    const std::int64_t now_step = sim.step_count();
+    std::int64_t next = std::min({end_step, (now_step / sample_every + 1) * sample_every,
+                                  (now_step / cancel_every + 1) * cancel_every});
+    if (checkpoints) next = std::min(next, (now_step / scene.checkpoint_every + 1) * scene.checkpoint_every);
+    sim.step(next - now_step);
+    const std::int64_t s = sim.step_count();
+    if (control.cancelled && control.cancelled()) throw Cancelled();
+    if (s % sample_every == 0) {
+      const Observation o = observe(scene, sim.state(), mass, sim.time(), with_series_z);
+      result.series.push_back(o.sample);
+      if (until_settled && sim.time() >= settle.min_time &&
+          static_cast<std::int64_t>(result.series.size()) > window_samples) {
+        const SeriesSample& back = result.series[result.series.size() - 1 - window_samples];
+        const double ke = o.sample.ke_translational + o.sample.ke_rotational;
+        result.settled = ke < settle.kinetic_energy_per_particle &&
+                         std::abs(o.sample.packing_fraction - back.packing_fraction) < settle.phi_change;
+      }
+    }
+    if (checkpoints && s % scene.checkpoint_every == 0) write_checkpoint();
+    report(false);
+  }
+
+  const Packing final_state = sim.state();
+  const Observation last = observe(scene, final_state, mass, sim.time(), true);
+  if (result.series.empty() || result.series.back().time != last.sample.time) result.series.push_back(last.sample);
+  else result.series.back() = last.sample;
+  result.phi_final = last.sample.packing_fraction;
+  result.z_final = last.sample.coordination_number;
+  result.ke_final_translational = last.sample.ke_translational;
+  result.ke_final_rotational = last.sample.ke_rotational;
+  if (scene.outputs.rdf) {
+    const Vec3 lo = Vec3::Zero();
+    double top = 0;
+    for (std::size_t i = 0; i < final_state.size(); ++i)
+      top = std::max(top, final_state.position[i].z() + final_state.radius[i]);
+    const Vec3 hi(scene.box.lx, scene.box.ly, std::min(top, scene.box.lz));
+    result.rdf = radial_distribution(final_state.position, last.inner, lo, hi, scene.rdf_shell_width, scene.rdf_shells);
+  }
+  result.sim_time = sim.time();
+  result.steps = sim.step_count();
+  result.final_packing = final_state;
+  result.wall_seconds = std::chrono::duration<double>(clock::now() - wall_start).count();
+  const double stepping = std::chrono::duration<double>(clock::now() - stepping_start).count();
+  const double particle_steps = static_cast<double>(result.steps - first_step) * static_cast<double>(n);
+  result.us_per_particle_step = particle_steps > 0 ? 1e6 * stepping / particle_steps : 0;
+  report(true);
+  return result;
+}
+
+nlohmann::json to_json(const RunResult& r, bool include_series) {
+  nlohmann::json j;
+  j["engine_version"] = r.engine_version;
+  j["seed"] = r.seed;
+  j["status"] = r.status;
+  j["dt_s"] = r.dt;
+  j["stability"] = {{"hertz_collision_time_s", r.limits.hertz_collision_time},
+                    {"damping_limit_s", std::isfinite(r.limits.damping_limit) ? nlohmann::json(r.limits.damping_limit)
+                                                                              : nlohmann::json(nullptr)},
+                    {"lj_limit_s", std::isfinite(r.limits.lj_limit) ? nlohmann::json(r.limits.lj_limit)
+                                                                    : nlohmann::json(nullptr)},
+                    {"max_impact_speed_m_per_s", r.limits.max_impact_speed},
+                    {"dt_max_s", r.limits.dt_max},
+                    {"limiting", r.limits.limiting}};
+  j["packing_fraction"] = {
+      {"initial", r.phi_initial}, {"initial_whole_box", r.phi_initial_box}, {"final", r.phi_final}};
+  j["coordination_number"] = {{"final", r.z_final}};
+  j["kinetic_energy_per_particle"] = {{"final", r.ke_final_translational + r.ke_final_rotational},
+                                      {"final_translational", r.ke_final_translational},
+                                      {"final_rotational", r.ke_final_rotational},
+                                      {"unit", "J"}};
+  j["simulated_time_s"] = r.sim_time;
+  j["settled"] = r.settled;
+  j["radii_m"] = {{"mean", r.radii.mean},         {"std_dev", r.radii.std_dev},
+                  {"min", r.radii.min},           {"max", r.radii.max},
+                  {"skewness", r.radii.skewness}, {"polydispersity", r.radii.polydispersity}};
+  j["particles"] = r.final_packing.size();
+  j["cost"] = {{"steps", r.steps}, {"wall_seconds", r.wall_seconds}, {"us_per_particle_step", r.us_per_particle_step}};
+  if (include_series) {
+    nlohmann::json s = nlohmann::json::array();
+    for (const auto& x : r.series)
+      s.push_back({{"t_s", x.time},
+                   {"phi", x.packing_fraction},
+                   {"z", x.coordination_number},
+                   {"ke_translational_J", x.ke_translational},
+                   {"ke_rotational_J", x.ke_rotational}});
+    j["series"] = s;
+    j["rdf"] = {{"r_m", r.rdf.r}, {"g_paper", r.rdf.g_paper}, {"g_ideal", r.rdf.g_ideal}};
+  }
+  return j;
+}
+
+}  // namespace granpack

@@ -1,0 +1,148 @@
+// The driver: a small settling scene end to end, the governor's refusals, cancel, resume.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <unistd.h>
+
+#include "granpack/errors.hpp"
+#include "granpack/simulation.hpp"
+
+using namespace granpack;
+
+namespace {
+
+// 300 spheres of 1–3 µm in a 30×30×40 µm box, paper-fast material: falls ~3 ms, settles by ~6 ms.
+Scene small_scene() {
+  Scene s = parse_scene(nlohmann::json{{"preset", "paper-fast"},
+                                       {"n", 300},
+                                       {"box", {{"lx", 30e-6}, {"ly", 30e-6}, {"lz", 40e-6}}},
+                                       {"size_distribution", {{"type", "uniform"}, {"r_min", 1e-6}, {"r_max", 3e-6}}},
+                                       {"run", {{"time", 6e-3}}},
+                                       {"inner_box_margin", 3e-6}});
+  return s;
+}
+
+bool all_finite(const RunResult& r) {
+  for (const auto& s : r.series)
+    if (!std::isfinite(s.packing_fraction) || !std::isfinite(s.coordination_number) ||
+        !std::isfinite(s.ke_translational) || !std::isfinite(s.ke_rotational))
+      return false;
+  for (const Vec3& x : r.final_packing.position)
+    if (!x.allFinite()) return false;
+  return std::isfinite(r.phi_final) && std::isfinite(r.z_final);
+}
+
+}  // namespace
+
+TEST(RunScene, SmallBedFallsAndPacks) {
+  const Scene scene = small_scene();
+  const RunResult r = run_scene(scene, 11);
+  ASSERT_TRUE(all_finite(r));
+  std::printf("phi0 %.4f phi %.4f z %.3f KE/N %.3e J dt %.3e s (%s) steps %lld\n", r.phi_initial, r.phi_final,
+              r.z_final, r.ke_final_translational + r.ke_final_rotational, r.dt, r.limits.limiting.c_str(),
+              static_cast<long long>(r.steps));
+  EXPECT_EQ(r.final_packing.size(), 300u);
+  EXPECT_NEAR(r.sim_time, 6e-3, r.dt);
+  // Spheres start suspended (φ0 ≈ 0.2–0.3) and end in a bed well above that but below
+  // random close packing; touching spheres carry the bed (z > 2).
+  EXPECT_LT(r.phi_initial, 0.35);
+  EXPECT_GT(r.phi_final, 0.45);
+  EXPECT_LT(r.phi_final, 0.70);
+  EXPECT_GT(r.z_final, 2.0);
+  EXPECT_GT(r.series.size(), 10u);
+  for (const Vec3& x : r.final_packing.position) {
+    EXPECT_GE(x.z(), 0.0);
+    EXPECT_LE(x.z(), 40e-6);
+  }
+  EXPECT_EQ(r.rdf.r.size(), 150u);
+  const nlohmann::json j = to_json(r);
+  EXPECT_EQ(j["packing_fraction"]["final"].get<double>(), r.phi_final);
+  EXPECT_TRUE(j["cost"].contains("us_per_particle_step"));
+}
+
+TEST(RunScene, SameSeedSameResultDifferentSeedDifferent) {
+  Scene scene = small_scene();
+  scene.run.time = 2e-4;
+  const RunResult a = run_scene(scene, 5), b = run_scene(scene, 5), c = run_scene(scene, 6);
+  ASSERT_EQ(a.final_packing.size(), b.final_packing.size());
+  for (std::size_t i = 0; i < a.final_packing.size(); ++i) {
+    EXPECT_EQ(a.final_packing.position[i], b.final_packing.position[i]);
+    EXPECT_EQ(a.final_packing.velocity[i], b.final_packing.velocity[i]);
+  }
+  EXPECT_NE(a.final_packing.position[0], c.final_packing.position[0]);
+}
+
+TEST(RunScene, PaperLiteralIsRefusedNamingTheLimits) {
+  Scene scene = parse_scene(nlohmann::json{{"preset", "paper-literal"}, {"n", 200}});
+  try {
+    run_scene(scene, 1);
+    FAIL() << "paper-literal must be refused";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.field(), "dt");
+    const std::string msg = e.what();
+    EXPECT_NE(msg.find("damping"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("Hertz"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("x over"), std::string::npos) << msg;
+  }
+}
+
+TEST(RunScene, RequestedDtAboveLimitIsRefusedAndBelowIsTaken) {
+  Scene scene = small_scene();
+  scene.run.time = 1e-5;
+  const RunResult auto_run = run_scene(scene, 1);
+  scene.dt.automatic = false;
+  scene.dt.value = 1.5 * auto_run.limits.dt_max;
+  EXPECT_THROW(run_scene(scene, 1), InputError);
+  scene.dt.value = 0.5 * auto_run.limits.dt_max;
+  EXPECT_EQ(run_scene(scene, 1).dt, scene.dt.value);
+}
+
+TEST(RunScene, AllowUnstableRunsAndTheBlowUpIsCaughtNotWritten) {
+  Scene scene = small_scene();
+  scene.dt.automatic = false;
+  scene.dt.allow_unstable = true;
+  Packing probe;
+  probe.radius = {1e-6};
+  probe.position = {Vec3(5e-6, 5e-6, 5e-6)};
+  scene.dt.value = 40 * stability_limits(scene, probe).dt_max;
+  scene.run.time = 2000 * scene.dt.value;
+  EXPECT_THROW(run_scene(scene, 1), SimulationError);
+}
+
+TEST(RunScene, CancelFlagStopsTheRun) {
+  Scene scene = small_scene();
+  RunControl control;
+  int polls = 0;
+  control.cancelled = [&polls] { return ++polls > 3; };
+  EXPECT_THROW(run_scene(scene, 1, control), Cancelled);
+  EXPECT_EQ(polls, 4);
+}
+
+TEST(RunScene, ResumedRunEndsBitwiseIdentical) {
+  Scene scene = small_scene();
+  scene.run.time = 3e-4;
+  const RunResult whole = run_scene(scene, 3);
+  const auto dir = std::filesystem::temp_directory_path() / ("granpack-resume-" + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  scene.checkpoint_every = 2000;
+  RunControl first;
+  first.checkpoint_dir = dir.string();
+  // Stop the first attempt right after its first checkpoint.
+  first.cancelled = [&dir] { return std::filesystem::exists(dir / "checkpoint.bin"); };
+  EXPECT_THROW(run_scene(scene, 3, first), Cancelled);
+  RunControl second;
+  second.resume_from = (dir / "checkpoint.bin").string();
+  scene.checkpoint_every = 0;
+  const RunResult resumed = run_scene(scene, 3, second);
+  ASSERT_EQ(resumed.steps, whole.steps);
+  for (std::size_t i = 0; i < whole.final_packing.size(); ++i) {
+    ASSERT_EQ(whole.final_packing.position[i], resumed.final_packing.position[i]) << i;
+    ASSERT_EQ(whole.final_packing.velocity[i], resumed.final_packing.velocity[i]) << i;
+    ASSERT_EQ(whole.final_packing.spin[i], resumed.final_packing.spin[i]) << i;
+  }
+  ASSERT_EQ(whole.series.size(), resumed.series.size());
+  EXPECT_EQ(whole.series.back().packing_fraction, resumed.series.back().packing_fraction);
+  std::filesystem::remove_all(dir);
+}
