@@ -57,10 +57,17 @@ double corner_slice_antiderivative(double a, double b, double z, const SliceRoot
          0.5 * integral_area_asin(a, z, q.sa) - 0.5 * integral_area_asin(b, z, q.sb);
 }
 
-// T(a, b, c): unit ball ∩ {x > a, y > b, z > c}, a, b, c ≥ 0.
+// T(a, b, c): unit ball ∩ {x > a, y > b, z > c}, a, b, c ≥ 0. T is symmetric in its
+// arguments, so they are sorted: the slices are then taken across the largest threshold (the
+// shortest z range), and with two zero thresholds T is a quarter of the cap above c,
+// π(1 − c)²(2 + c)/12, which saves the general formula in the common one-face case.
 double unit_ball_corner_volume(double a, double b, double c) {
+  if (a > b) std::swap(a, b);
+  if (b > c) std::swap(b, c);
+  if (a > b) std::swap(a, b);
   const double h2 = 1.0 - a * a - b * b;
   if (h2 <= c * c) return 0.0;
+  if (b == 0.0) return kPi * (1.0 - c) * (1.0 - c) * (2.0 + c) / 12.0;
   const double h = std::sqrt(h2);
   const SliceRoots top{b, a};
   const SliceRoots bottom{std::sqrt(std::max(0.0, 1.0 - a * a - c * c)),
@@ -100,9 +107,11 @@ AxisTerms axis_terms(double alpha, double beta) {
 }
 
 // ---------------------------------------------------------------------------------------------
-// A uniform cell grid over the bounding box of a set of points (counting sort), for pair
-// searches up to a cutoff in O(N). Cells are at least `min_cell` wide, and the grid never has
-// many more cells than points, so memory stays O(N) for sparse sets too.
+// A uniform cell grid over the bounding box of a set of points, for pair searches up to a
+// cutoff in O(N). The points are stored sorted by cell (counting sort), so the points of a
+// row of cells are contiguous in memory: with a million particles scattered in memory, the
+// cache misses of an unsorted search cost more than the distance tests. Cells are at least
+// `min_cell` wide, and there are never many more cells than points.
 class CellGrid {
  public:
   CellGrid(const Vec3List& x, double min_cell) {
@@ -136,18 +145,32 @@ class CellGrid {
       ++start_[static_cast<std::size_t>(cell_of_point[i]) + 1];
     }
     for (std::size_t c = 1; c < start_.size(); ++c) start_[c] += start_[c - 1];
-    points_.resize(x.size());
+    id_.resize(x.size());
+    position_.resize(x.size());
     std::vector<std::int64_t> fill(start_.begin(), start_.end() - 1);
-    for (std::size_t i = 0; i < x.size(); ++i)
-      points_[static_cast<std::size_t>(fill[static_cast<std::size_t>(cell_of_point[i])]++)] =
-          static_cast<int>(i);
+    for (std::size_t i = 0; i < x.size(); ++i) {
+      const auto q = static_cast<std::size_t>(fill[static_cast<std::size_t>(cell_of_point[i])]++);
+      id_[q] = i;
+      position_[q] = x[i];
+    }
   }
 
-  // Calls f(j) for every point j in the cells that overlap the cube of half-width `reach`
+  std::size_t size() const { return id_.size(); }
+  // Slot q of the sorted order: the original index and the position.
+  std::size_t id(std::size_t q) const { return id_[q]; }
+  const Vec3& position(std::size_t q) const { return position_[q]; }
+  // Per-point values (e.g. radii) rearranged into the sorted order.
+  std::vector<double> sorted(const std::vector<double>& v) const {
+    std::vector<double> out(id_.size());
+    for (std::size_t q = 0; q < id_.size(); ++q) out[q] = v[id_[q]];
+    return out;
+  }
+
+  // Calls f(q) for every slot q in the cells that overlap the cube of half-width `reach`
   // around p (a superset of the points within `reach` of p).
   template <class F>
   void for_each_near(const Vec3& p, double reach, F&& f) const {
-    if (points_.empty()) return;
+    if (id_.empty()) return;
     const std::array<std::int64_t, 3> a = cell_index(p - Vec3::Constant(reach));
     const std::array<std::int64_t, 3> b = cell_index(p + Vec3::Constant(reach));
     for (std::int64_t k = a[2]; k <= b[2]; ++k)
@@ -155,7 +178,7 @@ class CellGrid {
         const std::int64_t row = (k * n_[1] + j) * n_[0];
         const auto first = static_cast<std::size_t>(start_[static_cast<std::size_t>(row + a[0])]);
         const auto last = static_cast<std::size_t>(start_[static_cast<std::size_t>(row + b[0]) + 1]);
-        for (std::size_t q = first; q < last; ++q) f(points_[q]);
+        for (std::size_t q = first; q < last; ++q) f(q);
       }
   }
 
@@ -176,7 +199,8 @@ class CellGrid {
   std::array<std::int64_t, 3> n_{1, 1, 1};
   Vec3 inv_size_ = Vec3::Zero();
   std::vector<std::int64_t> start_;
-  std::vector<int> points_;
+  std::vector<std::size_t> id_;
+  Vec3List position_;
 };
 
 void require_same_size(std::size_t a, std::size_t b, const char* what) {
@@ -204,6 +228,11 @@ double sphere_box_intersection_volume(const Vec3& c, double r, const Vec3& lo, c
   }
   const double ball = 4.0 / 3.0 * kPi * r * r * r;
   if (whole) return ball;
+  // A box whose farthest corner is in the ball lies inside it (both are convex); the
+  // inclusion–exclusion below would return its volume only up to ~1e-16 of the ball's.
+  double far2 = 0.0;
+  for (int d = 0; d < 3; ++d) far2 += std::max(alpha[d] * alpha[d], beta[d] * beta[d]);
+  if (far2 <= 1.0) return (hi - lo).prod();
 
   const AxisTerms tx = axis_terms(alpha[0], beta[0]);
   const AxisTerms ty = axis_terms(alpha[1], beta[1]);
@@ -267,18 +296,19 @@ Coordination coordination_number(const Vec3List& x, const std::vector<double>& r
   if (x.empty() || inner.empty()) return out;
   const double scale = 1.0 + tolerance;
   const double r_max = *std::max_element(r.begin(), r.end());
-  const CellGrid grid(x, scale * 2.0 * r_max);
+  // Half-width cells: the search cube around a small sphere then spans fewer points.
+  const CellGrid grid(x, scale * r_max);
+  const std::vector<double> rs = grid.sorted(r);
 
   std::int64_t contacts = 0, contacts_non_rattlers = 0, wall_contacts = 0;
-  for (std::size_t i = 0; i < x.size(); ++i) {
-    if (!inner.contains(x[i])) continue;
-    const Vec3& xi = x[i];
-    const double ri = r[i];
+  for (std::size_t p = 0; p < grid.size(); ++p) {  // in cell order, for locality
+    const Vec3& xi = grid.position(p);
+    if (!inner.contains(xi)) continue;
+    const double ri = rs[p];
     int zi = 0;
-    grid.for_each_near(xi, scale * (ri + r_max), [&](int j) {
-      if (static_cast<std::size_t>(j) == i) return;
-      const double reach = scale * (ri + r[static_cast<std::size_t>(j)]);
-      if ((x[static_cast<std::size_t>(j)] - xi).squaredNorm() <= reach * reach) ++zi;
+    grid.for_each_near(xi, scale * (ri + r_max), [&](std::size_t q) {
+      const double reach = scale * (ri + rs[q]);
+      if (q != p && (grid.position(q) - xi).squaredNorm() <= reach * reach) ++zi;
     });
     const double wall_reach = scale * ri;
     const std::array<double, 6> wall_distance{xi.x(), box.lx - xi.x(), xi.y(),
@@ -335,30 +365,30 @@ RdfResult radial_distribution(const Vec3List& x, const InnerBox& reference, cons
   if (x.empty() || reference.empty()) return out;
 
   const double r_cut = shell_width * shells;
-  const CellGrid grid(x, r_cut);
+  // Cells a third of the cutoff wide: the cells searched around a point then span about
+  // (7/3·r_cut)³ instead of (3·r_cut)³ with cutoff-wide cells.
+  const CellGrid grid(x, r_cut / 3.0);
   std::vector<std::int64_t> count(ns, 0);
   std::vector<double> expected_volume(ns, 0.0);  // Σ_ref |shell ∩ container|
   std::vector<double> ball(ns + 1, 0.0);
   const bool container_ok = (container_hi.array() > container_lo.array()).all();
 
-  for (std::size_t i = 0; i < x.size(); ++i) {
-    if (!reference.contains(x[i])) continue;
-    const Vec3& xi = x[i];
-    grid.for_each_near(xi, r_cut, [&](int j) {
-      if (static_cast<std::size_t>(j) == i) return;
-      const double d = (x[static_cast<std::size_t>(j)] - xi).norm();
-      const auto shell = static_cast<std::size_t>(d / shell_width);
-      if (d < r_cut && shell < ns) ++count[shell];
+  for (std::size_t p = 0; p < grid.size(); ++p) {  // in cell order, for locality
+    const Vec3& xi = grid.position(p);
+    if (!reference.contains(xi)) continue;
+    grid.for_each_near(xi, r_cut, [&](std::size_t q) {
+      const double d2 = (grid.position(q) - xi).squaredNorm();
+      if (q == p || d2 >= r_cut * r_cut) return;
+      const auto shell = static_cast<std::size_t>(std::sqrt(d2) / shell_width);
+      if (shell < ns) ++count[shell];
     });
     if (!container_ok) continue;
+    // Shells inside the container need no closed form.
+    const double room = std::min((xi - container_lo).minCoeff(), (container_hi - xi).minCoeff());
     for (std::size_t k = 1; k <= ns; ++k) {
       const double radius = shell_width * static_cast<double>(k);
-      const Vec3 reach = Vec3::Constant(radius);
-      if (((xi - reach).array() >= container_lo.array()).all() &&
-          ((xi + reach).array() <= container_hi.array()).all())
-        ball[k] = 4.0 / 3.0 * kPi * radius * radius * radius;
-      else
-        ball[k] = sphere_box_intersection_volume(xi, radius, container_lo, container_hi);
+      ball[k] = radius <= room ? 4.0 / 3.0 * kPi * radius * radius * radius
+                               : sphere_box_intersection_volume(xi, radius, container_lo, container_hi);
       expected_volume[k - 1] += ball[k] - ball[k - 1];
     }
   }
