@@ -255,6 +255,10 @@ TEST(InnerBox, MarginsAndTopOfPacking) {
   EXPECT_DOUBLE_EQ(b.hi.z(), 38e-6);  // 43 − 5 µm
   EXPECT_NEAR(b.volume(), 70e-6 * 50e-6 * 33e-6, 1e-12 * b.volume());
   EXPECT_FALSE(b.empty());
+  // A sphere pressed into the lid does not lift the box above lz − margin.
+  const Vec3List high = {{40e-6, 30e-6, 97e-6}};
+  const std::vector<double> rh = {4e-6};
+  EXPECT_DOUBLE_EQ(inner_measurement_box(box, high, rh, 5e-6).hi.z(), 95e-6);
 }
 
 TEST(InnerBox, TooLowPackingGivesAnEmptyBoxAndZeroPhi) {

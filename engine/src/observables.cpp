@@ -267,7 +267,7 @@ InnerBox inner_measurement_box(const Box& box, const Vec3List& x, const std::vec
   }
   double top = x[0].z() + r[0];
   for (std::size_t i = 1; i < x.size(); ++i) top = std::max(top, x[i].z() + r[i]);
-  b.hi = Vec3(box.lx - margin, box.ly - margin, top - margin);
+  b.hi = Vec3(box.lx - margin, box.ly - margin, std::min(top, box.lz) - margin);
   if (!((b.hi.array() > b.lo.array()).all())) b.hi = b.lo;
   return b;
 }

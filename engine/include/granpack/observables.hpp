@@ -2,6 +2,7 @@
 // Observables of a packing (design.md §5.9–5.11). Only computed at sampling steps: free
 // functions of the positions and radii, no state kept between calls. Pair searches use a
 // cell grid, so every function here is O(N) for a packing of bounded density.
+// Lists that belong together must have equal sizes, else std::invalid_argument.
 #include <vector>
 #include "granpack/packing.hpp"
 #include "granpack/scene.hpp"
@@ -22,9 +23,11 @@ double sphere_box_intersection_volume(const Vec3& c, double r, const Vec3& lo, c
 
 // The inner measurement box of design.md §5.9: x ∈ [margin, lx − margin],
 // y ∈ [margin, ly − margin], z ∈ [margin, top − margin], where `top` is the top of the
-// packing, defined as the highest sphere top max_i(z_i + R_i). When any side would be empty
-// (a packing lower than 2·margin, a box narrower than 2·margin, or no spheres) the result is
-// an empty box: hi = lo, volume 0, and every observable measured in it is 0.
+// packing, defined as the highest sphere top max_i(z_i + R_i), taken no higher than the
+// lid lz (a sphere pressed into the lid does not lift the box past lz − margin). When any
+// side would be empty (a packing lower than 2·margin, a box narrower than 2·margin, or no
+// spheres) the result is an empty box: hi = lo, volume 0, and every observable measured in
+// it is 0.
 struct InnerBox {
   Vec3 lo{0.0, 0.0, 0.0}, hi{0.0, 0.0, 0.0};
   double volume() const;
@@ -40,7 +43,8 @@ InnerBox inner_measurement_box(const Box& box, const Vec3List& x, const std::vec
 double packing_fraction(const Vec3List& x, const std::vector<double>& r, const InnerBox& b);
 
 // Mean coordination number (design.md §5.10).
-// - Spheres i and j touch when |x_i − x_j| ≤ (1 + tolerance)(R_i + R_j).
+// - Spheres i and j touch when |x_i − x_j| ≤ (1 + tolerance)(R_i + R_j); tolerance τ > −1
+//   (design default 0), else std::invalid_argument.
 // - The counted particles are those whose centres lie in `inner` (closed box). Each one's
 //   count z_i is the number of spheres it touches, wherever those spheres are (inside or
 //   outside the inner box), so the count is not biased low near the inner box's faces.
