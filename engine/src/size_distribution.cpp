@@ -57,6 +57,15 @@ void require(bool ok, const char* field, const std::string& detail) {
   if (!ok) throw InputError(std::string("size_distribution.") + field, detail);
 }
 
+// erf⁻¹(x) to ~0.2 % relative (Winitzki's closed form, a = 0.147), given 1 − x² computed
+// by the caller without cancellation. Only a starting point for Halley's method.
+double approximate_inverse_erf(double x, double one_minus_x2) {
+  constexpr double a = 0.147;
+  const double ln = std::log(one_minus_x2);
+  const double t = 2.0 / (std::numbers::pi * a) + 0.5 * ln;
+  return std::copysign(std::sqrt(std::sqrt(t * t - ln / a) - t), x);
+}
+
 std::string micrometres(double x) { return std::to_string(x * 1e6) + " um"; }
 
 }  // namespace
@@ -186,6 +195,40 @@ double SizeDistribution::cdf(double r) const {
   return std::clamp((raw_primitive(r) - primitive_min_) / mass_, 0.0, 1.0);
 }
 
+double SizeDistribution::raw_pdf_log_slope(double r) const {
+  switch (spec_.kind) {
+    case DistributionKind::Uniform:
+      return 0.0;
+    case DistributionKind::Gaussian:
+      return -(r - spec_.mean) / (spec_.std_dev * spec_.std_dev);
+    case DistributionKind::Levy: {
+      const double x = r - spec_.location;
+      return (spec_.scale / (2.0 * x) - 1.5) / x;
+    }
+  }
+  return 0.0;
+}
+
+double SizeDistribution::starting_guess(double u) const {
+  // The truncated CDF is the untruncated one mapped linearly, so the root is where the
+  // primitive equals p; the approximate erf⁻¹ gets within ~0.2 % of it.
+  const double p = primitive_min_ + u * mass_;
+  double r = std::numeric_limits<double>::quiet_NaN();
+  if (spec_.kind == DistributionKind::Gaussian) {
+    // Φ(z) = p, or Q(z) = −p on the complementary side; erf(z/√2) = 2Φ − 1.
+    const double tail = complementary_ ? -p : p;
+    const double y = approximate_inverse_erf(2.0 * tail - 1.0, 4.0 * tail * (1.0 - tail));
+    r = spec_.mean + (complementary_ ? -1.0 : 1.0) * std::numbers::sqrt2 * spec_.std_dev * y;
+  } else if (spec_.kind == DistributionKind::Levy) {
+    // erfc(s) = p, or erf(s) = −p; then r = μ + c/(2s²).
+    const double e = complementary_ ? p : 1.0 + p;  // erfc(s)
+    const double s = approximate_inverse_erf(1.0 - e, e * (2.0 - e));
+    r = spec_.location + spec_.scale / (2.0 * s * s);
+  }
+  if (!(r > spec_.r_min && r < spec_.r_max)) r = spec_.r_min + u * (spec_.r_max - spec_.r_min);
+  return r;
+}
+
 double SizeDistribution::inverse_cdf(double u) const {
   if (!(u >= 0.0 && u <= 1.0)) throw std::domain_error("inverse_cdf: u must lie in [0, 1]");
   const double a = spec_.r_min, b = spec_.r_max;
@@ -193,20 +236,23 @@ double SizeDistribution::inverse_cdf(double u) const {
   if (u == 1.0) return b;
   if (spec_.kind == DistributionKind::Uniform) return std::min(a + u * (b - a), b);
 
-  // Newton on the closed-form CDF, kept inside a bracket [lo, hi] that always holds the
-  // root; a step that leaves it is replaced by bisection.
-  double lo = a, hi = b, x = a + u * (b - a);
+  // Halley's method on the closed-form CDF, kept inside a bracket [lo, hi] that always
+  // holds the root; a step that leaves it is replaced by bisection.
+  double lo = a, hi = b, x = starting_guess(u);
   for (int iteration = 0; iteration < 200; ++iteration) {
     const double residual = (raw_primitive(x) - primitive_min_) / mass_ - u;
     if (residual == 0.0) return x;
     (residual < 0.0 ? lo : hi) = x;
     const double slope = raw_pdf(x) / mass_;
-    const double newton = x - residual / slope;
-    const bool inside = newton > lo && newton < hi;  // false for a NaN or infinite step
-    // The residual cannot get below the rounding of the CDF (~eps); one last Newton step
-    // from there puts r within a few ulp.
-    if (std::abs(residual) <= 2.0 * kEps) return inside ? newton : x;
-    const double next = inside ? newton : 0.5 * (lo + hi);
+    const double halley = x - residual / (slope - 0.5 * residual * raw_pdf_log_slope(x));
+    const double step = halley - x;
+    const bool inside = halley > lo && halley < hi;  // false for a NaN or infinite step
+    // The residual cannot get below the rounding of the CDF (~eps): the step from there is
+    // the last one. Halley's error is cubic in the previous one, so after a step below
+    // 1e-7·x (and a pdf that varies on the scale of x) the new point is exact to rounding.
+    if (inside && (std::abs(residual) <= 2.0 * kEps || std::abs(step) <= 1e-7 * x)) return halley;
+    if (std::abs(residual) <= 2.0 * kEps) return x;
+    const double next = inside ? halley : 0.5 * (lo + hi);
     if (std::abs(next - x) <= 2.0 * kEps * x || hi - lo <= 2.0 * kEps * hi) return next;
     x = next;
   }

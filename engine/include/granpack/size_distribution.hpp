@@ -50,6 +50,8 @@ class SizeDistribution {
   // Untruncated density and a primitive of it; truncation divides by mass_.
   double raw_pdf(double r) const;
   double raw_primitive(double r) const;
+  double raw_pdf_log_slope(double r) const;  // d ln(raw_pdf)/dr
+  double starting_guess(double u) const;
 
   SizeDistributionSpec spec_;
   // Which primitive the truncated CDF is built from (Φ or −Q for the Gaussian, −erf or erfc
