@@ -1,0 +1,91 @@
+#include "api_client.hpp"
+
+#include <cstdlib>
+#include <httplib.h>
+
+namespace granpack::service {
+
+using nlohmann::json;
+
+namespace {
+
+std::string normalise_url(std::string url) {
+  while (!url.empty() && url.back() == '/') url.pop_back();
+  if (url.find("://") == std::string::npos) url = std::string("http://").append(url);
+  const auto host_start = url.find("://") + 3;
+  if (url.find(':', host_start) == std::string::npos) url.append(":").append(std::to_string(kDefaultPort));
+  return url;
+}
+
+}  // namespace
+
+std::string default_server_url() {
+  if (const char* env = std::getenv("GRANPACK_SERVER"); env && *env) return normalise_url(env);
+  return "http://127.0.0.1:" + std::to_string(kDefaultPort);
+}
+
+ApiClient::ApiClient(std::string base_url, double timeout_seconds)
+    : url_(normalise_url(std::move(base_url))), timeout_seconds_(timeout_seconds) {}
+
+ApiResponse ApiClient::request(const std::string& method, const std::string& path, const std::optional<json>& body) {
+  // A fresh connection per request keeps the client safe to share between threads.
+  httplib::Client client(url_);
+  if (!client.is_valid()) {
+    throw ApiError(ApiError::Kind::Unreachable, 0, "", "", "not a usable server address: " + url_);
+  }
+  const auto seconds = static_cast<time_t>(timeout_seconds_);
+  const auto micros = static_cast<time_t>((timeout_seconds_ - static_cast<double>(seconds)) * 1e6);
+  client.set_connection_timeout(seconds < 5 ? seconds : 5, seconds < 5 ? micros : 0);
+  client.set_read_timeout(seconds, micros);
+  client.set_write_timeout(seconds, micros);
+
+  httplib::Result result{nullptr, httplib::Error::Unknown};
+  if (method == "GET") {
+    result = client.Get(path);
+  } else if (method == "POST") {
+    result = client.Post(path, body ? body->dump() : std::string("{}"), "application/json");
+  } else {
+    throw std::invalid_argument("unsupported method " + method);
+  }
+  if (!result) {
+    throw ApiError(ApiError::Kind::Unreachable, 0, "", httplib::to_string(result.error()),
+                   "cannot reach the granpack server at " + url_ + " (" + httplib::to_string(result.error()) + ")");
+  }
+  ApiResponse response;
+  response.status = result->status;
+  if (!result->body.empty()) {
+    try {
+      response.body = json::parse(result->body);
+    } catch (const json::parse_error&) {
+      throw ApiError(ApiError::Kind::BadResponse, result->status, "", result->body.substr(0, 200),
+                     url_ + path + " answered " + std::to_string(result->status) + " with a body that is not JSON");
+    }
+  }
+  return response;
+}
+
+namespace {
+
+json checked(const ApiResponse& response, const std::string& path) {
+  if (response.status < 400) return response.body;
+  std::string error = "HTTP " + std::to_string(response.status);
+  std::string field, detail;
+  if (response.body.is_object()) {
+    if (response.body.contains("error") && response.body["error"].is_string()) error = response.body["error"];
+    if (response.body.contains("field") && response.body["field"].is_string()) field = response.body["field"];
+    if (response.body.contains("detail") && response.body["detail"].is_string()) detail = response.body["detail"];
+  }
+  std::string message = error;
+  if (!field.empty()) message += ": " + field;
+  if (!detail.empty()) message += (field.empty() ? ": " : " ") + detail;
+  (void)path;
+  throw ApiError(ApiError::Kind::Http, response.status, field, detail, message);
+}
+
+}  // namespace
+
+json ApiClient::get(const std::string& path) { return checked(request("GET", path, std::nullopt), path); }
+
+json ApiClient::post(const std::string& path, const json& body) { return checked(request("POST", path, body), path); }
+
+}  // namespace granpack::service

@@ -1,0 +1,304 @@
+#include "http_api.hpp"
+
+#include <map>
+#include <regex>
+#include <spdlog/spdlog.h>
+
+#include "granpack/errors.hpp"
+#include "granpack/simulation.hpp"
+#include "result_codec.hpp"
+#include "service.hpp"
+#include "sqlite_db.hpp"
+
+// After the engine headers: <resolv.h>, pulled in by httplib.h, defines a macro `_res` that
+// collides with a parameter name inside Eigen.
+#include <httplib.h>
+
+namespace granpack::service {
+
+using nlohmann::json;
+
+const std::vector<Route>& api_routes() {
+  static const std::vector<Route> routes = {
+      {"GET", "/v1/health"},
+      {"POST", "/v1/sweeps"},
+      {"GET", "/v1/sweeps"},
+      {"GET", "/v1/sweeps/{id}"},
+      {"GET", "/v1/sweeps/{id}/runs"},
+      {"GET", "/v1/sweeps/{id}/results"},
+      {"POST", "/v1/sweeps/{id}/cancel"},
+      {"GET", "/v1/runs/{id}"},
+      {"GET", "/v1/runs/{id}/series"},
+      {"GET", "/v1/runs/{id}/rdf"},
+      {"POST", "/v1/workers/claim"},
+      {"POST", "/v1/runs/{id}/heartbeat"},
+      {"POST", "/v1/runs/{id}/result"},
+      {"POST", "/v1/runs/{id}/fail"},
+      {"POST", "/v1/runs/{id}/release"},
+  };
+  return routes;
+}
+
+namespace {
+
+json error_body(const std::string& error, const std::string& field, const std::string& detail) {
+  return {{"error", error}, {"field", field}, {"detail", detail}};
+}
+
+void send(httplib::Response& res, int status, const json& body) {
+  res.status = status;
+  res.set_content(body.dump(), "application/json");
+}
+
+std::int64_t id_of(const httplib::Request& req) {
+  try {
+    return std::stoll(req.matches[1].str());
+  } catch (const std::exception&) {
+    throw NotFound("id", "no such id: " + req.matches[1].str());
+  }
+}
+
+json body_of(const httplib::Request& req) {
+  if (req.body.empty()) throw InputError("", "the request body is empty; a JSON object is expected");
+  try {
+    return json::parse(req.body);
+  } catch (const json::parse_error& e) {
+    throw InputError("", std::string("the body is not valid JSON: ") + e.what());
+  }
+}
+
+std::string worker_of(const json& body) {
+  if (!body.is_object() || !body.contains("worker") || !body["worker"].is_string() ||
+      body["worker"].get<std::string>().empty()) {
+    throw InputError("worker", "a non-empty worker name is required");
+  }
+  return body["worker"].get<std::string>();
+}
+
+// Runs a handler and turns the service's exceptions into the API's error documents.
+template <class F>
+httplib::Server::Handler guarded(const char* what, F&& f) {
+  return [what, f = std::forward<F>(f)](const httplib::Request& req, httplib::Response& res) {
+    try {
+      f(req, res);
+    } catch (const NotFound& e) {
+      send(res, 404, error_body("not found", e.field(), e.what()));
+    } catch (const Conflict& e) {
+      send(res, 409, error_body("conflict", e.field(), e.what()));
+    } catch (const InputError& e) {
+      send(res, 400, error_body(std::string("invalid ") + what, e.field(), e.detail()));
+    } catch (const DatabaseError& e) {
+      spdlog::error("{} {}: {}", req.method, req.path, e.what());
+      send(res, 503, error_body("store unavailable", "", e.what()));
+    } catch (const std::exception& e) {
+      spdlog::error("{} {}: {}", req.method, req.path, e.what());
+      send(res, 500, error_body("internal error", "", e.what()));
+    }
+  };
+}
+
+std::string route_regex(const std::string& path) {
+  return std::regex_replace(path, std::regex(R"(\{id\})"), R"((\d+))");
+}
+
+}  // namespace
+
+ApiServer::ApiServer(Service& service, HttpOptions options, std::function<json()> health_extra)
+    : service_(service),
+      options_(std::move(options)),
+      health_extra_(std::move(health_extra)),
+      server_(std::make_unique<httplib::Server>()),
+      started_at_(unix_now()) {
+  server_->set_payload_max_length(options_.max_body_bytes);
+  server_->set_keep_alive_timeout(2);
+  install_routes();
+}
+
+ApiServer::~ApiServer() { stop(); }
+
+void ApiServer::install_routes() {
+  using Handler = std::function<void(const httplib::Request&, httplib::Response&)>;
+  std::map<std::string, Handler> handlers;
+  const auto on = [&](const std::string& method, const std::string& path, const char* what, auto&& f) {
+    handlers[method + " " + path] = guarded(what, std::forward<decltype(f)>(f));
+  };
+
+  on("GET", "/v1/health", "request", [this](const httplib::Request&, httplib::Response& res) {
+    json doc = {{"status", "ok"},
+                {"engine_version", engine_version()},
+                {"schema_version", service_.store().schema_version()},
+                {"db", service_.store().path()},
+                {"uptime_seconds", unix_now() - started_at_},
+                {"queue", service_.queue_summary()}};
+    if (health_extra_) {
+      for (const auto& item : health_extra_().items()) doc[item.key()] = item.value();
+    }
+    send(res, 200, doc);
+  });
+  on("POST", "/v1/sweeps", "sweep", [this](const httplib::Request& req, httplib::Response& res) {
+    if (req.body.size() > options_.max_body_bytes) {
+      send(res, 413, error_body("payload too large", "", "the body exceeds " + std::to_string(options_.max_body_bytes) + " bytes"));
+      return;
+    }
+    const json created = service_.submit(body_of(req));
+    res.set_header("Location", created["href"].get<std::string>());
+    send(res, 201, created);
+  });
+  on("GET", "/v1/sweeps", "request",
+     [this](const httplib::Request&, httplib::Response& res) { send(res, 200, service_.list_sweeps()); });
+  on("GET", "/v1/sweeps/{id}", "request", [this](const httplib::Request& req, httplib::Response& res) {
+    send(res, 200, service_.sweep_status(id_of(req)));
+  });
+  on("GET", "/v1/sweeps/{id}/runs", "request", [this](const httplib::Request& req, httplib::Response& res) {
+    send(res, 200, service_.sweep_runs(id_of(req)));
+  });
+  on("GET", "/v1/sweeps/{id}/results", "request", [this](const httplib::Request& req, httplib::Response& res) {
+    send(res, 200, service_.sweep_results(id_of(req)));
+  });
+  on("POST", "/v1/sweeps/{id}/cancel", "request", [this](const httplib::Request& req, httplib::Response& res) {
+    send(res, 200, service_.cancel(id_of(req)));
+  });
+  on("GET", "/v1/runs/{id}", "request", [this](const httplib::Request& req, httplib::Response& res) {
+    send(res, 200, service_.run_detail(id_of(req)));
+  });
+  on("GET", "/v1/runs/{id}/series", "request", [this](const httplib::Request& req, httplib::Response& res) {
+    std::optional<int> max_points;
+    if (req.has_param("max_points")) {
+      const std::string text = req.get_param_value("max_points");
+      try {
+        std::size_t used = 0;
+        const long v = std::stol(text, &used);
+        if (used != text.size() || v < 1 || v > 10'000'000) throw std::out_of_range(text);
+        max_points = static_cast<int>(v);
+      } catch (const std::exception&) {
+        throw InputError("max_points", "'" + text + "' is not a whole number from 1 to 10000000");
+      }
+    }
+    send(res, 200, service_.run_series(id_of(req), max_points));
+  });
+  on("GET", "/v1/runs/{id}/rdf", "request", [this](const httplib::Request& req, httplib::Response& res) {
+    send(res, 200, service_.run_rdf(id_of(req)));
+  });
+
+  // ---- worker endpoints (design.md §7): remote workers never touch the database.
+  on("POST", "/v1/workers/claim", "claim", [this](const httplib::Request& req, httplib::Response& res) {
+    const json body = body_of(req);
+    const std::string worker = worker_of(body);
+    if (worker.rfind("local-", 0) == 0) throw InputError("worker", "names starting with 'local-' belong to the server");
+    const std::string host = body.contains("host") && body["host"].is_string() ? body["host"].get<std::string>() : "";
+    const auto claimed = service_.claim(worker, host);
+    if (!claimed) {
+      res.status = 204;
+      return;
+    }
+    send(res, 200,
+         {{"run_id", claimed->run_id},
+          {"sweep_id", claimed->sweep_id},
+          {"seed", claimed->seed},
+          {"attempt", claimed->attempt},
+          {"scene", json::parse(claimed->scene_json)},
+          {"lease_seconds", service_.lease_seconds()},
+          {"lease_expires_at", claimed->lease_expires_at}});
+  });
+  on("POST", "/v1/runs/{id}/heartbeat", "heartbeat", [this](const httplib::Request& req, httplib::Response& res) {
+    const json body = body_of(req);
+    const std::string worker = worker_of(body);
+    const double progress = body.contains("progress") && body["progress"].is_number() ? body["progress"].get<double>() : 0.0;
+    std::optional<double> eta;
+    if (body.contains("eta_seconds") && body["eta_seconds"].is_number()) eta = body["eta_seconds"].get<double>();
+    const auto outcome = service_.heartbeat(id_of(req), worker, progress, eta);
+    if (outcome == HeartbeatOutcome::NotFound) throw NotFound("id", "no run " + req.matches[1].str());
+    const bool go_on = outcome == HeartbeatOutcome::Continue;
+    send(res, 200,
+         {{"continue", go_on},
+          {"lease_seconds", service_.lease_seconds()},
+          {"reason", go_on ? "" : "the run is no longer leased to this worker (cancelled, expired or finished)"}});
+  });
+  on("POST", "/v1/runs/{id}/result", "result", [this](const httplib::Request& req, httplib::Response& res) {
+    const json body = body_of(req);
+    const std::string worker = worker_of(body);
+    if (!body.contains("result")) throw InputError("result", "is required");
+    const StoredResult result = stored_result_from_wire(body["result"]);
+    const auto outcome = service_.complete(id_of(req), worker, result);
+    const char* names[] = {"stored", "already_done", "discarded", "not_found"};
+    if (outcome == CompleteOutcome::NotFound) throw NotFound("id", "no run " + req.matches[1].str());
+    send(res, 200, {{"outcome", names[static_cast<int>(outcome)]}, {"stored", outcome == CompleteOutcome::Stored}});
+  });
+  on("POST", "/v1/runs/{id}/fail", "failure report", [this](const httplib::Request& req, httplib::Response& res) {
+    const json body = body_of(req);
+    const std::string worker = worker_of(body);
+    if (!body.contains("error") || !body["error"].is_string()) throw InputError("error", "a string is required");
+    const bool retryable = body.contains("retryable") && body["retryable"].is_boolean() && body["retryable"].get<bool>();
+    const auto outcome = service_.fail(id_of(req), worker, body["error"].get<std::string>(), retryable);
+    const char* names[] = {"requeued", "failed", "ignored", "not_found"};
+    if (outcome == FailOutcome::NotFound) throw NotFound("id", "no run " + req.matches[1].str());
+    send(res, 200, {{"outcome", names[static_cast<int>(outcome)]}});
+  });
+  on("POST", "/v1/runs/{id}/release", "release", [this](const httplib::Request& req, httplib::Response& res) {
+    const json body = body_of(req);
+    const std::string worker = worker_of(body);
+    send(res, 200, {{"released", service_.release(id_of(req), worker)}});
+  });
+
+  for (const auto& route : api_routes()) {
+    auto it = handlers.find(route.method + " " + route.path);
+    if (it == handlers.end()) throw std::logic_error("no handler for " + route.method + " " + route.path);
+    const std::string pattern = route_regex(route.path);
+    if (route.method == "GET") {
+      server_->Get(pattern, it->second);
+    } else {
+      server_->Post(pattern, it->second);
+    }
+    handlers.erase(it);
+  }
+  if (!handlers.empty()) throw std::logic_error("handler without a route: " + handlers.begin()->first);
+
+  // Statuses httplib sets itself (unknown route, body too large) get the API's error shape.
+  const httplib::Server::HandlerWithResponse error_handler = [this](const httplib::Request& req,
+                                                                     httplib::Response& res) {
+    if (!res.body.empty()) return httplib::Server::HandlerResponse::Unhandled;
+    if (res.status == 413) {
+      send(res, 413, error_body("payload too large", "", "the body exceeds " + std::to_string(options_.max_body_bytes) + " bytes"));
+    } else if (res.status == 404) {
+      send(res, 404, error_body("not found", "path", "no route " + req.method + " " + req.path));
+    } else {
+      send(res, res.status, error_body("HTTP " + std::to_string(res.status), "", ""));
+    }
+    return httplib::Server::HandlerResponse::Handled;
+  };
+  server_->set_error_handler(error_handler);
+  server_->set_exception_handler([](const httplib::Request&, httplib::Response& res, std::exception_ptr ep) {
+    std::string what = "unknown exception";
+    try {
+      if (ep) std::rethrow_exception(ep);
+    } catch (const std::exception& e) {
+      what = e.what();
+    } catch (...) {
+    }
+    send(res, 500, error_body("internal error", "", what));
+  });
+}
+
+int ApiServer::bind() {
+  if (options_.port == 0) {
+    port_ = server_->bind_to_any_port(options_.host);
+    if (port_ < 0) throw std::runtime_error("cannot bind " + options_.host + " to any port");
+  } else {
+    if (!server_->bind_to_port(options_.host, options_.port)) {
+      throw std::runtime_error("cannot listen on " + options_.host + ":" + std::to_string(options_.port) +
+                               " (in use, or not an address of this machine)");
+    }
+    port_ = options_.port;
+  }
+  return port_;
+}
+
+void ApiServer::listen() { server_->listen_after_bind(); }
+
+bool ApiServer::running() const { return server_ && server_->is_running(); }
+
+void ApiServer::stop() {
+  if (server_) server_->stop();
+}
+
+}  // namespace granpack::service

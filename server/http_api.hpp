@@ -1,0 +1,58 @@
+#pragma once
+// The HTTP/JSON API under /v1 (schema/openapi.yaml). Routes only: every document comes from
+// the service. Errors are {"error", "field", "detail"} with 400 (bad input), 404 (no such
+// id or route), 409 (wrong state), 413 (body too large), 500/503.
+#include <cstddef>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+#include <nlohmann/json.hpp>
+
+namespace httplib {
+class Server;
+}
+
+namespace granpack::service {
+
+class Service;
+
+struct Route {
+  std::string method;  // "GET", "POST"
+  std::string path;    // OpenAPI template, e.g. "/v1/runs/{id}/series"
+};
+// Every route the server answers; a test checks it against schema/openapi.yaml.
+const std::vector<Route>& api_routes();
+
+struct HttpOptions {
+  std::string host = "127.0.0.1";
+  int port = 8750;  // 0: any free port
+  std::size_t max_body_bytes = 1 << 20;
+};
+
+class ApiServer {
+ public:
+  // `health_extra` adds fields to GET /v1/health (worker counts and the like).
+  ApiServer(Service& service, HttpOptions options, std::function<nlohmann::json()> health_extra = {});
+  ~ApiServer();
+  ApiServer(const ApiServer&) = delete;
+  ApiServer& operator=(const ApiServer&) = delete;
+
+  int bind();     // the port bound; throws std::runtime_error when the address is not available
+  void listen();  // serves until stop()
+  void stop();
+  int port() const { return port_; }
+  bool running() const;
+
+ private:
+  void install_routes();
+
+  Service& service_;
+  HttpOptions options_;
+  std::function<nlohmann::json()> health_extra_;
+  std::unique_ptr<httplib::Server> server_;
+  int port_ = 0;
+  double started_at_ = 0;
+};
+
+}  // namespace granpack::service

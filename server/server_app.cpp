@@ -1,0 +1,95 @@
+#include "server_app.hpp"
+
+#include <unistd.h>
+
+#include <spdlog/spdlog.h>
+
+namespace granpack::service {
+
+namespace {
+
+// Names the local workers of every server process; a restarted server recognises the
+// leases of its predecessor's local workers by this prefix.
+constexpr const char* kLocalWorkerPrefix = "local-";
+
+}  // namespace
+
+ServerApp::ServerApp(ServerOptions options) : options_(std::move(options)) {
+  if (!options_.executor) options_.executor = engine_executor();
+}
+
+ServerApp::~ServerApp() { stop(); }
+
+int ServerApp::start() {
+  store_ = std::make_unique<Store>(options_.db_path);
+  ServiceOptions service_options;
+  service_options.lease_seconds = options_.lease_seconds;
+  service_options.base_dir = options_.base_dir;
+  service_ = std::make_unique<Service>(*store_, service_options);
+
+  // Only one server runs on a database, so a lease held by a "local-" worker now belongs to
+  // a server that is gone: those runs go back to the queue (or fail, out of attempts).
+  if (const int taken = service_->expire_leases_with_prefix(kLocalWorkerPrefix); taken > 0) {
+    spdlog::info("took back {} run(s) leased by the local workers of a previous server", taken);
+  }
+
+  api_ = std::make_unique<ApiServer>(*service_, options_.http, [this] {
+    return nlohmann::json{{"workers", options_.workers}, {"workers_busy", pool_ ? pool_->busy() : 0},
+                          {"lease_seconds", options_.lease_seconds}};
+  });
+  port_ = api_->bind();
+
+  queue_ = std::make_unique<LocalQueue>(*service_);
+  WorkerPoolOptions pool_options;
+  pool_options.workers = options_.workers;
+  pool_options.heartbeat_interval = options_.heartbeat_interval;
+  pool_options.name_prefix = std::string(kLocalWorkerPrefix) + host_name() + "-" + std::to_string(::getpid());
+  pool_ = std::make_unique<WorkerPool>(*queue_, options_.executor, pool_options);
+  service_->set_work_listener([this] { pool_->wake(); });
+  pool_->start();
+
+  maintenance_thread_ = std::thread([this] {
+    std::unique_lock lock(stop_mutex_);
+    while (!stop_cv_.wait_for(lock, std::chrono::duration<double>(options_.maintenance_interval),
+                              [this] { return stopping_; })) {
+      lock.unlock();
+      try {
+        const ReapReport r = service_->reap();
+        if (r.requeued + r.failed > 0) {
+          spdlog::info("expired leases: {} run(s) back in the queue, {} out of attempts", r.requeued, r.failed);
+        }
+      } catch (const std::exception& e) {
+        spdlog::warn("lease maintenance: {}", e.what());
+      }
+      lock.lock();
+    }
+  });
+  http_thread_ = std::thread([this] { api_->listen(); });
+  // stop() can only interrupt a server that is already listening.
+  for (int i = 0; i < 500 && !api_->running(); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  started_ = true;
+  return port_;
+}
+
+void ServerApp::stop() {
+  if (!started_) return;
+  started_ = false;
+  {
+    std::lock_guard lock(stop_mutex_);
+    stopping_ = true;
+  }
+  stop_cv_.notify_all();
+  if (maintenance_thread_.joinable()) maintenance_thread_.join();
+  // Workers first: their last calls (giving leases back) go to the service directly.
+  if (pool_) pool_->stop();
+  if (service_) service_->set_work_listener({});
+  if (api_) api_->stop();
+  if (http_thread_.joinable()) http_thread_.join();
+}
+
+std::string ServerApp::url() const {
+  const std::string host = options_.http.host == "0.0.0.0" ? "127.0.0.1" : options_.http.host;
+  return "http://" + host + ":" + std::to_string(port_);
+}
+
+}  // namespace granpack::service

@@ -1,0 +1,60 @@
+#pragma once
+// The whole server in one object: store, service, local worker pool, lease maintenance and
+// the HTTP API. `granpack serve`, `granpack demo` and the tests all build one.
+#include <atomic>
+#include <condition_variable>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+
+#include "http_api.hpp"
+#include "service.hpp"
+#include "store.hpp"
+#include "worker.hpp"
+
+namespace granpack::service {
+
+struct ServerOptions {
+  std::string db_path = "granpack.db";
+  int workers = 1;                 // local worker threads (0: remote workers only)
+  HttpOptions http;
+  double lease_seconds = 30.0;
+  double heartbeat_interval = 2.0;
+  double maintenance_interval = 1.0;  // [s] between sweeps for expired leases
+  std::string base_dir = ".";
+  RunExecutor executor;            // empty: the engine's run_scene
+};
+
+class ServerApp {
+ public:
+  explicit ServerApp(ServerOptions options);
+  ~ServerApp();
+  ServerApp(const ServerApp&) = delete;
+  ServerApp& operator=(const ServerApp&) = delete;
+
+  // Opens the store, takes back the leases of a previous server's local workers, binds the
+  // address, starts the workers, the maintenance thread and the HTTP thread. Returns the port.
+  int start();
+  void stop();
+  std::string url() const;
+  Service& service() { return *service_; }
+  Store& store() { return *store_; }
+  const ServerOptions& options() const { return options_; }
+
+ private:
+  ServerOptions options_;
+  std::unique_ptr<Store> store_;
+  std::unique_ptr<Service> service_;
+  std::unique_ptr<LocalQueue> queue_;
+  std::unique_ptr<WorkerPool> pool_;
+  std::unique_ptr<ApiServer> api_;
+  std::thread http_thread_, maintenance_thread_;
+  std::mutex stop_mutex_;
+  std::condition_variable stop_cv_;
+  bool stopping_ = false;
+  bool started_ = false;
+  int port_ = 0;
+};
+
+}  // namespace granpack::service

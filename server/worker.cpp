@@ -1,0 +1,286 @@
+#include "worker.hpp"
+
+#include <unistd.h>
+
+#include <chrono>
+#include <spdlog/spdlog.h>
+
+#include "api_client.hpp"
+#include "granpack/errors.hpp"
+#include "granpack/scene.hpp"
+#include "result_codec.hpp"
+#include "service.hpp"
+
+namespace granpack::service {
+
+using nlohmann::json;
+
+RunExecutor engine_executor() {
+  return [](const Scene& scene, std::uint64_t seed, const RunControl& control) { return run_scene(scene, seed, control); };
+}
+
+std::string host_name() {
+  char buffer[256] = {};
+  if (gethostname(buffer, sizeof buffer - 1) != 0) return "unknown-host";
+  return buffer;
+}
+
+// ---- LocalQueue
+
+LocalQueue::LocalQueue(Service& service) : service_(service), host_(host_name()) {}
+
+std::optional<ClaimedRun> LocalQueue::claim(const std::string& worker) { return service_.claim(worker, host_); }
+
+HeartbeatOutcome LocalQueue::heartbeat(std::int64_t run_id, const std::string& worker, double progress,
+                                       std::optional<double> eta_seconds) {
+  return service_.heartbeat(run_id, worker, progress, eta_seconds);
+}
+
+void LocalQueue::complete(std::int64_t run_id, const std::string& worker, const StoredResult& result) {
+  service_.complete(run_id, worker, result);
+}
+
+void LocalQueue::fail(std::int64_t run_id, const std::string& worker, const std::string& error, bool retryable) {
+  service_.fail(run_id, worker, error, retryable);
+}
+
+void LocalQueue::release(std::int64_t run_id, const std::string& worker) { service_.release(run_id, worker); }
+
+// ---- HttpQueue
+
+HttpQueue::HttpQueue(std::string server_url, double retry_seconds)
+    : client_(std::make_unique<ApiClient>(std::move(server_url), 60.0)), retry_seconds_(retry_seconds), host_(host_name()) {}
+
+HttpQueue::~HttpQueue() = default;
+
+std::optional<ClaimedRun> HttpQueue::claim(const std::string& worker) {
+  const ApiResponse response = client_->request("POST", "/v1/workers/claim", json{{"worker", worker}, {"host", host_}});
+  if (response.status == 204) return std::nullopt;
+  if (response.status != 200 || !response.body.is_object()) {
+    throw ApiError(ApiError::Kind::Http, response.status, "", "", "claim answered HTTP " + std::to_string(response.status));
+  }
+  const json& b = response.body;
+  ClaimedRun c;
+  c.run_id = b.at("run_id").get<std::int64_t>();
+  c.sweep_id = b.at("sweep_id").get<std::int64_t>();
+  c.scene_json = b.at("scene").dump();
+  c.seed = b.at("seed").get<std::uint64_t>();
+  c.attempt = b.at("attempt").get<int>();
+  c.lease_expires_at = b.at("lease_expires_at").get<double>();
+  return c;
+}
+
+HeartbeatOutcome HttpQueue::heartbeat(std::int64_t run_id, const std::string& worker, double progress,
+                                      std::optional<double> eta_seconds) {
+  const ApiResponse response =
+      client_->request("POST", "/v1/runs/" + std::to_string(run_id) + "/heartbeat",
+                       json{{"worker", worker}, {"progress", progress}, {"eta_seconds", eta_seconds ? json(*eta_seconds) : json(nullptr)}});
+  if (response.status == 404) return HeartbeatOutcome::NotFound;
+  if (response.status != 200) {
+    throw ApiError(ApiError::Kind::Http, response.status, "", "", "heartbeat answered HTTP " + std::to_string(response.status));
+  }
+  return response.body.value("continue", false) ? HeartbeatOutcome::Continue : HeartbeatOutcome::Stop;
+}
+
+void HttpQueue::complete(std::int64_t run_id, const std::string& worker, const StoredResult& result) {
+  const json body = {{"worker", worker}, {"result", to_wire(result)}};
+  const auto give_up = std::chrono::steady_clock::now() + std::chrono::duration<double>(retry_seconds_);
+  double wait = 1.0;
+  while (true) {
+    try {
+      const ApiResponse response = client_->request("POST", "/v1/runs/" + std::to_string(run_id) + "/result", body);
+      if (response.status < 500) {
+        if (response.status >= 400) {
+          spdlog::warn("run {}: the server refused the result (HTTP {}): {}", run_id, response.status,
+                       response.body.is_null() ? std::string() : response.body.dump());
+        }
+        return;
+      }
+      spdlog::warn("run {}: handing in the result answered HTTP {}; retrying", run_id, response.status);
+    } catch (const ApiError& e) {
+      if (e.kind() != ApiError::Kind::Unreachable) throw;
+      spdlog::warn("run {}: {}; retrying in {:.0f} s", run_id, e.what(), wait);
+    }
+    if (std::chrono::steady_clock::now() > give_up) {
+      spdlog::error("run {}: giving up handing in its result; the server will run it again", run_id);
+      return;
+    }
+    std::this_thread::sleep_for(std::chrono::duration<double>(wait));
+    wait = std::min(wait * 2, 30.0);
+  }
+}
+
+void HttpQueue::fail(std::int64_t run_id, const std::string& worker, const std::string& error, bool retryable) {
+  client_->request("POST", "/v1/runs/" + std::to_string(run_id) + "/fail",
+                   json{{"worker", worker}, {"error", error}, {"retryable", retryable}});
+}
+
+void HttpQueue::release(std::int64_t run_id, const std::string& worker) {
+  client_->request("POST", "/v1/runs/" + std::to_string(run_id) + "/release", json{{"worker", worker}});
+}
+
+// ---- WorkerPool
+
+WorkerPool::WorkerPool(QueueClient& queue, RunExecutor executor, WorkerPoolOptions options)
+    : queue_(queue), executor_(std::move(executor)), options_(std::move(options)) {
+  for (int k = 0; k < options_.workers; ++k) {
+    auto slot = std::make_unique<Slot>();
+    slot->name = options_.name_prefix + "-" + std::to_string(k);
+    slots_.push_back(std::move(slot));
+  }
+}
+
+WorkerPool::~WorkerPool() { stop(); }
+
+void WorkerPool::start() {
+  if (started_) return;
+  started_ = true;
+  for (auto& slot : slots_) {
+    Slot& s = *slot;
+    s.thread = std::thread([this, &s] { work(s); });
+  }
+  heartbeat_thread_ = std::thread([this] {
+    while (sleep_for(options_.heartbeat_interval)) renew_leases();
+  });
+}
+
+void WorkerPool::stop() {
+  if (!started_) return;
+  stopping_ = true;
+  wake();
+  for (auto& slot : slots_) {
+    if (slot->thread.joinable()) slot->thread.join();
+  }
+  if (heartbeat_thread_.joinable()) heartbeat_thread_.join();
+  started_ = false;
+}
+
+void WorkerPool::wake() {
+  {
+    std::lock_guard lock(wake_mutex_);
+    ++wake_generation_;
+  }
+  wake_cv_.notify_all();
+}
+
+int WorkerPool::busy() const {
+  int n = 0;
+  for (const auto& slot : slots_) {
+    std::lock_guard lock(slot->mutex);
+    if (slot->run_id) ++n;
+  }
+  return n;
+}
+
+bool WorkerPool::sleep_for(double seconds) {
+  std::unique_lock lock(wake_mutex_);
+  const std::uint64_t generation = wake_generation_;
+  wake_cv_.wait_for(lock, std::chrono::duration<double>(seconds),
+                    [&] { return stopping_.load() || wake_generation_ != generation; });
+  return !stopping_.load();
+}
+
+void WorkerPool::work(Slot& slot) {
+  while (!stopping_) {
+    std::optional<ClaimedRun> claimed;
+    try {
+      claimed = queue_.claim(slot.name);
+    } catch (const std::exception& e) {
+      spdlog::warn("{}: claiming a run failed: {}", slot.name, e.what());
+    }
+    if (!claimed) {
+      sleep_for(options_.idle_poll);
+      continue;
+    }
+    execute(slot, *claimed);
+  }
+}
+
+void WorkerPool::execute(Slot& slot, const ClaimedRun& claimed) {
+  {
+    std::lock_guard lock(slot.mutex);
+    slot.run_id = claimed.run_id;
+    slot.progress = Progress{};
+    slot.cancel = false;
+  }
+  spdlog::info("{}: run {} (sweep {}, attempt {})", slot.name, claimed.run_id, claimed.sweep_id, claimed.attempt);
+
+  // A queue call that throws (server unreachable) leaves the lease to expire: the run is
+  // then leased again, which is safe because results are accepted once.
+  const auto report = [&](const char* what, auto&& call) {
+    try {
+      call();
+    } catch (const std::exception& e) {
+      spdlog::warn("{}: run {}: {} failed: {}", slot.name, claimed.run_id, what, e.what());
+    }
+  };
+
+  std::optional<StoredResult> result;
+  try {
+    const Scene scene = parse_scene(json::parse(claimed.scene_json));
+    RunControl control;
+    control.on_progress = [&slot](const Progress& p) {
+      std::lock_guard lock(slot.mutex);
+      slot.progress = p;
+    };
+    control.cancelled = [this, &slot] { return slot.cancel.load() || stopping_.load(); };
+    control.progress_interval = std::min(1.0, options_.heartbeat_interval / 2);
+    const RunResult r = executor_(scene, claimed.seed, control);
+    result = stored_result_from(r, queue_.host(), slot.name);
+  } catch (const Cancelled&) {
+    if (stopping_ && !slot.cancel) {
+      spdlog::info("{}: run {} interrupted by shutdown; lease given back", slot.name, claimed.run_id);
+      report("giving back the lease", [&] { queue_.release(claimed.run_id, slot.name); });
+    } else {
+      spdlog::info("{}: run {} stopped (cancelled or no longer leased here)", slot.name, claimed.run_id);
+    }
+  } catch (const InputError& e) {
+    report("reporting the failure", [&] { queue_.fail(claimed.run_id, slot.name, std::string("input error: ") + e.what(), false); });
+  } catch (const SimulationError& e) {
+    report("reporting the failure",
+           [&] { queue_.fail(claimed.run_id, slot.name, std::string("simulation error: ") + e.what(), false); });
+  } catch (const std::exception& e) {
+    report("reporting the failure", [&] { queue_.fail(claimed.run_id, slot.name, e.what(), true); });
+  }
+
+  if (result) {
+    try {
+      queue_.complete(claimed.run_id, slot.name, *result);
+      ++completed_;
+    } catch (const InputError& e) {
+      report("reporting the failure",
+             [&] { queue_.fail(claimed.run_id, slot.name, std::string("result refused: ") + e.what(), false); });
+    } catch (const std::exception& e) {
+      spdlog::warn("{}: run {}: handing in the result failed: {}", slot.name, claimed.run_id, e.what());
+    }
+  }
+
+  std::lock_guard lock(slot.mutex);
+  slot.run_id.reset();
+}
+
+void WorkerPool::renew_leases() {
+  for (auto& slot : slots_) {
+    std::optional<std::int64_t> run_id;
+    Progress progress;
+    {
+      std::lock_guard lock(slot->mutex);
+      run_id = slot->run_id;
+      progress = slot->progress;
+    }
+    if (!run_id || slot->cancel) continue;
+    try {
+      const auto outcome = queue_.heartbeat(*run_id, slot->name, progress.fraction_done,
+                                            progress.eta_seconds > 0 ? std::optional<double>(progress.eta_seconds)
+                                                                     : std::nullopt);
+      if (outcome != HeartbeatOutcome::Continue) {
+        std::lock_guard lock(slot->mutex);
+        if (slot->run_id == run_id) slot->cancel = true;
+      }
+    } catch (const std::exception& e) {
+      spdlog::warn("{}: renewing the lease of run {} failed: {}", slot->name, *run_id, e.what());
+    }
+  }
+}
+
+}  // namespace granpack::service
