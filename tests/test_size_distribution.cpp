@@ -111,7 +111,8 @@ TEST(SizeDistribution, MomentsOfOneMillionDrawsMatchQuadrature) {
   // standard errors of the estimate it cannot be promised honestly, and the tolerance is
   // 4 standard errors instead (a 6e-5 chance of a false failure per quantity). At n = 1e6
   // this is the case for all three quantities of all four distributions: SE of the mean
-  // 1.3–1.7e-3 um, of δ 2.2–2.9e-4, of S 1.4–1.8e-3 (S to 3 decimals would need ~2e7 draws).
+  // 1.3–1.7e-3 um, of δ 2.2–2.9e-4, of S 1.4–1.8e-3 (S within ±0.0005 at 4 SE would need
+  // ~1.5e8 draws).
   // The SEs were cross-checked against the spread over 30 seeds (agreement within 10 %).
   for (const std::string& name : kPaperNames) {
     SCOPED_TRACE(name);
