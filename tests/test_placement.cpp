@@ -41,12 +41,12 @@ Packing reference_placement(const Box& box, int n, const SizeDistribution& dist,
   Packing p;
   while (p.size() < static_cast<std::size_t>(n)) {
     const double r = dist.sample(rng);
-    const double x = rng.uniform(0.0, box.lx);  // one statement each: x, y, z in that order
-    const double y = rng.uniform(0.0, box.ly);
-    const double z = rng.uniform(0.0, box.lz);
+    // Centre uniform where the sphere clears the walls; one statement each: x, y, z in order.
+    const double x = rng.uniform(r, box.lx - r);
+    const double y = rng.uniform(r, box.ly - r);
+    const double z = rng.uniform(r, box.lz - r);
     const Vec3 c(x, y, z);
-    bool rejected = c.x() < r || c.y() < r || c.z() < r || c.x() > box.lx - r || c.y() > box.ly - r ||
-                    c.z() > box.lz - r;
+    bool rejected = !(2 * r < box.lx && 2 * r < box.ly && 2 * r < box.lz);
     for (std::size_t j = 0; j < p.size() && !rejected; ++j) {
       const double contact = r + p.radius[j];
       rejected = (c - p.position[j]).squaredNorm() < contact * contact;
@@ -127,8 +127,8 @@ TEST(Placement, SameSeedSamePackingDifferentSeedDifferent) {
 TEST(Placement, PaperGaussianSceneInitialPackingFraction) {
   // Target 0.355 ± 0.01: design.md §5.7 measured 0.355–0.363 and the paper quotes 0.36.
   // Single seeds scatter by ~0.004 (sd), so the average of 8 seeds (sd ~0.0015) is compared.
-  // Centres drawn in the whole box (walls reject large spheres more often) give ~0.351;
-  // drawing centres only where the sphere clears the walls gives ~0.362.
+  // Centres are drawn only where the sphere clears the walls (~0.362); drawing them in the
+  // whole box and rejecting wall overlaps would give ~0.351.
   const SizeDistribution dist(named_distribution("gaussian"));
   double sum = 0;
   const int seeds = 8;

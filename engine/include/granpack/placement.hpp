@@ -17,9 +17,9 @@ struct PlacementResult {
 };
 
 // Places n non-overlapping spheres in the box. Each try draws a radius from `dist`
-// (one rng.uniform_open()), then a centre uniformly in the whole box (x, y, z: one
-// rng.uniform() each); it is rejected if the sphere crosses a wall or overlaps a placed
-// sphere (touching is allowed), and then both are drawn again. The result depends only on
+// (one rng.uniform_open()), then a centre uniformly where that sphere clears the walls,
+// [r, L − r] on each axis (x, y, z: one rng.uniform() each); it is rejected if the sphere
+// overlaps a placed sphere (touching is allowed), and then both are drawn again. The result depends only on
 // the rng's state. Throws InputError("n", ...) for n < 0 or when n spheres are not placed
 // within max_tries tries, and InputError("box.l*", ...) for a non-positive box side.
 PlacementResult place_spheres(const Box& box, int n, const SizeDistribution& dist, Rng& rng,
