@@ -121,6 +121,12 @@ void HttpQueue::release(std::int64_t run_id, const std::string& worker) {
 
 // ---- WorkerPool
 
+namespace {
+double steady_seconds() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+}  // namespace
+
 WorkerPool::WorkerPool(QueueClient& queue, RunExecutor executor, WorkerPoolOptions options)
     : queue_(queue), executor_(std::move(executor)), options_(std::move(options)) {
   for (int k = 0; k < options_.workers; ++k) {
@@ -135,6 +141,7 @@ WorkerPool::~WorkerPool() { stop(); }
 void WorkerPool::start() {
   if (started_) return;
   started_ = true;
+  last_busy_ = steady_seconds();
   for (auto& slot : slots_) {
     Slot& s = *slot;
     s.thread = std::thread([this, &s] { work(s); });
@@ -161,6 +168,11 @@ void WorkerPool::wake() {
     ++wake_generation_;
   }
   wake_cv_.notify_all();
+}
+
+double WorkerPool::seconds_idle() const {
+  if (busy() > 0) return 0.0;
+  return steady_seconds() - last_busy_.load();
 }
 
 int WorkerPool::busy() const {
@@ -255,6 +267,7 @@ void WorkerPool::execute(Slot& slot, const ClaimedRun& claimed) {
     }
   }
 
+  last_busy_ = steady_seconds();
   std::lock_guard lock(slot.mutex);
   slot.run_id.reset();
 }

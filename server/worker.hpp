@@ -99,6 +99,8 @@ class WorkerPool {
   int size() const { return static_cast<int>(slots_.size()); }
   int busy() const;
   std::int64_t completed() const { return completed_.load(); }
+  // Seconds since a worker last held a run (0 while any does).
+  double seconds_idle() const;
 
  private:
   struct Slot {
@@ -121,6 +123,7 @@ class WorkerPool {
   std::thread heartbeat_thread_;
   std::atomic<bool> stopping_{false};
   std::atomic<std::int64_t> completed_{0};
+  std::atomic<double> last_busy_{0.0};  // steady-clock seconds
   std::mutex wake_mutex_;
   std::condition_variable wake_cv_;
   std::uint64_t wake_generation_ = 0;
