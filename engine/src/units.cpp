@@ -1,5 +1,6 @@
 #include "granpack/units.hpp"
 
+#include <algorithm>
 #include <array>
 #include <charconv>
 #include <cmath>
@@ -13,37 +14,39 @@ namespace {
 struct UnitEntry {
   const char* name;
   Dimension dimension;
-  double factor;  // SI value of one unit
+  int exponent;  // one unit is 10^exponent SI units
 };
 
 // Plain (ASCII) spellings only; micro signs and superscripts are folded to these first.
+// Every factor is a power of ten, so "0.05 us" can be read as the decimal 0.05e-6 itself and
+// gives the same double as the SI number written out.
 constexpr std::array<UnitEntry, 26> kUnits{{
-    {"m", Dimension::Length, 1.0},
-    {"mm", Dimension::Length, 1e-3},
-    {"um", Dimension::Length, 1e-6},
-    {"nm", Dimension::Length, 1e-9},
-    {"s", Dimension::Time, 1.0},
-    {"ms", Dimension::Time, 1e-3},
-    {"us", Dimension::Time, 1e-6},
-    {"ns", Dimension::Time, 1e-9},
-    {"J", Dimension::Energy, 1.0},
-    {"uJ", Dimension::Energy, 1e-6},
-    {"nJ", Dimension::Energy, 1e-9},
-    {"pJ", Dimension::Energy, 1e-12},
-    {"fJ", Dimension::Energy, 1e-15},
-    {"aJ", Dimension::Energy, 1e-18},
-    {"zJ", Dimension::Energy, 1e-21},
-    {"Pa", Dimension::Pressure, 1.0},
-    {"kPa", Dimension::Pressure, 1e3},
-    {"MPa", Dimension::Pressure, 1e6},
-    {"GPa", Dimension::Pressure, 1e9},
-    {"N/m2", Dimension::Pressure, 1.0},
-    {"kg/m3", Dimension::Density, 1.0},
-    {"g/cm3", Dimension::Density, 1e3},
-    {"m/s2", Dimension::Acceleration, 1.0},
-    {"m/s", Dimension::Velocity, 1.0},
-    {"mm/s", Dimension::Velocity, 1e-3},
-    {"um/s", Dimension::Velocity, 1e-6},
+    {"m", Dimension::Length, 0},
+    {"mm", Dimension::Length, -3},
+    {"um", Dimension::Length, -6},
+    {"nm", Dimension::Length, -9},
+    {"s", Dimension::Time, 0},
+    {"ms", Dimension::Time, -3},
+    {"us", Dimension::Time, -6},
+    {"ns", Dimension::Time, -9},
+    {"J", Dimension::Energy, 0},
+    {"uJ", Dimension::Energy, -6},
+    {"nJ", Dimension::Energy, -9},
+    {"pJ", Dimension::Energy, -12},
+    {"fJ", Dimension::Energy, -15},
+    {"aJ", Dimension::Energy, -18},
+    {"zJ", Dimension::Energy, -21},
+    {"Pa", Dimension::Pressure, 0},
+    {"kPa", Dimension::Pressure, 3},
+    {"MPa", Dimension::Pressure, 6},
+    {"GPa", Dimension::Pressure, 9},
+    {"N/m2", Dimension::Pressure, 0},
+    {"kg/m3", Dimension::Density, 0},
+    {"g/cm3", Dimension::Density, 3},
+    {"m/s2", Dimension::Acceleration, 0},
+    {"m/s", Dimension::Velocity, 0},
+    {"mm/s", Dimension::Velocity, -3},
+    {"um/s", Dimension::Velocity, -6},
 }};
 
 // "µm", "μm" -> "um"; "m³", "m^3" -> "m3"; "m/s²", "m/s^2" -> "m/s2".
@@ -102,6 +105,50 @@ std::string_view trim(std::string_view s) {
 
 std::string quoted(std::string_view s) { return "'" + std::string(s) + "'"; }
 
+constexpr int kMinExponent = -30, kMaxExponent = 30;
+
+// 10^k correctly rounded (std::pow need not be), for k in [kMinExponent, kMaxExponent].
+double power_of_ten(int k) {
+  static const std::array<double, kMaxExponent - kMinExponent + 1> table = [] {
+    std::array<double, kMaxExponent - kMinExponent + 1> t{};
+    for (int e = kMinExponent; e <= kMaxExponent; ++e) {
+      const std::string text = "1e" + std::to_string(e);
+      std::from_chars(text.data(), text.data() + text.size(), t[static_cast<std::size_t>(e - kMinExponent)]);
+    }
+    return t;
+  }();
+  return table[static_cast<std::size_t>(k - kMinExponent)];
+}
+
+std::optional<int> decimal_exponent(double factor) {
+  for (int k = kMinExponent; k <= kMaxExponent; ++k)
+    if (factor == power_of_ten(k)) return k;
+  return std::nullopt;
+}
+
+// The decimal number `number` (as from_chars accepts it) times 10^k, rounded once.
+std::optional<double> scaled_decimal(std::string_view number, int k) {
+  std::string_view mantissa = number;
+  long exponent = 0;
+  if (const auto e = number.find_first_of("eE"); e != std::string_view::npos) {
+    mantissa = number.substr(0, e);
+    std::string_view exp_text = number.substr(e + 1);
+    if (!exp_text.empty() && exp_text.front() == '+') exp_text.remove_prefix(1);
+    const auto [end, ec] = std::from_chars(exp_text.data(), exp_text.data() + exp_text.size(), exponent);
+    if (ec != std::errc() || end != exp_text.data() + exp_text.size()) return std::nullopt;
+  }
+  char buffer[128];
+  if (mantissa.size() + 24 > sizeof buffer) return std::nullopt;
+  std::copy(mantissa.begin(), mantissa.end(), buffer);
+  char* p = buffer + mantissa.size();
+  *p++ = 'e';
+  p = std::to_chars(p, buffer + sizeof buffer, exponent + k).ptr;
+  double x = 0;
+  const auto [end, ec] = std::from_chars(buffer, p, x);
+  if (ec != std::errc() || end != p || !std::isfinite(x)) return std::nullopt;
+  return x;
+}
+
 }  // namespace
 
 const char* dimension_name(Dimension d) {
@@ -140,7 +187,7 @@ std::vector<std::string> unit_names(Dimension d) {
 std::optional<double> unit_factor(std::string_view unit, Dimension d) {
   const UnitEntry* e = find_unit(unit);
   if (e == nullptr || e->dimension != d) return std::nullopt;
-  return e->factor;
+  return power_of_ten(e->exponent);
 }
 
 std::optional<Dimension> unit_dimension(std::string_view unit) {
@@ -171,9 +218,10 @@ double parse_quantity_text(std::string_view text, Dimension d, const std::string
   if (e->dimension != d)
     throw InputError(field, quoted(text) + " is a " + dimension_name(e->dimension) + ", not a " +
                                 dimension_name(d) + "; expected " + expected);
-  const double si = value * e->factor;
-  if (!std::isfinite(si)) throw InputError(field, quoted(text) + " is not a finite number in SI units");
-  return si;
+  const auto si = scaled_decimal(std::string_view(number_part.data(), static_cast<std::size_t>(end - number_part.data())),
+                                 e->exponent);
+  if (!si) throw InputError(field, quoted(text) + " is out of the range of a double in " + si_unit(d));
+  return *si;
 }
 
 double parse_quantity(const nlohmann::json& value, Dimension d, const std::string& field) {
@@ -197,6 +245,18 @@ double parse_number(const nlohmann::json& value, const std::string& field) {
   throw InputError(field, "expected a plain number, got " + std::string(value.type_name()) + " " + value.dump());
 }
 
+std::optional<double> parse_scaled_number(std::string_view text, double factor) {
+  if (!text.empty() && text.front() == '+') text.remove_prefix(1);
+  double x = 0;
+  const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), x);
+  if (ec != std::errc() || end != text.data() + text.size() || end == text.data() || !std::isfinite(x))
+    return std::nullopt;
+  if (const auto k = decimal_exponent(factor)) return scaled_decimal(text, *k);
+  const double scaled = x * factor;
+  if (!std::isfinite(scaled)) return std::nullopt;
+  return scaled;
+}
+
 std::string format_number(double x) {
   if (std::isnan(x)) return "nan";
   if (std::isinf(x)) return x > 0 ? "inf" : "-inf";
@@ -206,8 +266,8 @@ std::string format_number(double x) {
   return std::string(buf, end);
 }
 
-std::string describe_quantity(const nlohmann::json& given, double si_value, Dimension d) {
-  const std::string si_text = format_number(si_value) + " " + si_unit(d);
+std::string describe_quantity(const nlohmann::json& given, double si, Dimension d) {
+  const std::string si_text = format_number(si) + " " + si_unit(d);
   if (given.is_string()) return given.get_ref<const std::string&>() + " (= " + si_text + ")";
   if (given.is_number()) return si_text;
   return given.dump();

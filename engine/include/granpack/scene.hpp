@@ -13,6 +13,7 @@ namespace granpack {
 struct Box {
   // The box spans [0, lx] × [0, ly] × [0, lz]; walls on all six faces; gravity along −z.
   double lx = 80e-6, ly = 80e-6, lz = 100e-6;
+  bool operator==(const Box&) const = default;
 };
 
 enum class DistributionKind { Gaussian, Levy, Uniform };
@@ -23,6 +24,7 @@ struct SizeDistributionSpec {
   double r_min = 1e-6, r_max = 7e-6;
   double mean = 4e-6, std_dev = 1.5e-6;  // Gaussian, before truncation
   double location = 0.0, scale = 0.0;     // Lévy μ and c
+  bool operator==(const SizeDistributionSpec&) const = default;
 };
 
 struct Material {
@@ -32,12 +34,14 @@ struct Material {
   double damping_time = 0.05e-6;      // γn [s] in eq. 3
   double friction = 0.3;              // μ (the paper's γt)
   double rolling_friction = 0.002;    // μr (the paper's γr), dimensionless
+  bool operator==(const Material&) const = default;
 };
 
 struct Cohesion {
   double epsilon = 0.0;        // LJ well depth [J]
   double cutoff_factor = 3.0;  // cutoff at cutoff_factor·(Ri+Rj); the paper uses 3
   bool force_shifted = false;  // subtract F(rc) so the force is continuous at the cutoff
+  bool operator==(const Cohesion&) const = default;
 };
 
 struct InitialConfiguration {
@@ -46,6 +50,7 @@ struct InitialConfiguration {
   std::string path;                      // file: lines "x y z r [vx vy vz wx wy wz]"
   double length_unit = 1.0;              // file: metres per length unit in the file
   double velocity_unit = 1.0;            // file: (m/s) per velocity unit in the file
+  bool operator==(const InitialConfiguration&) const = default;
 };
 
 struct TimeStep {
@@ -53,6 +58,7 @@ struct TimeStep {
   double value = 0.0;            // requested dt [s] when not automatic
   double safety_factor = 0.05;   // auto dt = factor × the smallest stability limit
   bool allow_unstable = false;   // run a dt above a limit anyway (demonstration only)
+  bool operator==(const TimeStep&) const = default;
 };
 
 struct SettleCriterion {
@@ -60,6 +66,7 @@ struct SettleCriterion {
   double phi_change = 1e-3;                    // ... and |Δφ| over `window` below this ...
   double window = 2e-4;                        // [s]
   double min_time = 1e-3;                      // [s] never call it settled before this
+  bool operator==(const SettleCriterion&) const = default;
 };
 
 struct RunLength {
@@ -67,12 +74,14 @@ struct RunLength {
   double time = 0.04;           // Kind::Time: simulated time [s]; UntilSettled: upper bound
   std::int64_t steps = 0;       // Kind::Steps
   SettleCriterion settle;
+  bool operator==(const RunLength&) const = default;
 };
 
 struct Outputs {
   bool series = true;
   bool rdf = true;
   bool configuration = true;
+  bool operator==(const Outputs&) const = default;
 };
 
 struct Scene {
@@ -96,6 +105,8 @@ struct Scene {
   int threads = 1;
   std::uint64_t seed = 1;
   Outputs outputs;
+  // Field by field; a scene equals parse_scene(to_json(scene)).
+  bool operator==(const Scene&) const = default;
 };
 
 // Names of the built-in presets ("paper-literal", "paper", "paper-fast").

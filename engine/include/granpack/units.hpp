@@ -35,6 +35,7 @@ std::optional<double> unit_factor(std::string_view unit, Dimension d);
 std::optional<Dimension> unit_dimension(std::string_view unit);
 
 // Parses "<number> <unit>" (the space is optional; surrounding blanks are ignored) into SI.
+// The result is the double nearest the decimal value in SI: "0.05 us" gives exactly 0.05e-6.
 // Throws InputError(field, ...) quoting `text` when the number is missing, malformed or not
 // finite ("nan", "inf um"), the unit is missing or unknown, or the unit is of another dimension.
 double parse_quantity_text(std::string_view text, Dimension d, const std::string& field);
@@ -46,11 +47,17 @@ double parse_quantity(const nlohmann::json& value, Dimension d, const std::strin
 // A dimensionless finite JSON number; a string is an InputError (it would need a unit).
 double parse_number(const nlohmann::json& value, const std::string& field);
 
+// A plain decimal number (as std::from_chars reads it, an optional leading '+') times
+// `factor`. When factor is a power of ten the decimal exponent is shifted instead, so "33"
+// in micrometres gives exactly 33e-6. nullopt when `text` is not entirely a finite number or
+// the result is not finite.
+std::optional<double> parse_scaled_number(std::string_view text, double factor);
+
 // The shortest decimal text that reads back as the same double ("0.7", "1e-06", "-inf").
 std::string format_number(double x);
 
 // How a value was given, for messages: a string verbatim with its SI value beside it
 // ("10 um (= 1e-05 m)"), a number with the SI unit ("1e-05 m"), or the JSON text otherwise.
-std::string describe_quantity(const nlohmann::json& given, double si_value, Dimension d);
+std::string describe_quantity(const nlohmann::json& given, double si, Dimension d);
 
 }  // namespace granpack

@@ -1,0 +1,191 @@
+// Initial configurations from text files, checked line by line before any work.
+#include "granpack/configuration_file.hpp"
+
+#include <algorithm>
+#include <charconv>
+#include <cmath>
+#include <cstdint>
+#include <fstream>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "granpack/errors.hpp"
+#include "granpack/units.hpp"
+
+namespace granpack {
+namespace {
+
+std::string line_field(std::size_t line) { return "initial.path:" + std::to_string(line); }
+
+bool is_blank(char c) { return c == ' ' || c == '\t' || c == '\r' || c == '\v' || c == '\f'; }
+
+std::vector<std::string_view> split_tokens(std::string_view s) {
+  std::vector<std::string_view> tokens;
+  std::size_t i = 0;
+  while (i < s.size()) {
+    while (i < s.size() && is_blank(s[i])) ++i;
+    const std::size_t start = i;
+    while (i < s.size() && !is_blank(s[i])) ++i;
+    if (i > start) tokens.push_back(s.substr(start, i - start));
+  }
+  return tokens;
+}
+
+// Token `column` (1-based) of a line, times `factor` (see parse_scaled_number).
+double parse_token(std::string_view token, double factor, std::size_t line, int column) {
+  if (const auto x = parse_scaled_number(token, factor)) return *x;
+  std::string_view digits = token;
+  if (!digits.empty() && digits.front() == '+') digits.remove_prefix(1);
+  double raw = 0;
+  const auto [end, ec] = std::from_chars(digits.data(), digits.data() + digits.size(), raw);
+  const bool number = ec != std::errc::invalid_argument && end == digits.data() + digits.size();
+  throw InputError(line_field(line), "number " + std::to_string(column) + " '" + std::string(token) + "' is " +
+                                         (number ? "not finite" : "not a number"));
+}
+
+std::string vec_text(const Vec3& v) {
+  return "(" + format_number(v.x()) + ", " + format_number(v.y()) + ", " + format_number(v.z()) + ")";
+}
+
+// Overlap check with a uniform cell grid. Each pair is tested from its larger sphere, which
+// searches the cells within twice its own radius: small spheres then look only at the cells
+// next to them, and one large sphere does not make every small one search far.
+void check_overlaps(const Packing& p, const std::vector<std::size_t>& lines, const Box& box) {
+  const std::size_t n = p.size();
+  if (n < 2) return;
+  double mean_r = 0;
+  for (double r : p.radius) mean_r += r;
+  mean_r /= static_cast<double>(n);
+  // Cells of a mean diameter, but never more than ~4 cells per sphere.
+  const double volume = box.lx * box.ly * box.lz;
+  const double cell = std::max(2.0 * mean_r, std::cbrt(volume / (4.0 * static_cast<double>(n))));
+  const auto cells_along = [cell](double side) {
+    return static_cast<std::int64_t>(std::max(1.0, std::floor(side / cell)));
+  };
+  const std::int64_t nx = cells_along(box.lx), ny = cells_along(box.ly), nz = cells_along(box.lz);
+  const Vec3 size(box.lx / static_cast<double>(nx), box.ly / static_cast<double>(ny), box.lz / static_cast<double>(nz));
+  const auto cell_of = [&](double x, double width, std::int64_t count) {
+    return std::clamp(static_cast<std::int64_t>(std::floor(x / width)), std::int64_t{0}, count - 1);
+  };
+
+  // Counting sort of sphere indices by cell.
+  const auto total = static_cast<std::size_t>(nx * ny * nz);
+  std::vector<std::size_t> start(total + 1, 0);
+  std::vector<std::size_t> cell_index(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    const Vec3& x = p.position[i];
+    const std::int64_t c =
+        (cell_of(x.z(), size.z(), nz) * ny + cell_of(x.y(), size.y(), ny)) * nx + cell_of(x.x(), size.x(), nx);
+    cell_index[i] = static_cast<std::size_t>(c);
+    ++start[cell_index[i] + 1];
+  }
+  for (std::size_t c = 0; c < total; ++c) start[c + 1] += start[c];
+  std::vector<std::size_t> members(n);
+  {
+    std::vector<std::size_t> fill(start.begin(), start.end() - 1);
+    for (std::size_t i = 0; i < n; ++i) members[fill[cell_index[i]]++] = i;
+  }
+
+  const double tolerance = kConfigurationOverlapTolerance;
+  for (std::size_t i = 0; i < n; ++i) {
+    const Vec3& xi = p.position[i];
+    const double ri = p.radius[i];
+    const double reach = 2.0 * ri;
+    const std::int64_t x0 = cell_of(xi.x() - reach, size.x(), nx), x1 = cell_of(xi.x() + reach, size.x(), nx);
+    const std::int64_t y0 = cell_of(xi.y() - reach, size.y(), ny), y1 = cell_of(xi.y() + reach, size.y(), ny);
+    const std::int64_t z0 = cell_of(xi.z() - reach, size.z(), nz), z1 = cell_of(xi.z() + reach, size.z(), nz);
+    for (std::int64_t cz = z0; cz <= z1; ++cz)
+      for (std::int64_t cy = y0; cy <= y1; ++cy)
+        for (std::int64_t cx = x0; cx <= x1; ++cx) {
+          const auto c = static_cast<std::size_t>((cz * ny + cy) * nx + cx);
+          for (std::size_t k = start[c]; k < start[c + 1]; ++k) {
+            const std::size_t j = members[k];
+            const double rj = p.radius[j];
+            // The pair belongs to its larger sphere (ties: the earlier line).
+            if (rj > ri || (rj == ri && j <= i)) continue;
+            const double contact = ri + rj;
+            const double dist = (xi - p.position[j]).norm();
+            const double overlap = contact - dist;
+            if (overlap > tolerance * std::min(ri, rj)) {
+              const std::size_t first = std::min(lines[i], lines[j]), second = std::max(lines[i], lines[j]);
+              const std::size_t a = lines[i] == first ? i : j, b = lines[i] == first ? j : i;
+              throw InputError(line_field(second),
+                               "sphere at " + vec_text(p.position[b]) + " m, radius " + format_number(p.radius[b]) +
+                                   " m overlaps the sphere of line " + std::to_string(first) + " at " +
+                                   vec_text(p.position[a]) + " m, radius " + format_number(p.radius[a]) +
+                                   " m, by " + format_number(overlap) + " m (centre distance " +
+                                   format_number(dist) + " m, radii sum " + format_number(contact) + " m)");
+            }
+          }
+        }
+  }
+}
+
+}  // namespace
+
+Packing read_configuration_file(const std::string& path, const Box& box, double length_unit, double velocity_unit) {
+  if (!(length_unit > 0 && std::isfinite(length_unit)))
+    throw InputError("initial.length_unit", format_number(length_unit) + " is outside the allowed range (0, inf) m");
+  if (!(velocity_unit > 0 && std::isfinite(velocity_unit)))
+    throw InputError("initial.velocity_unit", format_number(velocity_unit) + " is outside the allowed range (0, inf) m/s");
+  std::ifstream in(path);
+  if (!in) throw InputError("initial.path", "cannot open '" + path + "'");
+
+  Packing p;
+  std::vector<std::size_t> lines;  // the file line of each sphere
+  bool with_motion = false;
+  std::string text;
+  std::size_t line = 0;
+  const double tolerance = kConfigurationOverlapTolerance;
+  while (std::getline(in, text)) {
+    ++line;
+    std::string_view content(text);
+    if (const auto hash = content.find('#'); hash != std::string_view::npos) content = content.substr(0, hash);
+    const auto tokens = split_tokens(content);
+    if (tokens.empty()) continue;
+    if (tokens.size() != 4 && tokens.size() != 10)
+      throw InputError(line_field(line), "has " + std::to_string(tokens.size()) +
+                                             " numbers; expected 4 (x y z r) or 10 (x y z r vx vy vz wx wy wz)");
+    // Positions and radii in m, velocities in m/s, spins as written (rad/s).
+    double v[10] = {};
+    for (std::size_t k = 0; k < tokens.size(); ++k) {
+      const double factor = k < 4 ? length_unit : k < 7 ? velocity_unit : 1.0;
+      v[k] = parse_token(tokens[k], factor, line, static_cast<int>(k) + 1);
+    }
+    const Vec3 x(v[0], v[1], v[2]);
+    const double r = v[3];
+    if (!(r > 0)) throw InputError(line_field(line), "radius " + std::string(tokens[3]) + " is not positive");
+    const double sides[3] = {box.lx, box.ly, box.lz};
+    const char* axes[3] = {"x", "y", "z"};
+    for (int a = 0; a < 3; ++a) {
+      const double slack = tolerance * r;
+      if (x[a] - r < -slack || x[a] + r > sides[a] + slack)
+        throw InputError(line_field(line), "sphere at " + vec_text(x) + " m, radius " + format_number(r) +
+                                               " m is outside the box: it spans " + axes[a] + " = [" +
+                                               format_number(x[a] - r) + ", " + format_number(x[a] + r) +
+                                               "] m, the box [0, " + format_number(sides[a]) + "] m");
+    }
+    p.position.push_back(x);
+    p.radius.push_back(r);
+    lines.push_back(line);
+    if (tokens.size() == 10) {
+      if (!with_motion) {
+        p.velocity.assign(p.size() - 1, Vec3::Zero());
+        p.spin.assign(p.size() - 1, Vec3::Zero());
+        with_motion = true;
+      }
+      p.velocity.emplace_back(v[4], v[5], v[6]);
+      p.spin.emplace_back(v[7], v[8], v[9]);
+    } else if (with_motion) {
+      p.velocity.push_back(Vec3::Zero());
+      p.spin.push_back(Vec3::Zero());
+    }
+  }
+  if (in.bad()) throw InputError("initial.path", "error while reading '" + path + "'");
+  if (p.size() == 0) throw InputError("initial.path", "'" + path + "' holds no spheres");
+  check_overlaps(p, lines, box);
+  return p;
+}
+
+}  // namespace granpack
