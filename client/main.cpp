@@ -2,6 +2,9 @@
 #include <map>
 #include <string>
 
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
+
 #include "commands.hpp"
 #include "granpack/simulation.hpp"
 
@@ -27,6 +30,9 @@ void usage(std::FILE* out) {
 
 int main(int argc, char** argv) {
   using namespace granpack::cli;
+  // Logs and errors go to stderr, so stdout stays clean for tables and --json output.
+  spdlog::set_default_logger(spdlog::stderr_color_mt("granpack"));
+  spdlog::set_pattern("%^%l%$: %v");
   if (argc < 2) {
     usage(stderr);
     return 2;

@@ -80,6 +80,14 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
   result.engine_version = engine_version();
   result.seed = seed;
 
+  if (scene.initial.kind == InitialConfiguration::Kind::Placement && control.resume_from.empty()) {
+    // Refuse a bad dt before placing anything: the smallest possible sphere at rest is the
+    // stiffest case placement can produce.
+    Packing probe;
+    probe.radius = {scene.size_distribution.r_min};
+    probe.position = {Vec3::Zero()};
+    check_time_step(scene, probe);
+  }
   Packing initial = initial_packing(scene, seed, result.phi_initial_box);
   result.radii = radius_stats(initial.radius);
   std::vector<double> mass(initial.size());

@@ -147,6 +147,10 @@ double hertz_stability_limit(const Scene& scene, const Packing& initial) {
 
 }  // namespace
 
+void check_time_step(const Scene& scene, const Packing& initial) {
+  check_requested_dt(scene, stability_limits(scene, initial), hertz_stability_limit(scene, initial));
+}
+
 class SimulationImpl {
  public:
   Scene scene;
@@ -177,7 +181,7 @@ class SimulationImpl {
     const std::size_t n = p.size();
     if (n == 0) throw InputError("n", "a scene needs at least one sphere");
     lim = stability_limits(s, p);
-    check_requested_dt(s, lim, hertz_stability_limit(s, p));
+    check_time_step(s, p);
     dt = lim.dt_chosen;
     setup_constants();
     x = p.position;

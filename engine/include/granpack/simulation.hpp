@@ -125,6 +125,9 @@ class Simulation {
 
 // Computes the stability limits of a scene (before step 1) and the dt it would run with.
 StabilityLimits stability_limits(const Scene& scene, const Packing& initial);
+// Throws InputError when the scene asks for a dt above one of those limits (and does not set
+// allow_unstable), naming each violated limit and the factor.
+void check_time_step(const Scene& scene, const Packing& initial);
 
 // Runs one scene. Throws InputError before any work for bad input (including a dt the
 // stability governor refuses), SimulationError on a blow-up, Cancelled when asked to stop.
