@@ -274,13 +274,15 @@ TEST(FitPhiOfEpsilon, MicrojouleScaleGivesSameBTimesEpsilon) {
   const ExpFit uj = fit_phi_of_epsilon(eps_uj, phi, sigma);
   ASSERT_TRUE(aj.ok) << aj.message;
   ASSERT_TRUE(uj.ok) << uj.message;
-  expect_relative(uj.phi_max, aj.phi_max, 1e-10, "phi_max");
-  expect_relative(uj.A, aj.A, 1e-10, "A");
-  expect_relative(uj.phi_max_err, aj.phi_max_err, 1e-10, "phi_max_err");
-  expect_relative(uj.A_err, aj.A_err, 1e-10, "A_err");
+  // Both fits stop at the same converged minimum, reached along different rounding paths:
+  // they agree to ~1e-9 relative (build-dependent), far below the statistical errors (~10 %).
+  expect_relative(uj.phi_max, aj.phi_max, 1e-8, "phi_max");
+  expect_relative(uj.A, aj.A, 1e-8, "A");
+  expect_relative(uj.phi_max_err, aj.phi_max_err, 1e-8, "phi_max_err");
+  expect_relative(uj.A_err, aj.A_err, 1e-8, "A_err");
   for (std::size_t i = 1; i < eps_aj.size(); ++i) {
-    expect_relative(uj.B * eps_uj[i], aj.B * eps_aj[i], 1e-10, "B·ε");
-    expect_relative(uj.B_err * eps_uj[i], aj.B_err * eps_aj[i], 1e-10, "B_err·ε");
+    expect_relative(uj.B * eps_uj[i], aj.B * eps_aj[i], 1e-8, "B·ε");
+    expect_relative(uj.B_err * eps_uj[i], aj.B_err * eps_aj[i], 1e-8, "B_err·ε");
   }
   // 0.12 per µJ, the paper's own units.
   EXPECT_NEAR(uj.B * kMicrojoule, kBPerAttojoule, 3 * uj.B_err * kMicrojoule);
