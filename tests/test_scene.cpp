@@ -145,6 +145,7 @@ TEST(Units, FormatsNumbersShortestAndDescribesGivenValues) {
 TEST(SceneValidation, DefaultsAreAValidScene) {
   const Scene s = parse_scene(json::object());
   EXPECT_EQ(s, Scene{});
+  EXPECT_EQ(parse_scene(to_json(Scene{})), Scene{});
 }
 
 TEST(SceneValidation, UnknownTopLevelField) {

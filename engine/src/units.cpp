@@ -137,14 +137,22 @@ std::optional<double> scaled_decimal(std::string_view number, int k) {
     const auto [end, ec] = std::from_chars(exp_text.data(), exp_text.data() + exp_text.size(), exponent);
     if (ec != std::errc() || end != exp_text.data() + exp_text.size()) return std::nullopt;
   }
-  char buffer[128];
-  if (mantissa.size() + 24 > sizeof buffer) return std::nullopt;
-  std::copy(mantissa.begin(), mantissa.end(), buffer);
-  char* p = buffer + mantissa.size();
+  // A stack buffer for the usual short numbers (a configuration file has millions of them).
+  char small[64];
+  std::string large;
+  char* begin = small;
+  std::size_t room = sizeof small;
+  if (mantissa.size() + 24 > room) {
+    large.resize(mantissa.size() + 24);
+    begin = large.data();
+    room = large.size();
+  }
+  std::copy(mantissa.begin(), mantissa.end(), begin);
+  char* p = begin + mantissa.size();
   *p++ = 'e';
-  p = std::to_chars(p, buffer + sizeof buffer, exponent + k).ptr;
+  p = std::to_chars(p, begin + room, exponent + k).ptr;
   double x = 0;
-  const auto [end, ec] = std::from_chars(buffer, p, x);
+  const auto [end, ec] = std::from_chars(begin, p, x);
   if (ec != std::errc() || end != p || !std::isfinite(x)) return std::nullopt;
   return x;
 }
