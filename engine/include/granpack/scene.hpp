@@ -118,6 +118,11 @@ nlohmann::json preset_json(const std::string& name);
 // override it (objects merge key by key). Throws InputError naming the field, the value and
 // the allowed range for any bad input (unknown field, wrong type, non-finite, out of range).
 // Relative file paths resolve against `base_dir`.
+// The layout is schema/scene.schema.json. Merging exceptions: a size_distribution with a new
+// "type" keeps only r_min/r_max from the preset; a new initial "type" or another kind of run
+// replaces the preset's object. An initial file is read and checked here (initial.path is
+// stored absolute); n is then taken from the file unless the scene itself (not its preset)
+// gives n, which must match, and the file's radii must lie in [r_min, r_max].
 Scene parse_scene(const nlohmann::json& j, const std::string& base_dir = ".");
 
 // The canonical JSON of a parsed scene: every field explicit, SI numbers. parse_scene of it
