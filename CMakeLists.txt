@@ -26,6 +26,7 @@ find_package(nlohmann_json 3.11 REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(SQLite3 REQUIRED)
 find_package(Threads REQUIRED)
+find_package(OpenMP REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib>=0.11)
 
@@ -33,7 +34,7 @@ pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib>=0.11)
 file(GLOB GRANPACK_ENGINE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/engine/src/*.cpp)
 add_library(granpack_engine STATIC ${GRANPACK_ENGINE_SOURCES})
 target_include_directories(granpack_engine PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/engine/include)
-target_link_libraries(granpack_engine PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json)
+target_link_libraries(granpack_engine PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json OpenMP::OpenMP_CXX)
 target_compile_definitions(granpack_engine PUBLIC GRANPACK_VERSION="${PROJECT_VERSION}"
   GRANPACK_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
 

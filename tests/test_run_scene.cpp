@@ -146,3 +146,20 @@ TEST(RunScene, ResumedRunEndsBitwiseIdentical) {
   EXPECT_EQ(whole.series.back().packing_fraction, resumed.series.back().packing_fraction);
   std::filesystem::remove_all(dir);
 }
+
+TEST(RunScene, ResultsDoNotDependOnTheThreadCount) {
+  // Pair forces are computed independently and gathered per sphere in a fixed order, so the
+  // sums are the same whatever the number of threads.
+  Scene scene = small_scene();
+  scene.run.time = 3e-4;
+  scene.cohesion.epsilon = 5e-18;  // exercise the cohesion list too
+  scene.threads = 1;
+  const RunResult one = run_scene(scene, 8);
+  scene.threads = 2;
+  const RunResult two = run_scene(scene, 8);
+  ASSERT_EQ(one.steps, two.steps);
+  for (std::size_t i = 0; i < one.final_packing.size(); ++i) {
+    ASSERT_EQ(one.final_packing.position[i], two.final_packing.position[i]) << i;
+    ASSERT_EQ(one.final_packing.spin[i], two.final_packing.spin[i]) << i;
+  }
+}

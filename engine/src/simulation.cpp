@@ -294,95 +294,198 @@ class SimulationImpl {
     }
     x_ref = x;
     ++rebuilds;
+    build_incidence();
+  }
+
+  // What one contact gives its two spheres. Pair forces are computed independently (in
+  // parallel) and then gathered per sphere in a fixed order, so the sums do not depend on
+  // the number of threads.
+  struct PairForce {
+    Vec3 force = Vec3::Zero();      // on i (j gets −force)
+    Vec3 torque_i = Vec3::Zero();
+    Vec3 torque_j = Vec3::Zero();
+    double roll_i = 0, roll_j = 0;  // rolling resistance magnitudes
+  };
+  std::vector<PairForce> pair_force;   // per contact entry
+  std::vector<PairForce> wall_force;   // per wall entry (torque_j, roll_j unused)
+  std::vector<Vec3> cohesion_force_on_i;
+  // Per sphere, the entries it takes part in, in entry order: (entry << 1) | (sphere is j).
+  std::vector<std::uint32_t> contact_start, contact_of, cohesion_start, cohesion_of, wall_start;
+
+  static void incidence(std::size_t n, const std::vector<std::uint32_t>& first, const std::vector<std::uint32_t>& second,
+                        std::vector<std::uint32_t>& start, std::vector<std::uint32_t>& of) {
+    start.assign(n + 1, 0);
+    for (std::size_t k = 0; k < first.size(); ++k) {
+      ++start[first[k] + 1];
+      ++start[second[k] + 1];
+    }
+    for (std::size_t i = 0; i < n; ++i) start[i + 1] += start[i];
+    of.resize(start[n]);
+    std::vector<std::uint32_t> fill(start.begin(), start.end() - 1);
+    for (std::size_t k = 0; k < first.size(); ++k) {
+      of[fill[first[k]]++] = static_cast<std::uint32_t>(k << 1);
+      of[fill[second[k]]++] = static_cast<std::uint32_t>((k << 1) | 1u);
+    }
+  }
+
+  void build_incidence() {
+    const std::size_t n = x.size();
+    std::vector<std::uint32_t> a(contacts.size()), b(contacts.size());
+    for (std::size_t k = 0; k < contacts.size(); ++k) {
+      a[k] = contacts[k].i;
+      b[k] = contacts[k].j;
+    }
+    incidence(n, a, b, contact_start, contact_of);
+    a.resize(cohesion.size());
+    b.resize(cohesion.size());
+    for (std::size_t k = 0; k < cohesion.size(); ++k) {
+      a[k] = cohesion[k].i;
+      b[k] = cohesion[k].j;
+    }
+    incidence(n, a, b, cohesion_start, cohesion_of);
+    wall_start.assign(n + 1, 0);  // wall entries are built in sphere order
+    for (const WallEntry& e : walls) ++wall_start[e.i + 1];
+    for (std::size_t i = 0; i < n; ++i) wall_start[i + 1] += wall_start[i];
+    pair_force.assign(contacts.size(), PairForce{});
+    wall_force.assign(walls.size(), PairForce{});
+    cohesion_force_on_i.assign(cohesion.size(), Vec3::Zero());
   }
 
   // One contact, shared by sphere–sphere and sphere–wall (for a wall: rj = 0 in the
-  // contact-point velocity, wj = 0, R̄ = Ri). Returns the force on i; adds torques.
-  Vec3 contact_force(const Vec3& n, double delta, double rbar, const Vec3& vij, std::uint32_t i, double rj,
-                     const Vec3& wj, Vec3& history, bool advance, Vec3* torque_j) {
+  // contact-point velocity, wj = 0, R̄ = Ri).
+  PairForce contact_force(const Vec3& n, double delta, double rbar, const Vec3& vij, double ri, const Vec3& wi,
+                          double rj, const Vec3& wj, Vec3& history, bool advance) const {
+    PairForce out;
     const double vn = vij.dot(n);
     const double fn = hertz_normal_force(cc.E, std::sqrt(rbar), delta, vn, cc.gamma_n);
-    Vec3 force = fn * n;
+    out.force = fn * n;
     if (tangential) {
       rotate_into_tangent_plane(history, n);
       if (advance) {
         // v here is the half-step velocity v_{n+1/2} (leapfrog): exactly the velocity of
         // the interval just drifted, so history += v_t·dt is the displacement increment.
-        const Vec3 vc = contact_point_velocity(vij, n, r[i], w[i], rj, wj);
+        const Vec3 vc = contact_point_velocity(vij, n, ri, wi, rj, wj);
         history += (vc - vc.dot(n) * n) * dt;
       }
       const Vec3 ft = mindlin_tangential_force(history, fn, delta, cc.mu, cc.slip_ratio);
-      force += ft;
+      out.force += ft;
       const Vec3 arm = n.cross(ft);
-      t[i] -= r[i] * arm;
-      if (torque_j) *torque_j -= rj * arm;
+      out.torque_i = -ri * arm;
+      out.torque_j = -rj * arm;
     }
-    if (rolling) roll[i] += rolling_resistance_torque(cc.mu_r, r[i], fn);
-    return force;
+    if (rolling) {
+      out.roll_i = rolling_resistance_torque(cc.mu_r, ri, fn);
+      out.roll_j = rolling_resistance_torque(cc.mu_r, rj, fn);
+    }
+    return out;
   }
 
+  int thread_count() const { return std::max(1, scene.threads); }
+
   void compute_forces(bool advance) {
-    const std::size_t n = x.size();
-    for (std::size_t i = 0; i < n; ++i) {
-      f[i] = m[i] * scene.gravity;
-      t[i].setZero();
-      roll[i] = 0.0;
-    }
-    max_overlap = 0;
-    touching = 0;
-    wall_touching = 0;
-    for (ContactEntry& e : contacts) {
-      const Vec3 d = x[e.i] - x[e.j];
-      const double sum_r = r[e.i] + r[e.j];
-      const double r2 = d.squaredNorm();
-      if (r2 >= sum_r * sum_r) {
-        e.history.setZero();  // separated: the tangential spring is gone
-        continue;
-      }
-      const double dist = std::sqrt(r2);
-      const Vec3 nij = d / dist;
-      const double delta = sum_r - dist;
-      max_overlap = std::max(max_overlap, delta / std::min(r[e.i], r[e.j]));
-      ++touching;
-      Vec3 tj = Vec3::Zero();
-      const double ri = r[e.i], rj = r[e.j];
-      const Vec3 force = contact_force(nij, delta, ri * rj / sum_r, v[e.i] - v[e.j], e.i, rj, w[e.j], e.history,
-                                       advance, &tj);
-      if (rolling) roll[e.j] += rolling_resistance_torque(cc.mu_r, rj, force.dot(nij));
-      f[e.i] += force;
-      f[e.j] -= force;
-      t[e.j] += tj;
-    }
-    if (cohesive) {
-      const double eps = scene.cohesion.epsilon;
-      const bool shifted = scene.cohesion.force_shifted;
-      for (const PairIndex& p : cohesion) {
-        const Vec3 d = x[p.i] - x[p.j];
-        const double sum_r = r[p.i] + r[p.j];
-        const double rc = cutoff_factor * sum_r;
+    const std::int64_t n = static_cast<std::int64_t>(x.size());
+    const std::int64_t nc = static_cast<std::int64_t>(contacts.size());
+    const std::int64_t nw = static_cast<std::int64_t>(walls.size());
+    const std::int64_t nl = static_cast<std::int64_t>(cohesion.size());
+    const int threads = thread_count();
+    double worst = 0;
+    std::int64_t touching_pairs = 0, touching_walls = 0;
+
+#pragma omp parallel num_threads(threads) if (threads > 1)
+    {
+#pragma omp for schedule(static) reduction(max : worst) reduction(+ : touching_pairs) nowait
+      for (std::int64_t k = 0; k < nc; ++k) {
+        ContactEntry& e = contacts[k];
+        const Vec3 d = x[e.i] - x[e.j];
+        const double ri = r[e.i], rj = r[e.j];
+        const double sum_r = ri + rj;
         const double r2 = d.squaredNorm();
-        if (r2 <= sum_r * sum_r || r2 >= rc * rc) continue;
+        if (r2 >= sum_r * sum_r) {
+          e.history.setZero();  // separated: the tangential spring is gone
+          pair_force[k] = PairForce{};
+          continue;
+        }
         const double dist = std::sqrt(r2);
-        const Vec3 force = (cohesion_force(eps, sum_r, dist, rc, shifted) / dist) * d;
-        f[p.i] += force;
-        f[p.j] -= force;
+        const double delta = sum_r - dist;
+        worst = std::max(worst, delta / std::min(ri, rj));
+        ++touching_pairs;
+        pair_force[k] = contact_force(d / dist, delta, ri * rj / sum_r, v[e.i] - v[e.j], ri, w[e.i], rj, w[e.j],
+                                      e.history, advance);
+      }
+#pragma omp for schedule(static) reduction(max : worst) reduction(+ : touching_walls) nowait
+      for (std::int64_t k = 0; k < nw; ++k) {
+        WallEntry& e = walls[k];
+        const int axis = static_cast<int>(e.wall / 2);
+        const double len = axis == 0 ? scene.box.lx : (axis == 1 ? scene.box.ly : scene.box.lz);
+        const double gap = (e.wall % 2 == 0) ? x[e.i][axis] : len - x[e.i][axis];
+        const double delta = r[e.i] - gap;
+        if (delta <= 0) {
+          e.history.setZero();
+          wall_force[k] = PairForce{};
+          continue;
+        }
+        worst = std::max(worst, delta / r[e.i]);
+        ++touching_walls;
+        wall_force[k] = contact_force(wall_normal(e.wall), delta, r[e.i], v[e.i], r[e.i], w[e.i], 0.0, Vec3::Zero(),
+                                      e.history, advance);
+      }
+      if (cohesive) {
+        const double eps = scene.cohesion.epsilon;
+        const bool shifted = scene.cohesion.force_shifted;
+#pragma omp for schedule(static) nowait
+        for (std::int64_t k = 0; k < nl; ++k) {
+          const PairIndex& p = cohesion[k];
+          const Vec3 d = x[p.i] - x[p.j];
+          const double sum_r = r[p.i] + r[p.j];
+          const double rc = cutoff_factor * sum_r;
+          const double r2 = d.squaredNorm();
+          if (r2 <= sum_r * sum_r || r2 >= rc * rc) {
+            cohesion_force_on_i[k].setZero();
+            continue;
+          }
+          const double dist = std::sqrt(r2);
+          cohesion_force_on_i[k] = (cohesion_force(eps, sum_r, dist, rc, shifted) / dist) * d;
+        }
+      }
+#pragma omp barrier
+      // Gather: each sphere sums its entries in entry order.
+#pragma omp for schedule(static)
+      for (std::int64_t i = 0; i < n; ++i) {
+        Vec3 fi = m[i] * scene.gravity;
+        Vec3 ti = Vec3::Zero();
+        double ri = 0;
+        for (std::uint32_t q = contact_start[i]; q < contact_start[i + 1]; ++q) {
+          const PairForce& pf = pair_force[contact_of[q] >> 1];
+          if (contact_of[q] & 1u) {
+            fi -= pf.force;
+            ti += pf.torque_j;
+            ri += pf.roll_j;
+          } else {
+            fi += pf.force;
+            ti += pf.torque_i;
+            ri += pf.roll_i;
+          }
+        }
+        for (std::uint32_t q = wall_start[i]; q < wall_start[i + 1]; ++q) {
+          fi += wall_force[q].force;
+          ti += wall_force[q].torque_i;
+          ri += wall_force[q].roll_i;
+        }
+        if (cohesive) {
+          for (std::uint32_t q = cohesion_start[i]; q < cohesion_start[i + 1]; ++q) {
+            const Vec3& fc = cohesion_force_on_i[cohesion_of[q] >> 1];
+            if (cohesion_of[q] & 1u) fi -= fc;
+            else fi += fc;
+          }
+        }
+        f[i] = fi;
+        t[i] = ti;
+        roll[i] = ri;
       }
     }
-    const double len[3] = {scene.box.lx, scene.box.ly, scene.box.lz};
-    const Vec3 still = Vec3::Zero();
-    for (WallEntry& e : walls) {
-      const int axis = static_cast<int>(e.wall / 2);
-      const double gap = (e.wall % 2 == 0) ? x[e.i][axis] : len[axis] - x[e.i][axis];
-      const double delta = r[e.i] - gap;
-      if (delta <= 0) {
-        e.history.setZero();
-        continue;
-      }
-      max_overlap = std::max(max_overlap, delta / r[e.i]);
-      ++wall_touching;
-      f[e.i] += contact_force(wall_normal(e.wall), delta, r[e.i], v[e.i], e.i, 0.0, still, e.history, advance,
-                              nullptr);
-    }
+    max_overlap = worst;
+    touching = static_cast<std::size_t>(touching_pairs);
+    wall_touching = static_cast<std::size_t>(touching_walls);
   }
 
   void check_forces() const {
@@ -394,51 +497,54 @@ class SimulationImpl {
   }
 
   // v += h·a, ω += h·τ/I, then the rolling resistance takes up to h·Σ μr R |F_n| / I off |ω|
-  // without reversing it (a Coulomb-like limiter).
-  void kick(double h) {
-    const std::size_t n = x.size();
-    for (std::size_t i = 0; i < n; ++i) v[i] += (h * inv_m[i]) * f[i];
-    if (tangential) {
-      for (std::size_t i = 0; i < n; ++i) w[i] += (h * inv_i[i]) * t[i];
-    }
-    if (rolling) {
-      for (std::size_t i = 0; i < n; ++i) {
-        if (roll[i] == 0.0) continue;
+  // without reversing it (a Coulomb-like limiter). Returns false on a non-finite value.
+  bool kick(double h) {
+    const std::int64_t n = static_cast<std::int64_t>(x.size());
+    const int threads = thread_count();
+    bool finite = true;
+#pragma omp parallel for num_threads(threads) if (threads > 1) schedule(static) reduction(&& : finite)
+    for (std::int64_t i = 0; i < n; ++i) {
+      v[i] += (h * inv_m[i]) * f[i];
+      if (tangential) w[i] += (h * inv_i[i]) * t[i];
+      if (rolling && roll[i] != 0.0) {
         const double wn = w[i].norm();
         const double dw = h * roll[i] * inv_i[i];
         if (wn <= dw) w[i].setZero();
         else w[i] *= (wn - dw) / wn;
       }
+      finite = finite && v[i].allFinite() && w[i].allFinite();
     }
+    return finite;
   }
 
   void step_once() {
-    const std::size_t n = x.size();
+    const std::int64_t n = static_cast<std::int64_t>(x.size());
     const double half_skin2 = 0.25 * scene.skin * scene.skin;
+    const double lx = scene.box.lx, ly = scene.box.ly, lz = scene.box.lz;
+    const int threads = thread_count();
     bool need_rebuild = false;
-    const double len[3] = {scene.box.lx, scene.box.ly, scene.box.lz};
-    for (std::size_t i = 0; i < n; ++i) {
+    std::int64_t escaped = n;  // lowest index of a sphere outside the box (or non-finite)
+#pragma omp parallel for num_threads(threads) if (threads > 1) schedule(static) \
+    reduction(|| : need_rebuild) reduction(min : escaped)
+    for (std::int64_t i = 0; i < n; ++i) {
       x[i] += dt * v[i];
-      if ((x[i] - x_ref[i]).squaredNorm() > half_skin2) need_rebuild = true;
+      need_rebuild = need_rebuild || (x[i] - x_ref[i]).squaredNorm() > half_skin2;
+      const Vec3& p = x[i];
+      // Written so that NaN fails it too.
+      if (!(p.x() >= 0.0 && p.x() <= lx && p.y() >= 0.0 && p.y() <= ly && p.z() >= 0.0 && p.z() <= lz))
+        escaped = std::min(escaped, i);
     }
-    for (std::size_t i = 0; i < n; ++i) {
-      for (int d = 0; d < 3; ++d) {
-        if (!(x[i][d] >= 0.0 && x[i][d] <= len[d])) {  // also catches NaN
-          throw SimulationError("blow-up at step " + std::to_string(steps + 1) + " (t = " + fmt_g((steps + 1) * dt) +
-                                " s): sphere " + std::to_string(id[i]) +
-                                (std::isfinite(x[i][d]) ? " left the box" : " has a non-finite position"));
-        }
-      }
+    if (escaped < n) {
+      throw SimulationError("blow-up at step " + std::to_string(steps + 1) + " (t = " + fmt_g((steps + 1) * dt) +
+                            " s): sphere " + std::to_string(id[escaped]) +
+                            (x[escaped].allFinite() ? " left the box" : " has a non-finite position"));
     }
     if (need_rebuild) rebuild();
     compute_forces(true);
     check_forces();
-    kick(dt);
+    const bool finite = kick(dt);
     ++steps;
-    double s = 0;
-    for (std::size_t i = 0; i < n; ++i) s += v[i].squaredNorm() + w[i].squaredNorm();
-    if (!std::isfinite(s))
-      throw SimulationError("blow-up at step " + std::to_string(steps) + ": a non-finite velocity or spin");
+    if (!finite) throw SimulationError("blow-up at step " + std::to_string(steps) + ": a non-finite velocity or spin");
   }
 
   Vec3 sync_velocity(std::size_t k) const { return v[k] - (0.5 * dt * inv_m[k]) * f[k]; }
@@ -634,6 +740,7 @@ Simulation Simulation::from_checkpoint(const Scene& scene, const std::string& pa
   rd.vec(s.walls);
   s.setup_masses();
   s.roll.assign(s.x.size(), 0.0);
+  s.build_incidence();
   return Simulation(std::move(impl));
 }
 
