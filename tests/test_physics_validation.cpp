@@ -394,7 +394,7 @@ TEST(LennardJones, PairJustOutsideContactFallsInAndComesBack) {
 // of 16 µm cells (no overlaps, φ ≈ 0.1), Gaussian velocities with 0.05 m/s rms speed, six
 // walls, no gravity, γn = μ = μr = 0, ε = 0, Y = 1e8 Pa, auto dt. Total energy
 // (kinetic + Hertz elastic) must stay within 1e-4 of its start over 1e5 steps.
-// The size; 1e5 steps of it took about N s here in Release (see the report).
+// The size: 1e5 steps of it take 1–2 s on one core here in Release.
 TEST(ElasticGas, ThousandSpheresConserveEnergy) {
   const int side = 10;
   const double cell = 16e-6;
@@ -433,11 +433,15 @@ TEST(ElasticGas, ThousandSpheresConserveEnergy) {
 // overlaps are given per case; all are below 0.011).
 
 void run_hard_case(Simulation& sim, const Box& box, std::int64_t steps, const std::string& name) {
+  double worst = 0;
   for (std::int64_t n = 0; n < steps; ++n) {
     sim.step(1);
     if (!state_is_sane(sim, box, 0.02, name)) return;
+    worst = std::max(worst, sim.max_overlap_ratio());
   }
   EXPECT_TRUE(std::isfinite(sim.energy().total())) << name;
+  std::printf("[measured] %s: dt %.4g s (limiting: %s), largest overlap ratio %.4g, %zu contacts, %zu wall contacts at the end\n",
+              name.c_str(), sim.dt(), sim.limits().limiting.c_str(), worst, sim.contact_count(), sim.wall_contact_count());
 }
 
 // A 1 µm sphere on the floor carrying a 7 µm sphere which carries another 7 µm sphere, all
@@ -465,12 +469,15 @@ TEST(HardCases, ImpactAtTenTimesFreeFallSpeed) {
     Scene scene = make_scene(box, Material{}, kGravity, 1);
     Simulation sim(scene, make_packing({Vec3(10e-6, 10e-6, 1.5e-6)}, {1e-6}, {Vec3(0, 0, -v)}));
     EXPECT_GE(sim.limits().max_impact_speed, v) << "the governor did not see the initial speed";
-    double rebound = 0;
+    double rebound = 0, worst = 0;
     for (int n = 0; n < 20'000; ++n) {
       sim.step(1);
       if (!state_is_sane(sim, box, 0.02, "1 µm sphere onto the floor")) break;
       rebound = std::max(rebound, sim.velocity(0).z());
+      worst = std::max(worst, sim.max_overlap_ratio());
     }
+    std::printf("[measured] impact on the floor: dt %.4g s, largest overlap ratio %.4g, rebound %.3g m/s\n", sim.dt(),
+                worst, rebound);
     EXPECT_GT(rebound, 0.1 * v) << "the sphere should bounce off the floor (e ≈ 0.1–0.2 expected)";
   }
   {
@@ -533,6 +540,8 @@ TEST(HardCases, DenseLevyTwoPlacementWithStrongCohesion) {
   scene.outputs.series = false;
   const RunResult placed = run_scene(scene, 3);
   ASSERT_EQ(placed.final_packing.size(), 500u);
+  std::printf("[measured] Lévy II placement: φ0 (whole box) %.4f, mean radius %.3g m\n", placed.phi_initial_box,
+              placed.radii.mean);
   Simulation sim(scene, placed.final_packing);
   run_hard_case(sim, scene.box, 10'000, "dense Lévy II, ε = 25 aJ");
 }
