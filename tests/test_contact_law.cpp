@@ -2,6 +2,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
+#include <vector>
 
 #include "granpack/contact_law.hpp"
 
@@ -132,4 +134,63 @@ TEST(LennardJones, OffInsideContactAndBeyondCutoffAndShiftOption) {
   const double r = 1.7 * sum_r, h = 1e-6 * sum_r;
   const double dU = (cohesion_energy(eps, sum_r, r + h, rc, true) - cohesion_energy(eps, sum_r, r - h, rc, true)) / (2 * h);
   EXPECT_NEAR(cohesion_force(eps, sum_r, r, rc, true), -dU, 1e-6 * std::abs(peak));
+}
+
+namespace {
+// Restitution of a head-on pair under a normal force law f(δ, δ'), by RK4 with 20000 steps
+// per contact time: the reference the damping sub-models are checked against.
+template <class Force>
+double pair_restitution(double mbar, double v0, double tc_guess, Force f) {
+  double d = 0, u = v0;  // overlap and its rate (approach speed)
+  const double h = tc_guess / 20000;
+  auto acc = [&](double dd, double uu) { return dd > 0 ? -f(dd, uu) / mbar : 0.0; };
+  for (int k = 0; k < 400000; ++k) {
+    const double k1d = u, k1u = acc(d, u);
+    const double k2d = u + 0.5 * h * k1u, k2u = acc(d + 0.5 * h * k1d, u + 0.5 * h * k1u);
+    const double k3d = u + 0.5 * h * k2u, k3u = acc(d + 0.5 * h * k2d, u + 0.5 * h * k2u);
+    const double k4d = u + h * k3u, k4u = acc(d + h * k3d, u + h * k3u);
+    d += h / 6 * (k1d + 2 * k2d + 2 * k3d + k4d);
+    u += h / 6 * (k1u + 2 * k2u + 2 * k3u + k4u);
+    if (d <= 0 && u < 0) return -u / v0;
+  }
+  return -1;
+}
+}  // namespace
+
+TEST(RestitutionDamping, RestitutionIsTheSameAtEverySpeedAndSize) {
+  // The constant-restitution form exists for side-by-side runs with LIGGGHTS: its restitution
+  // must not depend on speed or size (unlike eq. 3) and sits near the requested e.
+  const double E = 1e8 / 0.91, rho = 2500 / 3.14159265358979323846;
+  const double factor = restitution_damping_factor(0.5);
+  std::vector<double> e;
+  for (double R : {1e-6, 7e-6}) {
+    const double m = rho * 4.0 / 3.0 * 3.14159265358979323846 * R * R * R;
+    const double mbar = m / 2, rbar = R / 2;
+    for (double v : {0.001, 0.01, 0.1}) {
+      const double k = 2.0 / 3.0 * E * std::sqrt(rbar);
+      const double tc = 3.218 * std::pow(mbar / k, 0.4) * std::pow(v, -0.2);
+      e.push_back(pair_restitution(mbar, v, tc, [&](double d, double u) {
+        // u = dδ/dt = −v_n (approach positive)
+        return hertz_restitution_normal_force(E, std::sqrt(rbar), d, -u, mbar, factor);
+      }));
+    }
+  }
+  for (double x : e) {
+    EXPECT_NEAR(x, e.front(), 1e-3);
+    // The √(5/6)β coefficient comes from a linearised Hertz spring, so the restitution it gives
+    // is near, not equal to, the requested e (0.550 for e = 0.5 by this integration); the
+    // peers' `hertz` model with the same formula shares that offset.
+    EXPECT_NEAR(x, 0.55, 0.01);
+  }
+  std::printf("[measured] constant-restitution model, e requested 0.5: e = %.4f\n", e.front());
+  // And eq. 3 depends on speed: 1 − e grows as v^{1/5}.
+  const double R = 4e-6, m = rho * 4.0 / 3.0 * 3.14159265358979323846 * R * R * R;
+  auto visco = [&](double v) {
+    const double k = 2.0 / 3.0 * E * std::sqrt(R / 2);
+    const double tc = 3.218 * std::pow(m / 2 / k, 0.4) * std::pow(v, -0.2);
+    return pair_restitution(m / 2, v, tc, [&](double d, double u) {
+      return hertz_normal_force(E, std::sqrt(R / 2), d, -u, 0.05e-6);
+    });
+  };
+  EXPECT_GT(visco(0.001), visco(0.1) + 0.05);
 }

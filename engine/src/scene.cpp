@@ -289,13 +289,22 @@ SizeDistributionSpec read_size_distribution(const json& j) {
 
 void read_material(const json& j, Material& m) {
   const Section sec(j, "material",
-                    {"youngs_modulus", "poisson_ratio", "density", "damping_time", "friction", "rolling_friction"});
+                    {"youngs_modulus", "poisson_ratio", "density", "damping_time", "friction", "rolling_friction",
+                     "damping_model", "restitution"});
   sec.quantity("youngs_modulus", Dimension::Pressure, kPositive, m.youngs_modulus);
   sec.number("poisson_ratio", Range{-1.0, 0.5, true, true}, m.poisson_ratio);
   sec.quantity("density", Dimension::Density, kPositive, m.density);
   sec.quantity("damping_time", Dimension::Time, kNonNegative, m.damping_time);
   sec.number("friction", kNonNegative, m.friction);
   sec.number("rolling_friction", kNonNegative, m.rolling_friction);
+  std::string model = m.damping_model == Material::Damping::Restitution ? "restitution" : "viscoelastic";
+  if (sec.string("damping_model", model)) {
+    if (model == "viscoelastic") m.damping_model = Material::Damping::Viscoelastic;
+    else if (model == "restitution") m.damping_model = Material::Damping::Restitution;
+    else
+      throw InputError(sec.field("damping_model"), "'" + model + "' is not a damping model; allowed: viscoelastic, restitution");
+  }
+  sec.number("restitution", Range{0.0, 1.0, true, false}, m.restitution);
 }
 
 void read_cohesion(const json& j, Cohesion& c) {
@@ -516,7 +525,9 @@ json to_json(const Scene& s) {
   const Material& m = s.material;
   j["material"] = {{"youngs_modulus", m.youngs_modulus}, {"poisson_ratio", m.poisson_ratio},
                    {"density", m.density},               {"damping_time", m.damping_time},
-                   {"friction", m.friction},             {"rolling_friction", m.rolling_friction}};
+                   {"friction", m.friction},             {"rolling_friction", m.rolling_friction},
+                   {"damping_model", m.damping_model == Material::Damping::Restitution ? "restitution" : "viscoelastic"},
+                   {"restitution", m.restitution}};
   j["cohesion"] = {{"epsilon", s.cohesion.epsilon},
                    {"cutoff_factor", s.cohesion.cutoff_factor},
                    {"force_shifted", s.cohesion.force_shifted}};

@@ -87,10 +87,14 @@ StabilityLimits stability_limits(const Scene& scene, const Packing& initial) {
     const double omega = std::sqrt(1.5 * k * std::sqrt(delta_max) / c.mbar);
     lim.hertz_collision_time = std::min(lim.hertz_collision_time, tc);
     hertz_limit = std::min(hertz_limit, 2.0 / omega);
-    if (mat.damping_time > 0) {
-      const double damping = mat.damping_time * E * std::sqrt(c.rbar) * std::sqrt(delta_max);
-      lim.damping_limit = std::min(lim.damping_limit, 2.0 * c.mbar / damping);
+    double damping = 0;
+    if (mat.damping_model == Material::Damping::Restitution) {
+      damping = restitution_damping_factor(mat.restitution) *
+                std::sqrt(E * std::sqrt(c.rbar) * std::sqrt(delta_max) * c.mbar);
+    } else {
+      damping = mat.damping_time * E * std::sqrt(c.rbar) * std::sqrt(delta_max);
     }
+    if (damping > 0) lim.damping_limit = std::min(lim.damping_limit, 2.0 * c.mbar / damping);
   }
   lim.lj_limit = std::numeric_limits<double>::infinity();
   if (cohesive) {
@@ -141,6 +145,7 @@ double hertz_stability_limit(const Scene& scene, const Packing& initial) {
   // Recomputed without damping or LJ so that messages can name the Hertz limit alone.
   Scene s = scene;
   s.material.damping_time = 0;
+  s.material.damping_model = Material::Damping::Viscoelastic;
   s.cohesion.epsilon = 0;
   return stability_limits(s, initial).dt_max;
 }
@@ -205,6 +210,10 @@ class SimulationImpl {
     const Material& mat = scene.material;
     cc = make_contact_constants(mat.youngs_modulus, mat.poisson_ratio, mat.damping_time, mat.friction,
                                 mat.rolling_friction);
+    if (mat.damping_model == Material::Damping::Restitution) {
+      cc.constant_restitution = true;
+      cc.restitution_factor = restitution_damping_factor(mat.restitution);
+    }
     tangential = mat.friction > 0;   // μ = 0: no history, no torque
     rolling = mat.rolling_friction > 0;
     cohesive = scene.cohesion.epsilon > 0;  // ε = 0: no cohesion list at all
@@ -353,11 +362,13 @@ class SimulationImpl {
 
   // One contact, shared by sphere–sphere and sphere–wall (for a wall: rj = 0 in the
   // contact-point velocity, wj = 0, R̄ = Ri).
-  PairForce contact_force(const Vec3& n, double delta, double rbar, const Vec3& vij, double ri, const Vec3& wi,
-                          double rj, const Vec3& wj, Vec3& history, bool advance) const {
+  PairForce contact_force(const Vec3& n, double delta, double rbar, double mbar, const Vec3& vij, double ri,
+                          const Vec3& wi, double rj, const Vec3& wj, Vec3& history, bool advance) const {
     PairForce out;
     const double vn = vij.dot(n);
-    const double fn = hertz_normal_force(cc.E, std::sqrt(rbar), delta, vn, cc.gamma_n);
+    const double fn = cc.constant_restitution
+                          ? hertz_restitution_normal_force(cc.E, std::sqrt(rbar), delta, vn, mbar, cc.restitution_factor)
+                          : hertz_normal_force(cc.E, std::sqrt(rbar), delta, vn, cc.gamma_n);
     out.force = fn * n;
     if (tangential) {
       rotate_into_tangent_plane(history, n);
@@ -409,8 +420,8 @@ class SimulationImpl {
         const double delta = sum_r - dist;
         worst = std::max(worst, delta / std::min(ri, rj));
         ++touching_pairs;
-        pair_force[k] = contact_force(d / dist, delta, ri * rj / sum_r, v[e.i] - v[e.j], ri, w[e.i], rj, w[e.j],
-                                      e.history, advance);
+        pair_force[k] = contact_force(d / dist, delta, ri * rj / sum_r, m[e.i] * m[e.j] / (m[e.i] + m[e.j]),
+                                      v[e.i] - v[e.j], ri, w[e.i], rj, w[e.j], e.history, advance);
       }
 #pragma omp for schedule(static) reduction(max : worst) reduction(+ : touching_walls) nowait
       for (std::int64_t k = 0; k < nw; ++k) {
@@ -426,8 +437,8 @@ class SimulationImpl {
         }
         worst = std::max(worst, delta / r[e.i]);
         ++touching_walls;
-        wall_force[k] = contact_force(wall_normal(e.wall), delta, r[e.i], v[e.i], r[e.i], w[e.i], 0.0, Vec3::Zero(),
-                                      e.history, advance);
+        wall_force[k] = contact_force(wall_normal(e.wall), delta, r[e.i], m[e.i], v[e.i], r[e.i], w[e.i], 0.0,
+                                      Vec3::Zero(), e.history, advance);
       }
       if (cohesive) {
         const double eps = scene.cohesion.epsilon;

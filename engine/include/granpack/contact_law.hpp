@@ -19,7 +19,15 @@ struct ContactConstants {
   double mu = 0;           // friction coefficient (eq. 5's γt)
   double mu_r = 0;         // rolling friction coefficient (eq. 2's γr)
   double slip_ratio = 0;   // (2 − ν) / (2(1 − ν)): δmax = μ · slip_ratio · δn (eq. 8)
+  // Constant-restitution damping (instead of eq. 3's γn): −2√(5/6)·β, β = ln e/√(ln²e + π²).
+  bool constant_restitution = false;
+  double restitution_factor = 0;
 };
+
+inline double restitution_damping_factor(double e) {
+  const double l = std::log(e);
+  return -2.0 * std::sqrt(5.0 / 6.0) * l / std::sqrt(l * l + 3.14159265358979323846 * 3.14159265358979323846);
+}
 
 inline ContactConstants make_contact_constants(double youngs_modulus, double poisson_ratio, double damping_time,
                                                double friction, double rolling_friction) {
@@ -40,6 +48,16 @@ inline double effective_mass(double mi, double mj) { return mi * mj / (mi + mj);
 // δ^{3/2} is written δ·√δ: one sqrt serves the elastic and the damping term.
 inline double hertz_normal_force(double E, double sqrt_rbar, double delta, double vn, double gamma_n) {
   const double f = E * sqrt_rbar * std::sqrt(delta) * ((2.0 / 3.0) * delta - gamma_n * vn);
+  return f > 0.0 ? f : 0.0;
+}
+
+// Hertz with constant-restitution damping (the form LIGGGHTS' `model hertz` uses): the
+// damping coefficient 2√(5/6)|β|√(S_n M̄) with S_n = E√(R̄δ) gives the same restitution at
+// every speed. `factor` is restitution_damping_factor(e). Clipped at zero like eq. 3.
+inline double hertz_restitution_normal_force(double E, double sqrt_rbar, double delta, double vn, double mbar,
+                                             double factor) {
+  const double sn = E * sqrt_rbar * std::sqrt(delta);
+  const double f = sn * (2.0 / 3.0) * delta - factor * std::sqrt(sn * mbar) * vn;
   return f > 0.0 ? f : 0.0;
 }
 

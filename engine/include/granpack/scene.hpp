@@ -34,6 +34,12 @@ struct Material {
   double damping_time = 0.05e-6;      // γn [s] in eq. 3
   double friction = 0.3;              // μ (the paper's γt)
   double rolling_friction = 0.002;    // μr (the paper's γr), dimensionless
+  // Normal damping sub-model: the paper's eq. 3 (γn, restitution depends on speed and size),
+  // or a constant restitution e in the Hertz form LIGGGHTS uses (for side-by-side checks
+  // with the peers): F_d = −2√(5/6) β √(S_n M̄) v_n, S_n = E√(R̄δ), β = ln e / √(ln²e + π²).
+  enum class Damping { Viscoelastic, Restitution };
+  Damping damping_model = Damping::Viscoelastic;
+  double restitution = 0.5;           // e, used by Damping::Restitution
   bool operator==(const Material&) const = default;
 };
 
@@ -56,7 +62,7 @@ struct InitialConfiguration {
 struct TimeStep {
   bool automatic = true;
   double value = 0.0;            // requested dt [s] when not automatic
-  double safety_factor = 0.05;   // auto dt = factor × the smallest stability limit
+  double safety_factor = 0.1;    // auto dt = factor × the smallest stability limit
   bool allow_unstable = false;   // run a dt above a limit anyway (demonstration only)
   bool operator==(const TimeStep&) const = default;
 };
