@@ -48,8 +48,15 @@ ApiResponse ApiClient::request(const std::string& method, const std::string& pat
     throw std::invalid_argument("unsupported method " + method);
   }
   if (!result) {
-    throw ApiError(ApiError::Kind::Unreachable, 0, "", httplib::to_string(result.error()),
-                   "cannot reach the granpack server at " + url_ + " (" + httplib::to_string(result.error()) + ")");
+    std::string why;
+    switch (result.error()) {
+      case httplib::Error::Connection: why = "connection refused or host unreachable"; break;
+      case httplib::Error::ConnectionTimeout: why = "timed out connecting"; break;
+      case httplib::Error::Read: why = "the connection closed without an answer"; break;
+      case httplib::Error::Write: why = "the connection closed while sending"; break;
+      default: why = httplib::to_string(result.error()); break;
+    }
+    throw ApiError(ApiError::Kind::Unreachable, 0, "", why, "cannot reach the granpack server at " + url_ + " (" + why + ")");
   }
   ApiResponse response;
   response.status = result->status;
@@ -75,9 +82,15 @@ json checked(const ApiResponse& response, const std::string& path) {
     if (response.body.contains("field") && response.body["field"].is_string()) field = response.body["field"];
     if (response.body.contains("detail") && response.body["detail"].is_string()) detail = response.body["detail"];
   }
-  std::string message = error;
-  if (!field.empty()) message += ": " + field;
-  if (!detail.empty()) message += (field.empty() ? ": " : " ") + detail;
+  // "no sweep 5" says it all for a 404; other errors name what was wrong and where.
+  std::string message;
+  if (response.status == 404 && !detail.empty()) {
+    message = detail;
+  } else {
+    message = error;
+    if (!field.empty()) message += ": " + field;
+    if (!detail.empty()) message += ": " + detail;
+  }
   (void)path;
   throw ApiError(ApiError::Kind::Http, response.status, field, detail, message);
 }

@@ -131,7 +131,8 @@ void ApiServer::install_routes() {
                 {"uptime_seconds", unix_now() - started_at_},
                 {"queue", service_.queue_summary()}};
     if (health_extra_) {
-      for (const auto& item : health_extra_().items()) doc[item.key()] = item.value();
+      const json extra = health_extra_();
+      for (const auto& item : extra.items()) doc[item.key()] = item.value();
     }
     send(res, 200, doc);
   });
