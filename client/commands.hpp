@@ -9,6 +9,7 @@ namespace granpack::cli {
 using Args = std::vector<std::string>;
 
 int cmd_run(const Args& args);      // run_command.cpp: one scene locally, no server
+int cmd_analyze(const Args& args);  // analyze_command.cpp: observables of a packing file
 int cmd_serve(const Args& args);    // service_commands.cpp
 int cmd_worker(const Args& args);   // service_commands.cpp
 int cmd_submit(const Args& args);   // service_commands.cpp

@@ -15,6 +15,7 @@ void usage(std::FILE* out) {
                "granpack %s — DEM packing of polydisperse cohesive spheres\n\n"
                "usage: granpack COMMAND [options]\n\n"
                "  run SCENE.json --out DIR [--json]   run one scene locally\n"
+               "  analyze CONFIG --scene SCENE.json   phi and z of a packing file (x y z r lines)\n"
                "  demo [--db FILE]                    server + demo sweep + results table\n"
                "  serve --db FILE [--workers K]       HTTP/JSON API and local worker pool\n"
                "  worker --server URL                 remote worker\n"
@@ -49,7 +50,7 @@ int main(int argc, char** argv) {
   const std::map<std::string, int (*)(const Args&)> commands = {
       {"run", cmd_run},       {"serve", cmd_serve},     {"worker", cmd_worker},
       {"submit", cmd_submit}, {"status", cmd_status},   {"results", cmd_results},
-      {"cancel", cmd_cancel}, {"demo", cmd_demo},
+      {"cancel", cmd_cancel}, {"demo", cmd_demo},     {"analyze", cmd_analyze},
   };
   const auto it = commands.find(command);
   if (it == commands.end()) {
