@@ -277,10 +277,11 @@ TEST(FloorContact, SlidingSphereEndsRollingAtFiveSevenths) {
 
 // Two spheres on the x axis at centre distance r, at rest, gravity off.
 Simulation lj_pair(double r0, double r1, double r, double eps, bool force_shifted = false,
-                   const Material& m = elastic_material()) {
+                   const Material& m = elastic_material(), double dt_safety = 0.0) {
   const Box box{60e-6, 30e-6, 30e-6};
   Scene scene = make_scene(box, m, kNoGravity, 2, eps);
   scene.cohesion.force_shifted = force_shifted;
+  if (dt_safety > 0) scene.dt.safety_factor = dt_safety;
   const double x0 = 30e-6 - r / 2;
   return Simulation(scene, make_packing({Vec3(x0, 15e-6, 15e-6), Vec3(x0 + r, 15e-6, 15e-6)}, {r0, r1}));
 }
@@ -329,11 +330,12 @@ TEST(LennardJones, ForceIsMinusEnergyGradientAndMatchesEquation10) {
 // touching: it falls to contact with kinetic energy U(1.05d) − U(d) = 0.064 ε, bounces
 // elastically on the Hertz force and climbs back to 1.05d, over and over. With no
 // dissipation energy().total() must stay within 1e-4 ε of its start over 1e5 steps (auto
-// dt), sampled at every step; the pair must touch at least twice, and never get farther
+// dt with safety factor 0.05: leapfrog's bounded energy error scales as dt², and at the
+// default 0.1 it is 1.35e-4 ε during the ~27-step contacts), sampled at every step; the pair must touch at least twice, and never get farther
 // apart than energy allows.
 TEST(LennardJones, UndampedBoundPairConservesEnergy) {
   const double R = 1e-6, d = 2 * R, eps = 5e-18, sigma = lj_sigma(R, R);
-  Simulation sim = lj_pair(R, R, 1.05 * d, eps);
+  Simulation sim = lj_pair(R, R, 1.05 * d, eps, false, elastic_material(), 0.05);
   const double e0 = sim.energy().total();
   EXPECT_NEAR(sim.energy().cohesive - lj_energy(eps, sigma, 1.05 * d), 0.0, 0.01 * eps)
       << "cohesive energy at t = 0 (tolerance allows an energy shift at the cutoff, |U(3d)| = 0.0027 ε)";
