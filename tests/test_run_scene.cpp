@@ -163,3 +163,36 @@ TEST(RunScene, ResultsDoNotDependOnTheThreadCount) {
     ASSERT_EQ(one.final_packing.spin[i], two.final_packing.spin[i]) << i;
   }
 }
+
+TEST(RunScene, EachShortcutGivesTheFullModelsResult) {
+  // μ = 0, μr = 0 and ε = 0 each let the engine skip work (no tangential history and spin,
+  // no rolling term, no cohesion list). The full model with that coefficient at zero adds
+  // exact zeros, so the results must be bitwise the same.
+  struct Case {
+    const char* name;
+    double mu, mu_r, eps;
+  };
+  for (const Case& c : {Case{"mu = 0", 0.0, 0.002, 5e-18}, Case{"mu_r = 0", 0.3, 0.0, 5e-18},
+                        Case{"eps = 0", 0.3, 0.002, 0.0}, Case{"all zero", 0.0, 0.0, 0.0}}) {
+    SCOPED_TRACE(c.name);
+    // A dense, shallow box so that contacts and cohesion act within a short run.
+    Scene scene = small_scene();
+    scene.n = 250;
+    scene.box = Box{20e-6, 20e-6, 20e-6};
+    scene.inner_box_margin = 2e-6;
+    scene.run.time = 6e-4;
+    scene.material.friction = c.mu;
+    scene.material.rolling_friction = c.mu_r;
+    scene.cohesion.epsilon = c.eps;
+    const RunResult fast = run_scene(scene, 21);
+    scene.skip_unused_terms = false;
+    const RunResult full = run_scene(scene, 21);
+    ASSERT_EQ(fast.steps, full.steps);
+    EXPECT_GT(fast.phi_final, fast.phi_initial + 0.02);  // the bed is forming: contacts acted
+    EXPECT_EQ(fast.phi_final, full.phi_final);
+    for (std::size_t i = 0; i < fast.final_packing.size(); ++i) {
+      ASSERT_EQ(fast.final_packing.position[i], full.final_packing.position[i]) << i;
+      ASSERT_EQ(fast.final_packing.velocity[i], full.final_packing.velocity[i]) << i;
+    }
+  }
+}

@@ -214,9 +214,10 @@ class SimulationImpl {
       cc.constant_restitution = true;
       cc.restitution_factor = restitution_damping_factor(mat.restitution);
     }
-    tangential = mat.friction > 0;   // μ = 0: no history, no torque
-    rolling = mat.rolling_friction > 0;
-    cohesive = scene.cohesion.epsilon > 0;  // ε = 0: no cohesion list at all
+    const bool full = !scene.skip_unused_terms;
+    tangential = full || mat.friction > 0;  // μ = 0: no history, no torque, no spin
+    rolling = full || mat.rolling_friction > 0;
+    cohesive = full || scene.cohesion.epsilon > 0;  // ε = 0: no cohesion list at all
     cutoff_factor = scene.cohesion.cutoff_factor;
   }
 

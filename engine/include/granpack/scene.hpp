@@ -109,6 +109,10 @@ struct Scene {
   int rdf_shells = 150;                // N_r
   std::int64_t checkpoint_every = 0;   // steps; 0 = never
   int threads = 1;
+  // Model only what the scene needs: μ = 0 skips the tangential history, torques and spin
+  // integration, μr = 0 the rolling term, ε = 0 the cohesion list. Off only to check that
+  // each shortcut gives the same result as the full model (tests, benchmarks); not in JSON.
+  bool skip_unused_terms = true;
   std::uint64_t seed = 1;
   Outputs outputs;
   // Field by field; a scene equals parse_scene(to_json(scene)).
