@@ -232,9 +232,9 @@ SweepPlan plan_sweep(const json& spec, const SweepLimits& limits, const std::str
   try {
     parse_scene(base, base_dir);
   } catch (const InputError& e) {
-    throw InputError((e.field() == "run" || e.field().rfind("run.", 0) == 0) && has_run ? e.field()
-                                                                                          : "scene." + e.field(),
-                     e.detail());
+    const bool run_field = e.field() == "run" || e.field().rfind("run.", 0) == 0;
+    const bool preset_field = e.field() == "preset" && spec.contains("preset");
+    throw InputError(run_field && has_run ? e.field() : preset_field ? "preset" : "scene." + e.field(), e.detail());
   }
 
   // One canonical scene per (distribution, ε); realizations differ by seed only.

@@ -1,0 +1,185 @@
+// Sweep specs: expansion into runs, seeds per design.md §5.13, parameter hashes, and the
+// field named by every kind of bad sweep.
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <map>
+#include <set>
+
+#include "granpack/errors.hpp"
+#include "granpack/scene.hpp"
+#include "sweep_spec.hpp"
+
+namespace granpack::service {
+namespace {
+
+using nlohmann::json;
+
+json read_json(const std::string& path) {
+  std::ifstream in(path);
+  EXPECT_TRUE(in.good()) << path;
+  return json::parse(in);
+}
+
+json tiny_sweep() {
+  return json::parse(R"({
+    "name": "tiny",
+    "scene": {"preset": "paper-fast", "n": 100, "box": {"lx": "30 um", "ly": "30 um", "lz": "40 um"}},
+    "grid": {"distributions": ["gaussian", "uniform"], "epsilon": [0, "2 aJ", "5 aJ"], "realizations": 3},
+    "seed": 11,
+    "run": {"time": "0.2 ms"}
+  })");
+}
+
+TEST(ServiceSweep, ExpandsOneRunPerCellRealizationMajor) {
+  const SweepPlan plan = plan_sweep(tiny_sweep());
+  ASSERT_EQ(plan.runs.size(), 2u * 3u * 3u);
+  EXPECT_EQ(plan.distributions, (std::vector<std::string>{"gaussian", "uniform"}));
+  ASSERT_EQ(plan.epsilon.size(), 3u);
+  EXPECT_DOUBLE_EQ(plan.epsilon[1], 2e-18);
+  std::set<std::tuple<int, int, int>> cells;
+  for (std::size_t i = 0; i < plan.runs.size(); ++i) {
+    const NewRun& r = plan.runs[i];
+    cells.insert({r.distribution_index, r.epsilon_index, r.realization});
+    EXPECT_EQ(r.realization, static_cast<int>(i / 6)) << "all cells of realization 0 come first";
+    const Scene scene = parse_scene(json::parse(r.scene_json));
+    EXPECT_DOUBLE_EQ(scene.cohesion.epsilon, r.epsilon);
+    EXPECT_EQ(scene.size_distribution.name, r.distribution);
+    EXPECT_EQ(scene.seed, r.seed);
+    EXPECT_EQ(scene.n, 100);
+    EXPECT_EQ(scene.run.kind, RunLength::Kind::Time);
+    EXPECT_DOUBLE_EQ(scene.run.time, 2e-4);
+    EXPECT_DOUBLE_EQ(scene.box.lx, 30e-6);
+  }
+  EXPECT_EQ(cells.size(), plan.runs.size());
+  EXPECT_EQ(plan.max_attempts, 3);
+  EXPECT_EQ(plan.spec["seed"], 11);
+}
+
+TEST(ServiceSweep, SeedDependsOnDistributionAndRealizationNotOnEpsilon) {
+  const SweepPlan plan = plan_sweep(tiny_sweep());
+  std::map<std::pair<int, int>, std::set<std::uint64_t>> seeds_by_cell;
+  std::set<std::uint64_t> all;
+  for (const auto& r : plan.runs) {
+    seeds_by_cell[{r.distribution_index, r.realization}].insert(r.seed);
+    all.insert(r.seed);
+    EXPECT_EQ(r.seed, run_seed(11, r.distribution, r.realization));
+  }
+  for (const auto& [cell, seeds] : seeds_by_cell) EXPECT_EQ(seeds.size(), 1u) << "one seed across ε";
+  EXPECT_EQ(all.size(), 6u) << "2 distributions × 3 realizations, all different";
+  EXPECT_NE(run_seed(11, "gaussian", 0), run_seed(12, "gaussian", 0));
+  // The label, not the position in the grid, names the distribution.
+  json swapped = tiny_sweep();
+  swapped["grid"]["distributions"] = {"uniform", "gaussian"};
+  const SweepPlan other = plan_sweep(swapped);
+  EXPECT_EQ(other.runs[0].distribution, "uniform");
+  EXPECT_EQ(other.runs[0].seed, run_seed(11, "uniform", 0));
+}
+
+TEST(ServiceSweep, HashNamesTheParametersNotTheSweep) {
+  const SweepPlan a = plan_sweep(tiny_sweep());
+  json renamed = tiny_sweep();
+  renamed["name"] = "another name";
+  const SweepPlan b = plan_sweep(renamed);
+  for (std::size_t i = 0; i < a.runs.size(); ++i) EXPECT_EQ(a.runs[i].param_hash, b.runs[i].param_hash);
+  std::set<std::string> hashes;
+  for (const auto& r : a.runs) hashes.insert(r.param_hash);
+  EXPECT_EQ(hashes.size(), a.runs.size()) << "every cell and realization differs";
+  json longer = tiny_sweep();
+  longer["run"]["time"] = "0.3 ms";
+  EXPECT_NE(plan_sweep(longer).runs[0].param_hash, a.runs[0].param_hash);
+  const json scene = json::parse(a.runs[0].scene_json);
+  EXPECT_NE(parameter_hash(scene, 1, "0.1.0"), parameter_hash(scene, 2, "0.1.0"));
+  EXPECT_NE(parameter_hash(scene, 1, "0.1.0"), parameter_hash(scene, 1, "0.2.0"));
+}
+
+TEST(ServiceSweep, PresetShorthandAndDistributionObjects) {
+  json spec = {{"preset", "paper-fast"},
+               {"grid",
+                {{"distributions", json::array({"levy-I", {{"label", "narrow"}, {"type", "gaussian"}, {"std_dev", "0.5 um"}}})},
+                 {"epsilon", {"1 aJ"}},
+                 {"realizations", 1}}}};
+  const SweepPlan plan = plan_sweep(spec);
+  ASSERT_EQ(plan.runs.size(), 2u);
+  EXPECT_EQ(plan.runs[1].distribution, "narrow");
+  const Scene narrow = parse_scene(json::parse(plan.runs[1].scene_json));
+  EXPECT_DOUBLE_EQ(narrow.size_distribution.std_dev, 0.5e-6);
+  EXPECT_EQ(narrow.size_distribution.kind, DistributionKind::Gaussian);
+  EXPECT_DOUBLE_EQ(narrow.size_distribution.r_max, 7e-6) << "the preset's range is kept";
+  EXPECT_EQ(parse_scene(json::parse(plan.runs[0].scene_json)).size_distribution.name, "levy-I");
+}
+
+struct BadSweep {
+  const char* what;
+  std::function<void(json&)> change;
+  std::string field;
+};
+
+TEST(ServiceSweep, EveryBadSweepNamesItsField) {
+  const std::vector<BadSweep> cases = {
+      {"unknown key", [](json& s) { s["colour"] = "red"; }, "colour"},
+      {"scene and preset", [](json& s) { s["preset"] = "paper"; }, "preset"},
+      {"no scene", [](json& s) { s.erase("scene"); }, "scene"},
+      {"unknown preset", [](json& s) { s.erase("scene"); s["preset"] = "nope"; }, "preset"},
+      {"name not text", [](json& s) { s["name"] = 5; }, "name"},
+      {"no grid", [](json& s) { s.erase("grid"); }, "grid"},
+      {"unknown grid key", [](json& s) { s["grid"]["temperature"] = 1; }, "grid.temperature"},
+      {"no realizations", [](json& s) { s["grid"].erase("realizations"); }, "grid.realizations"},
+      {"zero realizations", [](json& s) { s["grid"]["realizations"] = 0; }, "grid.realizations"},
+      {"fractional realizations", [](json& s) { s["grid"]["realizations"] = 1.5; }, "grid.realizations"},
+      {"no ε", [](json& s) { s["grid"]["epsilon"] = json::array(); }, "grid.epsilon"},
+      {"ε of the wrong unit", [](json& s) { s["grid"]["epsilon"][1] = "2 um"; }, "grid.epsilon[1]"},
+      {"negative ε", [](json& s) { s["grid"]["epsilon"][2] = -1e-18; }, "grid.epsilon[2]"},
+      {"repeated ε", [](json& s) { s["grid"]["epsilon"][2] = 2e-18; }, "grid.epsilon[2]"},
+      {"unknown distribution", [](json& s) { s["grid"]["distributions"][1] = "cauchy"; }, "grid.distributions[1]"},
+      {"repeated distribution", [](json& s) { s["grid"]["distributions"][1] = "gaussian"; }, "grid.distributions[1]"},
+      {"distribution without label", [](json& s) { s["grid"]["distributions"][0] = {{"type", "gaussian"}}; },
+       "grid.distributions[0].label"},
+      {"bad distribution parameter",
+       [](json& s) { s["grid"]["distributions"][0] = {{"label", "g"}, {"type", "gaussian"}, {"std_dev", "-1 um"}}; },
+       "grid.distributions[0].std_dev"},
+      {"negative seed", [](json& s) { s["seed"] = -1; }, "seed"},
+      {"seed as text", [](json& s) { s["seed"] = "42"; }, "seed"},
+      {"zero attempts", [](json& s) { s["max_attempts"] = 0; }, "max_attempts"},
+      {"bad run length", [](json& s) { s["run"] = {{"time", "-1 ms"}}; }, "run.time"},
+      {"two run lengths", [](json& s) { s["run"] = {{"time", "1 ms"}, {"steps", 10}}; }, "run"},
+      {"bad scene field", [](json& s) { s["scene"]["n"] = -5; }, "scene.n"},
+      {"unknown scene field", [](json& s) { s["scene"]["colour"] = 1; }, "scene.colour"},
+      {"too many runs", [](json& s) { s["grid"]["realizations"] = 10000; }, "grid"},
+  };
+  for (const auto& c : cases) {
+    json spec = tiny_sweep();
+    c.change(spec);
+    try {
+      plan_sweep(spec);
+      ADD_FAILURE() << c.what << ": accepted";
+    } catch (const InputError& e) {
+      EXPECT_EQ(e.field(), c.field) << c.what << ": " << e.what();
+      EXPECT_FALSE(e.detail().empty()) << c.what;
+    }
+  }
+  EXPECT_THROW(plan_sweep(json::array()), InputError);
+}
+
+TEST(ServiceSweep, SchemaFileListsTheKeysThePlannerAccepts) {
+  const json schema = read_json(std::string(GRANPACK_SCHEMA_DIR) + "/sweep.schema.json");
+  std::set<std::string> top, grid;
+  for (const auto& item : schema["properties"].items()) top.insert(item.key());
+  for (const auto& item : schema["properties"]["grid"]["properties"].items()) grid.insert(item.key());
+  EXPECT_EQ(top, std::set<std::string>(sweep_keys().begin(), sweep_keys().end()));
+  EXPECT_EQ(grid, std::set<std::string>(sweep_grid_keys().begin(), sweep_grid_keys().end()));
+  EXPECT_EQ(schema["additionalProperties"], false);
+  const SweepLimits limits;
+  EXPECT_EQ(schema["properties"]["grid"]["properties"]["realizations"]["maximum"], limits.max_realizations);
+  EXPECT_EQ(schema["properties"]["max_attempts"]["maximum"], limits.max_attempts);
+}
+
+TEST(ServiceSweep, DemoSweepExpands) {
+  const json demo = read_json(std::string(GRANPACK_EXAMPLES_DIR) + "/demo-sweep.json");
+  const SweepPlan plan = plan_sweep(demo);
+  EXPECT_EQ(plan.runs.size(), plan.distributions.size() * plan.epsilon.size() * plan.realizations);
+  EXPECT_GE(plan.epsilon.size(), 4u) << "the φ(ε) fit needs at least 4 distinct ε";
+}
+
+}  // namespace
+}  // namespace granpack::service
