@@ -1,0 +1,273 @@
+// Queue semantics with the local worker pool and executors the tests control: a sweep runs
+// to the end with its aggregates and fit, cancel stops running runs, a dead worker's run is
+// leased again, errors are retried or not, shutdown gives leases back, and a repeated sweep
+// reuses its results.
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <cmath>
+
+#include "granpack/errors.hpp"
+#include "service.hpp"
+#include "service_test_support.hpp"
+#include "worker.hpp"
+
+namespace granpack::service {
+namespace {
+
+using nlohmann::json;
+using testing::synthetic_result;
+using testing::TempDir;
+using testing::wait_until;
+
+json sweep(int distributions, int epsilon_values, int realizations, int max_attempts = 3) {
+  json eps = json::array();
+  for (int k = 0; k < epsilon_values; ++k) eps.push_back(std::to_string(2 * k) + " aJ");
+  json d = json::array({"gaussian", "uniform", "levy-I", "levy-II"});
+  d.erase(d.begin() + distributions, d.end());
+  return {{"name", "q"},
+          {"scene", {{"preset", "paper-fast"}, {"n", 100}}},
+          {"grid", {{"distributions", d}, {"epsilon", eps}, {"realizations", realizations}}},
+          {"seed", 5},
+          {"max_attempts", max_attempts}};
+}
+
+struct Harness {
+  explicit Harness(RunExecutor executor, int workers = 2, double lease = 30.0, double heartbeat = 0.1)
+      : dir("queue"), store(dir.file("q.db")), service(store, ServiceOptions{lease, {}, "."}), queue(service),
+        pool(queue, std::move(executor), WorkerPoolOptions{workers, "local-test", heartbeat, 0.05}) {
+    service.set_work_listener([this] { pool.wake(); });
+  }
+  ~Harness() {
+    pool.stop();
+    service.set_work_listener({});
+  }
+  json status(std::int64_t id) { return service.sweep_status(id); }
+  bool finished(std::int64_t id) { return !status(id)["finished_at"].is_null(); }
+
+  TempDir dir;
+  Store store;
+  Service service;
+  LocalQueue queue;
+  WorkerPool pool;
+};
+
+TEST(ServiceQueue, SweepRunsToTheEndWithAggregatesAndFit) {
+  Harness h([](const Scene& s, std::uint64_t seed, const RunControl&) { return synthetic_result(s, seed); });
+  h.pool.start();
+  const json created = h.service.submit(sweep(2, 5, 3));
+  const std::int64_t id = created["id"];
+  EXPECT_EQ(created["runs"], 30);
+  ASSERT_TRUE(wait_until([&] { return h.finished(id); }, 30.0));
+  const json s = h.status(id);
+  EXPECT_EQ(s["state"], "done");
+  EXPECT_EQ(s["counts"]["done"], 30);
+  EXPECT_DOUBLE_EQ(s["progress"].get<double>(), 1.0);
+  EXPECT_DOUBLE_EQ(s["eta_seconds"].get<double>(), 0.0);
+
+  const json r = h.service.sweep_results(id);
+  EXPECT_TRUE(r["complete"].get<bool>());
+  ASSERT_EQ(r["cells"].size(), 10u);
+  for (const auto& c : r["cells"]) {
+    EXPECT_EQ(c["n"], 3);
+    // synthetic_phi: 0.62 − 0.2 exp(−ε/3 aJ) + 1e-3·(seed mod 7 − 3), so the mean is within 3e-3.
+    const double eps = c["epsilon_J"];
+    EXPECT_NEAR(c["phi_final"]["mean"].get<double>(), 0.62 - 0.2 * std::exp(-eps / 3e-18), 3e-3);
+    EXPECT_GE(c["phi_final"]["std_error"].get<double>(), 0.0);
+    EXPECT_DOUBLE_EQ(c["phi_initial_mean"].get<double>(), 0.36);
+    EXPECT_NEAR(c["z_final"]["mean"].get<double>(), 4.0 + eps / 1e-18 * 0.1, 1e-9);
+  }
+  ASSERT_EQ(r["fits"].size(), 2u);
+  for (const auto& f : r["fits"]) {
+    ASSERT_TRUE(f["ok"].get<bool>()) << f.dump();
+    EXPECT_TRUE(f["final"].get<bool>());
+    EXPECT_EQ(f["points"], 15);
+    EXPECT_EQ(f["distinct_epsilon"], 5);
+    // The synthetic law itself, up to the ±3e-3 realization offsets.
+    EXPECT_NEAR(f["phi_max"].get<double>(), 0.62, 0.01);
+    EXPECT_NEAR(f["A"].get<double>(), 0.2, 0.02);
+    EXPECT_NEAR(f["B_per_J"].get<double>() * 3e-18, -1.0, 0.15);
+    EXPECT_GT(f["r_squared"].get<double>(), 0.95);
+    EXPECT_GT(f["phi_max_err"].get<double>(), 0.0);
+  }
+  EXPECT_EQ(h.store.fits(id).size(), 2u) << "a finished sweep's fits are stored";
+
+  // Every run of the sweep: one attempt, its own result, provenance filled in.
+  for (const auto& run : h.service.sweep_runs(id)["runs"]) {
+    const json detail = h.service.run_detail(run["id"]);
+    EXPECT_EQ(detail["attempts"], 1);
+    EXPECT_EQ(detail["provenance"]["engine_version"], engine_version());
+    EXPECT_FALSE(detail["provenance"]["host"].get<std::string>().empty());
+    EXPECT_EQ(detail["reused"], false);
+    EXPECT_EQ(detail["scene"]["cohesion"]["epsilon"], run["epsilon_J"]);
+  }
+}
+
+TEST(ServiceQueue, CancelStopsRunningRunsWithinSeconds) {
+  std::atomic<int> started{0}, stopped{0};
+  Harness h([&](const Scene&, std::uint64_t, const RunControl& control) -> RunResult {
+    ++started;
+    // An engine polls its cancel flag every few hundred steps; this one every 10 ms.
+    while (!control.cancelled()) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    ++stopped;
+    throw Cancelled();
+  });
+  h.pool.start();
+  const std::int64_t id = h.service.submit(sweep(1, 1, 5))["id"];
+  ASSERT_TRUE(wait_until([&] { return started == 2; }, 10.0));
+  EXPECT_EQ(h.status(id)["counts"]["running"], 2);
+  const json answer = h.service.cancel(id);
+  EXPECT_EQ(answer["cancelled_runs"], 5);
+  // Heartbeats every 0.1 s carry the cancel to the workers.
+  ASSERT_TRUE(wait_until([&] { return stopped == 2; }, 5.0)) << "running runs stop";
+  const json s = h.status(id);
+  EXPECT_EQ(s["state"], "cancelled");
+  EXPECT_EQ(s["counts"]["cancelled"], 5);
+  EXPECT_EQ(started.load(), 2) << "queued runs never start";
+  EXPECT_TRUE(h.store.done_points(id).empty());
+}
+
+TEST(ServiceQueue, RunOfAWorkerThatDiedIsLeasedAgain) {
+  std::atomic<int> executed{0};
+  Harness h(
+      [&](const Scene& s, std::uint64_t seed, const RunControl&) {
+        ++executed;
+        return synthetic_result(s, seed);
+      },
+      1, /*lease=*/0.5);
+  const std::int64_t id = h.service.submit(sweep(1, 2, 1))["id"];
+  // A worker claims a run and dies: no heartbeat, no result.
+  const auto orphan = h.service.claim("ghost", "elsewhere");
+  ASSERT_TRUE(orphan);
+  h.pool.start();
+  ASSERT_TRUE(wait_until([&] { return h.finished(id); }, 15.0));
+  const json run = h.service.run_detail(orphan->run_id);
+  EXPECT_EQ(run["state"], "done");
+  EXPECT_EQ(run["attempts"], 2);
+  EXPECT_NE(run["provenance"]["worker"].get<std::string>(), "ghost");
+  EXPECT_EQ(executed.load(), 2) << "each run executed once by the live worker";
+  EXPECT_EQ(h.status(id)["counts"]["done"], 2);
+}
+
+TEST(ServiceQueue, RetryableErrorsRetryUpToMaxAttemptsThenFailWithTheLastError) {
+  std::atomic<int> calls{0};
+  Harness h([&](const Scene&, std::uint64_t, const RunControl&) -> RunResult {
+    throw std::runtime_error("disk full #" + std::to_string(++calls));
+  });
+  h.pool.start();
+  const std::int64_t id = h.service.submit(sweep(1, 1, 1, /*max_attempts=*/3))["id"];
+  ASSERT_TRUE(wait_until([&] { return h.finished(id); }, 10.0));
+  const json s = h.status(id);
+  EXPECT_EQ(s["state"], "failed");
+  ASSERT_EQ(s["failed"].size(), 1u);
+  EXPECT_EQ(s["failed"][0]["attempts"], 3);
+  EXPECT_EQ(s["failed"][0]["error"], "disk full #3");
+  EXPECT_EQ(calls.load(), 3);
+}
+
+TEST(ServiceQueue, EngineErrorsFailAtOnce) {
+  std::atomic<int> calls{0};
+  Harness h([&](const Scene&, std::uint64_t, const RunControl&) -> RunResult {
+    ++calls;
+    throw SimulationError("non-finite position of sphere 3 at step 17");
+  });
+  h.pool.start();
+  const std::int64_t id = h.service.submit(sweep(1, 1, 1))["id"];
+  ASSERT_TRUE(wait_until([&] { return h.finished(id); }, 10.0));
+  const json s = h.status(id);
+  EXPECT_EQ(s["state"], "failed");
+  EXPECT_EQ(calls.load(), 1) << "a deterministic failure is not retried";
+  EXPECT_NE(s["failed"][0]["error"].get<std::string>().find("sphere 3"), std::string::npos);
+}
+
+TEST(ServiceQueue, ShutdownGivesRunningRunsBackUncharged) {
+  std::atomic<int> started{0};
+  Harness h([&](const Scene&, std::uint64_t, const RunControl& control) -> RunResult {
+    ++started;
+    while (!control.cancelled()) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    throw Cancelled();
+  });
+  h.pool.start();
+  const std::int64_t id = h.service.submit(sweep(1, 2, 1))["id"];
+  ASSERT_TRUE(wait_until([&] { return started == 2; }, 10.0));
+  h.pool.stop();
+  for (const auto& r : h.service.sweep_runs(id)["runs"]) {
+    EXPECT_EQ(r["state"], "queued");
+    EXPECT_EQ(r["attempts"], 0);
+  }
+}
+
+TEST(ServiceQueue, ProgressAndEtaWhileRunning) {
+  std::atomic<bool> release{false};
+  Harness h([&](const Scene& s, std::uint64_t seed, const RunControl& control) {
+    Progress p;
+    p.fraction_done = 0.5;
+    p.eta_seconds = 3.0;
+    control.on_progress(p);
+    while (!release && !control.cancelled()) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    return synthetic_result(s, seed);
+  });
+  h.pool.start();
+  const std::int64_t id = h.service.submit(sweep(1, 3, 1))["id"];
+  ASSERT_TRUE(wait_until(
+      [&] {
+        const json s = h.status(id);
+        return s["running"].size() == 2 && s["running"][0]["progress"].get<double>() == 0.5 &&
+               s["running"][1]["progress"].get<double>() == 0.5;
+      },
+      10.0));
+  const json s = h.status(id);
+  // Two of three runs half done: 1/3 of the sweep.
+  EXPECT_NEAR(s["progress"].get<double>(), 1.0 / 3.0, 1e-9);
+  EXPECT_EQ(s["running"][0]["eta_seconds"], 3.0);
+  EXPECT_TRUE(s["eta_seconds"].is_number());
+  release = true;
+  ASSERT_TRUE(wait_until([&] { return h.finished(id); }, 10.0));
+}
+
+TEST(ServiceQueue, RepeatedSweepReusesResultsAndSaysSo) {
+  std::atomic<int> executed{0};
+  Harness h([&](const Scene& s, std::uint64_t seed, const RunControl&) {
+    ++executed;
+    return synthetic_result(s, seed);
+  });
+  h.pool.start();
+  const std::int64_t first = h.service.submit(sweep(1, 4, 1))["id"];
+  ASSERT_TRUE(wait_until([&] { return h.finished(first); }, 10.0));
+  json renamed = sweep(1, 4, 1);
+  renamed["name"] = "the same again";
+  const json created = h.service.submit(renamed);
+  EXPECT_EQ(created["reused"], 4);
+  EXPECT_EQ(created["queued"], 0);
+  const std::int64_t second = created["id"];
+  EXPECT_TRUE(h.finished(second));
+  EXPECT_EQ(executed.load(), 4);
+  const json a = h.service.sweep_results(first), b = h.service.sweep_results(second);
+  EXPECT_EQ(a["cells"], b["cells"]);
+  const json run = h.service.run_detail(h.service.sweep_runs(second)["runs"][0]["id"]);
+  EXPECT_TRUE(run["reused"].get<bool>());
+  EXPECT_TRUE(run["reused_from"].is_number());
+  EXPECT_TRUE(run["result"].is_object());
+  EXPECT_EQ(h.service.run_series(run["id"], std::nullopt)["points"], 50);
+}
+
+TEST(ServiceQueue, SeriesDownsamplingKeepsTheEnds) {
+  Harness h([](const Scene& s, std::uint64_t seed, const RunControl&) { return synthetic_result(s, seed, 101); });
+  h.pool.start();
+  const std::int64_t id = h.service.submit(sweep(1, 1, 1))["id"];
+  ASSERT_TRUE(wait_until([&] { return h.finished(id); }, 10.0));
+  const std::int64_t run = h.service.sweep_runs(id)["runs"][0]["id"];
+  const json all = h.service.run_series(run, std::nullopt);
+  EXPECT_EQ(all["points"], 101);
+  const json few = h.service.run_series(run, 11);
+  ASSERT_EQ(few["points"], 11);
+  EXPECT_EQ(few["total_points"], 101);
+  EXPECT_EQ(few["time_s"][0], all["time_s"][0]);
+  EXPECT_EQ(few["time_s"][10], all["time_s"][100]);
+  EXPECT_EQ(few["phi"][5], all["phi"][50]) << "evenly spaced: every 10th sample";
+  EXPECT_EQ(h.service.run_rdf(run)["r_m"].size(), 150u);
+  EXPECT_THROW(h.service.run_series(999, std::nullopt), NotFound);
+}
+
+}  // namespace
+}  // namespace granpack::service
