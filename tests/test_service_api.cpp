@@ -1,0 +1,263 @@
+// The /v1 HTTP API of an in-process server: routes against schema/openapi.yaml, error
+// documents (400 storing nothing, 404, 409, 413), and remote workers over HTTP.
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <set>
+
+#include "api_client.hpp"
+#include "http_api.hpp"
+#include "result_codec.hpp"
+#include "server_app.hpp"
+#include "service_test_support.hpp"
+
+namespace granpack::service {
+namespace {
+
+using nlohmann::json;
+using testing::synthetic_result;
+using testing::TempDir;
+using testing::wait_until;
+
+json small_sweep(int realizations = 1) {
+  return {{"name", "api"},
+          {"scene", {{"preset", "paper-fast"}, {"n", 100}}},
+          {"grid", {{"distributions", {"gaussian"}}, {"epsilon", {"0 aJ", "2 aJ", "4 aJ", "8 aJ"}}, {"realizations", realizations}}},
+          {"seed", 3}};
+}
+
+RunExecutor synthetic() {
+  return [](const Scene& s, std::uint64_t seed, const RunControl&) { return synthetic_result(s, seed); };
+}
+
+struct Server {
+  explicit Server(int workers, RunExecutor executor = synthetic(), std::size_t max_body = 1 << 20) : dir("api") {
+    ServerOptions o;
+    o.db_path = dir.file("api.db");
+    o.workers = workers;
+    o.http.port = 0;
+    o.http.max_body_bytes = max_body;
+    o.heartbeat_interval = 0.1;
+    o.lease_seconds = 5;
+    o.maintenance_interval = 0.1;
+    o.executor = std::move(executor);
+    app = std::make_unique<ServerApp>(o);
+    app->start();
+    client = std::make_unique<ApiClient>(app->url(), 10.0);
+  }
+  ~Server() { app->stop(); }
+  ApiResponse call(const std::string& method, const std::string& path, const std::optional<json>& body = std::nullopt) {
+    return client->request(method, path, body);
+  }
+  bool finished(std::int64_t id) { return !client->get("/v1/sweeps/" + std::to_string(id))["finished_at"].is_null(); }
+
+  TempDir dir;
+  std::unique_ptr<ServerApp> app;
+  std::unique_ptr<ApiClient> client;
+};
+
+// (method, path) pairs under `paths:` in the OpenAPI file: two-space-indented keys starting
+// with '/', and four-space-indented HTTP methods below them.
+std::set<std::pair<std::string, std::string>> openapi_routes() {
+  std::ifstream in(std::string(GRANPACK_SCHEMA_DIR) + "/openapi.yaml");
+  EXPECT_TRUE(in.good());
+  std::set<std::pair<std::string, std::string>> routes;
+  std::string line, path;
+  bool in_paths = false;
+  while (std::getline(in, line)) {
+    if (!line.empty() && line[0] != ' ' && line[0] != '#') in_paths = line == "paths:";
+    if (!in_paths) continue;
+    if (line.rfind("  /", 0) == 0 && line.back() == ':') {
+      path = line.substr(2, line.size() - 3);
+    } else if (line.rfind("    ", 0) == 0 && line[4] != ' ') {
+      const std::string key = line.substr(4, line.find(':') - 4);
+      for (const char* method : {"get", "post", "put", "patch", "delete"}) {
+        if (key == method) {
+          std::string upper = key;
+          for (auto& c : upper) c = static_cast<char>(std::toupper(c));
+          routes.insert({upper, path});
+        }
+      }
+    }
+  }
+  return routes;
+}
+
+TEST(ServiceApi, RoutesAgreeWithTheOpenApiDescription) {
+  const auto documented = openapi_routes();
+  std::set<std::pair<std::string, std::string>> served;
+  for (const auto& r : api_routes()) served.insert({r.method, r.path});
+  EXPECT_EQ(documented, served);
+  EXPECT_GE(served.size(), 14u);
+
+  // Each route is answered by a handler, not by the unknown-route fallback.
+  Server server(0);
+  for (const auto& [method, path] : served) {
+    std::string concrete = path;
+    if (const auto at = concrete.find("{id}"); at != std::string::npos) concrete.replace(at, 4, "987654");
+    const ApiResponse r = server.call(method, concrete, method == "POST" ? std::optional<json>(json::object()) : std::nullopt);
+    EXPECT_FALSE(r.status == 404 && r.body.value("field", "") == "path") << method << " " << path;
+    EXPECT_TRUE(r.status < 500) << method << " " << path << ": " << r.status;
+  }
+  const ApiResponse unknown = server.call("GET", "/v1/nothing-here");
+  EXPECT_EQ(unknown.status, 404);
+  EXPECT_EQ(unknown.body["field"], "path");
+}
+
+TEST(ServiceApi, BadSweepsAre400WithFieldAndStoreNothing) {
+  Server server(0);
+  json wrong_eps = small_sweep();
+  wrong_eps["grid"]["epsilon"][2] = "4 parsec";
+  json no_grid = small_sweep();
+  no_grid.erase("grid");
+  json bad_scene = small_sweep();
+  bad_scene["scene"]["n"] = "many";
+  const std::vector<std::pair<std::string, std::string>> bodies = {
+      {wrong_eps.dump(), "grid.epsilon[2]"},
+      {no_grid.dump(), "grid"},
+      {bad_scene.dump(), "scene.n"},
+      {"[1, 2]", ""},
+  };
+  for (const auto& [body, field] : bodies) {
+    const ApiResponse r = server.call("POST", "/v1/sweeps", json::parse(body));
+    EXPECT_EQ(r.status, 400) << body;
+    EXPECT_EQ(r.body["field"], field) << r.body.dump();
+    EXPECT_EQ(r.body["error"], "invalid sweep");
+    EXPECT_FALSE(r.body["detail"].get<std::string>().empty());
+  }
+  // A JSON value that is not an object.
+  {
+    ApiClient raw(server.app->url());
+    try {
+      raw.post("/v1/sweeps", json("not an object"));
+      ADD_FAILURE() << "accepted a string";
+    } catch (const ApiError& e) {
+      EXPECT_EQ(e.status(), 400);
+    }
+  }
+  EXPECT_TRUE(server.client->get("/v1/sweeps")["sweeps"].empty()) << "nothing was stored";
+  EXPECT_EQ(server.client->get("/v1/health")["queue"]["queued"], 0);
+}
+
+TEST(ServiceApi, OversizedBodyIs413AndStoresNothing) {
+  Server server(0, synthetic(), 4096);
+  json big = small_sweep();
+  big["name"] = std::string(5000, 'x');
+  const ApiResponse r = server.call("POST", "/v1/sweeps", big);
+  EXPECT_EQ(r.status, 413);
+  EXPECT_EQ(r.body["error"], "payload too large");
+  EXPECT_TRUE(r.body.contains("field"));
+  EXPECT_TRUE(r.body.contains("detail"));
+  EXPECT_TRUE(server.client->get("/v1/sweeps")["sweeps"].empty());
+  EXPECT_EQ(server.call("POST", "/v1/sweeps", small_sweep()).status, 201) << "a small body still goes through";
+}
+
+TEST(ServiceApi, UnknownIdsAre404AndUnfinishedRunsAre409) {
+  Server server(0);
+  for (const char* path : {"/v1/sweeps/77", "/v1/sweeps/77/results", "/v1/sweeps/77/runs", "/v1/runs/77",
+                           "/v1/runs/77/series", "/v1/runs/77/rdf"}) {
+    const ApiResponse r = server.call("GET", path);
+    EXPECT_EQ(r.status, 404) << path;
+    EXPECT_EQ(r.body["field"], "id") << path;
+  }
+  EXPECT_EQ(server.call("POST", "/v1/sweeps/77/cancel", json::object()).status, 404);
+  const std::int64_t id = server.client->post("/v1/sweeps", small_sweep())["id"];
+  const std::int64_t run = server.client->get("/v1/sweeps/" + std::to_string(id) + "/runs")["runs"][0]["id"];
+  const ApiResponse series = server.call("GET", "/v1/runs/" + std::to_string(run) + "/series");
+  EXPECT_EQ(series.status, 409) << "a queued run has no series yet";
+  EXPECT_EQ(server.call("GET", "/v1/runs/" + std::to_string(run) + "/series?max_points=abc").status, 400);
+}
+
+TEST(ServiceApi, SweepThroughHttpWithLocalWorkers) {
+  Server server(2);
+  const ApiResponse created = server.call("POST", "/v1/sweeps", small_sweep(2));
+  ASSERT_EQ(created.status, 201);
+  const std::int64_t id = created.body["id"];
+  EXPECT_EQ(created.body["runs"], 8);
+  ASSERT_TRUE(wait_until([&] { return server.finished(id); }, 20.0));
+  const json status = server.client->get("/v1/sweeps/" + std::to_string(id));
+  EXPECT_EQ(status["state"], "done");
+  EXPECT_EQ(status["counts"]["done"], 8);
+  const json results = server.client->get("/v1/sweeps/" + std::to_string(id) + "/results");
+  ASSERT_EQ(results["cells"].size(), 4u);
+  EXPECT_EQ(results["cells"][0]["n"], 2);
+  ASSERT_EQ(results["fits"].size(), 1u);
+  EXPECT_TRUE(results["fits"][0]["ok"].get<bool>()) << results["fits"][0].dump();
+  const json list = server.client->get("/v1/sweeps");
+  ASSERT_EQ(list["sweeps"].size(), 1u);
+  EXPECT_EQ(list["sweeps"][0]["state"], "done");
+  const std::int64_t run = server.client->get("/v1/sweeps/" + std::to_string(id) + "/runs")["runs"][0]["id"];
+  const json series = server.client->get("/v1/runs/" + std::to_string(run) + "/series?max_points=5");
+  EXPECT_EQ(series["points"], 5);
+  EXPECT_EQ(series["phi"].size(), 5u);
+  const json rdf = server.client->get("/v1/runs/" + std::to_string(run) + "/rdf");
+  EXPECT_EQ(rdf["g_paper"].size(), 150u);
+  const json health = server.client->get("/v1/health");
+  EXPECT_EQ(health["status"], "ok");
+  EXPECT_EQ(health["workers"], 2);
+  EXPECT_EQ(health["engine_version"], engine_version());
+}
+
+TEST(ServiceApi, RemoteWorkersClaimRenewAndHandInOverHttp) {
+  Server server(0);  // no local workers: only the remote pool below does work
+  const std::int64_t id = server.client->post("/v1/sweeps", small_sweep())["id"];
+  HttpQueue queue(server.app->url(), 5.0);
+  WorkerPool remote(queue, synthetic(), WorkerPoolOptions{2, "remote-test", 0.1, 0.05});
+  remote.start();
+  ASSERT_TRUE(wait_until([&] { return server.finished(id); }, 20.0));
+  remote.stop();
+  EXPECT_EQ(remote.completed(), 4);
+  const json runs = server.client->get("/v1/sweeps/" + std::to_string(id) + "/runs")["runs"];
+  for (const auto& r : runs) {
+    EXPECT_EQ(r["state"], "done");
+    EXPECT_EQ(r["worker"].get<std::string>().rfind("remote-test-", 0), 0u) << r.dump();
+  }
+  // Handing the same result in again changes nothing.
+  const std::int64_t run = runs[0]["id"];
+  const json detail = server.client->get("/v1/runs/" + std::to_string(run));
+  Scene scene;
+  scene.cohesion.epsilon = 0;
+  const json again = to_wire(stored_result_from(synthetic_result(scene, 1), "h", "remote-test-0"));
+  const ApiResponse repeat =
+      server.call("POST", "/v1/runs/" + std::to_string(run) + "/result", json{{"worker", "remote-test-0"}, {"result", again}});
+  EXPECT_EQ(repeat.status, 200);
+  EXPECT_EQ(repeat.body["outcome"], "already_done");
+  EXPECT_EQ(server.client->get("/v1/runs/" + std::to_string(run))["result"], detail["result"]);
+}
+
+TEST(ServiceApi, WorkerEndpointsCheckTheirInput) {
+  Server server(0);
+  server.client->post("/v1/sweeps", small_sweep());
+  EXPECT_EQ(server.call("POST", "/v1/workers/claim", json{{"worker", "local-impostor"}}).status, 400);
+  EXPECT_EQ(server.call("POST", "/v1/workers/claim", json::object()).status, 400);
+  const ApiResponse claimed = server.call("POST", "/v1/workers/claim", json{{"worker", "w"}, {"host", "h"}});
+  ASSERT_EQ(claimed.status, 200);
+  const std::string run = "/v1/runs/" + std::to_string(claimed.body["run_id"].get<std::int64_t>());
+  EXPECT_EQ(claimed.body["attempt"], 1);
+  EXPECT_TRUE(claimed.body["scene"].is_object());
+  const ApiResponse beat = server.call("POST", run + "/heartbeat", json{{"worker", "w"}, {"progress", 0.25}});
+  EXPECT_EQ(beat.status, 200);
+  EXPECT_TRUE(beat.body["continue"].get<bool>());
+  EXPECT_DOUBLE_EQ(server.client->get(run)["progress"].get<double>(), 0.25);
+  const ApiResponse other = server.call("POST", run + "/heartbeat", json{{"worker", "someone-else"}});
+  EXPECT_FALSE(other.body["continue"].get<bool>());
+  EXPECT_EQ(server.call("POST", "/v1/runs/999/heartbeat", json{{"worker", "w"}}).status, 404);
+  const ApiResponse broken = server.call("POST", run + "/result", json{{"worker", "w"}, {"result", {{"phi_final", 0.6}}}});
+  EXPECT_EQ(broken.status, 400);
+  EXPECT_EQ(server.client->get(run)["state"], "running") << "a malformed result stores nothing";
+  const ApiResponse failed = server.call("POST", run + "/fail", json{{"worker", "w"}, {"error", "boom"}, {"retryable", true}});
+  EXPECT_EQ(failed.body["outcome"], "requeued");
+  EXPECT_EQ(server.client->get(run)["last_error"], "boom");
+}
+
+TEST(ServiceApi, CancelOverHttp) {
+  Server server(0);
+  const std::int64_t id = server.client->post("/v1/sweeps", small_sweep())["id"];
+  const json answer = server.client->post("/v1/sweeps/" + std::to_string(id) + "/cancel", json::object());
+  EXPECT_EQ(answer["cancelled_runs"], 4);
+  EXPECT_EQ(answer["state"], "cancelled");
+  EXPECT_EQ(server.call("POST", "/v1/workers/claim", json{{"worker", "w"}}).status, 204);
+}
+
+}  // namespace
+}  // namespace granpack::service
