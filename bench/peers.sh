@@ -1,0 +1,182 @@
+#!/usr/bin/env bash
+# granpack side by side with LAMMPS and LIGGGHTS on the paper's Gaussian scene (5000 spheres,
+# 80×80×100 µm, granpack's placement), ε = 0, Hertz with constant restitution e = 0.5
+# (granpack's "damping_model": "restitution", the form LIGGGHTS' `model hertz` uses),
+# μ = 0.3, μr = 0.002, ν = 0.3, ρ = 2500/π, skin 0.5 µm, one core each.
+#
+#  1. granpack's placed packing (one step) is exported as a LAMMPS data file (final.data);
+#  2. settling, for φ and z: Y = 1e5 Pa at granpack's automatic dt; granpack runs until its
+#     settle criterion, LAMMPS and LIGGGHTS start from the exported data file and run the same
+#     number of steps at the same dt; each final configuration is measured by
+#     `granpack analyze` with granpack's own inner box and contact definitions;
+#  3. speed: all three load granpack's settled Y = 1e5 packing and run STEPS steps at
+#     Y = 1e8 Pa, dt = 4.5e-9 s (the bed, 1000× stiffer than when it settled, decompresses a
+#     little; the per-step cost is what is timed). Codes alternate, ROUNDS rounds
+#     (granpack, LAMMPS, LIGGGHTS, granpack, ...); medians are quoted.
+#
+# usage: bench/peers.sh [WORKDIR]
+# env:   GRANPACK (granpack binary, default build/granpack, built by deploy/build.sh if
+#        missing), STEPS (timed steps, default 20000), ROUNDS (default 3)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+root=$PWD
+templates=$root/bench/peers
+steps_timed=${STEPS:-20000}
+rounds=${ROUNDS:-3}
+work=${1:-$(mktemp -d)/peers}
+mkdir -p "$work"
+work=$(cd "$work" && pwd)
+cores=$(nproc)
+export OMP_NUM_THREADS=1
+
+if [ -z "${GRANPACK:-}" ]; then
+  [ -x build/granpack ] || bash deploy/build.sh
+  gp=$root/build/granpack
+else
+  gp=$(cd "$(dirname "$GRANPACK")" && pwd)/$(basename "$GRANPACK")
+fi
+
+SUDO=""
+if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
+if ! command -v lmp >/dev/null || ! command -v liggghts >/dev/null || ! command -v jq >/dev/null; then
+  export DEBIAN_FRONTEND=noninteractive
+  $SUDO apt-get update -qq
+  $SUDO apt-get install -y -qq lammps liggghts jq >/dev/null
+fi
+
+lammps_version=$(lmp -h | sed -n 's/.*Simulator - \(.*\)$/\1/p' | head -1)
+liggghts_version=$(echo "" | liggghts -log none 2>/dev/null | sed -n 's/^LIGGGHTS (Version \([^,]*\),.*/\1/p' | head -1)
+granpack_version=$("$gp" --version 2>/dev/null | head -1 || true)
+[ -n "$granpack_version" ] || granpack_version=unknown
+
+echo "machine: $cores cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //'), load $(cut -d' ' -f1-3 /proc/loadavg)"
+echo "granpack: $gp ($granpack_version); LAMMPS: $lammps_version; LIGGGHTS: $liggghts_version"
+echo "work folder: $work"
+
+cp "$templates"/settle.json "$templates"/export.json "$templates"/speed.json "$work"/
+jq ".run.steps = $steps_timed" "$templates"/speed.json > "$work"/speed.json
+
+# LAMMPS' `damping tsuji` turns its restitution input e into α(e) (Tsuji's polynomial) and
+# damps with α √(M̄ k_n) v_n, k_n = (4/3) E* a. granpack and LIGGGHTS damp with
+# 2√(5/6)|β| √(S_n M̄) v_n, S_n = 2 E* a, β = ln e/√(ln²e + π²): at e = 0.5 that is
+# 0.4818 √(M̄ (4/3)E* a) against LAMMPS' α(0.5) = 0.3407, i.e. 29 % less damping (a head-on
+# bounce comes back at 0.646 of the impact speed instead of 0.550). LAMMPS is therefore fed
+# the e' with α(e') equal to the LIGGGHTS coefficient, which makes the damping laws identical.
+read -r lammps_cor liggghts_coef alpha_half < <(awk 'function alpha(e) { return 1.2728-4.2783*e+11.087*e^2-22.348*e^3+27.467*e^4-18.022*e^5+4.8218*e^6 }
+  BEGIN { pi = atan2(0, -1); l = log(0.5); b = l / sqrt(l*l + pi*pi); c = -2*sqrt(5/6)*b*sqrt(1.5);
+          lo = 0.01; hi = 0.99; for (k = 0; k < 100; ++k) { m = (lo+hi)/2; if (alpha(m) > c) lo = m; else hi = m }
+          printf "%.15g %.6f %.6f\n", m, c, alpha(0.5) }')
+echo "damping: LIGGGHTS/granpack coefficient $liggghts_coef; LAMMPS tsuji alpha(0.5) = $alpha_half; LAMMPS gets e' = $lammps_cor"
+
+box_args="-var lx 8e-5 -var ly 8e-5 -var lz 1e-4"
+
+run_peer() {  # binary template screen args...: one LAMMPS/LIGGGHTS run, its screen kept
+  local binary=$1 template=$2 screen=$3
+  shift 3
+  if ! "$binary" -in "$template" -log none -screen "$screen" "$@"; then
+    echo "$binary failed; the end of $screen:" >&2
+    tail -5 "$screen" >&2
+    exit 1
+  fi
+}
+
+# Last snapshot of a dump "id x y z radius" → "x y z r" lines (full precision kept as text).
+dump_to_xyzr() {
+  awk '/^ITEM: ATOMS/ { n = 0; delete line; inside = 1; next } /^ITEM:/ { inside = 0; next }
+       inside && NF >= 5 { line[++n] = $2 " " $3 " " $4 " " $5 }
+       END { for (k = 1; k <= n; ++k) print line[k] }' "$1" > "$2"
+}
+
+# granpack's final.data → "x y z r vx vy vz wx wy wz" lines (atoms are written in id order).
+data_to_config() {
+  awk 'BEGIN { CONVFMT = "%.17g"; OFMT = "%.17g" }
+       /^Atoms/ { section = 1; next } /^Velocities/ { section = 2; next }
+       section == 1 && NF == 7 { x[$1] = $5 " " $6 " " $7 " " $3 / 2; n = $1 > n ? $1 : n }
+       section == 2 && NF == 7 { v[$1] = $2 " " $3 " " $4 " " $5 " " $6 " " $7 }
+       END { for (k = 1; k <= n; ++k) print x[k], (k in v ? v[k] : "0 0 0 0 0 0") }' "$1" > "$2"
+}
+
+loop_us_per_particle_step() {  # LAMMPS/LIGGGHTS screen file → µs per particle-step of the run
+  awk '/^Loop time of/ { t = $4; n = $9; atoms = $12 } END { printf "%.4f", t / (n * atoms) * 1e6 }' "$1"
+}
+final_ke() {  # thermo "step atoms ke" → last KE per particle
+  awk '$1 ~ /^[0-9]+$/ && NF == 3 { ke = $3 / $2 } END { printf "%.3e", ke }' "$1"
+}
+analyze() {  # config → "phi z"
+  "$gp" analyze "$1" --scene "$work"/settle.json | jq -r '"\(.packing_fraction) \(.coordination_number)"'
+}
+
+echo
+echo "== 1. granpack's placed packing as a LAMMPS data file"
+"$gp" run "$work"/export.json --out "$work"/export --force --quiet > /dev/null
+atoms=$(awk '$2 == "atoms" { print $1; exit }' "$work"/export/final.data)
+echo "$work/export/final.data: $atoms atoms, inner-box phi $(jq .packing_fraction.initial "$work"/export/result.json)"
+
+echo
+echo "== 2. settling at Y = 1e5 Pa"
+/usr/bin/time -f "%U" -o "$work"/settle-granpack.cpu "$gp" run "$work"/settle.json --out "$work"/settle-granpack --force --quiet > /dev/null
+res=$work/settle-granpack/result.json
+settle_steps=$(jq .cost.steps "$res")
+settle_dt=$(jq -r '.dt_s | tostring' "$res")
+echo "granpack: $settle_steps steps, dt $settle_dt s, simulated $(jq .simulated_time_s "$res") s, settled $(jq .settled "$res"), wall $(jq .cost.wall_seconds "$res") s"
+echo "          initial phi $(jq .packing_fraction.initial "$res") (export: $(jq .packing_fraction.initial "$work"/export/result.json))"
+data_to_config "$work"/settle-granpack/final.data "$work"/settled-granpack.txt
+# The export is the packing after granpack's first step, so the peers run one step fewer.
+peer_steps=$((settle_steps - 1))
+settle_args="-var data $work/export/final.data -var youngs 1e5 -var dt $settle_dt -var steps $peer_steps $box_args"
+run_peer lmp "$templates"/lammps.in "$work"/settle-lammps.screen $settle_args \
+  -var cor "$lammps_cor" -var dump "$work"/settle-lammps.dump
+dump_to_xyzr "$work"/settle-lammps.dump "$work"/settled-lammps.txt
+echo "LAMMPS:   1 + $peer_steps steps, $(loop_us_per_particle_step "$work"/settle-lammps.screen) us/particle-step while settling"
+run_peer liggghts "$templates"/liggghts.in "$work"/settle-liggghts.screen $settle_args \
+  -var cor 0.5 -var dump "$work"/settle-liggghts.dump
+dump_to_xyzr "$work"/settle-liggghts.dump "$work"/settled-liggghts.txt
+echo "LIGGGHTS: 1 + $peer_steps steps, $(loop_us_per_particle_step "$work"/settle-liggghts.screen) us/particle-step while settling"
+
+read -r phi_gp z_gp < <(analyze "$work"/settled-granpack.txt)
+read -r phi_lmp z_lmp < <(analyze "$work"/settled-lammps.txt)
+read -r phi_lig z_lig < <(analyze "$work"/settled-liggghts.txt)
+ke_gp=$(jq '.kinetic_energy_per_particle.final_translational' "$res")
+ke_lmp=$(final_ke "$work"/settle-lammps.screen)
+ke_lig=$(final_ke "$work"/settle-liggghts.screen)
+for code in lammps liggghts; do
+  paste "$work"/settled-granpack.txt "$work"/settled-$code.txt | awk -v c="$code" '{ d = sqrt(($1-$11)^2 + ($2-$12)^2 + ($3-$13)^2); s += d; if (d > m) m = d }
+    END { printf "final positions, %s against granpack: mean |dx| %.3g m, max %.3g m\n", c, s / NR, m }'
+done
+echo "granpack result.json: phi $(jq .packing_fraction.final "$res"), z $(jq .coordination_number.final "$res") (analyze: $phi_gp, $z_gp)"
+
+echo
+echo "== 3. speed: $steps_timed steps at Y = 1e8 Pa, dt = 4.5e-9 s from granpack's settled packing, $rounds rounds"
+cp "$work"/settled-granpack.txt "$work"/settled.txt
+speed_args="-var data $work/settle-granpack/final.data -var youngs 1e8 -var dt 4.5e-9 -var steps $steps_timed $box_args"
+: > "$work"/times.txt
+for round in $(seq 1 "$rounds"); do
+  load0=$(cut -d' ' -f1 /proc/loadavg)
+  "$gp" run "$work"/speed.json --out "$work"/speed-granpack-$round --force --quiet > /dev/null
+  t=$(jq .cost.us_per_particle_step "$work"/speed-granpack-$round/result.json)
+  echo "granpack $t" >> "$work"/times.txt
+  echo "round $round granpack  $(printf %.4f "$t") us/particle-step (load $load0)"
+  load0=$(cut -d' ' -f1 /proc/loadavg)
+  run_peer lmp "$templates"/lammps.in "$work"/speed-lammps-$round.screen $speed_args \
+    -var cor "$lammps_cor" -var dump "$work"/speed-lammps-$round.dump
+  t=$(loop_us_per_particle_step "$work"/speed-lammps-$round.screen)
+  echo "lammps $t" >> "$work"/times.txt
+  echo "round $round LAMMPS    $t us/particle-step (load $load0)"
+  load0=$(cut -d' ' -f1 /proc/loadavg)
+  run_peer liggghts "$templates"/liggghts.in "$work"/speed-liggghts-$round.screen $speed_args \
+    -var cor 0.5 -var dump "$work"/speed-liggghts-$round.dump
+  t=$(loop_us_per_particle_step "$work"/speed-liggghts-$round.screen)
+  echo "liggghts $t" >> "$work"/times.txt
+  echo "round $round LIGGGHTS  $t us/particle-step (load $load0)"
+done
+median() { awk -v c="$1" '$1 == c { print $2 }' "$work"/times.txt | sort -g |
+  awk '{ v[NR] = $1 } END { if (NR % 2) printf "%.4f", v[(NR+1)/2]; else printf "%.4f", (v[NR/2] + v[NR/2+1]) / 2 }'; }
+m_gp=$(median granpack); m_lmp=$(median lammps); m_lig=$(median liggghts)
+echo "load average after the runs: $(cut -d' ' -f1-3 /proc/loadavg)"
+
+echo
+echo "| code | version | us/particle-step (median of $rounds) | ratio to granpack | settled phi (inner box) | z | KE/particle at end (J) |"
+echo "|---|---|---|---|---|---|---|"
+printf "| granpack | %s | %s | 1.00 | %.4f | %.3f | %s |\n" "$granpack_version" "$m_gp" "$phi_gp" "$z_gp" "$ke_gp"
+printf "| LAMMPS | %s | %s | %.2f | %.4f | %.3f | %s |\n" "$lammps_version" "$m_lmp" "$(awk "BEGIN { print $m_lmp / $m_gp }")" "$phi_lmp" "$z_lmp" "$ke_lmp"
+printf "| LIGGGHTS | %s | %s | %.2f | %.4f | %.3f | %s |\n" "$liggghts_version" "$m_lig" "$(awk "BEGIN { print $m_lig / $m_gp }")" "$phi_lig" "$z_lig" "$ke_lig"
