@@ -93,7 +93,8 @@ TEST(ServiceQueue, SweepRunsToTheEndWithAggregatesAndFit) {
   EXPECT_EQ(h.store.fits(id).size(), 2u) << "a finished sweep's fits are stored";
 
   // Every run of the sweep: one attempt, its own result, provenance filled in.
-  for (const auto& run : h.service.sweep_runs(id)["runs"]) {
+  const json runs = h.service.sweep_runs(id);
+  for (const auto& run : runs["runs"]) {
     const json detail = h.service.run_detail(run["id"]);
     EXPECT_EQ(detail["attempts"], 1);
     EXPECT_EQ(detail["provenance"]["engine_version"], engine_version());
@@ -191,7 +192,8 @@ TEST(ServiceQueue, ShutdownGivesRunningRunsBackUncharged) {
   const std::int64_t id = h.service.submit(sweep(1, 2, 1))["id"];
   ASSERT_TRUE(wait_until([&] { return started == 2; }, 10.0));
   h.pool.stop();
-  for (const auto& r : h.service.sweep_runs(id)["runs"]) {
+  const json runs = h.service.sweep_runs(id);
+  for (const auto& r : runs["runs"]) {
     EXPECT_EQ(r["state"], "queued");
     EXPECT_EQ(r["attempts"], 0);
   }
