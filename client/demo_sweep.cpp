@@ -16,7 +16,7 @@ const char* embedded_demo_sweep() {
     "realizations": 2
   },
   "seed": 2024,
-  "run": {"time": "1.5 ms"},
+  "run": {"until_settled": {"max_time": "6 ms"}},
   "max_attempts": 3
 }
 )SWEEP";
