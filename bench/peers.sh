@@ -16,13 +16,18 @@
 #
 # usage: bench/peers.sh [WORKDIR]
 # env:   GRANPACK (granpack binary, default build/granpack, built by deploy/build.sh if
-#        missing), STEPS (timed steps, default 20000), ROUNDS (default 3)
+#        missing), STEPS (timed steps, default 20000), ROUNDS (default 3; 0 skips the
+#        speed part), MU and MU_R (sliding and rolling friction of all three codes, default
+#        0.3 and 0.002; e.g. MU=0 MU_R=0 ROUNDS=0 compares frictionless beds, where the three
+#        contact models coincide)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$PWD
 templates=$root/bench/peers
 steps_timed=${STEPS:-20000}
 rounds=${ROUNDS:-3}
+mu=${MU:-0.3}
+mu_r=${MU_R:-0.002}
 work=${1:-$(mktemp -d)/peers}
 mkdir -p "$work"
 work=$(cd "$work" && pwd)
@@ -38,10 +43,10 @@ fi
 
 SUDO=""
 if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
-if ! command -v lmp >/dev/null || ! command -v liggghts >/dev/null || ! command -v jq >/dev/null; then
+if ! command -v lmp >/dev/null || ! command -v liggghts >/dev/null || ! command -v jq >/dev/null || ! command -v python3 >/dev/null; then
   export DEBIAN_FRONTEND=noninteractive
   $SUDO apt-get update -qq
-  $SUDO apt-get install -y -qq lammps liggghts jq >/dev/null
+  $SUDO apt-get install -y -qq lammps liggghts jq python3 >/dev/null
 fi
 
 lammps_version=$(lmp -h | sed -n 's/.*Simulator - \(.*\)$/\1/p' | head -1)
@@ -53,8 +58,10 @@ echo "machine: $cores cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2
 echo "granpack: $gp ($granpack_version); LAMMPS: $lammps_version; LIGGGHTS: $liggghts_version"
 echo "work folder: $work"
 
-cp "$templates"/settle.json "$templates"/export.json "$templates"/speed.json "$work"/
-jq ".run.steps = $steps_timed" "$templates"/speed.json > "$work"/speed.json
+friction=".material.friction = $mu | .material.rolling_friction = $mu_r"
+for scene in settle export; do jq "$friction" "$templates"/$scene.json > "$work"/$scene.json; done
+jq "$friction | .run.steps = $steps_timed" "$templates"/speed.json > "$work"/speed.json
+echo "friction mu = $mu, rolling friction mu_r = $mu_r"
 
 # LAMMPS' `damping tsuji` turns its restitution input e into α(e) (Tsuji's polynomial) and
 # damps with α √(M̄ k_n) v_n, k_n = (4/3) E* a. granpack and LIGGGHTS damp with
@@ -68,7 +75,7 @@ read -r lammps_cor liggghts_coef alpha_half < <(awk 'function alpha(e) { return 
           printf "%.15g %.6f %.6f\n", m, c, alpha(0.5) }')
 echo "damping: LIGGGHTS/granpack coefficient $liggghts_coef; LAMMPS tsuji alpha(0.5) = $alpha_half; LAMMPS gets e' = $lammps_cor"
 
-box_args="-var lx 8e-5 -var ly 8e-5 -var lz 1e-4"
+box_args="-var lx 8e-5 -var ly 8e-5 -var lz 1e-4 -var mu $mu -var mur $mu_r"
 
 run_peer() {  # binary template screen args...: one LAMMPS/LIGGGHTS run, its screen kept
   local binary=$1 template=$2 screen=$3
@@ -136,7 +143,11 @@ echo "LIGGGHTS: 1 + $peer_steps steps, $(loop_us_per_particle_step "$work"/settl
 read -r phi_gp z_gp < <(analyze "$work"/settled-granpack.txt)
 read -r phi_lmp z_lmp < <(analyze "$work"/settled-lammps.txt)
 read -r phi_lig z_lig < <(analyze "$work"/settled-liggghts.txt)
-ke_gp=$(jq '.kinetic_energy_per_particle.final_translational' "$res")
+# The same packings in a fixed slab 5-45 um, blind to the surface (see slab_measure.py).
+read -r sphi_gp sz_gp < <(python3 "$templates"/slab_measure.py "$work"/settled-granpack.txt)
+read -r sphi_lmp sz_lmp < <(python3 "$templates"/slab_measure.py "$work"/settled-lammps.txt)
+read -r sphi_lig sz_lig < <(python3 "$templates"/slab_measure.py "$work"/settled-liggghts.txt)
+ke_gp=$(printf %.3e "$(jq '.kinetic_energy_per_particle.final_translational' "$res")")
 ke_lmp=$(final_ke "$work"/settle-lammps.screen)
 ke_lig=$(final_ke "$work"/settle-liggghts.screen)
 for code in lammps liggghts; do
@@ -145,38 +156,45 @@ for code in lammps liggghts; do
 done
 echo "granpack result.json: phi $(jq .packing_fraction.final "$res"), z $(jq .coordination_number.final "$res") (analyze: $phi_gp, $z_gp)"
 
-echo
-echo "== 3. speed: $steps_timed steps at Y = 1e8 Pa, dt = 4.5e-9 s from granpack's settled packing, $rounds rounds"
-cp "$work"/settled-granpack.txt "$work"/settled.txt
-speed_args="-var data $work/settle-granpack/final.data -var youngs 1e8 -var dt 4.5e-9 -var steps $steps_timed $box_args"
-: > "$work"/times.txt
-for round in $(seq 1 "$rounds"); do
-  load0=$(cut -d' ' -f1 /proc/loadavg)
-  "$gp" run "$work"/speed.json --out "$work"/speed-granpack-$round --force --quiet > /dev/null
-  t=$(jq .cost.us_per_particle_step "$work"/speed-granpack-$round/result.json)
-  echo "granpack $t" >> "$work"/times.txt
-  echo "round $round granpack  $(printf %.4f "$t") us/particle-step (load $load0)"
-  load0=$(cut -d' ' -f1 /proc/loadavg)
-  run_peer lmp "$templates"/lammps.in "$work"/speed-lammps-$round.screen $speed_args \
-    -var cor "$lammps_cor" -var dump "$work"/speed-lammps-$round.dump
-  t=$(loop_us_per_particle_step "$work"/speed-lammps-$round.screen)
-  echo "lammps $t" >> "$work"/times.txt
-  echo "round $round LAMMPS    $t us/particle-step (load $load0)"
-  load0=$(cut -d' ' -f1 /proc/loadavg)
-  run_peer liggghts "$templates"/liggghts.in "$work"/speed-liggghts-$round.screen $speed_args \
-    -var cor 0.5 -var dump "$work"/speed-liggghts-$round.dump
-  t=$(loop_us_per_particle_step "$work"/speed-liggghts-$round.screen)
-  echo "liggghts $t" >> "$work"/times.txt
-  echo "round $round LIGGGHTS  $t us/particle-step (load $load0)"
-done
-median() { awk -v c="$1" '$1 == c { print $2 }' "$work"/times.txt | sort -g |
-  awk '{ v[NR] = $1 } END { if (NR % 2) printf "%.4f", v[(NR+1)/2]; else printf "%.4f", (v[NR/2] + v[NR/2+1]) / 2 }'; }
-m_gp=$(median granpack); m_lmp=$(median lammps); m_lig=$(median liggghts)
-echo "load average after the runs: $(cut -d' ' -f1-3 /proc/loadavg)"
+m_gp=-; m_lmp=-; m_lig=-
+if [ "$rounds" -gt 0 ]; then
+  echo
+  echo "== 3. speed: $steps_timed steps at Y = 1e8 Pa, dt = 4.5e-9 s from granpack's settled packing, $rounds rounds"
+  cp "$work"/settled-granpack.txt "$work"/settled.txt
+  speed_args="-var data $work/settle-granpack/final.data -var youngs 1e8 -var dt 4.5e-9 -var steps $steps_timed $box_args"
+  : > "$work"/times.txt
+  for round in $(seq 1 "$rounds"); do
+    load0=$(cut -d' ' -f1 /proc/loadavg)
+    "$gp" run "$work"/speed.json --out "$work"/speed-granpack-$round --force --quiet > /dev/null
+    t=$(jq .cost.us_per_particle_step "$work"/speed-granpack-$round/result.json)
+    echo "granpack $t" >> "$work"/times.txt
+    echo "round $round granpack  $(printf %.4f "$t") us/particle-step (load $load0)"
+    load0=$(cut -d' ' -f1 /proc/loadavg)
+    run_peer lmp "$templates"/lammps.in "$work"/speed-lammps-$round.screen $speed_args \
+      -var cor "$lammps_cor" -var dump "$work"/speed-lammps-$round.dump
+    t=$(loop_us_per_particle_step "$work"/speed-lammps-$round.screen)
+    echo "lammps $t" >> "$work"/times.txt
+    echo "round $round LAMMPS    $t us/particle-step (load $load0)"
+    load0=$(cut -d' ' -f1 /proc/loadavg)
+    run_peer liggghts "$templates"/liggghts.in "$work"/speed-liggghts-$round.screen $speed_args \
+      -var cor 0.5 -var dump "$work"/speed-liggghts-$round.dump
+    t=$(loop_us_per_particle_step "$work"/speed-liggghts-$round.screen)
+    echo "liggghts $t" >> "$work"/times.txt
+    echo "round $round LIGGGHTS  $t us/particle-step (load $load0)"
+  done
+  median() { awk -v c="$1" '$1 == c { print $2 }' "$work"/times.txt | sort -g |
+    awk '{ v[NR] = $1 } END { if (NR % 2) printf "%.4f", v[(NR+1)/2]; else printf "%.4f", (v[NR/2] + v[NR/2+1]) / 2 }'; }
+  spread() { awk -v c="$1" '$1 == c { v = $2 + 0; if (n++ == 0 || v < lo) lo = v; if (v > hi) hi = v }
+    END { printf " (%.4f-%.4f)", lo, hi }' "$work"/times.txt; }
+  m_gp="$(median granpack)$(spread granpack)"; m_lmp="$(median lammps)$(spread lammps)"; m_lig="$(median liggghts)$(spread liggghts)"
+  echo "load average after the runs: $(cut -d' ' -f1-3 /proc/loadavg)"
+fi
 
 echo
-echo "| code | version | us/particle-step (median of $rounds) | ratio to granpack | settled phi (inner box) | z | KE/particle at end (J) |"
-echo "|---|---|---|---|---|---|---|"
-printf "| granpack | %s | %s | 1.00 | %.4f | %.3f | %s |\n" "$granpack_version" "$m_gp" "$phi_gp" "$z_gp" "$ke_gp"
-printf "| LAMMPS | %s | %s | %.2f | %.4f | %.3f | %s |\n" "$lammps_version" "$m_lmp" "$(awk "BEGIN { print $m_lmp / $m_gp }")" "$phi_lmp" "$z_lmp" "$ke_lmp"
-printf "| LIGGGHTS | %s | %s | %.2f | %.4f | %.3f | %s |\n" "$liggghts_version" "$m_lig" "$(awk "BEGIN { print $m_lig / $m_gp }")" "$phi_lig" "$z_lig" "$ke_lig"
+echo "| code | version | us/particle-step, median of $rounds (min-max) | ratio to granpack | phi inner box | z inner box | phi slab 5-45 um | z slab | KE/particle at end (J) |"
+echo "|---|---|---|---|---|---|---|---|---|"
+ratio() { if [ "$m_gp" = - ]; then echo -; else awk -v a="${1%% *}" -v b="${m_gp%% *}" 'BEGIN { printf "%.2f", a / b }'; fi; }
+row() { printf "| %s | %s | %s | %s | %.4f | %.3f | %.4f | %.3f | %s |\n" "$@"; }
+row granpack "$granpack_version" "$m_gp" "$([ "$m_gp" = - ] && echo - || echo 1.00)" "$phi_gp" "$z_gp" "$sphi_gp" "$sz_gp" "$ke_gp"
+row LAMMPS "$lammps_version" "$m_lmp" "$(ratio "$m_lmp")" "$phi_lmp" "$z_lmp" "$sphi_lmp" "$sz_lmp" "$ke_lmp"
+row LIGGGHTS "$liggghts_version" "$m_lig" "$(ratio "$m_lig")" "$phi_lig" "$z_lig" "$sphi_lig" "$sz_lig" "$ke_lig"
