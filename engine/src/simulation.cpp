@@ -24,6 +24,7 @@ constexpr double kMaxOverlapRatio = 0.10;
 struct ContactEntry {
   std::uint32_t i, j;
   Vec3 history;  // Mindlin tangential displacement δt, lives from touch to separation
+  double sqrt_rbar;  // √(RiRj/(Ri+Rj)), fixed for the pair: saves a division and a sqrt per step
 };
 
 struct WallEntry {
@@ -276,12 +277,12 @@ class SimulationImpl {
       // The contact list is the short end of the cohesion list.
       for (const PairIndex& p : cohesion) {
         const double cut = r[p.i] + r[p.j] + skin;
-        if ((x[p.i] - x[p.j]).squaredNorm() < cut * cut) contacts.push_back({p.i, p.j, Vec3::Zero()});
+        if ((x[p.i] - x[p.j]).squaredNorm() < cut * cut) contacts.push_back({p.i, p.j, Vec3::Zero(), 0.0});
       }
     } else {
       build_half_list(x, r, scene.box, 1.0, skin, grid, scratch);
       contacts.reserve(scratch.size());
-      for (const PairIndex& p : scratch) contacts.push_back({p.i, p.j, Vec3::Zero()});
+      for (const PairIndex& p : scratch) contacts.push_back({p.i, p.j, Vec3::Zero(), 0.0});
     }
     walls.clear();
     const double len[3] = {scene.box.lx, scene.box.ly, scene.box.lz};
@@ -292,6 +293,7 @@ class SimulationImpl {
         if (len[d] - x[i][d] < reach) walls.push_back({i, static_cast<std::uint32_t>(2 * d + 1), Vec3::Zero()});
       }
     }
+    for (ContactEntry& e : contacts) e.sqrt_rbar = std::sqrt(r[e.i] * r[e.j] / (r[e.i] + r[e.j]));
     if (!kept.empty()) {
       for (ContactEntry& e : contacts) {
         const auto it = kept.find(pair_key(id[e.i], id[e.j]));
@@ -363,13 +365,18 @@ class SimulationImpl {
 
   // One contact, shared by sphere–sphere and sphere–wall (for a wall: rj = 0 in the
   // contact-point velocity, wj = 0, R̄ = Ri).
-  PairForce contact_force(const Vec3& n, double delta, double rbar, double mbar, const Vec3& vij, double ri,
-                          const Vec3& wi, double rj, const Vec3& wj, Vec3& history, bool advance) const {
+  // mj = 0 stands for a wall (infinite mass): M̄ = mi.
+  PairForce contact_force(const Vec3& n, double delta, double sqrt_rbar, double mi, double mj, const Vec3& vij,
+                          double ri, const Vec3& wi, double rj, const Vec3& wj, Vec3& history, bool advance) const {
     PairForce out;
     const double vn = vij.dot(n);
-    const double fn = cc.constant_restitution
-                          ? hertz_restitution_normal_force(cc.E, std::sqrt(rbar), delta, vn, mbar, cc.restitution_factor)
-                          : hertz_normal_force(cc.E, std::sqrt(rbar), delta, vn, cc.gamma_n);
+    double fn;
+    if (cc.constant_restitution) {
+      const double mbar = mj > 0 ? mi * mj / (mi + mj) : mi;
+      fn = hertz_restitution_normal_force(cc.E, sqrt_rbar, delta, vn, mbar, cc.restitution_factor);
+    } else {
+      fn = hertz_normal_force(cc.E, sqrt_rbar, delta, vn, cc.gamma_n);
+    }
     out.force = fn * n;
     if (tangential) {
       rotate_into_tangent_plane(history, n);
@@ -421,8 +428,8 @@ class SimulationImpl {
         const double delta = sum_r - dist;
         worst = std::max(worst, delta / std::min(ri, rj));
         ++touching_pairs;
-        pair_force[k] = contact_force(d / dist, delta, ri * rj / sum_r, m[e.i] * m[e.j] / (m[e.i] + m[e.j]),
-                                      v[e.i] - v[e.j], ri, w[e.i], rj, w[e.j], e.history, advance);
+        pair_force[k] = contact_force(d * (1.0 / dist), delta, e.sqrt_rbar, m[e.i], m[e.j], v[e.i] - v[e.j], ri,
+                                      w[e.i], rj, w[e.j], e.history, advance);
       }
 #pragma omp for schedule(static) reduction(max : worst) reduction(+ : touching_walls) nowait
       for (std::int64_t k = 0; k < nw; ++k) {
@@ -438,8 +445,8 @@ class SimulationImpl {
         }
         worst = std::max(worst, delta / r[e.i]);
         ++touching_walls;
-        wall_force[k] = contact_force(wall_normal(e.wall), delta, r[e.i], m[e.i], v[e.i], r[e.i], w[e.i], 0.0,
-                                      Vec3::Zero(), e.history, advance);
+        wall_force[k] = contact_force(wall_normal(e.wall), delta, std::sqrt(r[e.i]), m[e.i], 0.0, v[e.i], r[e.i],
+                                      w[e.i], 0.0, Vec3::Zero(), e.history, advance);
       }
       if (cohesive) {
         const double eps = scene.cohesion.epsilon;

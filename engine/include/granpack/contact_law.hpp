@@ -96,13 +96,15 @@ inline Vec3 mindlin_tangential_force(Vec3& history, double fn, double delta_n, d
     return Vec3::Zero();
   }
   const double s = std::sqrt(s2);
+  // One division serves s/δmax and 1/s (the loop is bound by sqrt/div latency).
+  const double inv = 1.0 / (s * dmax);
   if (s >= dmax) {
-    history *= dmax / s;
+    history *= dmax * dmax * inv;
     return (-mu * fn / dmax) * history;
   }
-  const double x = 1.0 - s / dmax;
+  const double x = 1.0 - s2 * inv;
   const double magnitude = mu * fn * (1.0 - x * std::sqrt(x));
-  return (-magnitude / s) * history;
+  return (-magnitude * dmax * inv) * history;
 }
 
 // Eq. 2's rolling term read as a resistance torque of magnitude μr R |F_n| per contact,
