@@ -511,7 +511,7 @@ int cmd_worker(const Args& args) {
   std::atomic<bool> stop{false};
   std::thread signal_thread;
   if (exit_when_idle > 0) {
-    // A helper thread waits for the signal, so the main thread can watch for idleness.
+    // A second thread waits for the signal, so the main thread can watch for idleness.
     signal_thread = std::thread([&] {
       wait_for_signal(signals);
       stop = true;

@@ -1,5 +1,5 @@
 #pragma once
-// Shared helpers of the service tests: temporary folders, a results-producing executor that
+// Shared pieces of the service tests: temporary folders, a results-producing executor that
 // does not simulate, and polling with a deadline.
 #include <unistd.h>
 
