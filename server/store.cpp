@@ -454,6 +454,8 @@ CompleteOutcome Store::complete(std::int64_t run_id, const std::string& owner, d
         .bind(3, result.worker.empty() ? owner : result.worker)
         .bind(4, result.host)
         .run();
+    // A late result (a run that had already failed) changes a finished sweep's figures.
+    db.prepare("DELETE FROM fits WHERE sweep_id = (SELECT sweep_id FROM runs WHERE id = ?1)").bind(1, run_id).run();
     db.prepare(
           "UPDATE runs SET state = 'done', reused_from = ?1, progress = 1, finished_at = ?2 "
           "WHERE state = 'queued' AND id != ?1 AND param_hash = (SELECT param_hash FROM runs WHERE id = ?1)")

@@ -325,6 +325,19 @@ TEST(ServiceStore, RestartTakesBackLeasesOfFormerLocalWorkers) {
   EXPECT_EQ(runs[1].state, RunState::Running) << "a remote worker's lease is still valid";
 }
 
+TEST(ServiceStore, LateResultOfAFailedRunDropsTheStoredFits) {
+  TempDir dir("store");
+  Store store(dir.file("s.db"));
+  store.create_sweep(small_sweep(1, 1), 0.0);
+  const auto a = store.claim("w", "h", 0.0, 1.0);
+  EXPECT_EQ(store.reap_expired(2.0).failed, 1);
+  ASSERT_TRUE(store.sweep(1)->finished_at);
+  store.save_fits(1, {FitRow{}}, 2.5);
+  EXPECT_EQ(store.complete(a->run_id, "w", 3.0, stored_result_from_synthetic(0.6)), CompleteOutcome::Stored);
+  EXPECT_EQ(store.run(a->run_id)->state, RunState::Done);
+  EXPECT_TRUE(store.fits(1).empty()) << "fits of the failed state are gone, to be computed again";
+}
+
 TEST(ServiceStore, FitsReplacedAsAWhole) {
   TempDir dir("store");
   Store store(dir.file("s.db"));
