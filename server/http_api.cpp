@@ -1,5 +1,6 @@
 #include "http_api.hpp"
 
+#include <algorithm>
 #include <map>
 #include <regex>
 #include <spdlog/spdlog.h>
@@ -109,7 +110,8 @@ ApiServer::ApiServer(Service& service, HttpOptions options, std::function<json()
       health_extra_(std::move(health_extra)),
       server_(std::make_unique<httplib::Server>()),
       started_at_(unix_now()) {
-  server_->set_payload_max_length(options_.max_body_bytes);
+  // The transport takes the largest body any route accepts; POST /v1/sweeps applies its own.
+  server_->set_payload_max_length(std::max(options_.max_body_bytes, options_.max_result_bytes));
   server_->set_keep_alive_timeout(2);
   install_routes();
 }
@@ -259,7 +261,9 @@ void ApiServer::install_routes() {
                                                                      httplib::Response& res) {
     if (!res.body.empty()) return httplib::Server::HandlerResponse::Unhandled;
     if (res.status == 413) {
-      send(res, 413, error_body("payload too large", "", "the body exceeds " + std::to_string(options_.max_body_bytes) + " bytes"));
+      send(res, 413, error_body("payload too large", "", "the body exceeds " +
+                                                             std::to_string(std::max(options_.max_body_bytes, options_.max_result_bytes)) +
+                                                             " bytes"));
     } else if (res.status == 404) {
       send(res, 404, error_body("not found", "path", "no route " + req.method + " " + req.path));
     } else {

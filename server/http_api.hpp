@@ -27,7 +27,8 @@ const std::vector<Route>& api_routes();
 struct HttpOptions {
   std::string host = "127.0.0.1";
   int port = 8750;  // 0: any free port
-  std::size_t max_body_bytes = 1 << 20;
+  std::size_t max_body_bytes = 1 << 20;        // a sweep; larger: 413
+  std::size_t max_result_bytes = 256u << 20;   // a worker's result (series of long runs)
 };
 
 class ApiServer {

@@ -152,6 +152,21 @@ TEST(ServiceApi, OversizedBodyIs413AndStoresNothing) {
   EXPECT_EQ(server.call("POST", "/v1/sweeps", small_sweep()).status, 201) << "a small body still goes through";
 }
 
+TEST(ServiceApi, ResultsLargerThanTheSweepLimitAreAccepted) {
+  Server server(0);
+  server.client->post("/v1/sweeps", small_sweep());
+  const ApiResponse claimed = server.call("POST", "/v1/workers/claim", json{{"worker", "w"}});
+  ASSERT_EQ(claimed.status, 200);
+  Scene scene;
+  // 40 000 samples, a paper-length run sampled every microsecond: several MiB of JSON.
+  const json result = to_wire(stored_result_from(synthetic_result(scene, 1, 40000), "h", "w"));
+  ASSERT_GT(result.dump().size(), std::size_t{1} << 20);
+  const std::string run = "/v1/runs/" + std::to_string(claimed.body["run_id"].get<std::int64_t>());
+  const ApiResponse posted = server.call("POST", run + "/result", json{{"worker", "w"}, {"result", result}});
+  EXPECT_EQ(posted.status, 200) << posted.body.dump();
+  EXPECT_EQ(server.client->get(run + "/series")["total_points"], 40000);
+}
+
 TEST(ServiceApi, UnknownIdsAre404AndUnfinishedRunsAre409) {
   Server server(0);
   for (const char* path : {"/v1/sweeps/77", "/v1/sweeps/77/results", "/v1/sweeps/77/runs", "/v1/runs/77",
