@@ -43,10 +43,10 @@ fi
 
 SUDO=""
 if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
-if ! command -v lmp >/dev/null || ! command -v liggghts >/dev/null || ! command -v jq >/dev/null || ! command -v python3 >/dev/null; then
+if ! command -v lmp >/dev/null || ! command -v liggghts >/dev/null || ! command -v jq >/dev/null || ! command -v python3 >/dev/null || [ ! -x /usr/bin/time ]; then
   export DEBIAN_FRONTEND=noninteractive
   $SUDO apt-get update -qq
-  $SUDO apt-get install -y -qq lammps liggghts jq python3 >/dev/null
+  $SUDO apt-get install -y -qq lammps liggghts jq python3 time >/dev/null
 fi
 
 lammps_version=$(lmp -h | sed -n 's/.*Simulator - \(.*\)$/\1/p' | head -1)
@@ -77,10 +77,14 @@ echo "damping: LIGGGHTS/granpack coefficient $liggghts_coef; LAMMPS tsuji alpha(
 
 box_args="-var lx 8e-5 -var ly 8e-5 -var lz 1e-4 -var mu $mu -var mur $mu_r"
 
+cpu_out=""
+with_cpu() {  # command...: run it, its user and sys CPU seconds to $cpu_out when set
+  if [ -n "$cpu_out" ]; then /usr/bin/time -f "%U %S" -o "$cpu_out" "$@"; else "$@"; fi
+}
 run_peer() {  # binary template screen args...: one LAMMPS/LIGGGHTS run, its screen kept
   local binary=$1 template=$2 screen=$3
   shift 3
-  if ! "$binary" -in "$template" -log none -screen "$screen" "$@"; then
+  if ! with_cpu "$binary" -in "$template" -log none -screen "$screen" "$@"; then
     echo "$binary failed; the end of $screen:" >&2
     tail -5 "$screen" >&2
     exit 1
@@ -121,7 +125,7 @@ echo "$work/export/final.data: $atoms atoms, inner-box phi $(jq .packing_fractio
 
 echo
 echo "== 2. settling at Y = 1e5 Pa"
-/usr/bin/time -f "%U" -o "$work"/settle-granpack.cpu "$gp" run "$work"/settle.json --out "$work"/settle-granpack --force --quiet > /dev/null
+"$gp" run "$work"/settle.json --out "$work"/settle-granpack --force --quiet > /dev/null
 res=$work/settle-granpack/result.json
 settle_steps=$(jq .cost.steps "$res")
 settle_dt=$(jq -r '.dt_s | tostring' "$res")
@@ -156,45 +160,66 @@ for code in lammps liggghts; do
 done
 echo "granpack result.json: phi $(jq .packing_fraction.final "$res"), z $(jq .coordination_number.final "$res") (analyze: $phi_gp, $z_gp)"
 
-m_gp=-; m_lmp=-; m_lig=-
+for code in granpack lammps liggghts; do eval "w_$code=-; ws_$code=-; c_$code=-; cs_$code=-"; done
 if [ "$rounds" -gt 0 ]; then
   echo
   echo "== 3. speed: $steps_timed steps at Y = 1e8 Pa, dt = 4.5e-9 s from granpack's settled packing, $rounds rounds"
   cp "$work"/settled-granpack.txt "$work"/settled.txt
   speed_args="-var data $work/settle-granpack/final.data -var youngs 1e8 -var dt 4.5e-9 -var steps $steps_timed $box_args"
   : > "$work"/times.txt
+  exec 3>&1  # the round lines, also from timed runs whose own output is discarded
+  # One timed run: wall time of the stepping as each code reports it, and the CPU (user+sys)
+  # time of the whole process from /usr/bin/time, which includes ~0.1 s of start-up
+  # (reading the packing, MPI start, first neighbour list; ~1 % of a 20000-step run) but is
+  # less sensitive than wall time to other jobs on a shared machine.
+  timed() {  # code label command...
+    local code=$1 label=$2
+    shift 2
+    local load0 wall cpu
+    load0=$(cut -d' ' -f1 /proc/loadavg)
+    cpu_out=$work/speed-$code-$round.cpu
+    "$@"
+    cpu_out=""
+    case $code in
+      granpack) wall=$(jq .cost.us_per_particle_step "$work"/speed-granpack-$round/result.json) ;;
+      *) wall=$(loop_us_per_particle_step "$work"/speed-$code-$round.screen) ;;
+    esac
+    cpu=$(awk -v n="$steps_timed" -v a="$atoms" '{ printf "%.4f", ($1 + $2) / (n * a) * 1e6 }' "$work"/speed-$code-$round.cpu)
+    echo "$code $wall $cpu" >> "$work"/times.txt
+    printf "round %s %-9s %.4f us/particle-step wall, %s CPU (load %s)\n" "$round" "$label" "$wall" "$cpu" "$load0" >&3
+  }
   for round in $(seq 1 "$rounds"); do
-    load0=$(cut -d' ' -f1 /proc/loadavg)
-    "$gp" run "$work"/speed.json --out "$work"/speed-granpack-$round --force --quiet > /dev/null
-    t=$(jq .cost.us_per_particle_step "$work"/speed-granpack-$round/result.json)
-    echo "granpack $t" >> "$work"/times.txt
-    echo "round $round granpack  $(printf %.4f "$t") us/particle-step (load $load0)"
-    load0=$(cut -d' ' -f1 /proc/loadavg)
-    run_peer lmp "$templates"/lammps.in "$work"/speed-lammps-$round.screen $speed_args \
+    timed granpack granpack with_cpu "$gp" run "$work"/speed.json --out "$work"/speed-granpack-$round --force --quiet > /dev/null
+    timed lammps LAMMPS run_peer lmp "$templates"/lammps.in "$work"/speed-lammps-$round.screen $speed_args \
       -var cor "$lammps_cor" -var dump "$work"/speed-lammps-$round.dump
-    t=$(loop_us_per_particle_step "$work"/speed-lammps-$round.screen)
-    echo "lammps $t" >> "$work"/times.txt
-    echo "round $round LAMMPS    $t us/particle-step (load $load0)"
-    load0=$(cut -d' ' -f1 /proc/loadavg)
-    run_peer liggghts "$templates"/liggghts.in "$work"/speed-liggghts-$round.screen $speed_args \
+    timed liggghts LIGGGHTS run_peer liggghts "$templates"/liggghts.in "$work"/speed-liggghts-$round.screen $speed_args \
       -var cor 0.5 -var dump "$work"/speed-liggghts-$round.dump
-    t=$(loop_us_per_particle_step "$work"/speed-liggghts-$round.screen)
-    echo "liggghts $t" >> "$work"/times.txt
-    echo "round $round LIGGGHTS  $t us/particle-step (load $load0)"
   done
-  median() { awk -v c="$1" '$1 == c { print $2 }' "$work"/times.txt | sort -g |
-    awk '{ v[NR] = $1 } END { if (NR % 2) printf "%.4f", v[(NR+1)/2]; else printf "%.4f", (v[NR/2] + v[NR/2+1]) / 2 }'; }
-  spread() { awk -v c="$1" '$1 == c { v = $2 + 0; if (n++ == 0 || v < lo) lo = v; if (v > hi) hi = v }
-    END { printf " (%.4f-%.4f)", lo, hi }' "$work"/times.txt; }
-  m_gp="$(median granpack)$(spread granpack)"; m_lmp="$(median lammps)$(spread lammps)"; m_lig="$(median liggghts)$(spread liggghts)"
+  median() {  # code column
+    awk -v c="$1" -v k="$2" '$1 == c { print $k }' "$work"/times.txt | sort -g |
+      awk '{ v[NR] = $1 } END { if (NR % 2) printf "%.4f", v[(NR+1)/2]; else printf "%.4f", (v[NR/2] + v[NR/2+1]) / 2 }'
+  }
+  spread() {  # code column
+    awk -v c="$1" -v k="$2" '$1 == c { v = $k + 0; if (n++ == 0 || v < lo) lo = v; if (v > hi) hi = v }
+      END { printf "%.4f-%.4f", lo, hi }' "$work"/times.txt
+  }
+  for code in granpack lammps liggghts; do
+    eval "w_$code=\$(median $code 2); ws_$code=\$(spread $code 2); c_$code=\$(median $code 3); cs_$code=\$(spread $code 3)"
+  done
   echo "load average after the runs: $(cut -d' ' -f1-3 /proc/loadavg)"
 fi
 
+ratio() { if [ "$2" = - ]; then echo -; else awk -v a="$1" -v b="$2" 'BEGIN { printf "%.2f", a / b }'; fi; }
 echo
-echo "| code | version | us/particle-step, median of $rounds (min-max) | ratio to granpack | phi inner box | z inner box | phi slab 5-45 um | z slab | KE/particle at end (J) |"
-echo "|---|---|---|---|---|---|---|---|---|"
-ratio() { if [ "$m_gp" = - ]; then echo -; else awk -v a="${1%% *}" -v b="${m_gp%% *}" 'BEGIN { printf "%.2f", a / b }'; fi; }
-row() { printf "| %s | %s | %s | %s | %.4f | %.3f | %.4f | %.3f | %s |\n" "$@"; }
-row granpack "$granpack_version" "$m_gp" "$([ "$m_gp" = - ] && echo - || echo 1.00)" "$phi_gp" "$z_gp" "$sphi_gp" "$sz_gp" "$ke_gp"
-row LAMMPS "$lammps_version" "$m_lmp" "$(ratio "$m_lmp")" "$phi_lmp" "$z_lmp" "$sphi_lmp" "$sz_lmp" "$ke_lmp"
-row LIGGGHTS "$liggghts_version" "$m_lig" "$(ratio "$m_lig")" "$phi_lig" "$z_lig" "$sphi_lig" "$sz_lig" "$ke_lig"
+echo "us/particle-step: median of $rounds rounds (min-max); ratio: code / granpack; phi, z: inner box by granpack analyze, and the fixed slab 5-45 um"
+echo "| code | version | wall us/particle-step | CPU us/particle-step | ratio wall | ratio CPU | phi inner box | z inner box | phi slab | z slab | KE/particle at end (J) |"
+echo "|---|---|---|---|---|---|---|---|---|---|---|"
+row() {  # label version code phi z slab_phi slab_z ke
+  local w c ws cs
+  eval "w=\$w_$3; c=\$c_$3; ws=\$ws_$3; cs=\$cs_$3"
+  printf "| %s | %s | %s (%s) | %s (%s) | %s | %s | %.4f | %.3f | %.4f | %.3f | %s |\n" "$1" "$2" "$w" "$ws" "$c" "$cs" \
+    "$(ratio "$w" "$w_granpack")" "$(ratio "$c" "$c_granpack")" "$4" "$5" "$6" "$7" "$8"
+}
+row granpack "$granpack_version" granpack "$phi_gp" "$z_gp" "$sphi_gp" "$sz_gp" "$ke_gp"
+row LAMMPS "$lammps_version" lammps "$phi_lmp" "$z_lmp" "$sphi_lmp" "$sz_lmp" "$ke_lmp"
+row LIGGGHTS "$liggghts_version" liggghts "$phi_lig" "$z_lig" "$sphi_lig" "$sz_lig" "$ke_lig"
