@@ -10,14 +10,18 @@
 #     number of steps at the same dt; each final configuration is measured by
 #     `granpack analyze` with granpack's own inner box and contact definitions;
 #  3. speed: all three load granpack's settled Y = 1e5 packing and run STEPS steps at
-#     Y = 1e8 Pa, dt = 4.5e-9 s (the bed, 1000× stiffer than when it settled, decompresses a
-#     little; the per-step cost is what is timed). Codes alternate, ROUNDS rounds
-#     (granpack, LAMMPS, LIGGGHTS, granpack, ...); medians are quoted.
+#     dt = 4.5e-9 s (the paper preset's step at Y = 1e8) with Young's modulus SPEED_YOUNGS.
+#     The default keeps Y = 1e5 so that the bed stays settled and its contacts stay closed:
+#     the per-step cost of a Hertz contact does not depend on Y. With SPEED_YOUNGS=1e8 the
+#     bed, 1000× stiffer than when it settled, springs apart: its overlaps are ~100× the
+#     Y = 1e8 ones and open within tens of steps, so most of the timed steps see almost no
+#     contacts (z at the end is printed). Codes alternate, ROUNDS rounds (granpack, LAMMPS,
+#     LIGGGHTS, granpack, ...); medians are quoted.
 #
 # usage: bench/peers.sh [WORKDIR]
 # env:   GRANPACK (granpack binary, default build/granpack, built by deploy/build.sh if
 #        missing), STEPS (timed steps, default 20000), ROUNDS (default 3; 0 skips the
-#        speed part), MU and MU_R (sliding and rolling friction of all three codes, default
+#        speed part), SPEED_YOUNGS (Y of the timed runs, default 1e5), MU and MU_R (sliding and rolling friction of all three codes, default
 #        0.3 and 0.002; e.g. MU=0 MU_R=0 ROUNDS=0 compares frictionless beds, where the three
 #        contact models coincide)
 set -euo pipefail
@@ -26,6 +30,7 @@ root=$PWD
 templates=$root/bench/peers
 steps_timed=${STEPS:-20000}
 rounds=${ROUNDS:-3}
+speed_youngs=${SPEED_YOUNGS:-1e5}
 mu=${MU:-0.3}
 mu_r=${MU_R:-0.002}
 work=${1:-$(mktemp -d)/peers}
@@ -60,7 +65,7 @@ echo "work folder: $work"
 
 friction=".material.friction = $mu | .material.rolling_friction = $mu_r"
 for scene in settle export; do jq "$friction" "$templates"/$scene.json > "$work"/$scene.json; done
-jq "$friction | .run.steps = $steps_timed" "$templates"/speed.json > "$work"/speed.json
+jq "$friction | .run.steps = $steps_timed | .material.youngs_modulus = $speed_youngs" "$templates"/speed.json > "$work"/speed.json
 echo "friction mu = $mu, rolling friction mu_r = $mu_r"
 
 # LAMMPS' `damping tsuji` turns its restitution input e into α(e) (Tsuji's polynomial) and
@@ -163,9 +168,9 @@ echo "granpack result.json: phi $(jq .packing_fraction.final "$res"), z $(jq .co
 for code in granpack lammps liggghts; do eval "w_$code=-; ws_$code=-; c_$code=-; cs_$code=-"; done
 if [ "$rounds" -gt 0 ]; then
   echo
-  echo "== 3. speed: $steps_timed steps at Y = 1e8 Pa, dt = 4.5e-9 s from granpack's settled packing, $rounds rounds"
+  echo "== 3. speed: $steps_timed steps at Y = $speed_youngs Pa, dt = 4.5e-9 s from granpack's settled packing, $rounds rounds"
   cp "$work"/settled-granpack.txt "$work"/settled.txt
-  speed_args="-var data $work/settle-granpack/final.data -var youngs 1e8 -var dt 4.5e-9 -var steps $steps_timed $box_args"
+  speed_args="-var data $work/settle-granpack/final.data -var youngs $speed_youngs -var dt 4.5e-9 -var steps $steps_timed $box_args"
   : > "$work"/times.txt
   exec 3>&1  # the round lines, also from timed runs whose own output is discarded
   # One timed run: wall time of the stepping as each code reports it, and the CPU (user+sys)
@@ -207,6 +212,11 @@ if [ "$rounds" -gt 0 ]; then
     eval "w_$code=\$(median $code 2); ws_$code=\$(spread $code 2); c_$code=\$(median $code 3); cs_$code=\$(spread $code 3)"
   done
   echo "load average after the runs: $(cut -d' ' -f1-3 /proc/loadavg)"
+  dump_to_xyzr "$work"/speed-lammps-1.dump "$work"/timed-lammps.txt
+  dump_to_xyzr "$work"/speed-liggghts-1.dump "$work"/timed-liggghts.txt
+  echo "z (inner box) at the end of the first timed runs: granpack $(jq .coordination_number.final "$work"/speed-granpack-1/result.json)," \
+    "LAMMPS $(analyze "$work"/timed-lammps.txt | cut -d' ' -f2), LIGGGHTS $(analyze "$work"/timed-liggghts.txt | cut -d' ' -f2)" \
+    "(settled bed: $z_gp)"
 fi
 
 ratio() { if [ "$2" = - ]; then echo -; else awk -v a="$1" -v b="$2" 'BEGIN { printf "%.2f", a / b }'; fi; }
