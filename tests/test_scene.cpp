@@ -233,6 +233,8 @@ TEST(SceneValidation, OtherRanges) {
   };
   const std::vector<Case> cases = {
       {"/n", 0, "n", {"0 is outside the allowed range [1, 100000000]"}},
+      // Parsed JSON text holds non-negative numbers as unsigned: the lower bound must hold too.
+      {"/n", json::parse("0"), "n", {"0 is outside the allowed range [1, 100000000]"}},
       {"/n", -5, "n", {"-5"}},
       {"/n", 200000000, "n", {"200000000", "[1, 100000000]"}},
       {"/n", 1e9, "n", {"1e+09 is outside"}},

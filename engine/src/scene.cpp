@@ -159,7 +159,8 @@ class Section {
     range += "]";
     if (v.is_number_unsigned()) {
       const auto u = v.get<std::uint64_t>();
-      if (u > static_cast<std::uint64_t>(hi)) throw InputError(f, std::to_string(u) + " is outside the allowed range " + range);
+      if (u > static_cast<std::uint64_t>(hi) || (lo > 0 && u < static_cast<std::uint64_t>(lo)))
+        throw InputError(f, std::to_string(u) + " is outside the allowed range " + range);
       return static_cast<std::int64_t>(u);
     }
     if (v.is_number_integer()) {
