@@ -194,3 +194,12 @@ TEST(RestitutionDamping, RestitutionIsTheSameAtEverySpeedAndSize) {
   };
   EXPECT_GT(visco(0.001), visco(0.1) + 0.05);
 }
+
+TEST(LennardJones, ForceOverRFromRSquaredEqualsEquationTen) {
+  const double eps = 7e-18, sum_r = 3e-6, sigma = lj_sigma_factor() * sum_r;
+  for (double ratio : {1.0001, 1.1, 1.5, 2.2, 2.99}) {
+    const double r = ratio * sum_r;
+    const double expected = lj_force(eps, sigma, r) / r;
+    EXPECT_NEAR(lj_force_over_r(eps, sigma * sigma, r * r), expected, 1e-12 * std::abs(expected)) << ratio;
+  }
+}

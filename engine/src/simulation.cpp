@@ -462,8 +462,13 @@ class SimulationImpl {
             cohesion_force_on_i[k].setZero();
             continue;
           }
-          const double dist = std::sqrt(r2);
-          cohesion_force_on_i[k] = (cohesion_force(eps, sum_r, dist, rc, shifted) / dist) * d;
+          if (shifted) {
+            const double dist = std::sqrt(r2);
+            cohesion_force_on_i[k] = (cohesion_force(eps, sum_r, dist, rc, true) / dist) * d;
+          } else {
+            const double sigma = lj_sigma_factor() * sum_r;
+            cohesion_force_on_i[k] = lj_force_over_r(eps, sigma * sigma, r2) * d;
+          }
         }
       }
 #pragma omp barrier

@@ -141,6 +141,17 @@ inline double cohesion_force(double epsilon, double sum_r, double r, double rc, 
   return f;
 }
 
+// The unshifted eq. 10 divided by r, from r² alone: F/r = 24ε s⁶(2s⁶ − 1)/r², s² = σ²/r².
+// One division and no sqrt per pair: the long cohesion list (~40 pairs per sphere at
+// rc = 3(Ri+Rj)) makes this the hottest function of cohesive scenes. The caller checks the
+// range (Ri+Rj)² < r² < rc².
+inline double lj_force_over_r(double epsilon, double sigma2, double r2) {
+  const double inv_r2 = 1.0 / r2;
+  const double s2 = sigma2 * inv_r2;
+  const double s6 = s2 * s2 * s2;
+  return 24.0 * epsilon * s6 * (2.0 * s6 - 1.0) * inv_r2;
+}
+
 // Potential whose −d/dr is cohesion_force, zero at rc. Inside contact it is held at its
 // contact value, where the Hertz energy takes over (F_LJ = 0 there, so this is continuous).
 inline double cohesion_energy(double epsilon, double sum_r, double r, double rc, bool force_shifted) {
