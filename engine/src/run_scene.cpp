@@ -191,6 +191,12 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
   else result.series.back() = last.sample;
   result.phi_final = last.sample.packing_fraction;
   result.z_final = last.sample.coordination_number;
+  for (double tau : {0.0, 1e-3, 1e-2, 5e-2}) {
+    const Coordination c = coordination_number(final_state.position, final_state.radius, scene.box, last.inner,
+                                               scene.contact_tolerance + tau);
+    if (tau == 0.0) result.z_final_without_rattlers = c.mean_without_rattlers;
+    result.z_by_tolerance.emplace_back(scene.contact_tolerance + tau, c.mean);
+  }
   result.ke_final_translational = last.sample.ke_translational;
   result.ke_final_rotational = last.sample.ke_rotational;
   if (scene.outputs.rdf) {
@@ -228,7 +234,10 @@ nlohmann::json to_json(const RunResult& r, bool include_series) {
                     {"limiting", r.limits.limiting}};
   j["packing_fraction"] = {
       {"initial", r.phi_initial}, {"initial_whole_box", r.phi_initial_box}, {"final", r.phi_final}};
-  j["coordination_number"] = {{"final", r.z_final}};
+  nlohmann::json by_tau = nlohmann::json::array();
+  for (const auto& [tau, z] : r.z_by_tolerance) by_tau.push_back({{"tolerance", tau}, {"z", z}});
+  j["coordination_number"] = {
+      {"final", r.z_final}, {"final_without_rattlers", r.z_final_without_rattlers}, {"by_tolerance", by_tau}};
   j["kinetic_energy_per_particle"] = {{"final", r.ke_final_translational + r.ke_final_rotational},
                                       {"final_translational", r.ke_final_translational},
                                       {"final_rotational", r.ke_final_rotational},

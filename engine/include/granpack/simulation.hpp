@@ -61,6 +61,10 @@ struct RunResult {
   double phi_initial_box = 0;   // whole box at t = 0
   double phi_final = 0;
   double z_final = 0;
+  double z_final_without_rattlers = 0;
+  // z of the final packing for contact tolerances τ = 0, 1e-3, 1e-2, 5e-2 (design.md §5.10):
+  // cohesive pairs sit at contact, where τ = 0 counts about half of them.
+  std::vector<std::pair<double, double>> z_by_tolerance;
   double ke_final_translational = 0, ke_final_rotational = 0;  // [J] per particle
   double sim_time = 0;
   bool settled = false;
