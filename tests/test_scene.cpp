@@ -276,7 +276,8 @@ TEST(SceneValidation, OtherRanges) {
   expect_rejected({{"run", {{"time", "1 ms"}, {"steps", 10}}}}, "run", {"exactly one", "time, steps"});
   expect_rejected({{"run", json::object()}}, "run", {"exactly one", "none"});
   expect_rejected(with("/run/time", "-1 ms"), "run.time", {"-1 ms"});
-  expect_rejected(with("/run/steps", 0), "run.steps", {"0 is outside"});
+  expect_rejected(with("/run/steps", -1), "run.steps", {"-1 is outside"});
+  EXPECT_EQ(parse_scene(with("/run/steps", 0)).run.steps, 0);  // 0 steps: export the initial packing
 }
 
 TEST(SceneValidation, DistributionParameters) {

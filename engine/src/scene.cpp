@@ -378,7 +378,7 @@ void read_run(const json& j, RunLength& run) {
     throw InputError("run", "give exactly one of time, steps, until_settled (got " +
                                 (kinds.empty() ? std::string("none") : join_names(kinds)) + ")");
   if (sec.quantity("time", Dimension::Time, kPositive, run.time)) run.kind = RunLength::Kind::Time;
-  if (sec.integer("steps", 1, kMaxCount, run.steps)) run.kind = RunLength::Kind::Steps;
+  if (sec.integer("steps", 0, kMaxCount, run.steps)) run.kind = RunLength::Kind::Steps;  // 0: export only
   if (sec.has("until_settled")) {
     run.kind = RunLength::Kind::UntilSettled;
     const Section us(sec.get("until_settled"), "run.until_settled",
