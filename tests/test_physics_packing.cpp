@@ -29,6 +29,7 @@ struct SettledBed {
   double end_time = 0;         // [s]
   std::int64_t steps = 0;
   double dt = 0;
+  int samples = 0;             // measurement samples taken after settling
 };
 
 // 1000 spheres of R = 5 µm (d = 10 µm) in a 100 µm × 100 µm box (10 d wide), placed at rest by
@@ -67,7 +68,8 @@ SettledBed settle_bed(double friction) {
   const auto sample_steps = static_cast<std::int64_t>(std::ceil(0.5e-3 / sim.dt()));
   SettledBed out;
   int samples = 0;
-  while (samples < 10 && sim.time() < 40e-3) {
+  // Settling by 40 ms, then up to 10 samples (5 ms); averages are over the samples taken.
+  while (samples < 10 && sim.time() < (out.settled_at < 0 ? 40e-3 : out.settled_at + 5.5e-3)) {
     sim.step(sample_steps);
     if (out.settled_at < 0) {
       const EnergyBreakdown e = sim.energy();
@@ -77,12 +79,18 @@ SettledBed settle_bed(double friction) {
     }
     const InnerBox inner = inner_measurement_box(box, sim.positions(), sim.radii(), 1.5 * d);
     const Coordination z = coordination_number(sim.positions(), sim.radii(), box, inner, 0.0);
-    out.phi += packing_fraction(sim.positions(), sim.radii(), inner) / 10;
-    out.z += z.mean_without_rattlers / 10;
-    out.z_with_rattlers += z.mean / 10;
+    out.phi += packing_fraction(sim.positions(), sim.radii(), inner);
+    out.z += z.mean_without_rattlers;
+    out.z_with_rattlers += z.mean;
     out.particles = z.particles;
     ++samples;
   }
+  if (samples > 0) {
+    out.phi /= samples;
+    out.z /= samples;
+    out.z_with_rattlers /= samples;
+  }
+  out.samples = samples;
   out.end_time = sim.time();
   out.steps = sim.step_count();
   out.dt = sim.dt();
@@ -100,6 +108,7 @@ SettledBed settle_bed(double friction) {
 TEST(SettledPacking, FrictionlessMonodisperseBedReachesRandomClosePacking) {
   const SettledBed bed = settle_bed(0.0);
   ASSERT_GT(bed.settled_at, 0.0) << "not settled within 40 ms";
+  ASSERT_EQ(bed.samples, 10);
   EXPECT_GE(bed.phi, 0.62);
   EXPECT_LE(bed.phi, 0.65);
   EXPECT_GE(bed.z, 5.5);
@@ -111,6 +120,7 @@ TEST(SettledPacking, FrictionlessMonodisperseBedReachesRandomClosePacking) {
 TEST(SettledPacking, FrictionalMonodisperseBedIsLooser) {
   const SettledBed bed = settle_bed(0.3);
   ASSERT_GT(bed.settled_at, 0.0) << "not settled within 40 ms";
+  ASSERT_EQ(bed.samples, 10);
   EXPECT_GE(bed.phi, 0.57);
   EXPECT_LE(bed.phi, 0.63);
   EXPECT_GE(bed.z, 4.0);
