@@ -261,6 +261,28 @@ TEST(InnerBox, MarginsAndTopOfPacking) {
   EXPECT_DOUBLE_EQ(inner_measurement_box(box, high, rh, 5e-6).hi.z(), 95e-6);
 }
 
+TEST(InnerBox, OneSphereBouncingAboveTheBedDoesNotLiftTheTop) {
+  // 400 spheres of 2 µm in a layer with tops at 20 µm, and one flying at 80 µm: the flyer
+  // holds 0.25 % of the sphere volume (≤ 0.5 %), so the top stays at the bed's 20 µm.
+  const Box box{80e-6, 80e-6, 100e-6};
+  Vec3List x;
+  std::vector<double> r;
+  for (int i = 0; i < 20; ++i)
+    for (int j = 0; j < 20; ++j) {
+      x.emplace_back(2e-6 + 4e-6 * i, 2e-6 + 4e-6 * j, 18e-6);
+      r.push_back(2e-6);
+    }
+  x.emplace_back(40e-6, 40e-6, 78e-6);
+  r.push_back(2e-6);
+  EXPECT_DOUBLE_EQ(inner_measurement_box(box, x, r, 5e-6).hi.z(), 15e-6);
+  // Three flyers hold 0.75 %: more than the outlier allowance, so the top follows them.
+  for (int k = 0; k < 2; ++k) {
+    x.emplace_back(20e-6 + 20e-6 * k, 60e-6, 78e-6);
+    r.push_back(2e-6);
+  }
+  EXPECT_DOUBLE_EQ(inner_measurement_box(box, x, r, 5e-6).hi.z(), 75e-6);
+}
+
 TEST(InnerBox, TooLowPackingGivesAnEmptyBoxAndZeroPhi) {
   const Box box{80e-6, 80e-6, 100e-6};
   const Vec3List x = {{40e-6, 40e-6, 4e-6}};

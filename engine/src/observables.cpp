@@ -265,8 +265,20 @@ InnerBox inner_measurement_box(const Box& box, const Vec3List& x, const std::vec
     b.hi = b.lo;
     return b;
   }
-  double top = x[0].z() + r[0];
-  for (std::size_t i = 1; i < x.size(); ++i) top = std::max(top, x[i].z() + r[i]);
+  // The top of the packing ignores the few highest spheres that together hold at most
+  // kTopOutlierVolume of the sphere volume, so that one sphere still bouncing above a bed
+  // does not lift the box (and dilute φ) by tens of µm.
+  std::vector<std::pair<double, double>> tops(x.size());  // (top, volume ∝ r³)
+  double total = 0;
+  for (std::size_t i = 0; i < x.size(); ++i) {
+    tops[i] = {x[i].z() + r[i], r[i] * r[i] * r[i]};
+    total += tops[i].second;
+  }
+  std::sort(tops.begin(), tops.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
+  double skipped = 0;
+  std::size_t k = 0;
+  while (k + 1 < tops.size() && skipped + tops[k].second <= kTopOutlierVolume * total) skipped += tops[k++].second;
+  const double top = tops[k].first;
   b.hi = Vec3(box.lx - margin, box.ly - margin, std::min(top, box.lz) - margin);
   if (!((b.hi.array() > b.lo.array()).all())) b.hi = b.lo;
   return b;

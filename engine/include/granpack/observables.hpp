@@ -23,11 +23,15 @@ double sphere_box_intersection_volume(const Vec3& c, double r, const Vec3& lo, c
 
 // The inner measurement box of design.md §5.9: x ∈ [margin, lx − margin],
 // y ∈ [margin, ly − margin], z ∈ [margin, top − margin], where `top` is the top of the
-// packing, defined as the highest sphere top max_i(z_i + R_i), taken no higher than the
+// packing, defined as the highest sphere top z_i + R_i once the highest spheres that
+// together hold at most kTopOutlierVolume (0.5 %) of the sphere volume are left out (a
+// sphere still bouncing above the bed must not lift the box), taken no higher than the
 // lid lz (a sphere pressed into the lid does not lift the box past lz − margin). When any
 // side would be empty (a packing lower than 2·margin, a box narrower than 2·margin, or no
 // spheres) the result is an empty box: hi = lo, volume 0, and every observable measured in
 // it is 0.
+inline constexpr double kTopOutlierVolume = 0.005;
+
 struct InnerBox {
   Vec3 lo{0.0, 0.0, 0.0}, hi{0.0, 0.0, 0.0};
   double volume() const;
