@@ -312,15 +312,18 @@ class SimulationImpl {
   // What one contact gives its two spheres. Pair forces are computed independently (in
   // parallel) and then gathered per sphere in a fixed order, so the sums do not depend on
   // the number of threads.
+  // Both spheres of a contact get the torque −R n̂×F_t and the rolling resistance μr R |F_n|
+  // with their own R, so one arm n̂×F_t and |F_n| serve both: 56 bytes an entry.
   struct PairForce {
-    Vec3 force = Vec3::Zero();      // on i (j gets −force)
-    Vec3 torque_i = Vec3::Zero();
-    Vec3 torque_j = Vec3::Zero();
-    double roll_i = 0, roll_j = 0;  // rolling resistance magnitudes
+    Vec3 force = Vec3::Zero();  // on i (j gets −force)
+    Vec3 arm = Vec3::Zero();    // n̂ × F_t
+    double fn = 0;              // |F_n|
   };
   std::vector<PairForce> pair_force;   // per contact entry
-  std::vector<PairForce> wall_force;   // per wall entry (torque_j, roll_j unused)
+  std::vector<PairForce> wall_force;   // per wall entry
   std::vector<Vec3> cohesion_force_on_i;
+  std::vector<std::uint32_t> touching_index;  // contact entries touching this step
+  std::size_t touching_count = 0;
   // Per sphere, the entries it takes part in, in entry order: (entry << 1) | (sphere is j).
   std::vector<std::uint32_t> contact_start, contact_of, cohesion_start, cohesion_of, wall_start;
 
@@ -359,6 +362,7 @@ class SimulationImpl {
     for (const WallEntry& e : walls) ++wall_start[e.i + 1];
     for (std::size_t i = 0; i < n; ++i) wall_start[i + 1] += wall_start[i];
     pair_force.assign(contacts.size(), PairForce{});
+    touching_index.assign(contacts.size(), 0);
     wall_force.assign(walls.size(), PairForce{});
     cohesion_force_on_i.assign(cohesion.size(), Vec3::Zero());
   }
@@ -388,14 +392,9 @@ class SimulationImpl {
       }
       const Vec3 ft = mindlin_tangential_force(history, fn, delta, cc.mu, cc.slip_ratio);
       out.force += ft;
-      const Vec3 arm = n.cross(ft);
-      out.torque_i = -ri * arm;
-      out.torque_j = -rj * arm;
+      out.arm = n.cross(ft);
     }
-    if (rolling) {
-      out.roll_i = rolling_resistance_torque(cc.mu_r, ri, fn);
-      out.roll_j = rolling_resistance_torque(cc.mu_r, rj, fn);
-    }
+    out.fn = fn;
     return out;
   }
 
@@ -408,26 +407,37 @@ class SimulationImpl {
     const std::int64_t nl = static_cast<std::int64_t>(cohesion.size());
     const int threads = thread_count();
     double worst = 0;
-    std::int64_t touching_pairs = 0, touching_walls = 0;
+    std::int64_t touching_walls = 0;
 
 #pragma omp parallel num_threads(threads) if (threads > 1)
     {
-#pragma omp for schedule(static) reduction(max : worst) reduction(+ : touching_pairs) nowait
-      for (std::int64_t k = 0; k < nc; ++k) {
+      // Pass 1, branch-free: which entries touch. About half of them do, in no predictable
+      // order, so a branch here mispredicts every other entry; a compacted index list lets
+      // pass 2 run only over touching pairs.
+#pragma omp single
+      {
+        std::size_t count = 0;
+        for (std::int64_t k = 0; k < nc; ++k) {
+          ContactEntry& e = contacts[k];
+          const double sum_r = r[e.i] + r[e.j];
+          const bool touch = (x[e.i] - x[e.j]).squaredNorm() < sum_r * sum_r;
+          touching_index[count] = static_cast<std::uint32_t>(k);
+          count += touch ? 1 : 0;
+          pair_force[k] = PairForce{};
+          e.history *= touch ? 1.0 : 0.0;  // separated: the tangential spring is gone
+        }
+        touching_count = count;
+      }
+      const std::int64_t nt = static_cast<std::int64_t>(touching_count);
+#pragma omp for schedule(static) reduction(max : worst) nowait
+      for (std::int64_t q = 0; q < nt; ++q) {
+        const std::uint32_t k = touching_index[q];
         ContactEntry& e = contacts[k];
         const Vec3 d = x[e.i] - x[e.j];
         const double ri = r[e.i], rj = r[e.j];
-        const double sum_r = ri + rj;
-        const double r2 = d.squaredNorm();
-        if (r2 >= sum_r * sum_r) {
-          e.history.setZero();  // separated: the tangential spring is gone
-          pair_force[k] = PairForce{};
-          continue;
-        }
-        const double dist = std::sqrt(r2);
-        const double delta = sum_r - dist;
+        const double dist = std::sqrt(d.squaredNorm());
+        const double delta = ri + rj - dist;
         worst = std::max(worst, delta / std::min(ri, rj));
-        ++touching_pairs;
         pair_force[k] = contact_force(d * (1.0 / dist), delta, e.sqrt_rbar, m[e.i], m[e.j], v[e.i] - v[e.j], ri,
                                       w[e.i], rj, w[e.j], e.history, advance);
       }
@@ -476,24 +486,19 @@ class SimulationImpl {
 #pragma omp for schedule(static)
       for (std::int64_t i = 0; i < n; ++i) {
         Vec3 fi = m[i] * scene.gravity;
-        Vec3 ti = Vec3::Zero();
-        double ri = 0;
+        Vec3 arms = Vec3::Zero();
+        double fn_sum = 0;
         for (std::uint32_t q = contact_start[i]; q < contact_start[i + 1]; ++q) {
           const PairForce& pf = pair_force[contact_of[q] >> 1];
-          if (contact_of[q] & 1u) {
-            fi -= pf.force;
-            ti += pf.torque_j;
-            ri += pf.roll_j;
-          } else {
-            fi += pf.force;
-            ti += pf.torque_i;
-            ri += pf.roll_i;
-          }
+          const double sign = 1.0 - 2.0 * static_cast<double>(contact_of[q] & 1u);  // j gets −F
+          fi += sign * pf.force;
+          arms += pf.arm;
+          fn_sum += pf.fn;
         }
         for (std::uint32_t q = wall_start[i]; q < wall_start[i + 1]; ++q) {
           fi += wall_force[q].force;
-          ti += wall_force[q].torque_i;
-          ri += wall_force[q].roll_i;
+          arms += wall_force[q].arm;
+          fn_sum += wall_force[q].fn;
         }
         if (cohesive) {
           for (std::uint32_t q = cohesion_start[i]; q < cohesion_start[i + 1]; ++q) {
@@ -503,12 +508,12 @@ class SimulationImpl {
           }
         }
         f[i] = fi;
-        t[i] = ti;
-        roll[i] = ri;
+        t[i] = -r[i] * arms;
+        roll[i] = rolling ? rolling_resistance_torque(cc.mu_r, r[i], fn_sum) : 0.0;
       }
     }
     max_overlap = worst;
-    touching = static_cast<std::size_t>(touching_pairs);
+    touching = touching_count;
     wall_touching = static_cast<std::size_t>(touching_walls);
   }
 
