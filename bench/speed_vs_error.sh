@@ -1,0 +1,180 @@
+#!/usr/bin/env bash
+# Speed against error on a reduced scene (paper-fast, 1000 Gaussian spheres, 40×40×100 µm).
+#
+#   bench/speed_vs_error.sh [dt] [settle] [cutoff]     (no argument: dt settle)
+#
+# Each sweep is run against its own reference, its first setting (the finest one):
+#   dt      dt_safety_factor 0.025 (reference), 0.05, 0.1 (the default), 0.2
+#   settle  "run": {"time": "6 ms"} (reference) against the default until_settled
+#   cutoff  ε = 5 aJ, LJ cutoff_factor 3 (reference), 2, 1.5   (about 10× dearer per run)
+# For every setting and seed: speed-up = reference / setting (wall seconds and steps, median
+# over seeds), Δφ and Δz = final value − the reference's final value for the same seed
+# (mean ± standard error over seeds), and the KE(t) error: RMS over the reference's sample
+# times inside both runs' time spans, where both KE > 0, of log10(KE_setting / KE_ref), the
+# setting's KE (translational + rotational) linearly interpolated; averaged over seeds.
+# Speed-ups are also given in user CPU seconds (GNU time), less disturbed by other jobs.
+#
+# Environment: GRANPACK (default build/granpack), SEEDS (default "1 2 3"), CUTOFF_SEEDS
+# (default $SEEDS), WORK (the runs' folder; default a fresh temporary one). A run whose
+# result.json already exists under WORK is reused, so a sweep can be resumed or re-tabulated.
+# Runs go one at a time, one thread each.
+set -euo pipefail
+
+GRANPACK=${GRANPACK:-build/granpack}
+SEEDS=${SEEDS:-"1 2 3"}
+CUTOFF_SEEDS=${CUTOFF_SEEDS:-$SEEDS}
+WORK=${WORK:-$(mktemp -d -t speed_vs_error.XXXXXX)}
+mkdir -p "$WORK"
+
+BASE='{"preset":"paper-fast","n":1000,"box":{"lx":"40 um","ly":"40 um","lz":"100 um"},"outputs":{"series":true,"rdf":false,"configuration":false}}'
+
+# label|overrides (top-level keys merged onto BASE); the first line of a sweep is its reference
+settings_of() {
+  case "$1" in
+    dt) cat <<'S'
+sf=0.025|{"dt_safety_factor":0.025}
+sf=0.05|{"dt_safety_factor":0.05}
+sf=0.1|{"dt_safety_factor":0.1}
+sf=0.2|{"dt_safety_factor":0.2}
+S
+    ;;
+    settle) cat <<'S'
+time=6ms|{"run":{"time":"6 ms"}}
+until_settled|{}
+S
+    ;;
+    cutoff) cat <<'S'
+cutoff=3|{"cohesion":{"epsilon":"5 aJ","cutoff_factor":3}}
+cutoff=2|{"cohesion":{"epsilon":"5 aJ","cutoff_factor":2}}
+cutoff=1.5|{"cohesion":{"epsilon":"5 aJ","cutoff_factor":1.5}}
+S
+    ;;
+    *) echo "unknown sweep '$1' (dt, settle, cutoff)" >&2; exit 2 ;;
+  esac
+}
+
+run_one() {  # sweep label overrides seed
+  local dir="$WORK/$1/$2/seed$4"
+  if [[ -s "$dir/result.json" ]]; then
+    echo "  reuse $1 $2 seed $4" >&2
+    return
+  fi
+  mkdir -p "$WORK/$1/$2"
+  local scene="$WORK/$1/$2/scene-seed$4.json"
+  python3 -c 'import json,sys
+s = json.loads(sys.argv[1]); s.update(json.loads(sys.argv[2])); s["seed"] = int(sys.argv[3])
+print(json.dumps(s))' "$BASE" "$3" "$4" > "$scene"
+  echo "  run $1 $2 seed $4" >&2
+  # GNU time's user CPU seconds beside the result's wall time: the machine is shared
+  /usr/bin/time -f %U -o "$WORK/$1/$2/cpu-seed$4.txt" \
+    "$GRANPACK" run "$scene" --out "$dir" --force --quiet --json < /dev/null > "$WORK/$1/$2/result-seed$4.json"
+  cp "$WORK/$1/$2/result-seed$4.json" "$dir/result.json"
+  cp "$WORK/$1/$2/cpu-seed$4.txt" "$dir/cpu.txt"
+}
+
+tabulate() {  # sweep seeds labels...
+  python3 - "$WORK" "$@" <<'PY'
+import csv, json, math, os, statistics, sys
+
+work, sweep, seeds = sys.argv[1], sys.argv[2], [int(s) for s in sys.argv[3].split()]
+labels = sys.argv[4:]
+
+def load(label, seed):
+    d = os.path.join(work, sweep, label, "seed%d" % seed)
+    with open(os.path.join(d, "result.json")) as f:
+        r = json.load(f)
+    with open(os.path.join(d, "cpu.txt")) as f:
+        r["cpu_seconds"] = float(f.read().split()[-1])
+    t, ke = [], []
+    with open(os.path.join(d, "series.csv")) as f:
+        for row in csv.DictReader(f):
+            t.append(float(row["t_s"]))
+            ke.append(float(row["ke_translational_J"]) + float(row["ke_rotational_J"]))
+    return r, t, ke
+
+def interp(t, y, x):
+    # t ascending; x within [t[0], t[-1]]
+    lo, hi = 0, len(t) - 1
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if t[mid] <= x: lo = mid
+        else: hi = mid
+    if t[hi] == t[lo]: return y[lo]
+    w = (x - t[lo]) / (t[hi] - t[lo])
+    return y[lo] * (1 - w) + y[hi] * w
+
+def ke_log_rms(ref, other):
+    (tr, kr), (to, ko) = ref, other
+    lo, hi = max(tr[0], to[0]), min(tr[-1], to[-1])
+    acc, n = 0.0, 0
+    for x, k in zip(tr, kr):
+        if x < lo or x > hi: continue
+        v = interp(to, ko, x)
+        if k > 0 and v > 0:
+            acc += math.log10(v / k) ** 2
+            n += 1
+    return (math.sqrt(acc / n), n) if n else (float("nan"), 0)
+
+def mean_se(xs):
+    m = statistics.fmean(xs)
+    if len(xs) < 2: return m, None
+    return m, statistics.stdev(xs) / math.sqrt(len(xs))
+
+def pm(xs, fmt):
+    m, se = mean_se(xs)
+    return (fmt % m) + (" ± " + fmt % se if se is not None else " (1 seed)")
+
+data = {(l, s): load(l, s) for l in labels for s in seeds}
+ref = labels[0]
+print("Sweep %s, reference %s, seeds %s" % (sweep, ref, " ".join(map(str, seeds))))
+print()
+print("| setting | dt (s) | simulated (ms) | steps | wall (s) | CPU (s) | µs/particle-step | speed-up, wall | speed-up, CPU | speed-up, steps | φ final | Δφ vs ref | z final | Δz vs ref | KE(t) RMS log10 ratio (samples) |")
+print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+for l in labels:
+    rs = [data[(l, s)][0] for s in seeds]
+    rr = [data[(ref, s)][0] for s in seeds]
+    dts = [r["dt_s"] for r in rs]
+    sim = [data[(l, s)][1][-1] * 1e3 for s in seeds]
+    steps = [r["cost"]["steps"] for r in rs]
+    wall = [r["cost"]["wall_seconds"] for r in rs]
+    cpu = [r["cpu_seconds"] for r in rs]
+    us = [r["cost"]["us_per_particle_step"] for r in rs]
+    su_wall = [b["cost"]["wall_seconds"] / a["cost"]["wall_seconds"] for a, b in zip(rs, rr)]
+    su_cpu = [b["cpu_seconds"] / a["cpu_seconds"] for a, b in zip(rs, rr)]
+    su_steps = [b["cost"]["steps"] / a["cost"]["steps"] for a, b in zip(rs, rr)]
+    phi = [r["packing_fraction"]["final"] for r in rs]
+    z = [r["coordination_number"]["final"] for r in rs]
+    dphi = [a["packing_fraction"]["final"] - b["packing_fraction"]["final"] for a, b in zip(rs, rr)]
+    dz = [a["coordination_number"]["final"] - b["coordination_number"]["final"] for a, b in zip(rs, rr)]
+    kes = [ke_log_rms(data[(ref, s)][1:], data[(l, s)][1:]) for s in seeds]
+    ke = "%.3f (%d)" % (statistics.fmean(k for k, _ in kes), round(statistics.fmean(n for _, n in kes)))
+    print("| %s%s | %.3g | %.2f | %d | %.1f | %.1f | %.3f | %.2f | %.2f | %.2f | %s | %s | %s | %s | %s |" % (
+        l, " (ref)" if l == ref else "", statistics.median(dts), statistics.median(sim),
+        round(statistics.median(steps)), statistics.median(wall), statistics.median(cpu),
+        statistics.median(us), statistics.median(su_wall), statistics.median(su_cpu),
+        statistics.median(su_steps),
+        pm(phi, "%.4f"), pm(dphi, "%+.4f"), pm(z, "%.3f"), pm(dz, "%+.3f"), ke))
+print()
+print("Per seed (φ, z, steps, wall s):")
+for l in labels:
+    print("  %-14s " % l + "   ".join("s%d: %.4f %.3f %d %.1f" % (
+        s, data[(l, s)][0]["packing_fraction"]["final"], data[(l, s)][0]["coordination_number"]["final"],
+        data[(l, s)][0]["cost"]["steps"], data[(l, s)][0]["cost"]["wall_seconds"]) for s in seeds))
+print()
+PY
+}
+
+sweeps=("$@")
+[[ ${#sweeps[@]} -gt 0 ]] || sweeps=(dt settle)
+echo "granpack: $GRANPACK; runs in $WORK; nproc $(nproc); load $(cut -d' ' -f1-3 /proc/loadavg)" >&2
+for sweep in "${sweeps[@]}"; do
+  seeds=$SEEDS
+  [[ $sweep == cutoff ]] && seeds=$CUTOFF_SEEDS
+  labels=()
+  while IFS='|' read -r label overrides; do
+    labels+=("$label")
+    for seed in $seeds; do run_one "$sweep" "$label" "$overrides" "$seed"; done
+  done < <(settings_of "$sweep")
+  tabulate "$sweep" "$seeds" "${labels[@]}"
+done
+echo "load after: $(cut -d' ' -f1-3 /proc/loadavg)" >&2
