@@ -120,8 +120,16 @@ TEST(RunScene, CancelFlagStopsTheRun) {
   EXPECT_EQ(polls, 4);
 }
 
-TEST(RunScene, ResumedRunEndsBitwiseIdentical) {
+class ResumedRun : public ::testing::TestWithParam<double> {};
+
+// Without and with cohesion (the checkpoint then carries the long cohesion list too), in a
+// dense box so that contacts with tangential history are live at the checkpoint.
+TEST_P(ResumedRun, EndsBitwiseIdentical) {
   Scene scene = small_scene();
+  scene.n = 250;
+  scene.box = Box{20e-6, 20e-6, 20e-6};
+  scene.inner_box_margin = 2e-6;
+  scene.cohesion.epsilon = GetParam();
   scene.run.time = 3e-4;
   const RunResult whole = run_scene(scene, 3);
   const auto dir = std::filesystem::temp_directory_path() / ("granpack-resume-" + std::to_string(::getpid()));
@@ -146,6 +154,8 @@ TEST(RunScene, ResumedRunEndsBitwiseIdentical) {
   EXPECT_EQ(whole.series.back().packing_fraction, resumed.series.back().packing_fraction);
   std::filesystem::remove_all(dir);
 }
+
+INSTANTIATE_TEST_SUITE_P(RunScene, ResumedRun, ::testing::Values(0.0, 5e-18));
 
 TEST(RunScene, ResultsDoNotDependOnTheThreadCount) {
   // Pair forces are computed independently and gathered per sphere in a fixed order, so the
