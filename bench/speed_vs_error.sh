@@ -122,7 +122,7 @@ def mean_se(xs):
 
 def pm(xs, fmt):
     m, se = mean_se(xs)
-    return (fmt % m) + (" ± " + fmt % se if se is not None else " (1 seed)")
+    return (fmt % m) + (" ± " + fmt.replace("+", "") % se if se is not None else " (1 seed)")
 
 data = {(l, s): load(l, s) for l in labels for s in seeds}
 ref = labels[0]
