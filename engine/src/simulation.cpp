@@ -400,6 +400,14 @@ class SimulationImpl {
 
   int thread_count() const { return std::max(1, scene.threads); }
 
+  // Distance from a sphere's centre to the wall of a wall entry.
+  double wall_gap(const WallEntry& e) const {
+    const int axis = static_cast<int>(e.wall / 2);
+    if (e.wall % 2 == 0) return x[e.i][axis];
+    const double len = axis == 0 ? scene.box.lx : (axis == 1 ? scene.box.ly : scene.box.lz);
+    return len - x[e.i][axis];
+  }
+
   void compute_forces(bool advance) {
     const std::int64_t n = static_cast<std::int64_t>(x.size());
     const std::int64_t nc = static_cast<std::int64_t>(contacts.size());
@@ -444,10 +452,7 @@ class SimulationImpl {
 #pragma omp for schedule(static) reduction(max : worst) reduction(+ : touching_walls) nowait
       for (std::int64_t k = 0; k < nw; ++k) {
         WallEntry& e = walls[k];
-        const int axis = static_cast<int>(e.wall / 2);
-        const double len = axis == 0 ? scene.box.lx : (axis == 1 ? scene.box.ly : scene.box.lz);
-        const double gap = (e.wall % 2 == 0) ? x[e.i][axis] : len - x[e.i][axis];
-        const double delta = r[e.i] - gap;
+        const double delta = r[e.i] - wall_gap(e);
         if (delta <= 0) {
           e.history.setZero();
           wall_force[k] = PairForce{};
@@ -648,10 +653,8 @@ EnergyBreakdown Simulation::energy() const {
       e.elastic += hertz_elastic_energy(s.cc.E, std::sqrt(s.r[c.i] * s.r[c.j] / sum_r), sum_r - dist);
     }
   }
-  const double len[3] = {s.scene.box.lx, s.scene.box.ly, s.scene.box.lz};
   for (const WallEntry& c : s.walls) {
-    const int axis = static_cast<int>(c.wall / 2);
-    const double gap = (c.wall % 2 == 0) ? s.x[c.i][axis] : len[axis] - s.x[c.i][axis];
+    const double gap = s.wall_gap(c);
     if (gap < s.r[c.i]) e.elastic += hertz_elastic_energy(s.cc.E, std::sqrt(s.r[c.i]), s.r[c.i] - gap);
   }
   if (s.cohesive) {
