@@ -14,6 +14,9 @@ option(GRANPACK_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(GRANPACK_BUILD_BENCH "Build the Google Benchmark kernels" ON)
 
 add_compile_options(-Wall -Wextra -Wpedantic)
+# No fused multiply-add contraction: the force kernels are compiled for several instruction
+# sets (engine/src/contact_kernels.cpp) and must give the same bits on each.
+add_compile_options(-ffp-contract=off)
 # errno from sqrt/exp is never read; without it the compiler may vectorise math in the force loops.
 # No -ffast-math: NaN and infinity detection is part of the stability governor.
 set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG -fno-math-errno")
@@ -33,6 +36,12 @@ pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib>=0.11)
 # --- engine: pure computation, JSON in and out, no HTTP/SQL
 file(GLOB GRANPACK_ENGINE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/engine/src/*.cpp)
 add_library(granpack_engine STATIC ${GRANPACK_ENGINE_SOURCES})
+# The vector clones gather neighbour positions; GCC's generic tuning would emulate each
+# gather with scalar loads.
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
+  set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/engine/src/contact_kernels.cpp PROPERTIES
+    COMPILE_OPTIONS "-mtune-ctrl=use_gather_4parts,use_gather")
+endif()
 target_include_directories(granpack_engine PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/engine/include)
 target_link_libraries(granpack_engine PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json OpenMP::OpenMP_CXX)
 target_compile_definitions(granpack_engine PUBLIC GRANPACK_VERSION="${PROJECT_VERSION}"

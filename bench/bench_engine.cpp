@@ -1,11 +1,16 @@
 // Kernel and per-step benchmarks on a settled bed. Prints µs per particle-step; these are
 // figures, not tests. usage: build/bench/bench_engine [--benchmark_filter=...]
 // GRANPACK_BENCH_N sets the bed size (default 2000 spheres, paper-fast, Gaussian 1–7 µm).
+// GRANPACK_BENCH_BED names a file that keeps the settled bed between runs: read when it
+// exists (configuration format), written after settling otherwise.
 #include <benchmark/benchmark.h>
 
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <memory>
+
+#include "granpack/configuration_file.hpp"
 
 #include "granpack/neighbor_list.hpp"
 #include "granpack/observables.hpp"
@@ -27,14 +32,34 @@ Scene bed_scene() {
   return s;
 }
 
+void write_bed(const char* path, const Packing& p) {
+  std::FILE* out = std::fopen(path, "w");
+  if (!out) return;
+  for (std::size_t k = 0; k < p.size(); ++k) {
+    const Vec3& x = p.position[k];
+    const Vec3& v = p.velocity[k];
+    const Vec3& w = p.spin[k];
+    std::fprintf(out, "%.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g\n", x.x(), x.y(), x.z(), p.radius[k],
+                 v.x(), v.y(), v.z(), w.x(), w.y(), w.z());
+  }
+  std::fclose(out);
+}
+
 // One settled bed per process, shared by every benchmark.
 const Packing& settled_bed() {
   static const Packing bed = [] {
     const Scene s = bed_scene();
+    const char* cache = std::getenv("GRANPACK_BENCH_BED");
+    if (cache && std::filesystem::exists(cache)) {
+      Packing p = read_configuration_file(cache, s.box);
+      std::fprintf(stderr, "settled bed of %zu spheres read from %s\n", p.size(), cache);
+      return p;
+    }
     std::fprintf(stderr, "settling a bed of %d spheres (paper-fast) ...\n", s.n);
     RunResult r = run_scene(s, 1);
     std::fprintf(stderr, "settled: phi %.4f z %.2f after %.2f ms (%lld steps)\n", r.phi_final, r.z_final,
                  r.sim_time * 1e3, static_cast<long long>(r.steps));
+    if (cache) write_bed(cache, r.final_packing);
     return r.final_packing;
   }();
   return bed;

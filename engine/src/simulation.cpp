@@ -11,6 +11,7 @@
 #include "granpack/contact_law.hpp"
 #include "granpack/errors.hpp"
 #include "granpack/neighbor_list.hpp"
+#include "contact_kernels.hpp"
 
 namespace granpack {
 
@@ -167,7 +168,7 @@ class SimulationImpl {
   double cutoff_factor = 1.0;
 
   Vec3List x, v, w, f, t;  // v, w: half-step values v_{n+1/2}; f, t: at t_n
-  std::vector<double> r, m, inv_m, inv_i, roll;
+  std::vector<double> r, m, inv_m, inv_i, inv_r, roll;
   std::vector<std::uint32_t> id;
   Vec3List x_ref;
   std::vector<ContactEntry> contacts;
@@ -227,10 +228,12 @@ class SimulationImpl {
     m.resize(n);
     inv_m.resize(n);
     inv_i.resize(n);
+    inv_r.resize(n);
     for (std::size_t i = 0; i < n; ++i) {
       m[i] = sphere_mass(scene.material.density, r[i]);
       inv_m[i] = 1.0 / m[i];
       inv_i[i] = 1.0 / (0.4 * m[i] * r[i] * r[i]);
+      inv_r[i] = 1.0 / r[i];
     }
   }
 
@@ -267,6 +270,7 @@ class SimulationImpl {
     permute(m, order);
     permute(inv_m, order);
     permute(inv_i, order);
+    permute(inv_r, order);
     permute(id, order);
 
     const double skin = scene.skin;
@@ -321,11 +325,11 @@ class SimulationImpl {
   };
   std::vector<PairForce> pair_force;   // per contact entry
   std::vector<PairForce> wall_force;   // per wall entry
-  std::vector<Vec3> cohesion_force_on_i;
-  std::vector<std::uint32_t> touching_index;  // contact entries touching this step
-  std::size_t touching_count = 0;
-  // Per sphere, the entries it takes part in, in entry order: (entry << 1) | (sphere is j).
-  std::vector<std::uint32_t> contact_start, contact_of, cohesion_start, cohesion_of, wall_start;
+  // Per sphere, the contact entries it takes part in, in entry order: (entry << 1) | (sphere is j).
+  std::vector<std::uint32_t> contact_start, contact_of, wall_start;
+  // Per sphere, its cohesion partners (both directions of each half-list pair), in entry
+  // order: each sphere sums its own LJ force, so no pair force is stored or gathered.
+  std::vector<std::uint32_t> cohesion_start, cohesion_partner;
 
   static void incidence(std::size_t n, const std::vector<std::uint32_t>& first, const std::vector<std::uint32_t>& second,
                         std::vector<std::uint32_t>& start, std::vector<std::uint32_t>& of) {
@@ -357,45 +361,16 @@ class SimulationImpl {
       a[k] = cohesion[k].i;
       b[k] = cohesion[k].j;
     }
-    incidence(n, a, b, cohesion_start, cohesion_of);
+    incidence(n, a, b, cohesion_start, cohesion_partner);
+    for (std::uint32_t& q : cohesion_partner) {
+      const PairIndex& p = cohesion[q >> 1];
+      q = (q & 1u) ? p.i : p.j;
+    }
     wall_start.assign(n + 1, 0);  // wall entries are built in sphere order
     for (const WallEntry& e : walls) ++wall_start[e.i + 1];
     for (std::size_t i = 0; i < n; ++i) wall_start[i + 1] += wall_start[i];
     pair_force.assign(contacts.size(), PairForce{});
-    touching_index.assign(contacts.size(), 0);
     wall_force.assign(walls.size(), PairForce{});
-    cohesion_force_on_i.assign(cohesion.size(), Vec3::Zero());
-  }
-
-  // One contact, shared by sphere–sphere and sphere–wall (for a wall: rj = 0 in the
-  // contact-point velocity, wj = 0, R̄ = Ri).
-  // mj = 0 stands for a wall (infinite mass): M̄ = mi.
-  PairForce contact_force(const Vec3& n, double delta, double sqrt_rbar, double mi, double mj, const Vec3& vij,
-                          double ri, const Vec3& wi, double rj, const Vec3& wj, Vec3& history, bool advance) const {
-    PairForce out;
-    const double vn = vij.dot(n);
-    double fn;
-    if (cc.constant_restitution) {
-      const double mbar = mj > 0 ? mi * mj / (mi + mj) : mi;
-      fn = hertz_restitution_normal_force(cc.E, sqrt_rbar, delta, vn, mbar, cc.restitution_factor);
-    } else {
-      fn = hertz_normal_force(cc.E, sqrt_rbar, delta, vn, cc.gamma_n);
-    }
-    out.force = fn * n;
-    if (tangential) {
-      rotate_into_tangent_plane(history, n);
-      if (advance) {
-        // v here is the half-step velocity v_{n+1/2} (leapfrog): exactly the velocity of
-        // the interval just drifted, so history += v_t·dt is the displacement increment.
-        const Vec3 vc = contact_point_velocity(vij, n, ri, wi, rj, wj);
-        history += (vc - vc.dot(n) * n) * dt;
-      }
-      const Vec3 ft = mindlin_tangential_force(history, fn, delta, cc.mu, cc.slip_ratio);
-      out.force += ft;
-      out.arm = n.cross(ft);
-    }
-    out.fn = fn;
-    return out;
   }
 
   int thread_count() const { return std::max(1, scene.threads); }
@@ -408,86 +383,131 @@ class SimulationImpl {
     return len - x[e.i][axis];
   }
 
+  kernels::ContactLawParams contact_law_params(bool advance) const {
+    kernels::ContactLawParams law;
+    law.cc = cc;
+    law.history_dt = advance ? dt : 0.0;
+    law.tangential = tangential;
+    return law;
+  }
+
+  // Copies a batch's results to the per-entry force records and histories; returns the
+  // largest overlap ratio of the batch.
+  template <class Entry>
+  static double store_batch(const kernels::ContactBatch& b, const std::uint32_t* lane_entry, std::size_t count,
+                            std::vector<Entry>& entries, std::vector<PairForce>& forces, bool tangential) {
+    double worst = 0;
+    for (std::size_t q = 0; q < count; ++q) {
+      const std::uint32_t k = lane_entry[q];
+      forces[k] = PairForce{Vec3(b.fx[q], b.fy[q], b.fz[q]), Vec3(b.ax[q], b.ay[q], b.az[q]), b.fn[q]};
+      if (tangential) entries[k].history = Vec3(b.hx[q], b.hy[q], b.hz[q]);
+      worst = std::max(worst, b.overlap_ratio[q]);
+    }
+    return worst;
+  }
+
   void compute_forces(bool advance) {
     const std::int64_t n = static_cast<std::int64_t>(x.size());
     const std::int64_t nc = static_cast<std::int64_t>(contacts.size());
     const std::int64_t nw = static_cast<std::int64_t>(walls.size());
-    const std::int64_t nl = static_cast<std::int64_t>(cohesion.size());
+    const std::int64_t batch = static_cast<std::int64_t>(kernels::kBatch);
     const int threads = thread_count();
+    const kernels::ContactLawParams law = contact_law_params(advance);
+    const bool restitution = cc.constant_restitution;
+    kernels::CohesionParams lj;
+    lj.epsilon = scene.cohesion.epsilon;
+    lj.cutoff_factor = cutoff_factor;
+    lj.force_shifted = scene.cohesion.force_shifted;
     double worst = 0;
-    std::int64_t touching_walls = 0;
+    std::int64_t touching_pairs = 0, touching_walls = 0;
 
 #pragma omp parallel num_threads(threads) if (threads > 1)
     {
-      // Pass 1, branch-free: which entries touch. About half of them do, in no predictable
-      // order, so a branch here mispredicts every other entry; a compacted index list lets
-      // pass 2 run only over touching pairs.
-#pragma omp single
-      {
+      kernels::ContactBatch b;
+      std::uint32_t lane_entry[kernels::kBatch];
+      // Contacts in chunks of one batch: every entry is loaded into the next free lane and
+      // the lane is kept only if the pair touches (a branch here would mispredict about
+      // every other entry). Entries that do not touch get no force and lose their history.
+#pragma omp for schedule(static) reduction(max : worst) reduction(+ : touching_pairs) nowait
+      for (std::int64_t k0 = 0; k0 < nc; k0 += batch) {
+        const std::int64_t k1 = std::min(nc, k0 + batch);
         std::size_t count = 0;
-        for (std::int64_t k = 0; k < nc; ++k) {
+        for (std::int64_t k = k0; k < k1; ++k) {
           ContactEntry& e = contacts[k];
-          const double sum_r = r[e.i] + r[e.j];
-          const bool touch = (x[e.i] - x[e.j]).squaredNorm() < sum_r * sum_r;
-          touching_index[count] = static_cast<std::uint32_t>(k);
-          count += touch ? 1 : 0;
+          const std::uint32_t i = e.i, j = e.j;
+          const Vec3 d = x[i] - x[j];
+          const double sum_r = r[i] + r[j];
+          const bool touch = d.squaredNorm() < sum_r * sum_r;
+          b.dx[count] = d.x();
+          b.dy[count] = d.y();
+          b.dz[count] = d.z();
+          b.sum_r[count] = sum_r;
+          b.inv_r_min[count] = std::max(inv_r[i], inv_r[j]);
+          b.sqrt_rbar[count] = e.sqrt_rbar;
+          if (restitution) b.mbar[count] = m[i] * m[j] / (m[i] + m[j]);
+          const Vec3 vij = v[i] - v[j];
+          b.vx[count] = vij.x();
+          b.vy[count] = vij.y();
+          b.vz[count] = vij.z();
+          if (tangential) {
+            const Vec3 ws = r[i] * w[i] + r[j] * w[j];
+            b.wx[count] = ws.x();
+            b.wy[count] = ws.y();
+            b.wz[count] = ws.z();
+            b.hx[count] = e.history.x();
+            b.hy[count] = e.history.y();
+            b.hz[count] = e.history.z();
+            e.history *= touch ? 1.0 : 0.0;  // separated: the tangential spring is gone
+          }
           pair_force[k] = PairForce{};
-          e.history *= touch ? 1.0 : 0.0;  // separated: the tangential spring is gone
+          lane_entry[count] = static_cast<std::uint32_t>(k);
+          count += touch ? 1 : 0;
         }
-        touching_count = count;
+        kernels::evaluate_contacts(law, b, count);
+        worst = std::max(worst, store_batch(b, lane_entry, count, contacts, pair_force, tangential));
+        touching_pairs += static_cast<std::int64_t>(count);
       }
-      const std::int64_t nt = static_cast<std::int64_t>(touching_count);
-#pragma omp for schedule(static) reduction(max : worst) nowait
-      for (std::int64_t q = 0; q < nt; ++q) {
-        const std::uint32_t k = touching_index[q];
-        ContactEntry& e = contacts[k];
-        const Vec3 d = x[e.i] - x[e.j];
-        const double ri = r[e.i], rj = r[e.j];
-        const double dist = std::sqrt(d.squaredNorm());
-        const double delta = ri + rj - dist;
-        worst = std::max(worst, delta / std::min(ri, rj));
-        pair_force[k] = contact_force(d * (1.0 / dist), delta, e.sqrt_rbar, m[e.i], m[e.j], v[e.i] - v[e.j], ri,
-                                      w[e.i], rj, w[e.j], e.history, advance);
-      }
+      // Walls through the same law: a wall is a sphere of infinite radius and mass.
 #pragma omp for schedule(static) reduction(max : worst) reduction(+ : touching_walls) nowait
-      for (std::int64_t k = 0; k < nw; ++k) {
-        WallEntry& e = walls[k];
-        const double delta = r[e.i] - wall_gap(e);
-        if (delta <= 0) {
-          e.history.setZero();
+      for (std::int64_t k0 = 0; k0 < nw; k0 += batch) {
+        const std::int64_t k1 = std::min(nw, k0 + batch);
+        std::size_t count = 0;
+        for (std::int64_t k = k0; k < k1; ++k) {
+          WallEntry& e = walls[k];
+          const std::uint32_t i = e.i;
+          const double gap = wall_gap(e);
+          const bool touch = gap < r[i];
+          const Vec3 d = gap * wall_normal(e.wall);
+          b.dx[count] = d.x();
+          b.dy[count] = d.y();
+          b.dz[count] = d.z();
+          b.sum_r[count] = r[i];
+          b.inv_r_min[count] = inv_r[i];
+          b.sqrt_rbar[count] = std::sqrt(r[i]);
+          b.mbar[count] = m[i];
+          b.vx[count] = v[i].x();
+          b.vy[count] = v[i].y();
+          b.vz[count] = v[i].z();
+          if (tangential) {
+            const Vec3 ws = r[i] * w[i];
+            b.wx[count] = ws.x();
+            b.wy[count] = ws.y();
+            b.wz[count] = ws.z();
+            b.hx[count] = e.history.x();
+            b.hy[count] = e.history.y();
+            b.hz[count] = e.history.z();
+            e.history *= touch ? 1.0 : 0.0;
+          }
           wall_force[k] = PairForce{};
-          continue;
+          lane_entry[count] = static_cast<std::uint32_t>(k);
+          count += touch ? 1 : 0;
         }
-        worst = std::max(worst, delta / r[e.i]);
-        ++touching_walls;
-        wall_force[k] = contact_force(wall_normal(e.wall), delta, std::sqrt(r[e.i]), m[e.i], 0.0, v[e.i], r[e.i],
-                                      w[e.i], 0.0, Vec3::Zero(), e.history, advance);
-      }
-      if (cohesive) {
-        const double eps = scene.cohesion.epsilon;
-        const bool shifted = scene.cohesion.force_shifted;
-#pragma omp for schedule(static) nowait
-        for (std::int64_t k = 0; k < nl; ++k) {
-          const PairIndex& p = cohesion[k];
-          const Vec3 d = x[p.i] - x[p.j];
-          const double sum_r = r[p.i] + r[p.j];
-          const double rc = cutoff_factor * sum_r;
-          const double r2 = d.squaredNorm();
-          if (r2 <= sum_r * sum_r || r2 >= rc * rc) {
-            cohesion_force_on_i[k].setZero();
-            continue;
-          }
-          if (shifted) {
-            const double dist = std::sqrt(r2);
-            cohesion_force_on_i[k] = (cohesion_force(eps, sum_r, dist, rc, true) / dist) * d;
-          } else {
-            const double sigma = lj_sigma_factor() * sum_r;
-            cohesion_force_on_i[k] = lj_force_over_r(eps, sigma * sigma, r2) * d;
-          }
-        }
+        kernels::evaluate_contacts(law, b, count);
+        worst = std::max(worst, store_batch(b, lane_entry, count, walls, wall_force, tangential));
+        touching_walls += static_cast<std::int64_t>(count);
       }
 #pragma omp barrier
-      // Gather: each sphere sums its entries in entry order.
+      // Gather: each sphere sums its entries in entry order, then its own cohesion.
 #pragma omp for schedule(static)
       for (std::int64_t i = 0; i < n; ++i) {
         Vec3 fi = m[i] * scene.gravity;
@@ -506,11 +526,10 @@ class SimulationImpl {
           fn_sum += wall_force[q].fn;
         }
         if (cohesive) {
-          for (std::uint32_t q = cohesion_start[i]; q < cohesion_start[i + 1]; ++q) {
-            const Vec3& fc = cohesion_force_on_i[cohesion_of[q] >> 1];
-            if (cohesion_of[q] & 1u) fi -= fc;
-            else fi += fc;
-          }
+          double fc[3];
+          kernels::accumulate_cohesion(lj, x.data()->data(), r.data(), static_cast<std::uint32_t>(i),
+                                       cohesion_partner.data(), cohesion_start[i], cohesion_start[i + 1], fc);
+          fi += Vec3(fc[0], fc[1], fc[2]);
         }
         f[i] = fi;
         t[i] = -r[i] * arms;
@@ -518,7 +537,7 @@ class SimulationImpl {
       }
     }
     max_overlap = worst;
-    touching = touching_count;
+    touching = static_cast<std::size_t>(touching_pairs);
     wall_touching = static_cast<std::size_t>(touching_walls);
   }
 

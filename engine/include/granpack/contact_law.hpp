@@ -75,36 +75,58 @@ inline Vec3 contact_point_velocity(const Vec3& vij, const Vec3& n, double ri, co
 
 // Keeps a tangential history vector in the current tangent plane: the component along the
 // new normal is removed and the length kept, so the spring rotates with the contact
-// instead of shrinking as the pair rolls.
+// instead of shrinking as the pair rolls. The factor that restores the length, from |δt|²
+// before (len2) and after (proj2) the projection; 1 when nothing is left to rescale.
+// Branch-free (selects only) so that SIMD lanes can evaluate it.
+inline double tangent_plane_rescale(double len2, double proj2) {
+  const bool rescale = proj2 > 0.0;
+  const double factor = std::sqrt(len2 / (rescale ? proj2 : 1.0));  // evaluated always: no branch
+  return rescale ? factor : 1.0;
+}
+
 inline void rotate_into_tangent_plane(Vec3& history, const Vec3& n) {
   const double len2 = history.squaredNorm();
-  if (len2 == 0.0) return;
   history -= history.dot(n) * n;
-  const double proj2 = history.squaredNorm();
-  if (proj2 > 0.0) history *= std::sqrt(len2 / proj2);
+  history *= tangent_plane_rescale(len2, history.squaredNorm());
 }
 
 // Eqs. 5 and 8: Mindlin–Deresiewicz tangential force from the tangential displacement
-// history (already advanced by this step's increment). F_t opposes δt with magnitude
+// history δt (already advanced by this step's increment). F_t opposes δt with magnitude
 // μ|F_n|[1 − (1 − |δt|/δmax)^{3/2}]; at |δt| ≥ δmax the contact slides at μ|F_n| and the
 // history is truncated to δmax so that a reversal unloads from the slip limit.
-inline Vec3 mindlin_tangential_force(Vec3& history, double fn, double delta_n, double mu, double slip_ratio) {
+// In coefficients, from s2 = |δt|²: F_t = force_per_history · δt (with δt before the
+// truncation) and δt ← history_scale · δt. δmax = 0 (μ = 0) clears the history.
+// Branch-free: SIMD lanes evaluate it; sliding is the stick formula with the bracket at 1.
+struct MindlinCoefficients {
+  double force_per_history;
+  double history_scale;
+};
+
+inline MindlinCoefficients mindlin_coefficients(double s2, double fn, double delta_n, double mu, double slip_ratio) {
   const double dmax = mu * slip_ratio * delta_n;
-  const double s2 = history.squaredNorm();
-  if (dmax <= 0.0 || s2 == 0.0) {
-    if (dmax <= 0.0) history.setZero();
-    return Vec3::Zero();
-  }
+  // Bitwise & and flat selects, not && and nested ?: — those leave branches the vectoriser
+  // cannot convert.
+  const bool has_limit = dmax > 0.0;
+  const bool loaded = has_limit & (s2 > 0.0);
   const double s = std::sqrt(s2);
-  // One division serves s/δmax and 1/s (the loop is bound by sqrt/div latency).
-  const double inv = 1.0 / (s * dmax);
-  if (s >= dmax) {
-    history *= dmax * dmax * inv;
-    return (-mu * fn / dmax) * history;
-  }
-  const double x = 1.0 - s2 * inv;
-  const double magnitude = mu * fn * (1.0 - x * std::sqrt(x));
-  return (-magnitude * dmax * inv) * history;
+  // One division serves 1 − |δt|/δmax and 1/|δt| (the loop is bound by sqrt/div latency).
+  const double inv = 1.0 / (loaded ? s * dmax : 1.0);
+  const double x_raw = 1.0 - s2 * inv;
+  const bool sliding = x_raw <= 0.0;
+  const double x = sliding ? 0.0 : x_raw;
+  const double force_per_history = -mu * fn * (1.0 - x * std::sqrt(x)) * dmax * inv;
+  const double slide_scale = (loaded & sliding) ? dmax * dmax * inv : 1.0;
+  MindlinCoefficients c;
+  c.force_per_history = loaded ? force_per_history : 0.0;
+  c.history_scale = has_limit ? slide_scale : 0.0;
+  return c;
+}
+
+inline Vec3 mindlin_tangential_force(Vec3& history, double fn, double delta_n, double mu, double slip_ratio) {
+  const MindlinCoefficients c = mindlin_coefficients(history.squaredNorm(), fn, delta_n, mu, slip_ratio);
+  const Vec3 ft = c.force_per_history * history;
+  history *= c.history_scale;
+  return ft;
 }
 
 // Eq. 2's rolling term read as a resistance torque of magnitude μr R |F_n| per contact,

@@ -1,0 +1,58 @@
+#pragma once
+// The hot loops of a step, over structure-of-arrays batches so that the compiler evaluates
+// several contacts per instruction (SSE2 everywhere; AVX2 / AVX-512 where the CPU has them,
+// chosen at run time). The arithmetic is contact_law.hpp's, lane by lane; with
+// floating-point contraction off, every instruction set gives the same bits.
+#include <cstddef>
+#include <cstdint>
+
+#include "granpack/contact_law.hpp"
+
+namespace granpack::kernels {
+
+inline constexpr std::size_t kBatch = 64;
+
+// One lane per touching contact, sphere–sphere or sphere–wall. A wall is a sphere of
+// infinite radius and mass: d = gap · n̂_wall, Rj = 0, ωj = 0, M̄ = mi, √R̄ = √Ri.
+struct ContactBatch {
+  // inputs
+  alignas(64) double dx[kBatch], dy[kBatch], dz[kBatch];  // xi − xj (wall: gap · n̂)
+  alignas(64) double sum_r[kBatch];                        // Ri + Rj
+  alignas(64) double inv_r_min[kBatch];                    // 1 / min(Ri, Rj)
+  alignas(64) double sqrt_rbar[kBatch];
+  alignas(64) double mbar[kBatch];                         // only read by the restitution model
+  alignas(64) double vx[kBatch], vy[kBatch], vz[kBatch];   // vi − vj (half-step)
+  alignas(64) double wx[kBatch], wy[kBatch], wz[kBatch];   // Ri ωi + Rj ωj
+  // in and out: tangential history
+  alignas(64) double hx[kBatch], hy[kBatch], hz[kBatch];
+  // outputs
+  alignas(64) double fx[kBatch], fy[kBatch], fz[kBatch];   // on i
+  alignas(64) double ax[kBatch], ay[kBatch], az[kBatch];   // n̂ × F_t
+  alignas(64) double fn[kBatch];                           // |F_n|
+  alignas(64) double overlap_ratio[kBatch];                // δn / min(Ri, Rj)
+};
+
+struct ContactLawParams {
+  ContactConstants cc;
+  double history_dt = 0;    // dt, or 0 when the history is not advanced (the first force pass)
+  bool tangential = true;   // false: normal force only (μ = 0 shortcut)
+};
+
+// Evaluates lanes [0, count) of the batch: Hertz normal force with its damping, then (when
+// tangential) the history rotated into the tangent plane, advanced and turned into the
+// Mindlin force.
+void evaluate_contacts(const ContactLawParams& law, ContactBatch& b, std::size_t count);
+
+// The LJ cohesion of eq. 10 on sphere i from its listed neighbours nbr[begin, end): the sum
+// of F(r)/r · (xi − xj) over the pairs with Ri + Rj < r < rc. xyz holds the positions as
+// x0 y0 z0 x1 ... Lanes of 8 neighbours are summed separately and then in a fixed order,
+// so the sum does not depend on the vector width.
+struct CohesionParams {
+  double epsilon = 0;
+  double cutoff_factor = 3;  // rc = cutoff_factor (Ri + Rj)
+  bool force_shifted = false;
+};
+void accumulate_cohesion(const CohesionParams& law, const double* xyz, const double* r, std::uint32_t i,
+                         const std::uint32_t* nbr, std::uint32_t begin, std::uint32_t end, double out[3]);
+
+}  // namespace granpack::kernels
