@@ -100,7 +100,10 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
   result.limits = sim.limits();
   const std::size_t n = sim.size();
 
-  const bool with_series_z = scene.outputs.series;
+  const bool until_settled = scene.run.kind == RunLength::Kind::UntilSettled;
+  // The settle test reads z from the samples, so an until_settled run measures it even when
+  // no series is written.
+  const bool with_series_z = scene.outputs.series || until_settled;
   if (resume) {
     std::ifstream in(control.resume_from + ".json");
     if (!in) throw InputError("checkpoint", "missing driver state " + control.resume_from + ".json");
@@ -121,7 +124,6 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
   else end_step = static_cast<std::int64_t>(std::ceil(length.time / dt - 1e-9));
   const std::int64_t sample_every = std::max<std::int64_t>(1, std::llround(scene.sample_interval / dt));
   const std::int64_t cancel_every = 256;
-  const bool until_settled = length.kind == RunLength::Kind::UntilSettled;
   const SettleCriterion& settle = length.settle;
   const std::int64_t window_samples = std::max<std::int64_t>(1, std::llround(settle.window / (sample_every * dt)));
 
@@ -177,8 +179,15 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
           static_cast<std::int64_t>(result.series.size()) > window_samples) {
         const SeriesSample& back = result.series[result.series.size() - 1 - window_samples];
         const double ke = o.sample.ke_translational + o.sample.ke_rotational;
+        double z_lo = o.sample.coordination_number, z_hi = z_lo;
+        const std::size_t window_start = result.series.size() - 1 - static_cast<std::size_t>(window_samples);
+        for (std::size_t i = window_start; i < result.series.size(); ++i) {
+          z_lo = std::min(z_lo, result.series[i].coordination_number);
+          z_hi = std::max(z_hi, result.series[i].coordination_number);
+        }
         result.settled = ke < settle.kinetic_energy_per_particle &&
-                         std::abs(o.sample.packing_fraction - back.packing_fraction) < settle.phi_change;
+                         std::abs(o.sample.packing_fraction - back.packing_fraction) < settle.phi_change &&
+                         z_hi - z_lo < settle.z_change;
       }
     }
     if (checkpoints && s % scene.checkpoint_every == 0) write_checkpoint();

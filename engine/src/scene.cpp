@@ -382,10 +382,11 @@ void read_run(const json& j, RunLength& run) {
   if (sec.has("until_settled")) {
     run.kind = RunLength::Kind::UntilSettled;
     const Section us(sec.get("until_settled"), "run.until_settled",
-                     {"kinetic_energy_per_particle", "phi_change", "window", "min_time", "max_time"});
+                     {"kinetic_energy_per_particle", "phi_change", "z_change", "window", "min_time", "max_time"});
     SettleCriterion& c = run.settle;
     us.quantity("kinetic_energy_per_particle", Dimension::Energy, kPositive, c.kinetic_energy_per_particle);
     us.number("phi_change", Range{0.0, 1.0, true, false}, c.phi_change);
+    us.number("z_change", kPositive, c.z_change);
     us.quantity("window", Dimension::Time, kPositive, c.window);
     us.quantity("min_time", Dimension::Time, kNonNegative, c.min_time);
     us.quantity("max_time", Dimension::Time, kPositive, run.time);
@@ -554,6 +555,7 @@ json to_json(const Scene& s) {
       j["run"] = {{"until_settled",
                    {{"kinetic_energy_per_particle", c.kinetic_energy_per_particle},
                     {"phi_change", c.phi_change},
+                    {"z_change", c.z_change},
                     {"window", c.window},
                     {"min_time", c.min_time},
                     {"max_time", s.run.time}}}};

@@ -72,6 +72,11 @@ struct SettleCriterion {
   double phi_change = 1e-3;                    // ... and |Δφ| over `window` below this ...
   double window = 2e-4;                        // [s]
   double min_time = 1e-3;                      // [s] never call it settled before this
+  // ... and z (mean coordination number) stayed within a band this wide over `window`
+  // (largest − smallest sample). KE and φ settle before z does: on a 1000-sphere paper-fast bed
+  // z still rises by ~1.3 after KE/N < 1e-20 J. The band (not the end-to-end change) because z
+  // moves in bursts and dips, which can leave the two ends of a window equal. 1e3 turns it off.
+  double z_change = 0.01;
   bool operator==(const SettleCriterion&) const = default;
 };
 
