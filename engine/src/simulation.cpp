@@ -393,14 +393,35 @@ class SimulationImpl {
 
   // Copies a batch's results to the per-entry force records and histories; returns the
   // largest overlap ratio of the batch.
+  static void clear(PairForce& pf) {
+    double* a = pf.force.data();
+    double* b = pf.arm.data();
+    a[0] = a[1] = a[2] = b[0] = b[1] = b[2] = pf.fn = 0.0;
+  }
+
+  // Copies a batch's results to the per-entry force records and histories; returns the
+  // largest overlap ratio of the batch.
   template <class Entry>
   static double store_batch(const kernels::ContactBatch& b, const std::uint32_t* lane_entry, std::size_t count,
-                            std::vector<Entry>& entries, std::vector<PairForce>& forces, bool tangential) {
+                            Entry* entries, PairForce* forces, bool tangential) {
     double worst = 0;
     for (std::size_t q = 0; q < count; ++q) {
       const std::uint32_t k = lane_entry[q];
-      forces[k] = PairForce{Vec3(b.fx[q], b.fy[q], b.fz[q]), Vec3(b.ax[q], b.ay[q], b.az[q]), b.fn[q]};
-      if (tangential) entries[k].history = Vec3(b.hx[q], b.hy[q], b.hz[q]);
+      double* f = forces[k].force.data();
+      double* a = forces[k].arm.data();
+      f[0] = b.fx[q];
+      f[1] = b.fy[q];
+      f[2] = b.fz[q];
+      a[0] = b.ax[q];
+      a[1] = b.ay[q];
+      a[2] = b.az[q];
+      forces[k].fn = b.fn[q];
+      if (tangential) {
+        double* h = entries[k].history.data();
+        h[0] = b.hx[q];
+        h[1] = b.hy[q];
+        h[2] = b.hz[q];
+      }
       worst = std::max(worst, b.overlap_ratio[q]);
     }
     return worst;
@@ -421,6 +442,20 @@ class SimulationImpl {
     double worst = 0;
     std::int64_t touching_pairs = 0, touching_walls = 0;
 
+    // Raw pointers: the compiler cannot prove that the stores below leave the vectors'
+    // own pointers alone, and would reload them for every entry.
+    const double* X = x.data()->data();
+    const double* V = v.data()->data();
+    const double* W = w.data()->data();
+    const double* R = r.data();
+    const double* IR = inv_r.data();
+    const double* M = m.data();
+    ContactEntry* C = contacts.data();
+    WallEntry* WE = walls.data();
+    PairForce* PF = pair_force.data();
+    PairForce* WF = wall_force.data();
+    const double box_len[3] = {scene.box.lx, scene.box.ly, scene.box.lz};
+
 #pragma omp parallel num_threads(threads) if (threads > 1)
     {
       kernels::ContactBatch b;
@@ -433,38 +468,40 @@ class SimulationImpl {
         const std::int64_t k1 = std::min(nc, k0 + batch);
         std::size_t count = 0;
         for (std::int64_t k = k0; k < k1; ++k) {
-          ContactEntry& e = contacts[k];
-          const std::uint32_t i = e.i, j = e.j;
-          const Vec3 d = x[i] - x[j];
-          const double sum_r = r[i] + r[j];
-          const bool touch = d.squaredNorm() < sum_r * sum_r;
-          b.dx[count] = d.x();
-          b.dy[count] = d.y();
-          b.dz[count] = d.z();
+          ContactEntry& e = C[k];
+          const std::size_t i = e.i, j = e.j;
+          const double dx = X[3 * i] - X[3 * j], dy = X[3 * i + 1] - X[3 * j + 1], dz = X[3 * i + 2] - X[3 * j + 2];
+          const double sum_r = R[i] + R[j];
+          const bool touch = dx * dx + dy * dy + dz * dz < sum_r * sum_r;
+          b.dx[count] = dx;
+          b.dy[count] = dy;
+          b.dz[count] = dz;
           b.sum_r[count] = sum_r;
-          b.inv_r_min[count] = std::max(inv_r[i], inv_r[j]);
+          b.inv_r_min[count] = std::max(IR[i], IR[j]);
           b.sqrt_rbar[count] = e.sqrt_rbar;
-          if (restitution) b.mbar[count] = m[i] * m[j] / (m[i] + m[j]);
-          const Vec3 vij = v[i] - v[j];
-          b.vx[count] = vij.x();
-          b.vy[count] = vij.y();
-          b.vz[count] = vij.z();
+          if (restitution) b.mbar[count] = M[i] * M[j] / (M[i] + M[j]);
+          b.vx[count] = V[3 * i] - V[3 * j];
+          b.vy[count] = V[3 * i + 1] - V[3 * j + 1];
+          b.vz[count] = V[3 * i + 2] - V[3 * j + 2];
           if (tangential) {
-            const Vec3 ws = r[i] * w[i] + r[j] * w[j];
-            b.wx[count] = ws.x();
-            b.wy[count] = ws.y();
-            b.wz[count] = ws.z();
-            b.hx[count] = e.history.x();
-            b.hy[count] = e.history.y();
-            b.hz[count] = e.history.z();
-            e.history *= touch ? 1.0 : 0.0;  // separated: the tangential spring is gone
+            b.wx[count] = R[i] * W[3 * i] + R[j] * W[3 * j];
+            b.wy[count] = R[i] * W[3 * i + 1] + R[j] * W[3 * j + 1];
+            b.wz[count] = R[i] * W[3 * i + 2] + R[j] * W[3 * j + 2];
+            const double keep = touch ? 1.0 : 0.0;  // separated: the tangential spring is gone
+            double* h = e.history.data();
+            b.hx[count] = h[0];
+            b.hy[count] = h[1];
+            b.hz[count] = h[2];
+            h[0] *= keep;
+            h[1] *= keep;
+            h[2] *= keep;
           }
-          pair_force[k] = PairForce{};
+          clear(PF[k]);
           lane_entry[count] = static_cast<std::uint32_t>(k);
           count += touch ? 1 : 0;
         }
         kernels::evaluate_contacts(law, b, count);
-        worst = std::max(worst, store_batch(b, lane_entry, count, contacts, pair_force, tangential));
+        worst = std::max(worst, store_batch(b, lane_entry, count, C, PF, tangential));
         touching_pairs += static_cast<std::int64_t>(count);
       }
       // Walls through the same law: a wall is a sphere of infinite radius and mass.
@@ -473,37 +510,42 @@ class SimulationImpl {
         const std::int64_t k1 = std::min(nw, k0 + batch);
         std::size_t count = 0;
         for (std::int64_t k = k0; k < k1; ++k) {
-          WallEntry& e = walls[k];
-          const std::uint32_t i = e.i;
-          const double gap = wall_gap(e);
-          const bool touch = gap < r[i];
-          const Vec3 d = gap * wall_normal(e.wall);
-          b.dx[count] = d.x();
-          b.dy[count] = d.y();
-          b.dz[count] = d.z();
-          b.sum_r[count] = r[i];
-          b.inv_r_min[count] = inv_r[i];
-          b.sqrt_rbar[count] = std::sqrt(r[i]);
-          b.mbar[count] = m[i];
-          b.vx[count] = v[i].x();
-          b.vy[count] = v[i].y();
-          b.vz[count] = v[i].z();
+          WallEntry& e = WE[k];
+          const std::size_t i = e.i;
+          const std::uint32_t axis = e.wall / 2;
+          const bool low = e.wall % 2 == 0;  // the wall at coordinate 0; its normal points up the axis
+          const double gap = low ? X[3 * i + axis] : box_len[axis] - X[3 * i + axis];
+          const bool touch = gap < R[i];
+          const double signed_gap = low ? gap : -gap;  // d = gap · n̂ (n̂ points into the box)
+          b.dx[count] = axis == 0 ? signed_gap : 0.0;
+          b.dy[count] = axis == 1 ? signed_gap : 0.0;
+          b.dz[count] = axis == 2 ? signed_gap : 0.0;
+          b.sum_r[count] = R[i];
+          b.inv_r_min[count] = IR[i];
+          b.sqrt_rbar[count] = std::sqrt(R[i]);
+          b.mbar[count] = M[i];
+          b.vx[count] = V[3 * i];
+          b.vy[count] = V[3 * i + 1];
+          b.vz[count] = V[3 * i + 2];
           if (tangential) {
-            const Vec3 ws = r[i] * w[i];
-            b.wx[count] = ws.x();
-            b.wy[count] = ws.y();
-            b.wz[count] = ws.z();
-            b.hx[count] = e.history.x();
-            b.hy[count] = e.history.y();
-            b.hz[count] = e.history.z();
-            e.history *= touch ? 1.0 : 0.0;
+            b.wx[count] = R[i] * W[3 * i];
+            b.wy[count] = R[i] * W[3 * i + 1];
+            b.wz[count] = R[i] * W[3 * i + 2];
+            const double keep = touch ? 1.0 : 0.0;
+            double* h = e.history.data();
+            b.hx[count] = h[0];
+            b.hy[count] = h[1];
+            b.hz[count] = h[2];
+            h[0] *= keep;
+            h[1] *= keep;
+            h[2] *= keep;
           }
-          wall_force[k] = PairForce{};
+          clear(WF[k]);
           lane_entry[count] = static_cast<std::uint32_t>(k);
           count += touch ? 1 : 0;
         }
         kernels::evaluate_contacts(law, b, count);
-        worst = std::max(worst, store_batch(b, lane_entry, count, walls, wall_force, tangential));
+        worst = std::max(worst, store_batch(b, lane_entry, count, WE, WF, tangential));
         touching_walls += static_cast<std::int64_t>(count);
       }
 #pragma omp barrier
@@ -527,8 +569,8 @@ class SimulationImpl {
         }
         if (cohesive) {
           double fc[3];
-          kernels::accumulate_cohesion(lj, x.data()->data(), r.data(), static_cast<std::uint32_t>(i),
-                                       cohesion_partner.data(), cohesion_start[i], cohesion_start[i + 1], fc);
+          kernels::accumulate_cohesion(lj, X, R, static_cast<std::uint32_t>(i), cohesion_partner.data(),
+                                       cohesion_start[i], cohesion_start[i + 1], fc);
           fi += Vec3(fc[0], fc[1], fc[2]);
         }
         f[i] = fi;
