@@ -460,9 +460,10 @@ class SimulationImpl {
     {
       kernels::ContactBatch b;
       std::uint32_t lane_entry[kernels::kBatch];
-      // Contacts in chunks of one batch: every entry is loaded into the next free lane and
-      // the lane is kept only if the pair touches (a branch here would mispredict about
-      // every other entry). Entries that do not touch get no force and lose their history.
+      // Contacts in chunks of one batch. First which entries touch, branch-free (about half
+      // do, in no predictable order, so a branch would mispredict about every other entry);
+      // entries that do not touch get no force and lose their history. Then only the
+      // touching ones are loaded into the lanes.
 #pragma omp for schedule(static) reduction(max : worst) reduction(+ : touching_pairs) nowait
       for (std::int64_t k0 = 0; k0 < nc; k0 += batch) {
         const std::int64_t k1 = std::min(nc, k0 + batch);
@@ -473,25 +474,9 @@ class SimulationImpl {
           const double dx = X[3 * i] - X[3 * j], dy = X[3 * i + 1] - X[3 * j + 1], dz = X[3 * i + 2] - X[3 * j + 2];
           const double sum_r = R[i] + R[j];
           const bool touch = dx * dx + dy * dy + dz * dz < sum_r * sum_r;
-          b.dx[count] = dx;
-          b.dy[count] = dy;
-          b.dz[count] = dz;
-          b.sum_r[count] = sum_r;
-          b.inv_r_min[count] = std::max(IR[i], IR[j]);
-          b.sqrt_rbar[count] = e.sqrt_rbar;
-          if (restitution) b.mbar[count] = M[i] * M[j] / (M[i] + M[j]);
-          b.vx[count] = V[3 * i] - V[3 * j];
-          b.vy[count] = V[3 * i + 1] - V[3 * j + 1];
-          b.vz[count] = V[3 * i + 2] - V[3 * j + 2];
           if (tangential) {
-            b.wx[count] = R[i] * W[3 * i] + R[j] * W[3 * j];
-            b.wy[count] = R[i] * W[3 * i + 1] + R[j] * W[3 * j + 1];
-            b.wz[count] = R[i] * W[3 * i + 2] + R[j] * W[3 * j + 2];
             const double keep = touch ? 1.0 : 0.0;  // separated: the tangential spring is gone
             double* h = e.history.data();
-            b.hx[count] = h[0];
-            b.hy[count] = h[1];
-            b.hz[count] = h[2];
             h[0] *= keep;
             h[1] *= keep;
             h[2] *= keep;
@@ -499,6 +484,28 @@ class SimulationImpl {
           clear(PF[k]);
           lane_entry[count] = static_cast<std::uint32_t>(k);
           count += touch ? 1 : 0;
+        }
+        for (std::size_t q = 0; q < count; ++q) {
+          const ContactEntry& e = C[lane_entry[q]];
+          const std::size_t i = e.i, j = e.j;
+          b.dx[q] = X[3 * i] - X[3 * j];
+          b.dy[q] = X[3 * i + 1] - X[3 * j + 1];
+          b.dz[q] = X[3 * i + 2] - X[3 * j + 2];
+          b.sum_r[q] = R[i] + R[j];
+          b.inv_r_min[q] = std::max(IR[i], IR[j]);
+          b.sqrt_rbar[q] = e.sqrt_rbar;
+          if (restitution) b.mbar[q] = M[i] * M[j] / (M[i] + M[j]);
+          b.vx[q] = V[3 * i] - V[3 * j];
+          b.vy[q] = V[3 * i + 1] - V[3 * j + 1];
+          b.vz[q] = V[3 * i + 2] - V[3 * j + 2];
+          if (tangential) {
+            b.wx[q] = R[i] * W[3 * i] + R[j] * W[3 * j];
+            b.wy[q] = R[i] * W[3 * i + 1] + R[j] * W[3 * j + 1];
+            b.wz[q] = R[i] * W[3 * i + 2] + R[j] * W[3 * j + 2];
+            b.hx[q] = e.history.x();
+            b.hy[q] = e.history.y();
+            b.hz[q] = e.history.z();
+          }
         }
         kernels::evaluate_contacts(law, b, count);
         worst = std::max(worst, store_batch(b, lane_entry, count, C, PF, tangential));
