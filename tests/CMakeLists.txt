@@ -16,5 +16,7 @@ foreach(src ${GRANPACK_TEST_SOURCES})
     GRANPACK_EXAMPLES_DIR="${CMAKE_SOURCE_DIR}/examples"
     GRANPACK_BINARY="$<TARGET_FILE:granpack>")
   add_dependencies(${name} granpack)
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
+  # Runs go two at a time on small machines: threads that wait for each other should sleep,
+  # not spin on a core the other test needs (results do not depend on it, only the time).
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900 ENVIRONMENT OMP_WAIT_POLICY=passive)
 endforeach()
