@@ -1,0 +1,781 @@
+// The SIMD contact kernels against the scalar laws of contact_law.hpp.
+//
+// evaluate_contacts promises the arithmetic of contact_law.hpp lane by lane, and the build
+// turns floating-point contraction off so that every instruction-set clone gives the same
+// bits. The reference below is assembled from the Vec3 functions of contact_law.hpp in the
+// order the lane code evaluates them (Eigen's dot and squaredNorm of a 3-vector sum left to
+// right, (x0·y0 + x1·y1) + x2·y2, as the lane code does), so any contraction into FMA or any
+// reassociation in a clone shows up as a bit difference: outputs are compared bit for bit.
+//
+// accumulate_cohesion sums its pair terms in 8 fixed lanes; it is checked bit for bit against
+// that documented order and, with a rounding tolerance, against a plain serial sum.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <bit>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <limits>
+#include <memory>
+#include <ostream>
+#include <random>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "../engine/src/contact_kernels.hpp"
+#include "granpack/contact_law.hpp"
+#include "granpack/vec.hpp"
+
+namespace granpack {
+namespace {
+
+using kernels::ContactBatch;
+using kernels::ContactLawParams;
+using kernels::kBatch;
+
+constexpr double kPi = 3.14159265358979323846;
+constexpr double kDensity = 2500.0;  // glass-like; only enters M̄ of the restitution model
+
+// Material of the tests: Y = 1e8 Pa, ν = 0.3, damping time 0.05 µs, μ = 0.3, μr = 0.002.
+ContactConstants test_constants(bool restitution) {
+  ContactConstants cc = make_contact_constants(1e8, 0.3, 0.05e-6, 0.3, 0.002);
+  if (restitution) {
+    cc.constant_restitution = true;
+    cc.restitution_factor = restitution_damping_factor(0.5);
+  }
+  return cc;
+}
+
+const Vec3 kZero = Vec3::Zero();
+
+std::uint64_t bits_of(double x) { return std::bit_cast<std::uint64_t>(x); }
+
+// Distance in units in the last place, on the ordered integer line of doubles.
+std::uint64_t ulps_between(double a, double b) {
+  auto ordered = [](double x) {
+    const std::int64_t i = std::bit_cast<std::int64_t>(x);
+    return i < 0 ? std::numeric_limits<std::int64_t>::min() - i : i;
+  };
+  const std::int64_t ia = ordered(a), ib = ordered(b);
+  return ia > ib ? static_cast<std::uint64_t>(ia) - static_cast<std::uint64_t>(ib)
+                 : static_cast<std::uint64_t>(ib) - static_cast<std::uint64_t>(ia);
+}
+
+// ---------------------------------------------------------------------------------------
+// Contact lanes
+
+enum class HistoryKind { zero, sticking, sliding, along_normal };
+
+struct LaneInput {
+  Vec3 d;  // xi − xj (wall: gap · n̂_wall)
+  double ri = 0, rj = 0;  // rj = 0 for a wall
+  double sum_r = 0, inv_r_min = 0, sqrt_rbar = 0, mbar = 0;
+  Vec3 v;            // vi − vj
+  Vec3 wi, wj;       // spins (wall: wj = 0)
+  Vec3 h;            // tangential history before the step
+  HistoryKind kind = HistoryKind::zero;
+  bool wall = false;
+};
+
+struct LaneOutput {
+  Vec3 f, arm, h;
+  double fn = 0, overlap_ratio = 0;
+};
+
+std::string describe(const LaneInput& in) {
+  std::ostringstream s;
+  s.precision(17);
+  s << (in.wall ? "wall" : "pair") << " lane: d = (" << in.d.x() << ", " << in.d.y() << ", " << in.d.z()
+    << "), Ri = " << in.ri << ", Rj = " << in.rj << ", sum_r = " << in.sum_r << ", inv_r_min = " << in.inv_r_min
+    << ", sqrt_rbar = " << in.sqrt_rbar << ", mbar = " << in.mbar << ", v = (" << in.v.x() << ", " << in.v.y()
+    << ", " << in.v.z() << "), wi = (" << in.wi.x() << ", " << in.wi.y() << ", " << in.wi.z() << "), wj = ("
+    << in.wj.x() << ", " << in.wj.y() << ", " << in.wj.z() << "), h = (" << in.h.x() << ", " << in.h.y() << ", "
+    << in.h.z() << "), history kind " << static_cast<int>(in.kind);
+  return s.str();
+}
+
+Vec3 random_unit(std::mt19937_64& rng) {
+  std::normal_distribution<double> g(0.0, 1.0);
+  Vec3 u;
+  do u = Vec3(g(rng), g(rng), g(rng));
+  while (u.squaredNorm() < 1e-6);
+  return u.normalized();
+}
+
+Vec3 random_tangent(std::mt19937_64& rng, const Vec3& n) {
+  Vec3 t;
+  do {
+    const Vec3 u = random_unit(rng);
+    t = u - u.dot(n) * n;
+  } while (t.squaredNorm() < 1e-6);
+  return t.normalized();
+}
+
+double sphere_mass(double r) { return kDensity * 4.0 / 3.0 * kPi * r * r * r; }
+
+// A touching contact with radii 1–7 µm, overlap 1e-4…5e-2 of the smaller radius, |v| ≤ 0.1 m/s,
+// |ω| ≤ 1e5 rad/s and a history of the given kind; one in four is a wall lane.
+LaneInput random_lane(std::mt19937_64& rng, HistoryKind kind, double mu, double slip_ratio) {
+  std::uniform_real_distribution<double> radius(1e-6, 7e-6), unit(0.0, 1.0);
+  std::uniform_real_distribution<double> log_ratio(std::log(1e-4), std::log(5e-2));
+  LaneInput in;
+  in.kind = kind;
+  in.wall = unit(rng) < 0.25;
+  in.ri = radius(rng);
+  const double mi = sphere_mass(in.ri);
+  Vec3 n;
+  double delta;
+  if (in.wall) {
+    const int axis = static_cast<int>(unit(rng) * 3.0) % 3;
+    n = Vec3::Zero();
+    n[axis] = unit(rng) < 0.5 ? 1.0 : -1.0;
+    delta = std::exp(log_ratio(rng)) * in.ri;
+    in.rj = 0.0;
+    in.d = (in.ri - delta) * n;
+    in.sum_r = in.ri;
+    in.inv_r_min = 1.0 / in.ri;
+    in.sqrt_rbar = std::sqrt(in.ri);
+    in.mbar = mi;
+    in.wj = Vec3::Zero();
+  } else {
+    n = random_unit(rng);
+    in.rj = radius(rng);
+    delta = std::exp(log_ratio(rng)) * std::min(in.ri, in.rj);
+    in.d = (in.ri + in.rj - delta) * n;
+    in.sum_r = in.ri + in.rj;
+    in.inv_r_min = 1.0 / std::min(in.ri, in.rj);
+    in.sqrt_rbar = std::sqrt(effective_radius(in.ri, in.rj));
+    in.mbar = effective_mass(mi, sphere_mass(in.rj));
+    in.wj = 1e5 * unit(rng) * random_unit(rng);
+  }
+  in.v = 0.1 * unit(rng) * random_unit(rng);
+  in.wi = 1e5 * unit(rng) * random_unit(rng);
+  const double dmax = mu * slip_ratio * delta;
+  const Vec3 t = random_tangent(rng, n);
+  switch (kind) {
+    case HistoryKind::zero: in.h = Vec3::Zero(); break;
+    case HistoryKind::sticking: {
+      // Slightly out of the plane, as a history left from the previous step's normal.
+      const double len = (0.01 + 0.89 * unit(rng)) * dmax;
+      in.h = len * t + 0.05 * len * n;
+      break;
+    }
+    case HistoryKind::sliding: {
+      const double len = (1.5 + 8.5 * unit(rng)) * dmax;
+      in.h = len * t + 0.05 * len * n;
+      break;
+    }
+    case HistoryKind::along_normal: in.h = (0.1 + 0.9 * unit(rng)) * dmax * n; break;
+  }
+  return in;
+}
+
+void load_lane(ContactBatch& b, std::size_t q, const LaneInput& in) {
+  b.dx[q] = in.d.x();
+  b.dy[q] = in.d.y();
+  b.dz[q] = in.d.z();
+  b.sum_r[q] = in.sum_r;
+  b.inv_r_min[q] = in.inv_r_min;
+  b.sqrt_rbar[q] = in.sqrt_rbar;
+  b.mbar[q] = in.mbar;
+  b.vx[q] = in.v.x();
+  b.vy[q] = in.v.y();
+  b.vz[q] = in.v.z();
+  // The same expression contact_point_velocity evaluates, so the lane sees the same bits.
+  const Vec3 w = in.ri * in.wi + in.rj * in.wj;
+  b.wx[q] = w.x();
+  b.wy[q] = w.y();
+  b.wz[q] = w.z();
+  b.hx[q] = in.h.x();
+  b.hy[q] = in.h.y();
+  b.hz[q] = in.h.z();
+}
+
+LaneOutput read_lane(const ContactBatch& b, std::size_t q) {
+  LaneOutput out;
+  out.f = Vec3(b.fx[q], b.fy[q], b.fz[q]);
+  out.arm = Vec3(b.ax[q], b.ay[q], b.az[q]);
+  out.h = Vec3(b.hx[q], b.hy[q], b.hz[q]);
+  out.fn = b.fn[q];
+  out.overlap_ratio = b.overlap_ratio[q];
+  return out;
+}
+
+// A recognisable value in every slot, so that writes outside [0, count) are seen.
+constexpr double kUntouched = -1234.5;
+std::unique_ptr<ContactBatch> filled_batch() {
+  auto b = std::make_unique<ContactBatch>();
+  double* p = reinterpret_cast<double*>(b.get());
+  std::fill(p, p + sizeof(ContactBatch) / sizeof(double), kUntouched);
+  return b;
+}
+
+// The scalar law, step by step as the kernel's lane: n̂ = d · (1/|d|), δ = ΣR − |d|, the normal
+// force, then the history rotated, advanced by the tangential contact velocity × dt, and the
+// Mindlin force.
+LaneOutput reference_lane(const ContactLawParams& law, const LaneInput& in) {
+  const ContactConstants& cc = law.cc;
+  LaneOutput out;
+  const double dist = std::sqrt(in.d.squaredNorm());
+  const double inv_dist = 1.0 / dist;
+  const Vec3 n = in.d * inv_dist;
+  const double delta = in.sum_r - dist;
+  out.overlap_ratio = delta * in.inv_r_min;
+  const double vn = in.v.dot(n);
+  out.fn = cc.constant_restitution
+               ? hertz_restitution_normal_force(cc.E, in.sqrt_rbar, delta, vn, in.mbar, cc.restitution_factor)
+               : hertz_normal_force(cc.E, in.sqrt_rbar, delta, vn, cc.gamma_n);
+  out.f = out.fn * n;
+  out.h = in.h;
+  out.arm = Vec3::Zero();
+  if (law.tangential) {
+    rotate_into_tangent_plane(out.h, n);
+    const Vec3 c = contact_point_velocity(in.v, n, in.ri, in.wi, in.rj, in.wj);
+    out.h += (c - c.dot(n) * n) * law.history_dt;
+    const Vec3 ft = mindlin_tangential_force(out.h, out.fn, delta, cc.mu, cc.slip_ratio);
+    out.f += ft;
+    out.arm = n.cross(ft);
+  }
+  return out;
+}
+
+// Bit-for-bit comparison of one output; on a difference the message names the field, the
+// lane, both values and their distance in ulps.
+void expect_same_bits(const char* field, std::size_t lane, double got, double want, const LaneInput& in) {
+  EXPECT_EQ(bits_of(got), bits_of(want)) << field << " of lane " << lane << ": kernel " << got << ", reference "
+                                         << want << ", " << ulps_between(got, want) << " ulp apart; "
+                                         << describe(in);
+}
+
+struct Coverage {
+  int clipped = 0, sticking = 0, sliding = 0, walls = 0;
+};
+
+void check_batch(const ContactLawParams& law, std::size_t count, std::uint64_t seed, Coverage& cov) {
+  std::mt19937_64 rng(seed);
+  auto b = filled_batch();
+  std::vector<LaneInput> lanes;
+  for (std::size_t q = 0; q < count; ++q) {
+    const auto kind = static_cast<HistoryKind>(q % 4);
+    lanes.push_back(random_lane(rng, kind, law.cc.mu, law.cc.slip_ratio));
+    load_lane(*b, q, lanes.back());
+  }
+  const auto before = std::make_unique<ContactBatch>(*b);
+  kernels::evaluate_contacts(law, *b, count);
+  for (std::size_t q = 0; q < count; ++q) {
+    const LaneInput& in = lanes[q];
+    const LaneOutput want = reference_lane(law, in);
+    const LaneOutput got = read_lane(*b, q);
+    for (int k = 0; k < 3; ++k) {
+      static const char* const f_name[3] = {"fx", "fy", "fz"};
+      static const char* const a_name[3] = {"ax", "ay", "az"};
+      static const char* const h_name[3] = {"hx", "hy", "hz"};
+      expect_same_bits(f_name[k], q, got.f[k], want.f[k], in);
+      expect_same_bits(a_name[k], q, got.arm[k], want.arm[k], in);
+      // Without the tangential law the history is neither read nor written.
+      expect_same_bits(h_name[k], q, got.h[k], law.tangential ? want.h[k] : in.h[k], in);
+    }
+    expect_same_bits("fn", q, got.fn, want.fn, in);
+    expect_same_bits("overlap_ratio", q, got.overlap_ratio, want.overlap_ratio, in);
+    cov.clipped += want.fn == 0.0 ? 1 : 0;
+    cov.walls += in.wall ? 1 : 0;
+    if (law.tangential && law.cc.mu > 0 && want.fn > 0) {
+      const double delta = in.sum_r - std::sqrt(in.d.squaredNorm());
+      const double dmax = law.cc.mu * law.cc.slip_ratio * delta;
+      (want.h.norm() < dmax * (1 - 1e-12) ? cov.sticking : cov.sliding) += 1;
+    }
+  }
+  // Lanes at and beyond count are neither read into nor written.
+  const double* got = reinterpret_cast<const double*>(b.get());
+  const double* was = reinterpret_cast<const double*>(before.get());
+  constexpr std::size_t kArrays = sizeof(ContactBatch) / sizeof(double) / kBatch;
+  for (std::size_t a = 0; a < kArrays; ++a)
+    for (std::size_t q = count; q < kBatch; ++q)
+      EXPECT_EQ(bits_of(got[a * kBatch + q]), bits_of(was[a * kBatch + q]))
+          << "array " << a << " lane " << q << " written though count = " << count;
+}
+
+struct LawCase {
+  bool tangential;
+  double history_dt;
+  bool restitution;
+};
+
+void PrintTo(const LawCase& c, std::ostream* os) {
+  *os << "tangential = " << c.tangential << ", history_dt = " << c.history_dt << ", restitution = " << c.restitution;
+}
+
+class ContactKernelBitwise : public ::testing::TestWithParam<LawCase> {};
+
+TEST_P(ContactKernelBitwise, MatchesScalarLawBitForBit) {
+  const LawCase c = GetParam();
+  ContactLawParams law;
+  law.cc = test_constants(c.restitution);
+  law.history_dt = c.history_dt;
+  law.tangential = c.tangential;
+  Coverage cov;
+  // 1 lane: a tail only; 7: shorter than any vector body; 64 = kBatch: full vectors; 13 and
+  // 37: bodies with tails.
+  std::uint64_t seed = 1;
+  for (std::size_t count : {std::size_t{1}, std::size_t{7}, std::size_t{13}, std::size_t{37}, kBatch})
+    for (int rep = 0; rep < 40; ++rep) check_batch(law, count, 1000 * count + seed++, cov);
+  // The random lanes must actually reach every branch of the law.
+  EXPECT_GT(cov.clipped, 0) << "no lane had its normal force clipped at zero";
+  EXPECT_GT(cov.walls, 0);
+  if (c.tangential) {
+    EXPECT_GT(cov.sticking, 0);
+    EXPECT_GT(cov.sliding, 0);
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(AllLaws, ContactKernelBitwise,
+                         ::testing::Values(LawCase{true, 1e-9, false}, LawCase{true, 0.0, false},
+                                           LawCase{false, 1e-9, false}, LawCase{false, 0.0, false},
+                                           LawCase{true, 1e-9, true}, LawCase{true, 0.0, true},
+                                           LawCase{false, 1e-9, true}, LawCase{false, 0.0, true}),
+                         [](const ::testing::TestParamInfo<LawCase>& info) {
+                           std::string name = info.param.tangential ? "tangential" : "normal_only";
+                           name += info.param.history_dt > 0 ? "_advance" : "_first_pass";
+                           name += info.param.restitution ? "_restitution" : "_hertz";
+                           return name;
+                         });
+
+// ---------------------------------------------------------------------------------------
+// Physics through the kernel
+
+// One lane evaluated alone.
+LaneOutput run_one(const ContactLawParams& law, const LaneInput& in) {
+  auto b = filled_batch();
+  load_lane(*b, 0, in);
+  kernels::evaluate_contacts(law, *b, 1);
+  return read_lane(*b, 0);
+}
+
+LaneInput pair_lane(const Vec3& n, double ri, double rj, double delta) {
+  LaneInput in;
+  in.ri = ri;
+  in.rj = rj;
+  in.d = (ri + rj - delta) * n;
+  in.sum_r = ri + rj;
+  in.inv_r_min = 1.0 / std::min(ri, rj);
+  in.sqrt_rbar = std::sqrt(effective_radius(ri, rj));
+  in.mbar = effective_mass(sphere_mass(ri), sphere_mass(rj));
+  in.v = in.wi = in.wj = in.h = Vec3::Zero();
+  return in;
+}
+
+// Eq. 3 written independently: (2/3) E √R̄ δ^{3/2} − γn E √R̄ √δ vn.
+double hertz_analytic(double E, double rbar, double delta, double vn, double gamma_n) {
+  return std::max(0.0, 2.0 / 3.0 * E * std::sqrt(rbar) * std::pow(delta, 1.5) -
+                           gamma_n * E * std::sqrt(rbar) * std::sqrt(delta) * vn);
+}
+
+TEST(ContactKernelPhysics, HeadOnAlongAnAxisIsPureHertz) {
+  ContactLawParams law;
+  law.cc = test_constants(false);
+  law.history_dt = 1e-9;
+  // |d| = 2^-17 m, so that n̂ = d · (1/|d|) is exactly ẑ and every product below is exact.
+  const double ri = 3.86e-6, rj = 3.86e-6, dist = std::ldexp(1.0, -17);
+  LaneInput in = pair_lane(Vec3::UnitZ(), ri, rj, 0.0);
+  in.d = Vec3(0, 0, dist);
+  in.v = Vec3(0, 0, -0.05);  // approaching: i moves towards j
+  const LaneOutput out = run_one(law, in);
+  const double delta = in.sum_r - dist;
+  ASSERT_GT(delta, 1e-2 * ri);
+  ASSERT_LT(delta, 5e-2 * ri);
+  const double want = hertz_normal_force(law.cc.E, in.sqrt_rbar, delta, -0.05, law.cc.gamma_n);
+  EXPECT_EQ(out.fn, want);
+  EXPECT_EQ(out.f.x(), 0.0);
+  EXPECT_EQ(out.f.y(), 0.0);
+  EXPECT_EQ(out.f.z(), want);  // repulsive: pushes i away from j, along +n̂
+  EXPECT_EQ(out.arm, kZero);
+  EXPECT_EQ(out.h, kZero);
+  EXPECT_NEAR(out.fn, hertz_analytic(law.cc.E, effective_radius(ri, rj), delta, -0.05, law.cc.gamma_n),
+              1e-13 * out.fn);
+  EXPECT_NEAR(out.overlap_ratio, delta / ri, 1e-15);
+}
+
+TEST(ContactKernelPhysics, HeadOnInAnyDirectionIsParallelToTheNormal) {
+  std::mt19937_64 rng(7);
+  std::uniform_real_distribution<double> radius(1e-6, 7e-6), unit(0.0, 1.0);
+  for (bool restitution : {false, true}) {
+    ContactLawParams law;
+    law.cc = test_constants(restitution);
+    law.history_dt = 1e-9;
+    for (int k = 0; k < 200; ++k) {
+      const Vec3 n = random_unit(rng);
+      const double ri = radius(rng), rj = radius(rng);
+      LaneInput in = pair_lane(n, ri, rj, (1e-4 + 4e-2 * unit(rng)) * std::min(ri, rj));
+      const double speed = -0.1 * unit(rng);
+      in.v = speed * n;
+      const LaneOutput out = run_one(law, in);
+      const double dist = std::sqrt(in.d.squaredNorm());
+      const double delta = in.sum_r - dist;
+      const double vn = in.v.dot(in.d / dist);
+      const double want = restitution ? hertz_restitution_normal_force(law.cc.E, in.sqrt_rbar, delta, vn, in.mbar,
+                                                                       law.cc.restitution_factor)
+                                      : hertz_normal_force(law.cc.E, in.sqrt_rbar, delta, vn, law.cc.gamma_n);
+      ASSERT_GT(want, 0.0);
+      EXPECT_NEAR(out.f.norm(), want, 1e-12 * want) << describe(in);
+      EXPECT_NEAR(out.f.dot(n), want, 1e-12 * want) << describe(in);
+      EXPECT_LE(out.f.cross(n).norm(), 1e-12 * want) << describe(in);
+      EXPECT_LE(out.arm.norm(), 1e-12 * want) << describe(in);
+      if (!restitution) {
+        EXPECT_NEAR(out.fn, hertz_analytic(law.cc.E, effective_radius(ri, rj), delta, vn, law.cc.gamma_n),
+                    1e-12 * want);
+      }
+    }
+  }
+}
+
+TEST(ContactKernelPhysics, WallLanePushesTheSphereIntoTheBox) {
+  ContactLawParams law;
+  law.cc = test_constants(false);
+  const double r = 4e-6, gap = r * (1 - 5e-3);
+  for (int axis = 0; axis < 3; ++axis)
+    for (double side : {1.0, -1.0}) {
+      Vec3 n = Vec3::Zero();
+      n[axis] = side;  // the wall normal, pointing into the box
+      LaneInput in;
+      in.ri = r;
+      in.d = gap * n;
+      in.sum_r = r;
+      in.inv_r_min = 1.0 / r;
+      in.sqrt_rbar = std::sqrt(r);
+      in.mbar = sphere_mass(r);
+      in.v = in.wi = in.wj = in.h = Vec3::Zero();
+      const LaneOutput out = run_one(law, in);
+      const double delta = r - gap;
+      // A wall is a sphere of infinite radius: R̄ = R.
+      const double want = 2.0 / 3.0 * law.cc.E * std::sqrt(r) * std::pow(delta, 1.5);
+      EXPECT_NEAR(out.f[axis] * side, want, 1e-13 * want);
+      EXPECT_EQ(out.f[(axis + 1) % 3], 0.0);
+      EXPECT_EQ(out.f[(axis + 2) % 3], 0.0);
+      EXPECT_NEAR(out.overlap_ratio, 5e-3, 1e-12);
+    }
+}
+
+TEST(ContactKernelPhysics, NoFrictionGivesNoTangentialForceAndClearsTheHistory) {
+  std::mt19937_64 rng(11);
+  ContactLawParams law;
+  law.cc = test_constants(false);
+  law.cc.mu = 0.0;
+  law.history_dt = 1e-9;
+  auto b = filled_batch();
+  std::vector<LaneInput> lanes;
+  for (std::size_t q = 0; q < kBatch; ++q) {
+    // Histories drawn with μ = 0.3 so that they are not zero.
+    lanes.push_back(random_lane(rng, static_cast<HistoryKind>(1 + q % 3), 0.3, law.cc.slip_ratio));
+    load_lane(*b, q, lanes.back());
+  }
+  kernels::evaluate_contacts(law, *b, kBatch);
+  for (std::size_t q = 0; q < kBatch; ++q) {
+    const LaneOutput out = read_lane(*b, q);
+    const Vec3 n = lanes[q].d * (1.0 / std::sqrt(lanes[q].d.squaredNorm()));  // as the lane forms n̂
+    ASSERT_GT(lanes[q].h.norm(), 0.0);
+    EXPECT_EQ(out.h, kZero) << describe(lanes[q]);
+    EXPECT_EQ(out.arm, kZero) << describe(lanes[q]);
+    // F_t is 0 · δt, so F is the normal force alone, to the bit.
+    EXPECT_EQ(out.f, Vec3(out.fn * n)) << describe(lanes[q]);
+  }
+}
+
+TEST(ContactKernelPhysics, SlidingContactIsAtTheCoulombLimitAndTruncatesTheHistory) {
+  std::mt19937_64 rng(13);
+  std::uniform_real_distribution<double> radius(1e-6, 7e-6), unit(0.0, 1.0);
+  ContactLawParams law;
+  law.cc = test_constants(false);
+  law.history_dt = 0.0;  // the history is not advanced: what goes in is what slides
+  int checked = 0;
+  for (int k = 0; k < 300; ++k) {
+    const Vec3 n = random_unit(rng);
+    const double ri = radius(rng), rj = radius(rng);
+    LaneInput in = pair_lane(n, ri, rj, (1e-4 + 4e-2 * unit(rng)) * std::min(ri, rj));
+    in.v = -0.05 * unit(rng) * n;
+    const double delta = in.sum_r - std::sqrt(in.d.squaredNorm());
+    const double dmax = law.cc.mu * law.cc.slip_ratio * delta;
+    const Vec3 t = random_tangent(rng, n);
+    in.h = (1.01 + 9.0 * unit(rng)) * dmax * t;
+    const LaneOutput out = run_one(law, in);
+    ASSERT_GT(out.fn, 0.0);
+    const Vec3 ft = out.f - out.fn * (in.d / std::sqrt(in.d.squaredNorm()));
+    EXPECT_NEAR(ft.norm(), law.cc.mu * out.fn, 1e-12 * law.cc.mu * out.fn) << describe(in);
+    EXPECT_NEAR(out.arm.norm(), law.cc.mu * out.fn, 1e-12 * law.cc.mu * out.fn) << describe(in);
+    EXPECT_LT(ft.dot(t), 0.0);  // opposes the displacement
+    EXPECT_NEAR(out.h.norm(), dmax, 1e-12 * dmax) << describe(in);
+    EXPECT_NEAR(out.h.dot(t), dmax, 1e-12 * dmax);  // direction kept
+    ++checked;
+  }
+  EXPECT_EQ(checked, 300);
+}
+
+TEST(ContactKernelPhysics, StickingContactFollowsMindlin) {
+  std::mt19937_64 rng(17);
+  std::uniform_real_distribution<double> radius(1e-6, 7e-6), unit(0.0, 1.0);
+  ContactLawParams law;
+  law.cc = test_constants(false);
+  law.history_dt = 0.0;
+  for (int k = 0; k < 300; ++k) {
+    const Vec3 n = random_unit(rng);
+    const double ri = radius(rng), rj = radius(rng);
+    LaneInput in = pair_lane(n, ri, rj, (1e-4 + 4e-2 * unit(rng)) * std::min(ri, rj));
+    const double delta = in.sum_r - std::sqrt(in.d.squaredNorm());
+    const double dmax = law.cc.mu * law.cc.slip_ratio * delta;
+    const double ratio = 0.02 + 0.95 * unit(rng);
+    in.h = ratio * dmax * random_tangent(rng, n);
+    const LaneOutput out = run_one(law, in);
+    // Eq. 8: |F_t| = μ|F_n| [1 − (1 − |δt|/δmax)^{3/2}], the history kept as it is.
+    const double want = law.cc.mu * out.fn * (1.0 - std::pow(1.0 - in.h.norm() / dmax, 1.5));
+    EXPECT_NEAR(out.arm.norm(), want, 1e-11 * want) << describe(in);
+    EXPECT_NEAR((out.h - in.h).norm(), 0.0, 1e-13 * dmax);
+  }
+}
+
+// ---------------------------------------------------------------------------------------
+// Cohesion
+
+struct CohesionCase {
+  std::vector<double> xyz, r;
+  std::vector<std::uint32_t> nbr;
+  std::uint32_t i = 0, begin = 0, end = 0;
+};
+
+enum class PartnerPlacement { mixed, all_outside };
+
+// Sphere i among `partners` neighbours, listed in nbr[begin, end) between unrelated entries
+// so that begin and end are honoured. Mixed: most partners between contact and rc, some
+// inside contact, some beyond rc (never within 1e-3 relative of either boundary).
+CohesionCase make_cohesion_case(std::uint32_t partners, double cutoff_factor, PartnerPlacement placement,
+                                std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> radius(1e-6, 7e-6), unit(0.0, 1.0);
+  CohesionCase c;
+  const std::uint32_t n = partners + 1;
+  c.i = partners / 2;
+  c.r.resize(n);
+  c.xyz.resize(3 * n);
+  for (double& ri : c.r) ri = radius(rng);
+  const Vec3 xi(1.3e-4, 2.2e-4, 0.7e-4);
+  for (int k = 0; k < 3; ++k) c.xyz[3 * c.i + k] = xi[k];
+  std::vector<std::uint32_t> order;
+  for (std::uint32_t j = 0; j < n; ++j) {
+    if (j == c.i) continue;
+    const double sum_r = c.r[c.i] + c.r[j];
+    const double u = unit(rng);
+    enum { inside, in_range, beyond } zone;
+    if (placement == PartnerPlacement::all_outside) zone = u < 0.5 ? inside : beyond;
+    else zone = u < 0.1 ? inside : (u < 0.2 ? beyond : in_range);
+    double ratio;  // r / (Ri + Rj)
+    switch (zone) {
+      case inside: ratio = 0.9 + 0.099 * unit(rng); break;
+      case beyond: ratio = cutoff_factor * (1.001 + 0.5 * unit(rng)); break;
+      default: ratio = 1.001 + (cutoff_factor - 1.002) * unit(rng); break;
+    }
+    const Vec3 xj = xi + ratio * sum_r * random_unit(rng);
+    for (int k = 0; k < 3; ++k) c.xyz[3 * j + k] = xj[k];
+    order.push_back(j);
+  }
+  std::shuffle(order.begin(), order.end(), rng);
+  c.nbr = {c.i, 0u, 0u};  // entries before begin, not to be read
+  c.begin = static_cast<std::uint32_t>(c.nbr.size());
+  c.nbr.insert(c.nbr.end(), order.begin(), order.end());
+  c.end = static_cast<std::uint32_t>(c.nbr.size());
+  c.nbr.push_back(0u);  // and one after end
+  return c;
+}
+
+// The pair term F(r)/r · (xi − xj), the range tested on r itself, as eq. 10 states it.
+Vec3 cohesion_term(const kernels::CohesionParams& law, const CohesionCase& c, std::uint32_t j) {
+  const double dx = c.xyz[3 * c.i] - c.xyz[3 * j], dy = c.xyz[3 * c.i + 1] - c.xyz[3 * j + 1],
+               dz = c.xyz[3 * c.i + 2] - c.xyz[3 * j + 2];
+  const double r2 = dx * dx + dy * dy + dz * dz;
+  const double dist = std::sqrt(r2);
+  const double sum_r = c.r[c.i] + c.r[j];
+  const double rc = law.cutoff_factor * sum_r;
+  if (!(dist > sum_r && dist < rc)) return Vec3::Zero();
+  const double sigma = lj_sigma_factor() * sum_r;
+  const double f_over_r = law.force_shifted
+                              ? (lj_force(law.epsilon, sigma, dist) - lj_force(law.epsilon, sigma, rc)) / dist
+                              : lj_force_over_r(law.epsilon, sigma * sigma, r2);
+  return f_over_r * Vec3(dx, dy, dz);
+}
+
+// The same terms summed in the kernel's documented order: the k-th listed partner into lane
+// k mod 8, the lanes then added pairwise, ((0+1)+(2+3))+((4+5)+(6+7)).
+Vec3 cohesion_lane_order_sum(const kernels::CohesionParams& law, const CohesionCase& c) {
+  Vec3 lane[8];
+  for (Vec3& l : lane) l = Vec3::Zero();
+  for (std::uint32_t q = c.begin; q < c.end; ++q) lane[(q - c.begin) % 8] += cohesion_term(law, c, c.nbr[q]);
+  return ((lane[0] + lane[1]) + (lane[2] + lane[3])) + ((lane[4] + lane[5]) + (lane[6] + lane[7]));
+}
+
+Vec3 run_cohesion(const kernels::CohesionParams& law, const CohesionCase& c) {
+  double out[3] = {kUntouched, kUntouched, kUntouched};
+  kernels::accumulate_cohesion(law, c.xyz.data(), c.r.data(), c.i, c.nbr.data(), c.begin, c.end, out);
+  return Vec3(out[0], out[1], out[2]);
+}
+
+struct CohesionLaw {
+  double cutoff_factor;
+  bool force_shifted;
+};
+
+void PrintTo(const CohesionLaw& c, std::ostream* os) {
+  *os << "cutoff_factor = " << c.cutoff_factor << ", force_shifted = " << c.force_shifted;
+}
+
+class CohesionKernel : public ::testing::TestWithParam<CohesionLaw> {};
+
+TEST_P(CohesionKernel, MatchesSerialSumOfPairForces) {
+  kernels::CohesionParams law;
+  law.epsilon = 5e-18;  // 5 aJ, as in the demo sweep
+  law.cutoff_factor = GetParam().cutoff_factor;
+  law.force_shifted = GetParam().force_shifted;
+  int active_total = 0;
+  // 0: no work; 1, 5: tail only; 8: one full lane row; 9: a row and a tail; 77: several rows;
+  // 300: more than one 256-partner chunk.
+  for (std::uint32_t partners : {0u, 1u, 5u, 8u, 9u, 77u, 300u})
+    for (std::uint64_t seed = 1; seed <= 5; ++seed) {
+      const CohesionCase c = make_cohesion_case(partners, law.cutoff_factor, PartnerPlacement::mixed,
+                                                100 * partners + seed);
+      Vec3 serial = Vec3::Zero();
+      Vec3 largest = Vec3::Zero();
+      for (std::uint32_t q = c.begin; q < c.end; ++q) {
+        const Vec3 term = cohesion_term(law, c, c.nbr[q]);
+        serial += term;
+        largest = largest.cwiseMax(term.cwiseAbs());
+        active_total += term != Vec3::Zero() ? 1 : 0;
+      }
+      const Vec3 got = run_cohesion(law, c);
+      for (int k = 0; k < 3; ++k) {
+        // The kernel adds in 8 lanes and a pairwise tree, the reference serially: the two
+        // differ by rounding, a few ulps of the largest term for these list lengths.
+        EXPECT_NEAR(got[k], serial[k], 1e-13 * largest[k])
+            << "component " << k << ", " << partners << " partners, seed " << seed;
+      }
+      // In the kernel's own lane order the sum is exact to the bit, on every instruction set.
+      const Vec3 lane_order = cohesion_lane_order_sum(law, c);
+      for (int k = 0; k < 3; ++k)
+        EXPECT_EQ(bits_of(got[k]), bits_of(lane_order[k]))
+            << "component " << k << ", " << partners << " partners, seed " << seed << ": kernel " << got[k]
+            << ", lane-order sum " << lane_order[k] << ", " << ulps_between(got[k], lane_order[k]) << " ulp apart";
+      if (partners == 0) {
+        EXPECT_EQ(got, kZero);
+      }
+    }
+  EXPECT_GT(active_total, 1000);  // the ranges above were mostly inside (ΣR, rc)
+}
+
+TEST_P(CohesionKernel, PartnersInsideContactOrBeyondTheCutoffContributeNothing) {
+  kernels::CohesionParams law;
+  law.epsilon = 5e-18;
+  law.cutoff_factor = GetParam().cutoff_factor;
+  law.force_shifted = GetParam().force_shifted;
+  for (std::uint32_t partners : {1u, 9u, 300u}) {
+    const CohesionCase c = make_cohesion_case(partners, law.cutoff_factor, PartnerPlacement::all_outside, partners);
+    const Vec3 got = run_cohesion(law, c);
+    EXPECT_EQ(got.x(), 0.0) << partners << " partners";
+    EXPECT_EQ(got.y(), 0.0) << partners << " partners";
+    EXPECT_EQ(got.z(), 0.0) << partners << " partners";
+  }
+  // Exactly at contact (r² = (ΣR)²) and exactly at the cutoff (r² = rc²): both excluded.
+  CohesionCase c;
+  c.r = {2e-6, 3e-6, 3e-6};
+  const double sum_r = c.r[0] + c.r[1];  // the kernel's Ri + Rj, to the bit
+  c.xyz = {0, 0, 0, sum_r, 0, 0, 0, -law.cutoff_factor * sum_r, 0};
+  c.nbr = {1, 2};
+  c.i = 0;
+  c.begin = 0;
+  c.end = 2;
+  const Vec3 got = run_cohesion(law, c);
+  EXPECT_EQ(got, kZero);
+}
+
+TEST_P(CohesionKernel, SinglePartnerAttractsWithEq10) {
+  kernels::CohesionParams law;
+  law.epsilon = 5e-18;
+  law.cutoff_factor = GetParam().cutoff_factor;
+  law.force_shifted = GetParam().force_shifted;
+  CohesionCase c;
+  c.r = {2e-6, 3e-6};
+  const double sum_r = 5e-6, dist = 1.3 * sum_r;
+  c.xyz = {0, 0, 0, 0, dist, 0};  // j above i along y
+  c.nbr = {1};
+  c.i = 0;
+  c.begin = 0;
+  c.end = 1;
+  const Vec3 got = run_cohesion(law, c);
+  // Eq. 10 with σ = 2^{−1/6} ΣR, written out: F = 24ε/σ [2(σ/r)^13 − (σ/r)^7], shifted by F(rc).
+  const double sigma = std::pow(2.0, -1.0 / 6.0) * sum_r;
+  auto eq10 = [&](double r) { return 24.0 * law.epsilon / sigma * (2.0 * std::pow(sigma / r, 13) - std::pow(sigma / r, 7)); };
+  const double f = eq10(dist) - (law.force_shifted ? eq10(law.cutoff_factor * sum_r) : 0.0);
+  ASSERT_LT(f, 0.0);  // attractive beyond contact
+  EXPECT_NEAR(got.y(), -f, 1e-12 * std::abs(f));  // (xi − xj)/r = −ŷ: pulls i up, towards j
+  EXPECT_EQ(got.x(), 0.0);
+  EXPECT_EQ(got.z(), 0.0);
+}
+
+INSTANTIATE_TEST_SUITE_P(Cutoffs, CohesionKernel,
+                         ::testing::Values(CohesionLaw{3.0, false}, CohesionLaw{3.0, true}, CohesionLaw{2.5, false},
+                                           CohesionLaw{2.5, true}),
+                         [](const ::testing::TestParamInfo<CohesionLaw>& info) {
+                           return std::string(info.param.cutoff_factor == 3.0 ? "rc3" : "rc2_5") +
+                                  (info.param.force_shifted ? "_shifted" : "_plain");
+                         });
+
+// ---------------------------------------------------------------------------------------
+// Determinism
+
+TEST(ContactKernelDeterminism, SameInputSameBits) {
+  std::mt19937_64 rng(23);
+  for (bool restitution : {false, true}) {
+    ContactLawParams law;
+    law.cc = test_constants(restitution);
+    law.history_dt = 1e-9;
+    auto first = filled_batch();
+    for (std::size_t q = 0; q < kBatch; ++q)
+      load_lane(*first, q, random_lane(rng, static_cast<HistoryKind>(q % 4), law.cc.mu, law.cc.slip_ratio));
+    auto second = std::make_unique<ContactBatch>(*first);
+    kernels::evaluate_contacts(law, *first, 45);
+    kernels::evaluate_contacts(law, *second, 45);
+    EXPECT_EQ(std::memcmp(first.get(), second.get(), sizeof(ContactBatch)), 0);
+  }
+  kernels::CohesionParams lj;
+  lj.epsilon = 5e-18;
+  for (bool shifted : {false, true}) {
+    lj.force_shifted = shifted;
+    const CohesionCase c = make_cohesion_case(300, lj.cutoff_factor, PartnerPlacement::mixed, 29);
+    const Vec3 a = run_cohesion(lj, c), b = run_cohesion(lj, c);
+    for (int k = 0; k < 3; ++k) EXPECT_EQ(bits_of(a[k]), bits_of(b[k]));
+  }
+}
+
+TEST(ContactKernelDeterminism, LaneResultDoesNotDependOnItsSlot) {
+  // The same contact in slot 0 of a one-lane call (a scalar tail) and in every slot of a
+  // full batch (vector bodies): the same bits.
+  std::mt19937_64 rng(31);
+  ContactLawParams law;
+  law.cc = test_constants(false);
+  law.history_dt = 1e-9;
+  for (int k = 0; k < 8; ++k) {
+    const LaneInput in = random_lane(rng, static_cast<HistoryKind>(k % 4), law.cc.mu, law.cc.slip_ratio);
+    const LaneOutput alone = run_one(law, in);
+    auto b = filled_batch();
+    for (std::size_t q = 0; q < kBatch; ++q) load_lane(*b, q, in);
+    kernels::evaluate_contacts(law, *b, kBatch);
+    for (std::size_t q = 0; q < kBatch; ++q) {
+      const LaneOutput out = read_lane(*b, q);
+      for (int c = 0; c < 3; ++c) {
+        EXPECT_EQ(bits_of(out.f[c]), bits_of(alone.f[c])) << "slot " << q;
+        EXPECT_EQ(bits_of(out.arm[c]), bits_of(alone.arm[c])) << "slot " << q;
+        EXPECT_EQ(bits_of(out.h[c]), bits_of(alone.h[c])) << "slot " << q;
+      }
+      EXPECT_EQ(bits_of(out.fn), bits_of(alone.fn)) << "slot " << q;
+    }
+  }
+}
+
+}  // namespace
+}  // namespace granpack
