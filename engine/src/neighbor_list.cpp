@@ -66,13 +66,36 @@ void build_half_list(const Vec3List& x, const std::vector<double>& r, const Box&
   }
 }
 
+namespace {
+
+// Spreads the low 21 bits of v so that two zero bits follow each (for a 3D Morton code).
+std::uint64_t spread_bits(std::uint64_t v) {
+  v &= 0x1fffff;
+  v = (v | v << 32) & 0x1f00000000ffffULL;
+  v = (v | v << 16) & 0x1f0000ff0000ffULL;
+  v = (v | v << 8) & 0x100f00f00f00f00fULL;
+  v = (v | v << 4) & 0x10c30c30c30c30c3ULL;
+  v = (v | v << 2) & 0x1249249249249249ULL;
+  return v;
+}
+
+}  // namespace
+
+std::uint64_t CellGrid::morton_key(const Vec3& p) const {
+  return spread_bits(static_cast<std::uint64_t>(clamp_index(p.x(), 0))) |
+         spread_bits(static_cast<std::uint64_t>(clamp_index(p.y(), 1))) << 1 |
+         spread_bits(static_cast<std::uint64_t>(clamp_index(p.z(), 2))) << 2;
+}
+
 std::vector<std::uint32_t> cell_order(const Vec3List& x, const Box& box, double cell_size) {
   CellGrid grid;
   grid.build(x, box, cell_size, x.size() + 64);
   std::vector<std::uint32_t> order(x.size());
   std::iota(order.begin(), order.end(), 0u);
-  std::vector<std::size_t> key(x.size());
-  for (std::size_t i = 0; i < x.size(); ++i) key[i] = grid.cell_of(x[i]);
+  // Cells in Morton (Z) order: neighbours in all three directions stay close in memory,
+  // which a row-major cell order does not give along z once a layer outgrows the cache.
+  std::vector<std::uint64_t> key(x.size());
+  for (std::size_t i = 0; i < x.size(); ++i) key[i] = grid.morton_key(x[i]);
   std::stable_sort(order.begin(), order.end(), [&](std::uint32_t a, std::uint32_t b) { return key[a] < key[b]; });
   return order;
 }

@@ -22,6 +22,8 @@ class CellGrid {
   void build(const Vec3List& x, const Box& box, double cell_size, std::size_t max_cells);
   // Index of the cell holding point p (clamped to the grid).
   std::size_t cell_of(const Vec3& p) const;
+  // Morton (Z-order) code of the cell holding p.
+  std::uint64_t morton_key(const Vec3& p) const;
   std::size_t cell_count() const { return cell_start_.empty() ? 0 : cell_start_.size() - 1; }
   // Visits every particle index in the cells overlapping [lo, hi].
   template <class F>
@@ -56,7 +58,8 @@ class CellGrid {
 void build_half_list(const Vec3List& x, const std::vector<double>& r, const Box& box, double factor, double skin,
                      CellGrid& grid, std::vector<PairIndex>& out);
 
-// A permutation that orders particles by cell (for memory locality of the force loops).
+// A permutation that orders particles by cell, cells in Morton order (for memory locality of
+// the force loops).
 std::vector<std::uint32_t> cell_order(const Vec3List& x, const Box& box, double cell_size);
 
 }  // namespace granpack
