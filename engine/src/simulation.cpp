@@ -427,11 +427,17 @@ class SimulationImpl {
     return worst;
   }
 
+  // Software prefetch of partners' data, only where the state outgrows the caches (on a
+  // 2000-sphere bed it costs ~10 %, at 1e5–1e6 spheres it saves 6–8 %).
+  static constexpr std::int64_t kPrefetchDistance = 16;  // contact entries
+  static constexpr std::int64_t kPrefetchFrom = 50000;   // spheres
+
   void compute_forces(bool advance) {
     const std::int64_t n = static_cast<std::int64_t>(x.size());
     const std::int64_t nc = static_cast<std::int64_t>(contacts.size());
     const std::int64_t nw = static_cast<std::int64_t>(walls.size());
     const std::int64_t batch = static_cast<std::int64_t>(kernels::kBatch);
+    const bool prefetch = n >= kPrefetchFrom;
     const int threads = thread_count();
     const kernels::ContactLawParams law = contact_law_params(advance);
     const bool restitution = cc.constant_restitution;
@@ -471,6 +477,14 @@ class SimulationImpl {
         for (std::int64_t k = k0; k < k1; ++k) {
           ContactEntry& e = C[k];
           const std::size_t i = e.i, j = e.j;
+          // Partners are near in space but not always in memory: ask for a later entry's
+          // partner ahead (no hardware prefetcher follows an index).
+          if (prefetch && k + kPrefetchDistance < nc) {
+            const std::size_t jp = C[k + kPrefetchDistance].j;
+            __builtin_prefetch(X + 3 * jp);
+            __builtin_prefetch(V + 3 * jp);
+            if (tangential) __builtin_prefetch(W + 3 * jp);
+          }
           const double dx = X[3 * i] - X[3 * j], dy = X[3 * i + 1] - X[3 * j + 1], dz = X[3 * i + 2] - X[3 * j + 2];
           const double sum_r = R[i] + R[j];
           const bool touch = dx * dx + dy * dy + dz * dz < sum_r * sum_r;
@@ -562,8 +576,11 @@ class SimulationImpl {
         Vec3 fi = m[i] * scene.gravity;
         Vec3 arms = Vec3::Zero();
         double fn_sum = 0;
+        if (prefetch && i + 4 < n)
+          for (std::uint32_t q = contact_start[i + 4]; q < contact_start[i + 5]; ++q)
+            __builtin_prefetch(PF + (contact_of[q] >> 1));
         for (std::uint32_t q = contact_start[i]; q < contact_start[i + 1]; ++q) {
-          const PairForce& pf = pair_force[contact_of[q] >> 1];
+          const PairForce& pf = PF[contact_of[q] >> 1];
           const double sign = 1.0 - 2.0 * static_cast<double>(contact_of[q] & 1u);  // j gets −F
           fi += sign * pf.force;
           arms += pf.arm;
