@@ -64,7 +64,10 @@ SettledBed settle_bed(double friction) {
   m.friction = friction;
   Scene scene = make_scene(box, m, Vec3(0, 0, -9.81), p.size());
   Simulation sim(scene, p);
-  const double ke_settled = 1e-4 * sphere_mass(R) * 9.81 * d;
+  // Settled: KE per sphere below 1e-3 of m g d. A frictionless bed never comes fully to rest
+  // (measured: KE/N hovering at 0.5–3e-20 J ≈ 1–8e-4 m g d from 14 ms to 40 ms as it creeps),
+  // so a tighter bound turns on chaos, not on the packing.
+  const double ke_settled = 1e-3 * sphere_mass(R) * 9.81 * d;
   const auto sample_steps = static_cast<std::int64_t>(std::ceil(0.5e-3 / sim.dt()));
   SettledBed out;
   int samples = 0;
