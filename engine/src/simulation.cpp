@@ -278,6 +278,8 @@ class SimulationImpl {
     cohesion.clear();
     if (cohesive) {
       build_half_list(x, r, scene.box, cutoff_factor, skin, grid, cohesion);
+      // The list grows by doubling; at ~38 pairs per sphere the slack would be ~300 bytes a sphere.
+      if (cohesion.capacity() > cohesion.size() + cohesion.size() / 4) cohesion.shrink_to_fit();
       // The contact list is the short end of the cohesion list.
       for (const PairIndex& p : cohesion) {
         const double cut = r[p.i] + r[p.j] + skin;
@@ -331,37 +333,29 @@ class SimulationImpl {
   // order: each sphere sums its own LJ force, so no pair force is stored or gathered.
   std::vector<std::uint32_t> cohesion_start, cohesion_partner;
 
-  static void incidence(std::size_t n, const std::vector<std::uint32_t>& first, const std::vector<std::uint32_t>& second,
-                        std::vector<std::uint32_t>& start, std::vector<std::uint32_t>& of) {
+  // Per sphere, the entries of `pairs` (anything with .i and .j) it takes part in, in entry
+  // order: start[i]..start[i+1] in `of`, each as (entry << 1) | (sphere is j).
+  template <class Pairs>
+  static void incidence(std::size_t n, const Pairs& pairs, std::vector<std::uint32_t>& start,
+                        std::vector<std::uint32_t>& of) {
     start.assign(n + 1, 0);
-    for (std::size_t k = 0; k < first.size(); ++k) {
-      ++start[first[k] + 1];
-      ++start[second[k] + 1];
+    for (const auto& p : pairs) {
+      ++start[p.i + 1];
+      ++start[p.j + 1];
     }
     for (std::size_t i = 0; i < n; ++i) start[i + 1] += start[i];
     of.resize(start[n]);
     std::vector<std::uint32_t> fill(start.begin(), start.end() - 1);
-    for (std::size_t k = 0; k < first.size(); ++k) {
-      of[fill[first[k]]++] = static_cast<std::uint32_t>(k << 1);
-      of[fill[second[k]]++] = static_cast<std::uint32_t>((k << 1) | 1u);
+    for (std::size_t k = 0; k < pairs.size(); ++k) {
+      of[fill[pairs[k].i]++] = static_cast<std::uint32_t>(k << 1);
+      of[fill[pairs[k].j]++] = static_cast<std::uint32_t>((k << 1) | 1u);
     }
   }
 
   void build_incidence() {
     const std::size_t n = x.size();
-    std::vector<std::uint32_t> a(contacts.size()), b(contacts.size());
-    for (std::size_t k = 0; k < contacts.size(); ++k) {
-      a[k] = contacts[k].i;
-      b[k] = contacts[k].j;
-    }
-    incidence(n, a, b, contact_start, contact_of);
-    a.resize(cohesion.size());
-    b.resize(cohesion.size());
-    for (std::size_t k = 0; k < cohesion.size(); ++k) {
-      a[k] = cohesion[k].i;
-      b[k] = cohesion[k].j;
-    }
-    incidence(n, a, b, cohesion_start, cohesion_partner);
+    incidence(n, contacts, contact_start, contact_of);
+    incidence(n, cohesion, cohesion_start, cohesion_partner);
     for (std::uint32_t& q : cohesion_partner) {
       const PairIndex& p = cohesion[q >> 1];
       q = (q & 1u) ? p.i : p.j;
