@@ -18,6 +18,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.ticker import FixedLocator, FormatStrFormatter, NullFormatter, NullLocator  # noqa: E402
 
 matplotlib.rcParams["svg.hashsalt"] = "granpack-speed-vs-error"  # stable ids: a rerun diffs cleanly
 
@@ -68,7 +69,13 @@ def main():
             ax.axhline(0.0, color="0.6", linewidth=0.8)
             ax.grid(True, which="both", color="0.9", linewidth=0.6)
             ax.set_xscale("log")
-            ax.margins(x=0.25, y=0.15)
+            xs = [number(r["speedup_cpu"]) for r in mine]
+            wide = max(xs) / min(xs) > 4
+            ax.xaxis.set_major_locator(FixedLocator([1, 2, 4, 8, 16, 32] if wide else [0.5, 0.75, 1, 1.25, 1.5, 2]))
+            ax.xaxis.set_major_formatter(FormatStrFormatter("%g"))
+            ax.xaxis.set_minor_locator(NullLocator())
+            ax.xaxis.set_minor_formatter(NullFormatter())
+            ax.margins(x=0.35, y=0.15)
             if si == 0:
                 ax.set_ylabel(label)
         column[-1].set_xlabel("CPU speed-up vs reference")
