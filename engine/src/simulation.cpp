@@ -385,12 +385,20 @@ class SimulationImpl {
     return law;
   }
 
-  // Copies a batch's results to the per-entry force records and histories; returns the
-  // largest overlap ratio of the batch.
   static void clear(PairForce& pf) {
     double* a = pf.force.data();
     double* b = pf.arm.data();
     a[0] = a[1] = a[2] = b[0] = b[1] = b[2] = pf.fn = 0.0;
+  }
+
+  // Entry k takes the next lane, which is kept only if it touches; an entry that does not
+  // touch has no force and loses its tangential spring (the pair separated).
+  static void admit(bool touch, bool tangential, Vec3& history, PairForce& pf, std::uint32_t k,
+                    std::uint32_t* lane_entry, std::size_t& count) {
+    if (tangential) history *= touch ? 1.0 : 0.0;
+    clear(pf);
+    lane_entry[count] = k;
+    count += touch ? 1 : 0;
   }
 
   // Copies a batch's results to the per-entry force records and histories; returns the
@@ -482,16 +490,7 @@ class SimulationImpl {
           const double dx = X[3 * i] - X[3 * j], dy = X[3 * i + 1] - X[3 * j + 1], dz = X[3 * i + 2] - X[3 * j + 2];
           const double sum_r = R[i] + R[j];
           const bool touch = dx * dx + dy * dy + dz * dz < sum_r * sum_r;
-          if (tangential) {
-            const double keep = touch ? 1.0 : 0.0;  // separated: the tangential spring is gone
-            double* h = e.history.data();
-            h[0] *= keep;
-            h[1] *= keep;
-            h[2] *= keep;
-          }
-          clear(PF[k]);
-          lane_entry[count] = static_cast<std::uint32_t>(k);
-          count += touch ? 1 : 0;
+          admit(touch, tangential, e.history, PF[k], static_cast<std::uint32_t>(k), lane_entry, count);
         }
         for (std::size_t q = 0; q < count; ++q) {
           const ContactEntry& e = C[lane_entry[q]];
@@ -546,18 +545,11 @@ class SimulationImpl {
             b.wx[count] = R[i] * W[3 * i];
             b.wy[count] = R[i] * W[3 * i + 1];
             b.wz[count] = R[i] * W[3 * i + 2];
-            const double keep = touch ? 1.0 : 0.0;
-            double* h = e.history.data();
-            b.hx[count] = h[0];
-            b.hy[count] = h[1];
-            b.hz[count] = h[2];
-            h[0] *= keep;
-            h[1] *= keep;
-            h[2] *= keep;
+            b.hx[count] = e.history.x();
+            b.hy[count] = e.history.y();
+            b.hz[count] = e.history.z();
           }
-          clear(WF[k]);
-          lane_entry[count] = static_cast<std::uint32_t>(k);
-          count += touch ? 1 : 0;
+          admit(touch, tangential, e.history, WF[k], static_cast<std::uint32_t>(k), lane_entry, count);
         }
         kernels::evaluate_contacts(law, b, count);
         worst = std::max(worst, store_batch(b, lane_entry, count, WE, WF, tangential));
