@@ -41,6 +41,8 @@ EOF
   "$GRANPACK" run "$WORK/base.json" --out "$WORK/base" --force --quiet < /dev/null > /dev/null
 fi
 
+echo "machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //'), load $(cut -d' ' -f1-3 /proc/loadavg)"
+echo "command: GRANPACK=$GRANPACK N_BASE=$N_BASE STEPS=$STEPS PARTICLE_STEPS=$PARTICLE_STEPS SCENE_EXTRA='$SCENE_EXTRA' bench/scaling.sh ${TILES[*]} (work folder $WORK)"
 printf '%-9s %-26s %-12s %-10s %-12s %-10s %-8s\n' "N" "box (um)" "us/p-step" "steps/s" "peak RSS MB" "B/sphere" "z"
 for k in "${TILES[@]}"; do
   dir="$WORK/tile$k"
