@@ -36,12 +36,6 @@ struct WallEntry {
 
 double sphere_mass(double density, double r) { return density * (4.0 / 3.0) * kPi * r * r * r; }
 
-Vec3 wall_normal(std::uint32_t wall) {
-  Vec3 n = Vec3::Zero();
-  n[wall / 2] = (wall % 2 == 0) ? 1.0 : -1.0;  // points into the box
-  return n;
-}
-
 std::string fmt_g(double v) {
   std::ostringstream o;
   o.precision(3);
@@ -462,7 +456,6 @@ class SimulationImpl {
     WallEntry* WE = walls.data();
     PairForce* PF = pair_force.data();
     PairForce* WF = wall_force.data();
-    const double box_len[3] = {scene.box.lx, scene.box.ly, scene.box.lz};
 
 #pragma omp parallel num_threads(threads) if (threads > 1)
     {
@@ -527,10 +520,10 @@ class SimulationImpl {
           WallEntry& e = WE[k];
           const std::size_t i = e.i;
           const std::uint32_t axis = e.wall / 2;
-          const bool low = e.wall % 2 == 0;  // the wall at coordinate 0; its normal points up the axis
-          const double gap = low ? X[3 * i + axis] : box_len[axis] - X[3 * i + axis];
+          const double gap = wall_gap(e);
           const bool touch = gap < R[i];
-          const double signed_gap = low ? gap : -gap;  // d = gap · n̂ (n̂ points into the box)
+          // d = gap · n̂; n̂ points into the box: up the axis from the wall at 0, down from the other.
+          const double signed_gap = e.wall % 2 == 0 ? gap : -gap;
           b.dx[count] = axis == 0 ? signed_gap : 0.0;
           b.dy[count] = axis == 1 ? signed_gap : 0.0;
           b.dz[count] = axis == 2 ? signed_gap : 0.0;
