@@ -604,13 +604,6 @@ Vec3 cohesion_term(const kernels::CohesionParams& law, const CohesionCase& c, st
 
 // The same terms summed in the kernel's documented order: the k-th listed partner into lane
 // k mod 8, the lanes then added pairwise, ((0+1)+(2+3))+((4+5)+(6+7)).
-Vec3 cohesion_lane_order_sum(const kernels::CohesionParams& law, const CohesionCase& c) {
-  Vec3 lane[8];
-  for (Vec3& l : lane) l = Vec3::Zero();
-  for (std::uint32_t q = c.begin; q < c.end; ++q) lane[(q - c.begin) % 8] += cohesion_term(law, c, c.nbr[q]);
-  return ((lane[0] + lane[1]) + (lane[2] + lane[3])) + ((lane[4] + lane[5]) + (lane[6] + lane[7]));
-}
-
 Vec3 run_cohesion(const kernels::CohesionParams& law, const CohesionCase& c) {
   double out[3] = {kUntouched, kUntouched, kUntouched};
   kernels::accumulate_cohesion(law, c.xyz.data(), c.r.data(), c.i, c.nbr.data(), c.begin, c.end, out);
@@ -648,24 +641,53 @@ TEST_P(CohesionKernel, MatchesSerialSumOfPairForces) {
         largest = largest.cwiseMax(term.cwiseAbs());
         active_total += term != Vec3::Zero() ? 1 : 0;
       }
+      // The kernel adds its terms one by one in list order, as the reference does: the same
+      // bits on every instruction set.
       const Vec3 got = run_cohesion(law, c);
-      for (int k = 0; k < 3; ++k) {
-        // The kernel adds in 8 lanes and a pairwise tree, the reference serially: the two
-        // differ by rounding, a few ulps of the largest term for these list lengths.
-        EXPECT_NEAR(got[k], serial[k], 1e-13 * largest[k])
-            << "component " << k << ", " << partners << " partners, seed " << seed;
-      }
-      // In the kernel's own lane order the sum is exact to the bit, on every instruction set.
-      const Vec3 lane_order = cohesion_lane_order_sum(law, c);
       for (int k = 0; k < 3; ++k)
-        EXPECT_EQ(bits_of(got[k]), bits_of(lane_order[k]))
+        EXPECT_EQ(bits_of(got[k]), bits_of(serial[k]))
             << "component " << k << ", " << partners << " partners, seed " << seed << ": kernel " << got[k]
-            << ", lane-order sum " << lane_order[k] << ", " << ulps_between(got[k], lane_order[k]) << " ulp apart";
+            << ", serial sum " << serial[k] << ", " << ulps_between(got[k], serial[k]) << " ulp apart";
       if (partners == 0) {
         EXPECT_EQ(got, kZero);
       }
     }
   EXPECT_GT(active_total, 1000);  // the ranges above were mostly inside (ΣR, rc)
+}
+
+TEST_P(CohesionKernel, PairTermsAreThePerSphereTermsAndTheirNegatives) {
+  // The one-thread path evaluates each half-list pair once and gives sphere j the negative;
+  // the several-thread path sums each sphere's own terms. Both must see the same bits.
+  kernels::CohesionParams law;
+  law.epsilon = 5e-18;
+  law.cutoff_factor = GetParam().cutoff_factor;
+  law.force_shifted = GetParam().force_shifted;
+  int active = 0;
+  for (std::uint64_t seed = 1; seed <= 5; ++seed) {
+    const CohesionCase c = make_cohesion_case(300, law.cutoff_factor, PartnerPlacement::mixed, 7000 + seed);
+    std::vector<std::uint32_t> forward, backward;
+    for (std::uint32_t q = c.begin; q < c.end; ++q) {
+      forward.insert(forward.end(), {c.i, c.nbr[q]});
+      backward.insert(backward.end(), {c.nbr[q], c.i});
+    }
+    const std::size_t np = c.end - c.begin;
+    std::vector<double> fx(np), fy(np), fz(np), bx(np), by(np), bz(np);
+    kernels::cohesion_pair_terms(law, c.xyz.data(), c.r.data(), forward.data(), np, fx.data(), fy.data(), fz.data());
+    kernels::cohesion_pair_terms(law, c.xyz.data(), c.r.data(), backward.data(), np, bx.data(), by.data(), bz.data());
+    // Values against the reference (out of range it returns +0 where the kernel's 0·d may
+    // be −0), bits between the two directions.
+    for (std::size_t q = 0; q < np; ++q) {
+      const Vec3 want = cohesion_term(law, c, c.nbr[c.begin + q]);
+      active += want != Vec3::Zero() ? 1 : 0;
+      EXPECT_EQ(fx[q], want.x()) << "pair " << q << ", seed " << seed;
+      EXPECT_EQ(fy[q], want.y()) << "pair " << q << ", seed " << seed;
+      EXPECT_EQ(fz[q], want.z()) << "pair " << q << ", seed " << seed;
+      EXPECT_EQ(bits_of(bx[q]), bits_of(-fx[q])) << "pair " << q << ", seed " << seed;
+      EXPECT_EQ(bits_of(by[q]), bits_of(-fy[q])) << "pair " << q << ", seed " << seed;
+      EXPECT_EQ(bits_of(bz[q]), bits_of(-fz[q])) << "pair " << q << ", seed " << seed;
+    }
+  }
+  EXPECT_GT(active, 500);
 }
 
 TEST_P(CohesionKernel, PartnersInsideContactOrBeyondTheCutoffContributeNothing) {

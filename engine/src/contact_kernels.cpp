@@ -78,20 +78,35 @@ template <bool Tangential, bool Restitution>
   for (std::size_t q = 0; q < count; ++q) contact_lane<Tangential, Restitution>(law, b, q);
 }
 
-// Two passes per chunk of neighbours: the pair terms into a buffer (a plain loop the
-// compiler vectorises, gathering xj), then a sum in 8 fixed lanes. A vector reduction
-// would be faster to write but its order would follow the instruction set.
+// F(r)/r of eq. 10 for a pair at squared distance r2 with radii summing to sum_r; 0 outside
+// Ri + Rj < r < rc. Symmetric in the pair, so both spheres of a pair get the same value.
+template <bool Shifted>
+[[gnu::always_inline]] inline double cohesion_f_over_r(const CohesionParams& law, double r2, double sum_r) {
+  const double rc = law.cutoff_factor * sum_r;
+  const bool in_range = (r2 > sum_r * sum_r) & (r2 < rc * rc);
+  const double sigma = lj_sigma_factor() * sum_r;
+  const double safe_r2 = in_range ? r2 : sum_r * sum_r;
+  double f_over_r;
+  if constexpr (Shifted) {
+    const double dist = std::sqrt(safe_r2);
+    f_over_r = (lj_force(law.epsilon, sigma, dist) - lj_force(law.epsilon, sigma, rc)) / dist;
+  } else {
+    f_over_r = lj_force_over_r(law.epsilon, sigma * sigma, safe_r2);
+  }
+  return in_range ? f_over_r : 0.0;
+}
+
+// Per chunk of neighbours: the pair terms into a buffer (a plain loop the compiler
+// vectorises, gathering xj), then summed one by one in list order, the order in which the
+// one-thread path scatters the same terms (see cohesion_pair_terms).
 template <bool Shifted>
 [[gnu::always_inline]] inline void cohesion_lanes(const CohesionParams& law, const double* xyz, const double* r,
                                                   std::uint32_t i, const std::uint32_t* nbr, std::uint32_t begin,
                                                   std::uint32_t end, double out[3]) {
-  constexpr std::uint32_t kLanes = 8, kChunk = 256;
+  constexpr std::uint32_t kChunk = 256;
   alignas(64) double gx[kChunk], gy[kChunk], gz[kChunk];
-  alignas(64) double ax[kLanes] = {}, ay[kLanes] = {}, az[kLanes] = {};
   const double xi = xyz[3 * i], yi = xyz[3 * i + 1], zi = xyz[3 * i + 2], ri = r[i];
-  const double sigma_factor = lj_sigma_factor();
-  const double cut = law.cutoff_factor;
-  const double eps = law.epsilon;
+  double sx = 0.0, sy = 0.0, sz = 0.0;
   for (std::uint32_t q0 = begin; q0 < end; q0 += kChunk) {
     const std::uint32_t count = std::min(kChunk, end - q0);
     const std::uint32_t* partner = nbr + q0;
@@ -99,36 +114,35 @@ template <bool Shifted>
     for (std::uint32_t q = 0; q < count; ++q) {
       const std::uint32_t j = partner[q];
       const double dx = xi - xyz[3 * j], dy = yi - xyz[3 * j + 1], dz = zi - xyz[3 * j + 2];
-      const double r2 = dx * dx + dy * dy + dz * dz;
-      const double sum_r = ri + r[j];
-      const double rc = cut * sum_r;
-      const bool in_range = (r2 > sum_r * sum_r) & (r2 < rc * rc);
-      const double sigma = sigma_factor * sum_r;
-      const double safe_r2 = in_range ? r2 : sum_r * sum_r;
-      double f_over_r;
-      if constexpr (Shifted) {
-        const double dist = std::sqrt(safe_r2);
-        f_over_r = (lj_force(eps, sigma, dist) - lj_force(eps, sigma, rc)) / dist;
-      } else {
-        f_over_r = lj_force_over_r(eps, sigma * sigma, safe_r2);
-      }
-      f_over_r = in_range ? f_over_r : 0.0;
+      const double f_over_r = cohesion_f_over_r<Shifted>(law, dx * dx + dy * dy + dz * dz, ri + r[j]);
       gx[q] = f_over_r * dx;
       gy[q] = f_over_r * dy;
       gz[q] = f_over_r * dz;
     }
-    const std::uint32_t padded = (count + kLanes - 1) / kLanes * kLanes;
-    for (std::uint32_t q = count; q < padded; ++q) gx[q] = gy[q] = gz[q] = 0.0;
-    for (std::uint32_t q = 0; q < padded; q += kLanes)
-      for (std::uint32_t l = 0; l < kLanes; ++l) {
-        ax[l] += gx[q + l];
-        ay[l] += gy[q + l];
-        az[l] += gz[q + l];
-      }
+    for (std::uint32_t q = 0; q < count; ++q) {
+      sx += gx[q];
+      sy += gy[q];
+      sz += gz[q];
+    }
   }
-  out[0] = ((ax[0] + ax[1]) + (ax[2] + ax[3])) + ((ax[4] + ax[5]) + (ax[6] + ax[7]));
-  out[1] = ((ay[0] + ay[1]) + (ay[2] + ay[3])) + ((ay[4] + ay[5]) + (ay[6] + ay[7]));
-  out[2] = ((az[0] + az[1]) + (az[2] + az[3])) + ((az[4] + az[5]) + (az[6] + az[7]));
+  out[0] = sx;
+  out[1] = sy;
+  out[2] = sz;
+}
+
+template <bool Shifted>
+[[gnu::always_inline]] inline void cohesion_pairs(const CohesionParams& law, const double* xyz, const double* r,
+                                                  const std::uint32_t* ij, std::size_t count, double* gx, double* gy,
+                                                  double* gz) {
+#pragma omp simd
+  for (std::size_t q = 0; q < count; ++q) {
+    const std::uint32_t i = ij[2 * q], j = ij[2 * q + 1];
+    const double dx = xyz[3 * i] - xyz[3 * j], dy = xyz[3 * i + 1] - xyz[3 * j + 1], dz = xyz[3 * i + 2] - xyz[3 * j + 2];
+    const double f_over_r = cohesion_f_over_r<Shifted>(law, dx * dx + dy * dy + dz * dz, r[i] + r[j]);
+    gx[q] = f_over_r * dx;
+    gy[q] = f_over_r * dy;
+    gz[q] = f_over_r * dz;
+  }
 }
 
 }  // namespace
@@ -149,6 +163,13 @@ void accumulate_cohesion(const CohesionParams& law, const double* xyz, const dou
                          const std::uint32_t* nbr, std::uint32_t begin, std::uint32_t end, double out[3]) {
   if (law.force_shifted) cohesion_lanes<true>(law, xyz, r, i, nbr, begin, end, out);
   else cohesion_lanes<false>(law, xyz, r, i, nbr, begin, end, out);
+}
+
+GRANPACK_VECTOR_CLONES
+void cohesion_pair_terms(const CohesionParams& law, const double* xyz, const double* r, const std::uint32_t* ij,
+                         std::size_t count, double* gx, double* gy, double* gz) {
+  if (law.force_shifted) cohesion_pairs<true>(law, xyz, r, ij, count, gx, gy, gz);
+  else cohesion_pairs<false>(law, xyz, r, ij, count, gx, gy, gz);
 }
 
 }  // namespace granpack::kernels

@@ -45,8 +45,9 @@ void evaluate_contacts(const ContactLawParams& law, ContactBatch& b, std::size_t
 
 // The LJ cohesion of eq. 10 on sphere i from its listed neighbours nbr[begin, end): the sum
 // of F(r)/r · (xi − xj) over the pairs with Ri + Rj < r < rc. xyz holds the positions as
-// x0 y0 z0 x1 ... Lanes of 8 neighbours are summed separately and then in a fixed order,
-// so the sum does not depend on the vector width.
+// x0 y0 z0 x1 ... The terms are summed one by one in list order (from 0.0), so the sum
+// depends neither on the vector width nor on the path: scattering cohesion_pair_terms over
+// a half list in entry order adds the same terms to each sphere in the same order.
 struct CohesionParams {
   double epsilon = 0;
   double cutoff_factor = 3;  // rc = cutoff_factor (Ri + Rj)
@@ -54,5 +55,10 @@ struct CohesionParams {
 };
 void accumulate_cohesion(const CohesionParams& law, const double* xyz, const double* r, std::uint32_t i,
                          const std::uint32_t* nbr, std::uint32_t begin, std::uint32_t end, double out[3]);
+
+// The LJ force on sphere i of each listed pair (i, j) = (ij[2q], ij[2q+1]), q < count:
+// F(r)/r · (xi − xj) into (gx, gy, gz)[q]; sphere j gets its negative, bit for bit.
+void cohesion_pair_terms(const CohesionParams& law, const double* xyz, const double* r, const std::uint32_t* ij,
+                         std::size_t count, double* gx, double* gy, double* gz);
 
 }  // namespace granpack::kernels

@@ -326,6 +326,7 @@ class SimulationImpl {
   // Per sphere, its cohesion partners (both directions of each half-list pair), in entry
   // order: each sphere sums its own LJ force, so no pair force is stored or gathered.
   std::vector<std::uint32_t> cohesion_start, cohesion_partner;
+  Vec3List cohesion_sum;  // one thread: per sphere, the LJ force summed over its pairs
 
   // Per sphere, the entries of `pairs` (anything with .i and .j) it takes part in, in entry
   // order: start[i]..start[i+1] in `of`, each as (entry << 1) | (sphere is j).
@@ -346,7 +347,9 @@ class SimulationImpl {
     }
   }
 
+  // Only the gathering (several-thread) path needs the per-entry records and incidences.
   void build_incidence() {
+    if (thread_count() == 1) return;
     const std::size_t n = x.size();
     incidence(n, contacts, contact_start, contact_of);
     incidence(n, cohesion, cohesion_start, cohesion_partner);
@@ -387,10 +390,10 @@ class SimulationImpl {
 
   // Entry k takes the next lane, which is kept only if it touches; an entry that does not
   // touch has no force and loses its tangential spring (the pair separated).
-  static void admit(bool touch, bool tangential, Vec3& history, PairForce& pf, std::uint32_t k,
+  static void admit(bool touch, bool tangential, Vec3& history, PairForce* pf, std::uint32_t k,
                     std::uint32_t* lane_entry, std::size_t& count) {
     if (tangential) history *= touch ? 1.0 : 0.0;
-    clear(pf);
+    if (pf) clear(*pf);
     lane_entry[count] = k;
     count += touch ? 1 : 0;
   }
@@ -428,134 +431,305 @@ class SimulationImpl {
   static constexpr std::int64_t kPrefetchDistance = 16;  // contact entries
   static constexpr std::int64_t kPrefetchFrom = 50000;   // spheres
 
-  void compute_forces(bool advance) {
-    const std::int64_t n = static_cast<std::int64_t>(x.size());
-    const std::int64_t nc = static_cast<std::int64_t>(contacts.size());
-    const std::int64_t nw = static_cast<std::int64_t>(walls.size());
-    const std::int64_t batch = static_cast<std::int64_t>(kernels::kBatch);
-    const bool prefetch = n >= kPrefetchFrom;
-    const int threads = thread_count();
-    const kernels::ContactLawParams law = contact_law_params(advance);
+  // Raw pointers for the force loops: the compiler cannot prove that stores through them
+  // leave the vectors' own pointers alone, and would reload those for every entry.
+  struct StateView {
+    const double *X, *V, *W, *R, *IR, *M;
+    ContactEntry* C;
+    WallEntry* WE;
+    std::int64_t n, nc, nw;
+    bool prefetch;
+  };
+  StateView view() {
+    return {x.data()->data(), v.data()->data(), w.data()->data(), r.data(), inv_r.data(), m.data(),
+            contacts.data(), walls.data(), static_cast<std::int64_t>(x.size()),
+            static_cast<std::int64_t>(contacts.size()), static_cast<std::int64_t>(walls.size()),
+            static_cast<std::int64_t>(x.size()) >= kPrefetchFrom};
+  }
+
+  // Contact entries [k0, k1) into the batch's lanes. First which entries touch, branch-free
+  // (about half do, in no predictable order, so a branch would mispredict about every other
+  // entry); entries that do not touch get no force (`cleared`, when given, is zeroed) and
+  // lose their history. Then only the touching ones are loaded. Returns the lane count.
+  std::size_t load_contacts(const StateView& s, std::int64_t k0, std::int64_t k1, kernels::ContactBatch& b,
+                            std::uint32_t* lane_entry, PairForce* cleared) const {
+    const double *X = s.X, *V = s.V, *W = s.W, *R = s.R, *IR = s.IR, *M = s.M;
+    ContactEntry* C = s.C;
+    std::size_t count = 0;
+    for (std::int64_t k = k0; k < k1; ++k) {
+      ContactEntry& e = C[k];
+      const std::size_t i = e.i, j = e.j;
+      // Partners are near in space but not always in memory: ask for a later entry's
+      // partner ahead (no hardware prefetcher follows an index).
+      if (s.prefetch && k + kPrefetchDistance < s.nc) {
+        const std::size_t jp = C[k + kPrefetchDistance].j;
+        __builtin_prefetch(X + 3 * jp);
+        __builtin_prefetch(V + 3 * jp);
+        if (tangential) __builtin_prefetch(W + 3 * jp);
+      }
+      const double dx = X[3 * i] - X[3 * j], dy = X[3 * i + 1] - X[3 * j + 1], dz = X[3 * i + 2] - X[3 * j + 2];
+      const double sum_r = R[i] + R[j];
+      const bool touch = dx * dx + dy * dy + dz * dz < sum_r * sum_r;
+      admit(touch, tangential, e.history, cleared ? cleared + k : nullptr, static_cast<std::uint32_t>(k), lane_entry,
+            count);
+    }
     const bool restitution = cc.constant_restitution;
+    for (std::size_t q = 0; q < count; ++q) {
+      const ContactEntry& e = C[lane_entry[q]];
+      const std::size_t i = e.i, j = e.j;
+      b.dx[q] = X[3 * i] - X[3 * j];
+      b.dy[q] = X[3 * i + 1] - X[3 * j + 1];
+      b.dz[q] = X[3 * i + 2] - X[3 * j + 2];
+      b.sum_r[q] = R[i] + R[j];
+      b.inv_r_min[q] = std::max(IR[i], IR[j]);
+      b.sqrt_rbar[q] = e.sqrt_rbar;
+      if (restitution) b.mbar[q] = M[i] * M[j] / (M[i] + M[j]);
+      b.vx[q] = V[3 * i] - V[3 * j];
+      b.vy[q] = V[3 * i + 1] - V[3 * j + 1];
+      b.vz[q] = V[3 * i + 2] - V[3 * j + 2];
+      if (tangential) {
+        b.wx[q] = R[i] * W[3 * i] + R[j] * W[3 * j];
+        b.wy[q] = R[i] * W[3 * i + 1] + R[j] * W[3 * j + 1];
+        b.wz[q] = R[i] * W[3 * i + 2] + R[j] * W[3 * j + 2];
+        b.hx[q] = e.history.x();
+        b.hy[q] = e.history.y();
+        b.hz[q] = e.history.z();
+      }
+    }
+    return count;
+  }
+
+  // Wall entries [k0, k1) into the lanes, through the same law: a wall is a sphere of
+  // infinite radius and mass.
+  std::size_t load_walls(const StateView& s, std::int64_t k0, std::int64_t k1, kernels::ContactBatch& b,
+                         std::uint32_t* lane_entry, PairForce* cleared) const {
+    const double *V = s.V, *W = s.W, *R = s.R, *IR = s.IR, *M = s.M;
+    WallEntry* WE = s.WE;
+    std::size_t count = 0;
+    for (std::int64_t k = k0; k < k1; ++k) {
+      WallEntry& e = WE[k];
+      const std::size_t i = e.i;
+      const std::uint32_t axis = e.wall / 2;
+      const double gap = wall_gap(e);
+      const bool touch = gap < R[i];
+      // d = gap · n̂; n̂ points into the box: up the axis from the wall at 0, down from the other.
+      const double signed_gap = e.wall % 2 == 0 ? gap : -gap;
+      b.dx[count] = axis == 0 ? signed_gap : 0.0;
+      b.dy[count] = axis == 1 ? signed_gap : 0.0;
+      b.dz[count] = axis == 2 ? signed_gap : 0.0;
+      b.sum_r[count] = R[i];
+      b.inv_r_min[count] = IR[i];
+      b.sqrt_rbar[count] = std::sqrt(R[i]);
+      b.mbar[count] = M[i];
+      b.vx[count] = V[3 * i];
+      b.vy[count] = V[3 * i + 1];
+      b.vz[count] = V[3 * i + 2];
+      if (tangential) {
+        b.wx[count] = R[i] * W[3 * i];
+        b.wy[count] = R[i] * W[3 * i + 1];
+        b.wz[count] = R[i] * W[3 * i + 2];
+        b.hx[count] = e.history.x();
+        b.hy[count] = e.history.y();
+        b.hz[count] = e.history.z();
+      }
+      admit(touch, tangential, e.history, cleared ? cleared + k : nullptr, static_cast<std::uint32_t>(k), lane_entry,
+            count);
+    }
+    return count;
+  }
+
+  kernels::CohesionParams cohesion_params() const {
     kernels::CohesionParams lj;
     lj.epsilon = scene.cohesion.epsilon;
     lj.cutoff_factor = cutoff_factor;
     lj.force_shifted = scene.cohesion.force_shifted;
+    return lj;
+  }
+
+  // Sphere i's forces once its sums are in: torque from the summed arms, rolling resistance
+  // from the summed |F_n|.
+  void finish_sphere(std::size_t i, const Vec3& force, const Vec3& arms, double fn_sum) {
+    f[i] = force;
+    t[i] = -r[i] * arms;
+    roll[i] = rolling ? rolling_resistance_torque(cc.mu_r, r[i], fn_sum) : 0.0;
+  }
+
+  // Forces at t_n. Every sphere's sums run over the same terms in the same order on either
+  // path, so the results do not depend on the thread count: gravity, then its contact
+  // entries in entry order, then its wall entries, then its cohesion sum (from 0, over its
+  // cohesion pairs in entry order).
+  void compute_forces(bool advance) {
+    if (thread_count() > 1) compute_forces_gathered(advance);
+    else compute_forces_scattered(advance);
+  }
+
+  // One thread: each contact's result goes straight onto its two spheres (Newton's third
+  // law), and each cohesion pair is evaluated once. Pairs come grouped by their owner i, so
+  // the owner's sums are kept in registers while its block runs.
+  void compute_forces_scattered(bool advance) {
+    const StateView s = view();
+    const kernels::ContactLawParams law = contact_law_params(advance);
+    const std::int64_t batch = static_cast<std::int64_t>(kernels::kBatch);
+    double* F = f.data()->data();
+    double* T = t.data()->data();
+    double* FN = roll.data();
+    for (std::int64_t i = 0; i < s.n; ++i) {
+      f[i] = m[i] * scene.gravity;
+      t[i].setZero();
+      roll[i] = 0.0;
+    }
+    double worst = 0;
+    std::int64_t touching_pairs = 0, touching_walls = 0;
+    kernels::ContactBatch b;
+    std::uint32_t lane_entry[kernels::kBatch];
+    for (std::int64_t k0 = 0; k0 < s.nc; k0 += batch) {
+      const std::size_t count = load_contacts(s, k0, std::min(s.nc, k0 + batch), b, lane_entry, nullptr);
+      kernels::evaluate_contacts(law, b, count);
+      for (std::size_t q = 0; q < count; ++q) {
+        ContactEntry& e = s.C[lane_entry[q]];
+        const std::size_t i = e.i, j = e.j;
+        F[3 * i] += b.fx[q];
+        F[3 * i + 1] += b.fy[q];
+        F[3 * i + 2] += b.fz[q];
+        F[3 * j] -= b.fx[q];
+        F[3 * j + 1] -= b.fy[q];
+        F[3 * j + 2] -= b.fz[q];
+        FN[i] += b.fn[q];
+        FN[j] += b.fn[q];
+        if (tangential) {
+          T[3 * i] += b.ax[q];
+          T[3 * i + 1] += b.ay[q];
+          T[3 * i + 2] += b.az[q];
+          T[3 * j] += b.ax[q];
+          T[3 * j + 1] += b.ay[q];
+          T[3 * j + 2] += b.az[q];
+          double* h = e.history.data();
+          h[0] = b.hx[q];
+          h[1] = b.hy[q];
+          h[2] = b.hz[q];
+        }
+        worst = std::max(worst, b.overlap_ratio[q]);
+      }
+      touching_pairs += static_cast<std::int64_t>(count);
+    }
+    for (std::int64_t k0 = 0; k0 < s.nw; k0 += batch) {
+      const std::size_t count = load_walls(s, k0, std::min(s.nw, k0 + batch), b, lane_entry, nullptr);
+      kernels::evaluate_contacts(law, b, count);
+      for (std::size_t q = 0; q < count; ++q) {
+        WallEntry& e = s.WE[lane_entry[q]];
+        const std::size_t i = e.i;
+        F[3 * i] += b.fx[q];
+        F[3 * i + 1] += b.fy[q];
+        F[3 * i + 2] += b.fz[q];
+        FN[i] += b.fn[q];
+        if (tangential) {
+          T[3 * i] += b.ax[q];
+          T[3 * i + 1] += b.ay[q];
+          T[3 * i + 2] += b.az[q];
+          double* h = e.history.data();
+          h[0] = b.hx[q];
+          h[1] = b.hy[q];
+          h[2] = b.hz[q];
+        }
+        worst = std::max(worst, b.overlap_ratio[q]);
+      }
+      touching_walls += static_cast<std::int64_t>(count);
+    }
+    if (cohesive) scatter_cohesion(s);
+    const double* FC = cohesive ? cohesion_sum.data()->data() : nullptr;
+    for (std::int64_t i = 0; i < s.n; ++i) {
+      Vec3 fi = f[i];
+      if (cohesive) fi += Vec3(FC[3 * i], FC[3 * i + 1], FC[3 * i + 2]);
+      finish_sphere(static_cast<std::size_t>(i), fi, t[i], roll[i]);
+    }
+    max_overlap = worst;
+    touching = static_cast<std::size_t>(touching_pairs);
+    wall_touching = static_cast<std::size_t>(touching_walls);
+  }
+
+  // LJ sums per sphere over the half list, each pair's term computed once and added to
+  // sphere i and taken from sphere j, in entry order.
+  void scatter_cohesion(const StateView& s) {
+    constexpr std::size_t kChunk = 256;
+    alignas(64) double gx[kChunk], gy[kChunk], gz[kChunk];
+    const kernels::CohesionParams lj = cohesion_params();
+    cohesion_sum.assign(x.size(), Vec3::Zero());
+    double* FC = cohesion_sum.data()->data();
+    static_assert(sizeof(PairIndex) == 2 * sizeof(std::uint32_t));
+    const std::uint32_t* ij = reinterpret_cast<const std::uint32_t*>(cohesion.data());
+    const std::size_t np = cohesion.size();
+    std::size_t owner = np == 0 ? 0 : ij[0];
+    double sx = FC[3 * owner], sy = FC[3 * owner + 1], sz = FC[3 * owner + 2];
+    for (std::size_t k0 = 0; k0 < np; k0 += kChunk) {
+      const std::size_t count = std::min(kChunk, np - k0);
+      kernels::cohesion_pair_terms(lj, s.X, s.R, ij + 2 * k0, count, gx, gy, gz);
+      for (std::size_t q = 0; q < count; ++q) {
+        const std::size_t i = ij[2 * (k0 + q)], j = ij[2 * (k0 + q) + 1];
+        if (i != owner) {
+          FC[3 * owner] = sx;
+          FC[3 * owner + 1] = sy;
+          FC[3 * owner + 2] = sz;
+          owner = i;
+          sx = FC[3 * i];
+          sy = FC[3 * i + 1];
+          sz = FC[3 * i + 2];
+        }
+        sx += gx[q];
+        sy += gy[q];
+        sz += gz[q];
+        FC[3 * j] -= gx[q];
+        FC[3 * j + 1] -= gy[q];
+        FC[3 * j + 2] -= gz[q];
+      }
+    }
+    if (np > 0) {
+      FC[3 * owner] = sx;
+      FC[3 * owner + 1] = sy;
+      FC[3 * owner + 2] = sz;
+    }
+  }
+
+  // Several threads: pair forces are computed independently (in parallel) into per-entry
+  // records, then each sphere gathers its entries in entry order and sums its own cohesion
+  // over its both-ways partner list.
+  void compute_forces_gathered(bool advance) {
+    const StateView s = view();
+    const std::int64_t batch = static_cast<std::int64_t>(kernels::kBatch);
+    const int threads = thread_count();
+    const kernels::ContactLawParams law = contact_law_params(advance);
+    const kernels::CohesionParams lj = cohesion_params();
+    const double* X = s.X;
+    const double* R = s.R;
+    PairForce* PF = pair_force.data();
+    PairForce* WF = wall_force.data();
     double worst = 0;
     std::int64_t touching_pairs = 0, touching_walls = 0;
 
-    // Raw pointers: the compiler cannot prove that the stores below leave the vectors'
-    // own pointers alone, and would reload them for every entry.
-    const double* X = x.data()->data();
-    const double* V = v.data()->data();
-    const double* W = w.data()->data();
-    const double* R = r.data();
-    const double* IR = inv_r.data();
-    const double* M = m.data();
-    ContactEntry* C = contacts.data();
-    WallEntry* WE = walls.data();
-    PairForce* PF = pair_force.data();
-    PairForce* WF = wall_force.data();
-
-#pragma omp parallel num_threads(threads) if (threads > 1)
+#pragma omp parallel num_threads(threads)
     {
       kernels::ContactBatch b;
       std::uint32_t lane_entry[kernels::kBatch];
-      // Contacts in chunks of one batch. First which entries touch, branch-free (about half
-      // do, in no predictable order, so a branch would mispredict about every other entry);
-      // entries that do not touch get no force and lose their history. Then only the
-      // touching ones are loaded into the lanes.
 #pragma omp for schedule(static) reduction(max : worst) reduction(+ : touching_pairs) nowait
-      for (std::int64_t k0 = 0; k0 < nc; k0 += batch) {
-        const std::int64_t k1 = std::min(nc, k0 + batch);
-        std::size_t count = 0;
-        for (std::int64_t k = k0; k < k1; ++k) {
-          ContactEntry& e = C[k];
-          const std::size_t i = e.i, j = e.j;
-          // Partners are near in space but not always in memory: ask for a later entry's
-          // partner ahead (no hardware prefetcher follows an index).
-          if (prefetch && k + kPrefetchDistance < nc) {
-            const std::size_t jp = C[k + kPrefetchDistance].j;
-            __builtin_prefetch(X + 3 * jp);
-            __builtin_prefetch(V + 3 * jp);
-            if (tangential) __builtin_prefetch(W + 3 * jp);
-          }
-          const double dx = X[3 * i] - X[3 * j], dy = X[3 * i + 1] - X[3 * j + 1], dz = X[3 * i + 2] - X[3 * j + 2];
-          const double sum_r = R[i] + R[j];
-          const bool touch = dx * dx + dy * dy + dz * dz < sum_r * sum_r;
-          admit(touch, tangential, e.history, PF[k], static_cast<std::uint32_t>(k), lane_entry, count);
-        }
-        for (std::size_t q = 0; q < count; ++q) {
-          const ContactEntry& e = C[lane_entry[q]];
-          const std::size_t i = e.i, j = e.j;
-          b.dx[q] = X[3 * i] - X[3 * j];
-          b.dy[q] = X[3 * i + 1] - X[3 * j + 1];
-          b.dz[q] = X[3 * i + 2] - X[3 * j + 2];
-          b.sum_r[q] = R[i] + R[j];
-          b.inv_r_min[q] = std::max(IR[i], IR[j]);
-          b.sqrt_rbar[q] = e.sqrt_rbar;
-          if (restitution) b.mbar[q] = M[i] * M[j] / (M[i] + M[j]);
-          b.vx[q] = V[3 * i] - V[3 * j];
-          b.vy[q] = V[3 * i + 1] - V[3 * j + 1];
-          b.vz[q] = V[3 * i + 2] - V[3 * j + 2];
-          if (tangential) {
-            b.wx[q] = R[i] * W[3 * i] + R[j] * W[3 * j];
-            b.wy[q] = R[i] * W[3 * i + 1] + R[j] * W[3 * j + 1];
-            b.wz[q] = R[i] * W[3 * i + 2] + R[j] * W[3 * j + 2];
-            b.hx[q] = e.history.x();
-            b.hy[q] = e.history.y();
-            b.hz[q] = e.history.z();
-          }
-        }
+      for (std::int64_t k0 = 0; k0 < s.nc; k0 += batch) {
+        const std::size_t count = load_contacts(s, k0, std::min(s.nc, k0 + batch), b, lane_entry, PF);
         kernels::evaluate_contacts(law, b, count);
-        worst = std::max(worst, store_batch(b, lane_entry, count, C, PF, tangential));
+        worst = std::max(worst, store_batch(b, lane_entry, count, s.C, PF, tangential));
         touching_pairs += static_cast<std::int64_t>(count);
       }
-      // Walls through the same law: a wall is a sphere of infinite radius and mass.
 #pragma omp for schedule(static) reduction(max : worst) reduction(+ : touching_walls) nowait
-      for (std::int64_t k0 = 0; k0 < nw; k0 += batch) {
-        const std::int64_t k1 = std::min(nw, k0 + batch);
-        std::size_t count = 0;
-        for (std::int64_t k = k0; k < k1; ++k) {
-          WallEntry& e = WE[k];
-          const std::size_t i = e.i;
-          const std::uint32_t axis = e.wall / 2;
-          const double gap = wall_gap(e);
-          const bool touch = gap < R[i];
-          // d = gap · n̂; n̂ points into the box: up the axis from the wall at 0, down from the other.
-          const double signed_gap = e.wall % 2 == 0 ? gap : -gap;
-          b.dx[count] = axis == 0 ? signed_gap : 0.0;
-          b.dy[count] = axis == 1 ? signed_gap : 0.0;
-          b.dz[count] = axis == 2 ? signed_gap : 0.0;
-          b.sum_r[count] = R[i];
-          b.inv_r_min[count] = IR[i];
-          b.sqrt_rbar[count] = std::sqrt(R[i]);
-          b.mbar[count] = M[i];
-          b.vx[count] = V[3 * i];
-          b.vy[count] = V[3 * i + 1];
-          b.vz[count] = V[3 * i + 2];
-          if (tangential) {
-            b.wx[count] = R[i] * W[3 * i];
-            b.wy[count] = R[i] * W[3 * i + 1];
-            b.wz[count] = R[i] * W[3 * i + 2];
-            b.hx[count] = e.history.x();
-            b.hy[count] = e.history.y();
-            b.hz[count] = e.history.z();
-          }
-          admit(touch, tangential, e.history, WF[k], static_cast<std::uint32_t>(k), lane_entry, count);
-        }
+      for (std::int64_t k0 = 0; k0 < s.nw; k0 += batch) {
+        const std::size_t count = load_walls(s, k0, std::min(s.nw, k0 + batch), b, lane_entry, WF);
         kernels::evaluate_contacts(law, b, count);
-        worst = std::max(worst, store_batch(b, lane_entry, count, WE, WF, tangential));
+        worst = std::max(worst, store_batch(b, lane_entry, count, s.WE, WF, tangential));
         touching_walls += static_cast<std::int64_t>(count);
       }
 #pragma omp barrier
-      // Gather: each sphere sums its entries in entry order, then its own cohesion.
 #pragma omp for schedule(static)
-      for (std::int64_t i = 0; i < n; ++i) {
+      for (std::int64_t i = 0; i < s.n; ++i) {
         Vec3 fi = m[i] * scene.gravity;
         Vec3 arms = Vec3::Zero();
         double fn_sum = 0;
-        if (prefetch && i + 4 < n)
+        if (s.prefetch && i + 4 < s.n)
           for (std::uint32_t q = contact_start[i + 4]; q < contact_start[i + 5]; ++q)
             __builtin_prefetch(PF + (contact_of[q] >> 1));
         for (std::uint32_t q = contact_start[i]; q < contact_start[i + 1]; ++q) {
@@ -566,9 +740,9 @@ class SimulationImpl {
           fn_sum += pf.fn;
         }
         for (std::uint32_t q = wall_start[i]; q < wall_start[i + 1]; ++q) {
-          fi += wall_force[q].force;
-          arms += wall_force[q].arm;
-          fn_sum += wall_force[q].fn;
+          fi += WF[q].force;
+          arms += WF[q].arm;
+          fn_sum += WF[q].fn;
         }
         if (cohesive) {
           double fc[3];
@@ -576,9 +750,7 @@ class SimulationImpl {
                                        cohesion_start[i], cohesion_start[i + 1], fc);
           fi += Vec3(fc[0], fc[1], fc[2]);
         }
-        f[i] = fi;
-        t[i] = -r[i] * arms;
-        roll[i] = rolling ? rolling_resistance_torque(cc.mu_r, r[i], fn_sum) : 0.0;
+        finish_sphere(static_cast<std::size_t>(i), fi, arms, fn_sum);
       }
     }
     max_overlap = worst;
