@@ -96,11 +96,11 @@ void BM_HalfListBuild(benchmark::State& state) {
   const Packing& p = settled_bed();
   const Scene s = bed_scene();
   CellGrid grid;
-  std::vector<PairIndex> out;
+  HalfList out;
   const double factor = static_cast<double>(state.range(0)) / 2.0;
   for (auto _ : state) {
     build_half_list(p.position, p.radius, s.box, factor, s.skin, grid, out);
-    benchmark::DoNotOptimize(out.data());
+    benchmark::DoNotOptimize(out.partner.data());
   }
   state.counters["us_per_particle"] = benchmark::Counter(
       static_cast<double>(state.iterations()) * p.size() * 1e-6, benchmark::Counter::kIsRate | benchmark::Counter::kInvert);

@@ -656,7 +656,7 @@ TEST_P(CohesionKernel, MatchesSerialSumOfPairForces) {
 }
 
 TEST_P(CohesionKernel, PairTermsAreThePerSphereTermsAndTheirNegatives) {
-  // The one-thread path evaluates each half-list pair once and gives sphere j the negative;
+  // The one-thread path evaluates each half-list pair once and gives the partner the negative;
   // the several-thread path sums each sphere's own terms. Both must see the same bits.
   kernels::CohesionParams law;
   law.epsilon = 5e-18;
@@ -665,15 +665,13 @@ TEST_P(CohesionKernel, PairTermsAreThePerSphereTermsAndTheirNegatives) {
   int active = 0;
   for (std::uint64_t seed = 1; seed <= 5; ++seed) {
     const CohesionCase c = make_cohesion_case(300, law.cutoff_factor, PartnerPlacement::mixed, 7000 + seed);
-    std::vector<std::uint32_t> forward, backward;
-    for (std::uint32_t q = c.begin; q < c.end; ++q) {
-      forward.insert(forward.end(), {c.i, c.nbr[q]});
-      backward.insert(backward.end(), {c.nbr[q], c.i});
-    }
-    const std::size_t np = c.end - c.begin;
+    const std::uint32_t np = c.end - c.begin;
     std::vector<double> fx(np), fy(np), fz(np), bx(np), by(np), bz(np);
-    kernels::cohesion_pair_terms(law, c.xyz.data(), c.r.data(), forward.data(), np, fx.data(), fy.data(), fz.data());
-    kernels::cohesion_pair_terms(law, c.xyz.data(), c.r.data(), backward.data(), np, bx.data(), by.data(), bz.data());
+    kernels::cohesion_terms(law, c.xyz.data(), c.r.data(), c.i, c.nbr.data() + c.begin, np, fx.data(), fy.data(),
+                            fz.data());
+    // From each partner's side, i as its only partner.
+    for (std::uint32_t q = 0; q < np; ++q)
+      kernels::cohesion_terms(law, c.xyz.data(), c.r.data(), c.nbr[c.begin + q], &c.i, 1, &bx[q], &by[q], &bz[q]);
     // Values against the reference (out of range it returns +0 where the kernel's 0·d may
     // be −0), bits between the two directions.
     for (std::size_t q = 0; q < np; ++q) {

@@ -46,15 +46,21 @@ TEST(HalfList, MatchesBruteForceForContactAndCohesionCutoffs) {
   const Cloud c = random_cloud(1500, box, 7);
   for (double factor : {1.0, 2.0, 3.0}) {
     CellGrid grid;
-    std::vector<PairIndex> list;
+    HalfList list;
     build_half_list(c.x, c.r, box, factor, 0.5e-6, grid, list);
+    ASSERT_EQ(list.start.size(), c.x.size() + 1);
+    EXPECT_EQ(list.start.front(), 0u);
+    EXPECT_EQ(list.start.back(), list.size());
     std::set<std::pair<std::uint32_t, std::uint32_t>> found;
-    for (const PairIndex& p : list) {
-      // Owned by the larger sphere (ties: the lower index).
-      EXPECT_TRUE(c.r[p.i] > c.r[p.j] || (c.r[p.i] == c.r[p.j] && p.i < p.j));
-      const bool fresh = found.insert({std::min(p.i, p.j), std::max(p.i, p.j)}).second;
-      EXPECT_TRUE(fresh) << "pair listed twice";
-    }
+    for (std::uint32_t i = 0; i < c.x.size(); ++i)
+      for (std::uint32_t k = list.start[i]; k < list.start[i + 1]; ++k) {
+        const std::uint32_t j = list.partner[k];
+        // Owned by the larger sphere (ties: the lower index), partners in index order.
+        EXPECT_TRUE(c.r[i] > c.r[j] || (c.r[i] == c.r[j] && i < j));
+        if (k > list.start[i]) EXPECT_LT(list.partner[k - 1], j);
+        const bool fresh = found.insert({std::min(i, j), std::max(i, j)}).second;
+        EXPECT_TRUE(fresh) << "pair listed twice";
+      }
     EXPECT_EQ(found, brute_force(c, factor, 0.5e-6)) << "factor " << factor;
   }
 }

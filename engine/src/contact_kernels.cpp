@@ -96,29 +96,36 @@ template <bool Shifted>
   return in_range ? f_over_r : 0.0;
 }
 
-// Per chunk of neighbours: the pair terms into a buffer (a plain loop the compiler
-// vectorises, gathering xj), then summed one by one in list order, the order in which the
-// one-thread path scatters the same terms (see cohesion_pair_terms).
+// The terms on sphere i from its partners: a plain loop the compiler vectorises (xi
+// broadcast, xj gathered).
+template <bool Shifted>
+[[gnu::always_inline]] inline void cohesion_terms_on(const CohesionParams& law, const double* xyz, const double* r,
+                                                      std::uint32_t i, const std::uint32_t* partner,
+                                                      std::uint32_t count, double* gx, double* gy, double* gz) {
+  const double xi = xyz[3 * i], yi = xyz[3 * i + 1], zi = xyz[3 * i + 2], ri = r[i];
+#pragma omp simd
+  for (std::uint32_t q = 0; q < count; ++q) {
+    const std::uint32_t j = partner[q];
+    const double dx = xi - xyz[3 * j], dy = yi - xyz[3 * j + 1], dz = zi - xyz[3 * j + 2];
+    const double f_over_r = cohesion_f_over_r<Shifted>(law, dx * dx + dy * dy + dz * dz, ri + r[j]);
+    gx[q] = f_over_r * dx;
+    gy[q] = f_over_r * dy;
+    gz[q] = f_over_r * dz;
+  }
+}
+
+// Per chunk of neighbours, the terms into a buffer, then summed one by one in list order:
+// the order in which the one-thread path scatters the same terms.
 template <bool Shifted>
 [[gnu::always_inline]] inline void cohesion_lanes(const CohesionParams& law, const double* xyz, const double* r,
                                                   std::uint32_t i, const std::uint32_t* nbr, std::uint32_t begin,
                                                   std::uint32_t end, double out[3]) {
   constexpr std::uint32_t kChunk = 256;
   alignas(64) double gx[kChunk], gy[kChunk], gz[kChunk];
-  const double xi = xyz[3 * i], yi = xyz[3 * i + 1], zi = xyz[3 * i + 2], ri = r[i];
   double sx = 0.0, sy = 0.0, sz = 0.0;
   for (std::uint32_t q0 = begin; q0 < end; q0 += kChunk) {
     const std::uint32_t count = std::min(kChunk, end - q0);
-    const std::uint32_t* partner = nbr + q0;
-#pragma omp simd
-    for (std::uint32_t q = 0; q < count; ++q) {
-      const std::uint32_t j = partner[q];
-      const double dx = xi - xyz[3 * j], dy = yi - xyz[3 * j + 1], dz = zi - xyz[3 * j + 2];
-      const double f_over_r = cohesion_f_over_r<Shifted>(law, dx * dx + dy * dy + dz * dz, ri + r[j]);
-      gx[q] = f_over_r * dx;
-      gy[q] = f_over_r * dy;
-      gz[q] = f_over_r * dz;
-    }
+    cohesion_terms_on<Shifted>(law, xyz, r, i, nbr + q0, count, gx, gy, gz);
     for (std::uint32_t q = 0; q < count; ++q) {
       sx += gx[q];
       sy += gy[q];
@@ -128,21 +135,6 @@ template <bool Shifted>
   out[0] = sx;
   out[1] = sy;
   out[2] = sz;
-}
-
-template <bool Shifted>
-[[gnu::always_inline]] inline void cohesion_pairs(const CohesionParams& law, const double* xyz, const double* r,
-                                                  const std::uint32_t* ij, std::size_t count, double* gx, double* gy,
-                                                  double* gz) {
-#pragma omp simd
-  for (std::size_t q = 0; q < count; ++q) {
-    const std::uint32_t i = ij[2 * q], j = ij[2 * q + 1];
-    const double dx = xyz[3 * i] - xyz[3 * j], dy = xyz[3 * i + 1] - xyz[3 * j + 1], dz = xyz[3 * i + 2] - xyz[3 * j + 2];
-    const double f_over_r = cohesion_f_over_r<Shifted>(law, dx * dx + dy * dy + dz * dz, r[i] + r[j]);
-    gx[q] = f_over_r * dx;
-    gy[q] = f_over_r * dy;
-    gz[q] = f_over_r * dz;
-  }
 }
 
 }  // namespace
@@ -166,10 +158,10 @@ void accumulate_cohesion(const CohesionParams& law, const double* xyz, const dou
 }
 
 GRANPACK_VECTOR_CLONES
-void cohesion_pair_terms(const CohesionParams& law, const double* xyz, const double* r, const std::uint32_t* ij,
-                         std::size_t count, double* gx, double* gy, double* gz) {
-  if (law.force_shifted) cohesion_pairs<true>(law, xyz, r, ij, count, gx, gy, gz);
-  else cohesion_pairs<false>(law, xyz, r, ij, count, gx, gy, gz);
+void cohesion_terms(const CohesionParams& law, const double* xyz, const double* r, std::uint32_t i,
+                    const std::uint32_t* partner, std::uint32_t count, double* gx, double* gy, double* gz) {
+  if (law.force_shifted) cohesion_terms_on<true>(law, xyz, r, i, partner, count, gx, gy, gz);
+  else cohesion_terms_on<false>(law, xyz, r, i, partner, count, gx, gy, gz);
 }
 
 }  // namespace granpack::kernels

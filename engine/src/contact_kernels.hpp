@@ -56,9 +56,9 @@ struct CohesionParams {
 void accumulate_cohesion(const CohesionParams& law, const double* xyz, const double* r, std::uint32_t i,
                          const std::uint32_t* nbr, std::uint32_t begin, std::uint32_t end, double out[3]);
 
-// The LJ force on sphere i of each listed pair (i, j) = (ij[2q], ij[2q+1]), q < count:
-// F(r)/r · (xi − xj) into (gx, gy, gz)[q]; sphere j gets its negative, bit for bit.
-void cohesion_pair_terms(const CohesionParams& law, const double* xyz, const double* r, const std::uint32_t* ij,
-                         std::size_t count, double* gx, double* gy, double* gz);
+// The LJ force on sphere i from each of partner[0, count): F(r)/r · (xi − xj) into
+// (gx, gy, gz)[q]. Symmetric in the pair: the term on j from i is its negative, bit for bit.
+void cohesion_terms(const CohesionParams& law, const double* xyz, const double* r, std::uint32_t i,
+                    const std::uint32_t* partner, std::uint32_t count, double* gx, double* gy, double* gz);
 
 }  // namespace granpack::kernels

@@ -40,8 +40,9 @@ std::size_t CellGrid::cell_of(const Vec3& p) const {
 }
 
 void build_half_list(const Vec3List& x, const std::vector<double>& r, const Box& box, double factor, double skin,
-                     CellGrid& grid, std::vector<PairIndex>& out) {
-  out.clear();
+                     CellGrid& grid, HalfList& out) {
+  out.partner.clear();
+  out.start.assign(x.size() + 1, 0);
   if (x.empty()) return;
   const double r_min = *std::min_element(r.begin(), r.end());
   // Cells sized for the smallest pair's reach: small spheres (the many) scan ~27 cells,
@@ -52,17 +53,17 @@ void build_half_list(const Vec3List& x, const std::vector<double>& r, const Box&
     const double reach = factor * 2.0 * ri + skin;
     const Vec3 lo = x[i].array() - reach, hi = x[i].array() + reach;
     const Vec3 xi = x[i];
-    const std::size_t first = out.size();
+    const std::size_t first = out.partner.size();
     grid.for_each_in_range(lo, hi, [&](std::uint32_t j) {
       const double rj = r[j];
       if (rj > ri || (rj == ri && j <= i)) return;
       const double cut = factor * (ri + rj) + skin;
-      if ((xi - x[j]).squaredNorm() < cut * cut) out.push_back({i, j});
+      if ((xi - x[j]).squaredNorm() < cut * cut) out.partner.push_back(j);
     });
     // Cell visiting order is not index order; sort so the list (and force sums) do not
     // depend on the grid's shape.
-    std::sort(out.begin() + static_cast<std::ptrdiff_t>(first), out.end(),
-              [](const PairIndex& a, const PairIndex& b) { return a.j < b.j; });
+    std::sort(out.partner.begin() + static_cast<std::ptrdiff_t>(first), out.partner.end());
+    out.start[i + 1] = static_cast<std::uint32_t>(out.partner.size());
   }
 }
 

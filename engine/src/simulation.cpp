@@ -166,10 +166,10 @@ class SimulationImpl {
   std::vector<std::uint32_t> id;
   Vec3List x_ref;
   std::vector<ContactEntry> contacts;
-  std::vector<PairIndex> cohesion;
+  HalfList cohesion;
   std::vector<WallEntry> walls;
   CellGrid grid;
-  std::vector<PairIndex> scratch;
+  HalfList scratch;
 
   std::int64_t steps = 0;
   std::int64_t rebuilds = 0;
@@ -196,10 +196,9 @@ class SimulationImpl {
     t.assign(n, Vec3::Zero());
     roll.assign(n, 0.0);
     rebuild();
-    compute_forces(false);
-    check_forces();
     // Proper leapfrog start: a half kick takes v_0 to v_{1/2}.
-    kick(0.5 * dt);
+    compute_forces_and_kick(false, 0.5 * dt);
+    check_forces();
   }
 
   void setup_constants() {
@@ -269,20 +268,24 @@ class SimulationImpl {
 
     const double skin = scene.skin;
     contacts.clear();
-    cohesion.clear();
+    const std::uint32_t n = static_cast<std::uint32_t>(x.size());
     if (cohesive) {
       build_half_list(x, r, scene.box, cutoff_factor, skin, grid, cohesion);
-      // The list grows by doubling; at ~38 pairs per sphere the slack would be ~300 bytes a sphere.
-      if (cohesion.capacity() > cohesion.size() + cohesion.size() / 4) cohesion.shrink_to_fit();
+      // The list grows by doubling; at ~38 pairs per sphere the slack would be ~150 bytes a sphere.
+      if (cohesion.partner.capacity() > cohesion.size() + cohesion.size() / 4) cohesion.partner.shrink_to_fit();
       // The contact list is the short end of the cohesion list.
-      for (const PairIndex& p : cohesion) {
-        const double cut = r[p.i] + r[p.j] + skin;
-        if ((x[p.i] - x[p.j]).squaredNorm() < cut * cut) contacts.push_back({p.i, p.j, Vec3::Zero(), 0.0});
-      }
+      for (std::uint32_t i = 0; i < n; ++i)
+        for (std::uint32_t k = cohesion.start[i]; k < cohesion.start[i + 1]; ++k) {
+          const std::uint32_t j = cohesion.partner[k];
+          const double cut = r[i] + r[j] + skin;
+          if ((x[i] - x[j]).squaredNorm() < cut * cut) contacts.push_back({i, j, Vec3::Zero(), 0.0});
+        }
     } else {
       build_half_list(x, r, scene.box, 1.0, skin, grid, scratch);
       contacts.reserve(scratch.size());
-      for (const PairIndex& p : scratch) contacts.push_back({p.i, p.j, Vec3::Zero(), 0.0});
+      for (std::uint32_t i = 0; i < n; ++i)
+        for (std::uint32_t k = scratch.start[i]; k < scratch.start[i + 1]; ++k)
+          contacts.push_back({i, scratch.partner[k], Vec3::Zero(), 0.0});
     }
     walls.clear();
     const double len[3] = {scene.box.lx, scene.box.ly, scene.box.lz};
@@ -328,22 +331,24 @@ class SimulationImpl {
   std::vector<std::uint32_t> cohesion_start, cohesion_partner;
   Vec3List cohesion_sum;  // one thread: per sphere, the LJ force summed over its pairs
 
-  // Per sphere, the entries of `pairs` (anything with .i and .j) it takes part in, in entry
-  // order: start[i]..start[i+1] in `of`, each as (entry << 1) | (sphere is j).
-  template <class Pairs>
-  static void incidence(std::size_t n, const Pairs& pairs, std::vector<std::uint32_t>& start,
+  // Per sphere, the entries k < count it takes part in (pair(k) gives the entry's two
+  // spheres), in entry order: start[i]..start[i+1] in `of`, each as (entry << 1) | (sphere is j).
+  template <class PairOf>
+  static void incidence(std::size_t n, std::size_t count, PairOf pair, std::vector<std::uint32_t>& start,
                         std::vector<std::uint32_t>& of) {
     start.assign(n + 1, 0);
-    for (const auto& p : pairs) {
-      ++start[p.i + 1];
-      ++start[p.j + 1];
+    for (std::size_t k = 0; k < count; ++k) {
+      const auto [i, j] = pair(k);
+      ++start[i + 1];
+      ++start[j + 1];
     }
     for (std::size_t i = 0; i < n; ++i) start[i + 1] += start[i];
     of.resize(start[n]);
     std::vector<std::uint32_t> fill(start.begin(), start.end() - 1);
-    for (std::size_t k = 0; k < pairs.size(); ++k) {
-      of[fill[pairs[k].i]++] = static_cast<std::uint32_t>(k << 1);
-      of[fill[pairs[k].j]++] = static_cast<std::uint32_t>((k << 1) | 1u);
+    for (std::size_t k = 0; k < count; ++k) {
+      const auto [i, j] = pair(k);
+      of[fill[i]++] = static_cast<std::uint32_t>(k << 1);
+      of[fill[j]++] = static_cast<std::uint32_t>((k << 1) | 1u);
     }
   }
 
@@ -351,12 +356,15 @@ class SimulationImpl {
   void build_incidence() {
     if (thread_count() == 1) return;
     const std::size_t n = x.size();
-    incidence(n, contacts, contact_start, contact_of);
-    incidence(n, cohesion, cohesion_start, cohesion_partner);
-    for (std::uint32_t& q : cohesion_partner) {
-      const PairIndex& p = cohesion[q >> 1];
-      q = (q & 1u) ? p.i : p.j;
-    }
+    incidence(n, contacts.size(), [&](std::size_t k) { return std::pair{contacts[k].i, contacts[k].j}; },
+              contact_start, contact_of);
+    // The owner of each cohesion entry, to name both spheres of entry k.
+    std::vector<std::uint32_t> owner(cohesion.size());
+    for (std::uint32_t i = 0; i < n; ++i)
+      for (std::uint32_t k = cohesion.start[i]; k < cohesion.start[i + 1]; ++k) owner[k] = i;
+    incidence(n, cohesion.size(), [&](std::size_t k) { return std::pair{owner[k], cohesion.partner[k]}; },
+              cohesion_start, cohesion_partner);
+    for (std::uint32_t& q : cohesion_partner) q = (q & 1u) ? owner[q >> 1] : cohesion.partner[q >> 1];
     wall_start.assign(n + 1, 0);  // wall entries are built in sphere order
     for (const WallEntry& e : walls) ++wall_start[e.i + 1];
     for (std::size_t i = 0; i < n; ++i) wall_start[i + 1] += wall_start[i];
@@ -389,13 +397,24 @@ class SimulationImpl {
   }
 
   // Entry k takes the next lane, which is kept only if it touches; an entry that does not
-  // touch has no force and loses its tangential spring (the pair separated).
-  static void admit(bool touch, bool tangential, Vec3& history, PairForce* pf, std::uint32_t k,
-                    std::uint32_t* lane_entry, std::size_t& count) {
-    if (tangential) history *= touch ? 1.0 : 0.0;
+  // touch goes on the miss list instead: it has no force and loses its tangential spring
+  // (the pair separated).
+  struct Lanes {
+    std::uint32_t entry[kernels::kBatch];
+    std::uint32_t miss[kernels::kBatch];
+    std::size_t count = 0, misses = 0;
+  };
+  static void admit(bool touch, PairForce* pf, std::uint32_t k, Lanes& lanes) {
     if (pf) clear(*pf);
-    lane_entry[count] = k;
-    count += touch ? 1 : 0;
+    lanes.entry[lanes.count] = k;
+    lanes.miss[lanes.misses] = k;
+    lanes.count += touch ? 1 : 0;
+    lanes.misses += touch ? 0 : 1;
+  }
+  template <class Entry>
+  void forget_misses(const Lanes& lanes, Entry* entries) const {
+    if (tangential)
+      for (std::size_t q = 0; q < lanes.misses; ++q) entries[lanes.miss[q]].history.setZero();
   }
 
   // Copies a batch's results to the per-entry force records and histories; returns the
@@ -452,12 +471,12 @@ class SimulationImpl {
   // entry); entries that do not touch get no force (`cleared`, when given, is zeroed) and
   // lose their history. Then only the touching ones are loaded. Returns the lane count.
   std::size_t load_contacts(const StateView& s, std::int64_t k0, std::int64_t k1, kernels::ContactBatch& b,
-                            std::uint32_t* lane_entry, PairForce* cleared) const {
+                            Lanes& lanes, PairForce* cleared) const {
     const double *X = s.X, *V = s.V, *W = s.W, *R = s.R, *IR = s.IR, *M = s.M;
     ContactEntry* C = s.C;
-    std::size_t count = 0;
+    lanes.count = lanes.misses = 0;
     for (std::int64_t k = k0; k < k1; ++k) {
-      ContactEntry& e = C[k];
+      const ContactEntry& e = C[k];
       const std::size_t i = e.i, j = e.j;
       // Partners are near in space but not always in memory: ask for a later entry's
       // partner ahead (no hardware prefetcher follows an index).
@@ -469,18 +488,19 @@ class SimulationImpl {
       }
       const double dx = X[3 * i] - X[3 * j], dy = X[3 * i + 1] - X[3 * j + 1], dz = X[3 * i + 2] - X[3 * j + 2];
       const double sum_r = R[i] + R[j];
-      const bool touch = dx * dx + dy * dy + dz * dz < sum_r * sum_r;
-      admit(touch, tangential, e.history, cleared ? cleared + k : nullptr, static_cast<std::uint32_t>(k), lane_entry,
-            count);
+      // Written to the next lane whether or not it is kept: a store is cheaper than a branch.
+      b.dx[lanes.count] = dx;
+      b.dy[lanes.count] = dy;
+      b.dz[lanes.count] = dz;
+      b.sum_r[lanes.count] = sum_r;
+      admit(dx * dx + dy * dy + dz * dz < sum_r * sum_r, cleared ? cleared + k : nullptr, static_cast<std::uint32_t>(k),
+            lanes);
     }
+    forget_misses(lanes, C);
     const bool restitution = cc.constant_restitution;
-    for (std::size_t q = 0; q < count; ++q) {
-      const ContactEntry& e = C[lane_entry[q]];
+    for (std::size_t q = 0; q < lanes.count; ++q) {
+      const ContactEntry& e = C[lanes.entry[q]];
       const std::size_t i = e.i, j = e.j;
-      b.dx[q] = X[3 * i] - X[3 * j];
-      b.dy[q] = X[3 * i + 1] - X[3 * j + 1];
-      b.dz[q] = X[3 * i + 2] - X[3 * j + 2];
-      b.sum_r[q] = R[i] + R[j];
       b.inv_r_min[q] = std::max(IR[i], IR[j]);
       b.sqrt_rbar[q] = e.sqrt_rbar;
       if (restitution) b.mbar[q] = M[i] * M[j] / (M[i] + M[j]);
@@ -496,46 +516,47 @@ class SimulationImpl {
         b.hz[q] = e.history.z();
       }
     }
-    return count;
+    return lanes.count;
   }
 
   // Wall entries [k0, k1) into the lanes, through the same law: a wall is a sphere of
   // infinite radius and mass.
   std::size_t load_walls(const StateView& s, std::int64_t k0, std::int64_t k1, kernels::ContactBatch& b,
-                         std::uint32_t* lane_entry, PairForce* cleared) const {
+                         Lanes& lanes, PairForce* cleared) const {
     const double *V = s.V, *W = s.W, *R = s.R, *IR = s.IR, *M = s.M;
     WallEntry* WE = s.WE;
-    std::size_t count = 0;
+    lanes.count = lanes.misses = 0;
     for (std::int64_t k = k0; k < k1; ++k) {
-      WallEntry& e = WE[k];
+      const WallEntry& e = WE[k];
       const std::size_t i = e.i;
       const std::uint32_t axis = e.wall / 2;
       const double gap = wall_gap(e);
-      const bool touch = gap < R[i];
       // d = gap · n̂; n̂ points into the box: up the axis from the wall at 0, down from the other.
       const double signed_gap = e.wall % 2 == 0 ? gap : -gap;
-      b.dx[count] = axis == 0 ? signed_gap : 0.0;
-      b.dy[count] = axis == 1 ? signed_gap : 0.0;
-      b.dz[count] = axis == 2 ? signed_gap : 0.0;
-      b.sum_r[count] = R[i];
-      b.inv_r_min[count] = IR[i];
-      b.sqrt_rbar[count] = std::sqrt(R[i]);
-      b.mbar[count] = M[i];
-      b.vx[count] = V[3 * i];
-      b.vy[count] = V[3 * i + 1];
-      b.vz[count] = V[3 * i + 2];
+      const std::size_t q = lanes.count;
+      b.dx[q] = axis == 0 ? signed_gap : 0.0;
+      b.dy[q] = axis == 1 ? signed_gap : 0.0;
+      b.dz[q] = axis == 2 ? signed_gap : 0.0;
+      b.sum_r[q] = R[i];
+      b.inv_r_min[q] = IR[i];
+      b.sqrt_rbar[q] = R[i];  // its root below, for the kept lanes only
+      b.mbar[q] = M[i];
+      b.vx[q] = V[3 * i];
+      b.vy[q] = V[3 * i + 1];
+      b.vz[q] = V[3 * i + 2];
       if (tangential) {
-        b.wx[count] = R[i] * W[3 * i];
-        b.wy[count] = R[i] * W[3 * i + 1];
-        b.wz[count] = R[i] * W[3 * i + 2];
-        b.hx[count] = e.history.x();
-        b.hy[count] = e.history.y();
-        b.hz[count] = e.history.z();
+        b.wx[q] = R[i] * W[3 * i];
+        b.wy[q] = R[i] * W[3 * i + 1];
+        b.wz[q] = R[i] * W[3 * i + 2];
+        b.hx[q] = e.history.x();
+        b.hy[q] = e.history.y();
+        b.hz[q] = e.history.z();
       }
-      admit(touch, tangential, e.history, cleared ? cleared + k : nullptr, static_cast<std::uint32_t>(k), lane_entry,
-            count);
+      admit(gap < R[i], cleared ? cleared + k : nullptr, static_cast<std::uint32_t>(k), lanes);
     }
-    return count;
+    forget_misses(lanes, WE);
+    for (std::size_t q = 0; q < lanes.count; ++q) b.sqrt_rbar[q] = std::sqrt(b.sqrt_rbar[q]);
+    return lanes.count;
   }
 
   kernels::CohesionParams cohesion_params() const {
@@ -546,27 +567,39 @@ class SimulationImpl {
     return lj;
   }
 
-  // Sphere i's forces once its sums are in: torque from the summed arms, rolling resistance
-  // from the summed |F_n|.
-  void finish_sphere(std::size_t i, const Vec3& force, const Vec3& arms, double fn_sum) {
+  // Sphere i once its sums are in: the torque from the summed arms, the rolling resistance
+  // from the summed |F_n|; then the kick over h (leapfrog: v += h·a, ω += h·τ/I, then the
+  // rolling resistance takes up to h·Σ μr R |F_n| / I off |ω| without reversing it, a
+  // Coulomb-like limiter). Returns false on a non-finite velocity or spin.
+  bool finish_sphere(std::size_t i, const Vec3& force, const Vec3& arms, double fn_sum, double h) {
     f[i] = force;
     t[i] = -r[i] * arms;
     roll[i] = rolling ? rolling_resistance_torque(cc.mu_r, r[i], fn_sum) : 0.0;
+    v[i] += (h * inv_m[i]) * f[i];
+    if (tangential) w[i] += (h * inv_i[i]) * t[i];
+    if (rolling && roll[i] != 0.0) {
+      const double wn = w[i].norm();
+      const double dw = h * roll[i] * inv_i[i];
+      if (wn <= dw) w[i].setZero();
+      else w[i] *= (wn - dw) / wn;
+    }
+    return v[i].allFinite() && w[i].allFinite();
   }
 
   // Forces at t_n. Every sphere's sums run over the same terms in the same order on either
   // path, so the results do not depend on the thread count: gravity, then its contact
   // entries in entry order, then its wall entries, then its cohesion sum (from 0, over its
   // cohesion pairs in entry order).
-  void compute_forces(bool advance) {
-    if (thread_count() > 1) compute_forces_gathered(advance);
-    else compute_forces_scattered(advance);
+  // The kick over h follows at once, sphere by sphere (f, t and roll are kept for the
+  // synchronised velocities). Returns false on a non-finite velocity or spin.
+  bool compute_forces_and_kick(bool advance, double h) {
+    return thread_count() > 1 ? compute_forces_gathered(advance, h) : compute_forces_scattered(advance, h);
   }
 
   // One thread: each contact's result goes straight onto its two spheres (Newton's third
   // law), and each cohesion pair is evaluated once. Pairs come grouped by their owner i, so
   // the owner's sums are kept in registers while its block runs.
-  void compute_forces_scattered(bool advance) {
+  bool compute_forces_scattered(bool advance, double h) {
     const StateView s = view();
     const kernels::ContactLawParams law = contact_law_params(advance);
     const std::int64_t batch = static_cast<std::int64_t>(kernels::kBatch);
@@ -581,12 +614,12 @@ class SimulationImpl {
     double worst = 0;
     std::int64_t touching_pairs = 0, touching_walls = 0;
     kernels::ContactBatch b;
-    std::uint32_t lane_entry[kernels::kBatch];
+    Lanes lanes;
     for (std::int64_t k0 = 0; k0 < s.nc; k0 += batch) {
-      const std::size_t count = load_contacts(s, k0, std::min(s.nc, k0 + batch), b, lane_entry, nullptr);
+      const std::size_t count = load_contacts(s, k0, std::min(s.nc, k0 + batch), b, lanes, nullptr);
       kernels::evaluate_contacts(law, b, count);
       for (std::size_t q = 0; q < count; ++q) {
-        ContactEntry& e = s.C[lane_entry[q]];
+        ContactEntry& e = s.C[lanes.entry[q]];
         const std::size_t i = e.i, j = e.j;
         F[3 * i] += b.fx[q];
         F[3 * i + 1] += b.fy[q];
@@ -594,8 +627,10 @@ class SimulationImpl {
         F[3 * j] -= b.fx[q];
         F[3 * j + 1] -= b.fy[q];
         F[3 * j + 2] -= b.fz[q];
-        FN[i] += b.fn[q];
-        FN[j] += b.fn[q];
+        if (rolling) {
+          FN[i] += b.fn[q];
+          FN[j] += b.fn[q];
+        }
         if (tangential) {
           T[3 * i] += b.ax[q];
           T[3 * i + 1] += b.ay[q];
@@ -613,15 +648,15 @@ class SimulationImpl {
       touching_pairs += static_cast<std::int64_t>(count);
     }
     for (std::int64_t k0 = 0; k0 < s.nw; k0 += batch) {
-      const std::size_t count = load_walls(s, k0, std::min(s.nw, k0 + batch), b, lane_entry, nullptr);
+      const std::size_t count = load_walls(s, k0, std::min(s.nw, k0 + batch), b, lanes, nullptr);
       kernels::evaluate_contacts(law, b, count);
       for (std::size_t q = 0; q < count; ++q) {
-        WallEntry& e = s.WE[lane_entry[q]];
+        WallEntry& e = s.WE[lanes.entry[q]];
         const std::size_t i = e.i;
         F[3 * i] += b.fx[q];
         F[3 * i + 1] += b.fy[q];
         F[3 * i + 2] += b.fz[q];
-        FN[i] += b.fn[q];
+        if (rolling) FN[i] += b.fn[q];
         if (tangential) {
           T[3 * i] += b.ax[q];
           T[3 * i + 1] += b.ay[q];
@@ -637,62 +672,54 @@ class SimulationImpl {
     }
     if (cohesive) scatter_cohesion(s);
     const double* FC = cohesive ? cohesion_sum.data()->data() : nullptr;
+    bool finite = true;
     for (std::int64_t i = 0; i < s.n; ++i) {
       Vec3 fi = f[i];
       if (cohesive) fi += Vec3(FC[3 * i], FC[3 * i + 1], FC[3 * i + 2]);
-      finish_sphere(static_cast<std::size_t>(i), fi, t[i], roll[i]);
+      finite &= finish_sphere(static_cast<std::size_t>(i), fi, t[i], roll[i], h);
     }
     max_overlap = worst;
     touching = static_cast<std::size_t>(touching_pairs);
     wall_touching = static_cast<std::size_t>(touching_walls);
+    return finite;
   }
 
   // LJ sums per sphere over the half list, each pair's term computed once and added to
-  // sphere i and taken from sphere j, in entry order.
+  // its owner and taken from its partner, in entry order. The owner's sums stay in
+  // registers while its partners run.
   void scatter_cohesion(const StateView& s) {
-    constexpr std::size_t kChunk = 256;
+    constexpr std::uint32_t kChunk = 256;
     alignas(64) double gx[kChunk], gy[kChunk], gz[kChunk];
     const kernels::CohesionParams lj = cohesion_params();
     cohesion_sum.assign(x.size(), Vec3::Zero());
     double* FC = cohesion_sum.data()->data();
-    static_assert(sizeof(PairIndex) == 2 * sizeof(std::uint32_t));
-    const std::uint32_t* ij = reinterpret_cast<const std::uint32_t*>(cohesion.data());
-    const std::size_t np = cohesion.size();
-    std::size_t owner = np == 0 ? 0 : ij[0];
-    double sx = FC[3 * owner], sy = FC[3 * owner + 1], sz = FC[3 * owner + 2];
-    for (std::size_t k0 = 0; k0 < np; k0 += kChunk) {
-      const std::size_t count = std::min(kChunk, np - k0);
-      kernels::cohesion_pair_terms(lj, s.X, s.R, ij + 2 * k0, count, gx, gy, gz);
-      for (std::size_t q = 0; q < count; ++q) {
-        const std::size_t i = ij[2 * (k0 + q)], j = ij[2 * (k0 + q) + 1];
-        if (i != owner) {
-          FC[3 * owner] = sx;
-          FC[3 * owner + 1] = sy;
-          FC[3 * owner + 2] = sz;
-          owner = i;
-          sx = FC[3 * i];
-          sy = FC[3 * i + 1];
-          sz = FC[3 * i + 2];
+    const std::uint32_t* start = cohesion.start.data();
+    const std::uint32_t* partner = cohesion.partner.data();
+    for (std::int64_t i = 0; i < s.n; ++i) {
+      double sx = FC[3 * i], sy = FC[3 * i + 1], sz = FC[3 * i + 2];
+      for (std::uint32_t k0 = start[i]; k0 < start[i + 1]; k0 += kChunk) {
+        const std::uint32_t count = std::min(kChunk, start[i + 1] - k0);
+        kernels::cohesion_terms(lj, s.X, s.R, static_cast<std::uint32_t>(i), partner + k0, count, gx, gy, gz);
+        for (std::uint32_t q = 0; q < count; ++q) {
+          const std::size_t j = partner[k0 + q];
+          sx += gx[q];
+          sy += gy[q];
+          sz += gz[q];
+          FC[3 * j] -= gx[q];
+          FC[3 * j + 1] -= gy[q];
+          FC[3 * j + 2] -= gz[q];
         }
-        sx += gx[q];
-        sy += gy[q];
-        sz += gz[q];
-        FC[3 * j] -= gx[q];
-        FC[3 * j + 1] -= gy[q];
-        FC[3 * j + 2] -= gz[q];
       }
-    }
-    if (np > 0) {
-      FC[3 * owner] = sx;
-      FC[3 * owner + 1] = sy;
-      FC[3 * owner + 2] = sz;
+      FC[3 * i] = sx;
+      FC[3 * i + 1] = sy;
+      FC[3 * i + 2] = sz;
     }
   }
 
   // Several threads: pair forces are computed independently (in parallel) into per-entry
   // records, then each sphere gathers its entries in entry order and sums its own cohesion
   // over its both-ways partner list.
-  void compute_forces_gathered(bool advance) {
+  bool compute_forces_gathered(bool advance, double h) {
     const StateView s = view();
     const std::int64_t batch = static_cast<std::int64_t>(kernels::kBatch);
     const int threads = thread_count();
@@ -704,27 +731,28 @@ class SimulationImpl {
     PairForce* WF = wall_force.data();
     double worst = 0;
     std::int64_t touching_pairs = 0, touching_walls = 0;
+    bool finite = true;
 
 #pragma omp parallel num_threads(threads)
     {
       kernels::ContactBatch b;
-      std::uint32_t lane_entry[kernels::kBatch];
+      Lanes lanes;
 #pragma omp for schedule(static) reduction(max : worst) reduction(+ : touching_pairs) nowait
       for (std::int64_t k0 = 0; k0 < s.nc; k0 += batch) {
-        const std::size_t count = load_contacts(s, k0, std::min(s.nc, k0 + batch), b, lane_entry, PF);
+        const std::size_t count = load_contacts(s, k0, std::min(s.nc, k0 + batch), b, lanes, PF);
         kernels::evaluate_contacts(law, b, count);
-        worst = std::max(worst, store_batch(b, lane_entry, count, s.C, PF, tangential));
+        worst = std::max(worst, store_batch(b, lanes.entry, count, s.C, PF, tangential));
         touching_pairs += static_cast<std::int64_t>(count);
       }
 #pragma omp for schedule(static) reduction(max : worst) reduction(+ : touching_walls) nowait
       for (std::int64_t k0 = 0; k0 < s.nw; k0 += batch) {
-        const std::size_t count = load_walls(s, k0, std::min(s.nw, k0 + batch), b, lane_entry, WF);
+        const std::size_t count = load_walls(s, k0, std::min(s.nw, k0 + batch), b, lanes, WF);
         kernels::evaluate_contacts(law, b, count);
-        worst = std::max(worst, store_batch(b, lane_entry, count, s.WE, WF, tangential));
+        worst = std::max(worst, store_batch(b, lanes.entry, count, s.WE, WF, tangential));
         touching_walls += static_cast<std::int64_t>(count);
       }
 #pragma omp barrier
-#pragma omp for schedule(static)
+#pragma omp for schedule(static) reduction(&& : finite)
       for (std::int64_t i = 0; i < s.n; ++i) {
         Vec3 fi = m[i] * scene.gravity;
         Vec3 arms = Vec3::Zero();
@@ -750,12 +778,14 @@ class SimulationImpl {
                                        cohesion_start[i], cohesion_start[i + 1], fc);
           fi += Vec3(fc[0], fc[1], fc[2]);
         }
-        finish_sphere(static_cast<std::size_t>(i), fi, arms, fn_sum);
+        const bool ok = finish_sphere(static_cast<std::size_t>(i), fi, arms, fn_sum, h);
+        finite = finite && ok;
       }
     }
     max_overlap = worst;
     touching = static_cast<std::size_t>(touching_pairs);
     wall_touching = static_cast<std::size_t>(touching_walls);
+    return finite;
   }
 
   void check_forces() const {
@@ -764,27 +794,6 @@ class SimulationImpl {
                             " s): an overlap reached " + fmt_g(100 * max_overlap) +
                             "% of the smaller radius (limit 10%); dt " + fmt_g(dt) + " s is too large for this scene");
     }
-  }
-
-  // v += h·a, ω += h·τ/I, then the rolling resistance takes up to h·Σ μr R |F_n| / I off |ω|
-  // without reversing it (a Coulomb-like limiter). Returns false on a non-finite value.
-  bool kick(double h) {
-    const std::int64_t n = static_cast<std::int64_t>(x.size());
-    const int threads = thread_count();
-    bool finite = true;
-#pragma omp parallel for num_threads(threads) if (threads > 1) schedule(static) reduction(&& : finite)
-    for (std::int64_t i = 0; i < n; ++i) {
-      v[i] += (h * inv_m[i]) * f[i];
-      if (tangential) w[i] += (h * inv_i[i]) * t[i];
-      if (rolling && roll[i] != 0.0) {
-        const double wn = w[i].norm();
-        const double dw = h * roll[i] * inv_i[i];
-        if (wn <= dw) w[i].setZero();
-        else w[i] *= (wn - dw) / wn;
-      }
-      finite = finite && v[i].allFinite() && w[i].allFinite();
-    }
-    return finite;
   }
 
   void step_once() {
@@ -810,9 +819,8 @@ class SimulationImpl {
                             (x[escaped].allFinite() ? " left the box" : " has a non-finite position"));
     }
     if (need_rebuild) rebuild();
-    compute_forces(true);
+    const bool finite = compute_forces_and_kick(true, dt);
     check_forces();
-    const bool finite = kick(dt);
     ++steps;
     if (!finite) throw SimulationError("blow-up at step " + std::to_string(steps) + ": a non-finite velocity or spin");
   }
@@ -894,12 +902,14 @@ EnergyBreakdown Simulation::energy() const {
     if (gap < s.r[c.i]) e.elastic += hertz_elastic_energy(s.cc.E, std::sqrt(s.r[c.i]), s.r[c.i] - gap);
   }
   if (s.cohesive) {
-    for (const PairIndex& p : s.cohesion) {
-      const double sum_r = s.r[p.i] + s.r[p.j];
-      const double dist = (s.x[p.i] - s.x[p.j]).norm();
-      e.cohesive += cohesion_energy(s.scene.cohesion.epsilon, sum_r, dist, s.cutoff_factor * sum_r,
-                                    s.scene.cohesion.force_shifted);
-    }
+    for (std::size_t i = 0; i < s.x.size(); ++i)
+      for (std::uint32_t k = s.cohesion.start[i]; k < s.cohesion.start[i + 1]; ++k) {
+        const std::size_t j = s.cohesion.partner[k];
+        const double sum_r = s.r[i] + s.r[j];
+        const double dist = (s.x[i] - s.x[j]).norm();
+        e.cohesive += cohesion_energy(s.scene.cohesion.epsilon, sum_r, dist, s.cutoff_factor * sum_r,
+                                      s.scene.cohesion.force_shifted);
+      }
   }
   return e;
 }
@@ -908,7 +918,7 @@ EnergyBreakdown Simulation::energy() const {
 // Binary, native endianness (a checkpoint continues a run on the same kind of machine).
 namespace {
 
-constexpr char kMagic[8] = {'G', 'P', 'C', 'K', 'P', 'T', '0', '1'};
+constexpr char kMagic[8] = {'G', 'P', 'C', 'K', 'P', 'T', '0', '2'};
 
 struct Writer {
   std::ofstream out;
@@ -969,7 +979,8 @@ void Simulation::write_checkpoint(const std::string& path) const {
     w.vec(s.id);
     w.vec(s.x_ref);
     w.vec(s.contacts);
-    w.vec(s.cohesion);
+    w.vec(s.cohesion.start);
+    w.vec(s.cohesion.partner);
     w.vec(s.walls);
     if (!w.out) throw SimulationError("cannot write checkpoint " + tmp);
   }
@@ -1004,7 +1015,8 @@ Simulation Simulation::from_checkpoint(const Scene& scene, const std::string& pa
   rd.vec(s.id);
   rd.vec(s.x_ref);
   rd.vec(s.contacts);
-  rd.vec(s.cohesion);
+  rd.vec(s.cohesion.start);
+  rd.vec(s.cohesion.partner);
   rd.vec(s.walls);
   s.setup_masses();
   s.roll.assign(s.x.size(), 0.0);

@@ -12,8 +12,12 @@
 
 namespace granpack {
 
-struct PairIndex {
-  std::uint32_t i, j;
+// A half list by owner: owner i's partners are partner[start[i] .. start[i+1]), in index
+// order. Entry k is the pair (owner, partner[k]); 4 bytes a pair.
+struct HalfList {
+  std::vector<std::uint32_t> start;  // size n + 1
+  std::vector<std::uint32_t> partner;
+  std::size_t size() const { return partner.size(); }
 };
 
 class CellGrid {
@@ -54,9 +58,9 @@ class CellGrid {
 };
 
 // Half list of pairs with |xi − xj| < factor·(Ri + Rj) + skin, each pair once, owned by the
-// larger sphere. Pairs come grouped by owner, owners in index order.
+// larger sphere (ties by index).
 void build_half_list(const Vec3List& x, const std::vector<double>& r, const Box& box, double factor, double skin,
-                     CellGrid& grid, std::vector<PairIndex>& out);
+                     CellGrid& grid, HalfList& out);
 
 // A permutation that orders particles by cell, cells in Morton order (for memory locality of
 // the force loops).
