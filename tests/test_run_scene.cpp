@@ -60,6 +60,9 @@ TEST(RunScene, SmallBedFallsAndPacks) {
   const nlohmann::json j = to_json(r);
   EXPECT_EQ(j["packing_fraction"]["final"].get<double>(), r.phi_final);
   EXPECT_TRUE(j["cost"].contains("us_per_particle_step"));
+  // At least the first build; a short run of falling spheres rebuilds far less than every step.
+  EXPECT_GE(j["cost"]["neighbor_rebuilds"].get<long>(), 1);
+  EXPECT_LT(j["cost"]["neighbor_rebuilds"].get<long>(), j["cost"]["steps"].get<long>());
 }
 
 TEST(RunScene, SameSeedSameResultDifferentSeedDifferent) {

@@ -218,6 +218,7 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
   }
   result.sim_time = sim.time();
   result.steps = sim.step_count();
+  result.neighbor_rebuilds = sim.neighbor_rebuilds();
   result.final_packing = final_state;
   result.wall_seconds = std::chrono::duration<double>(clock::now() - wall_start).count();
   const double stepping = std::chrono::duration<double>(clock::now() - stepping_start).count();
@@ -257,7 +258,10 @@ nlohmann::json to_json(const RunResult& r, bool include_series) {
                   {"min", r.radii.min},           {"max", r.radii.max},
                   {"skewness", r.radii.skewness}, {"polydispersity", r.radii.polydispersity}};
   j["particles"] = r.final_packing.size();
-  j["cost"] = {{"steps", r.steps}, {"wall_seconds", r.wall_seconds}, {"us_per_particle_step", r.us_per_particle_step}};
+  j["cost"] = {{"steps", r.steps},
+               {"neighbor_rebuilds", r.neighbor_rebuilds},
+               {"wall_seconds", r.wall_seconds},
+               {"us_per_particle_step", r.us_per_particle_step}};
   if (include_series) {
     nlohmann::json s = nlohmann::json::array();
     for (const auto& x : r.series)

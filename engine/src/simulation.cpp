@@ -880,6 +880,7 @@ Vec3 Simulation::spin(std::size_t i) const { return impl_->sync_spin(impl_->slot
 Vec3 Simulation::force(std::size_t i) const { return impl_->f[impl_->slot_of_id()[i]]; }
 std::size_t Simulation::contact_count() const { return impl_->touching; }
 std::size_t Simulation::wall_contact_count() const { return impl_->wall_touching; }
+std::int64_t Simulation::neighbor_rebuilds() const { return impl_->rebuilds; }
 double Simulation::max_overlap_ratio() const { return impl_->max_overlap; }
 
 EnergyBreakdown Simulation::energy() const {

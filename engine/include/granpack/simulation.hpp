@@ -69,6 +69,7 @@ struct RunResult {
   double sim_time = 0;
   bool settled = false;
   std::int64_t steps = 0;
+  std::int64_t neighbor_rebuilds = 0;  // neighbour-list builds since step 0, as `steps` counts
   double wall_seconds = 0;
   double us_per_particle_step = 0;
   RadiusStats radii;            // placed spheres
@@ -114,6 +115,7 @@ class Simulation {
   Vec3 force(std::size_t i) const;      // total force at t_n (contacts, cohesion, walls, gravity)
   std::size_t contact_count() const;    // touching particle pairs at t_n
   std::size_t wall_contact_count() const;
+  std::int64_t neighbor_rebuilds() const;  // neighbour-list builds so far, the first included
   double max_overlap_ratio() const;     // largest δn / min(Ri, Rj) among contacts (walls: δ/R)
   EnergyBreakdown energy() const;
 
