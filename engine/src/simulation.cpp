@@ -615,26 +615,48 @@ class SimulationImpl {
     std::int64_t touching_pairs = 0, touching_walls = 0;
     kernels::ContactBatch b;
     Lanes lanes;
+    // Entries come grouped by owner i: the owner's sums stay in registers while its block
+    // runs (same order of additions as sums in memory: no other entry touches them meanwhile).
+    std::size_t owner = s.nc > 0 ? s.C[0].i : 0;
+    double ofx = F[3 * owner], ofy = F[3 * owner + 1], ofz = F[3 * owner + 2];
+    double oax = T[3 * owner], oay = T[3 * owner + 1], oaz = T[3 * owner + 2], ofn = FN[owner];
     for (std::int64_t k0 = 0; k0 < s.nc; k0 += batch) {
       const std::size_t count = load_contacts(s, k0, std::min(s.nc, k0 + batch), b, lanes, nullptr);
       kernels::evaluate_contacts(law, b, count);
       for (std::size_t q = 0; q < count; ++q) {
         ContactEntry& e = s.C[lanes.entry[q]];
         const std::size_t i = e.i, j = e.j;
-        F[3 * i] += b.fx[q];
-        F[3 * i + 1] += b.fy[q];
-        F[3 * i + 2] += b.fz[q];
+        if (i != owner) {
+          F[3 * owner] = ofx;
+          F[3 * owner + 1] = ofy;
+          F[3 * owner + 2] = ofz;
+          T[3 * owner] = oax;
+          T[3 * owner + 1] = oay;
+          T[3 * owner + 2] = oaz;
+          FN[owner] = ofn;
+          owner = i;
+          ofx = F[3 * i];
+          ofy = F[3 * i + 1];
+          ofz = F[3 * i + 2];
+          oax = T[3 * i];
+          oay = T[3 * i + 1];
+          oaz = T[3 * i + 2];
+          ofn = FN[i];
+        }
+        ofx += b.fx[q];
+        ofy += b.fy[q];
+        ofz += b.fz[q];
         F[3 * j] -= b.fx[q];
         F[3 * j + 1] -= b.fy[q];
         F[3 * j + 2] -= b.fz[q];
         if (rolling) {
-          FN[i] += b.fn[q];
+          ofn += b.fn[q];
           FN[j] += b.fn[q];
         }
         if (tangential) {
-          T[3 * i] += b.ax[q];
-          T[3 * i + 1] += b.ay[q];
-          T[3 * i + 2] += b.az[q];
+          oax += b.ax[q];
+          oay += b.ay[q];
+          oaz += b.az[q];
           T[3 * j] += b.ax[q];
           T[3 * j + 1] += b.ay[q];
           T[3 * j + 2] += b.az[q];
@@ -646,6 +668,15 @@ class SimulationImpl {
         worst = std::max(worst, b.overlap_ratio[q]);
       }
       touching_pairs += static_cast<std::int64_t>(count);
+    }
+    if (s.nc > 0) {
+      F[3 * owner] = ofx;
+      F[3 * owner + 1] = ofy;
+      F[3 * owner + 2] = ofz;
+      T[3 * owner] = oax;
+      T[3 * owner + 1] = oay;
+      T[3 * owner + 2] = oaz;
+      FN[owner] = ofn;
     }
     for (std::int64_t k0 = 0; k0 < s.nw; k0 += batch) {
       const std::size_t count = load_walls(s, k0, std::min(s.nw, k0 + batch), b, lanes, nullptr);
