@@ -163,17 +163,27 @@ INSTANTIATE_TEST_SUITE_P(RunScene, ResumedRun, ::testing::Values(0.0, 5e-18));
 TEST(RunScene, ResultsDoNotDependOnTheThreadCount) {
   // Pair forces are computed independently and gathered per sphere in a fixed order, so the
   // sums are the same whatever the number of threads.
-  Scene scene = small_scene();
-  scene.run.time = 3e-4;
-  scene.cohesion.epsilon = 5e-18;  // exercise the cohesion list too
-  scene.threads = 1;
-  const RunResult one = run_scene(scene, 8);
-  scene.threads = 2;
-  const RunResult two = run_scene(scene, 8);
-  ASSERT_EQ(one.steps, two.steps);
-  for (std::size_t i = 0; i < one.final_packing.size(); ++i) {
-    ASSERT_EQ(one.final_packing.position[i], two.final_packing.position[i]) << i;
-    ASSERT_EQ(one.final_packing.spin[i], two.final_packing.spin[i]) << i;
+  // One thread scatters each pair's result onto both spheres, several gather per sphere:
+  // both must add the same terms in the same order, with and without the cohesion list.
+  for (double eps : {0.0, 5e-18}) {
+    SCOPED_TRACE(eps);
+    // A dense, shallow box so that contacts form within a short run.
+    Scene scene = small_scene();
+    scene.n = 250;
+    scene.box = Box{20e-6, 20e-6, 20e-6};
+    scene.inner_box_margin = 2e-6;
+    scene.run.time = 1e-3;
+    scene.cohesion.epsilon = eps;
+    scene.threads = 1;
+    const RunResult one = run_scene(scene, 8);
+    scene.threads = 2;
+    const RunResult two = run_scene(scene, 8);
+    ASSERT_EQ(one.steps, two.steps);
+    ASSERT_GT(one.z_final, 0.5);  // the spheres touch: the contact sums were exercised
+    for (std::size_t i = 0; i < one.final_packing.size(); ++i) {
+      ASSERT_EQ(one.final_packing.position[i], two.final_packing.position[i]) << i;
+      ASSERT_EQ(one.final_packing.spin[i], two.final_packing.spin[i]) << i;
+    }
   }
 }
 

@@ -358,13 +358,15 @@ class SimulationImpl {
     const std::size_t n = x.size();
     incidence(n, contacts.size(), [&](std::size_t k) { return std::pair{contacts[k].i, contacts[k].j}; },
               contact_start, contact_of);
-    // The owner of each cohesion entry, to name both spheres of entry k.
-    std::vector<std::uint32_t> owner(cohesion.size());
-    for (std::uint32_t i = 0; i < n; ++i)
-      for (std::uint32_t k = cohesion.start[i]; k < cohesion.start[i + 1]; ++k) owner[k] = i;
-    incidence(n, cohesion.size(), [&](std::size_t k) { return std::pair{owner[k], cohesion.partner[k]}; },
-              cohesion_start, cohesion_partner);
-    for (std::uint32_t& q : cohesion_partner) q = (q & 1u) ? owner[q >> 1] : cohesion.partner[q >> 1];
+    if (cohesive) {
+      // The owner of each cohesion entry, to name both spheres of entry k.
+      std::vector<std::uint32_t> owner(cohesion.size());
+      for (std::uint32_t i = 0; i < n; ++i)
+        for (std::uint32_t k = cohesion.start[i]; k < cohesion.start[i + 1]; ++k) owner[k] = i;
+      incidence(n, cohesion.size(), [&](std::size_t k) { return std::pair{owner[k], cohesion.partner[k]}; },
+                cohesion_start, cohesion_partner);
+      for (std::uint32_t& q : cohesion_partner) q = (q & 1u) ? owner[q >> 1] : cohesion.partner[q >> 1];
+    }
     wall_start.assign(n + 1, 0);  // wall entries are built in sphere order
     for (const WallEntry& e : walls) ++wall_start[e.i + 1];
     for (std::size_t i = 0; i < n; ++i) wall_start[i + 1] += wall_start[i];
