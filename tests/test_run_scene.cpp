@@ -219,3 +219,38 @@ TEST(RunScene, EachShortcutGivesTheFullModelsResult) {
     }
   }
 }
+
+TEST(RunScene, CheckpointOfAnotherFormatOrNoneIsRefusedByName) {
+  Scene scene = small_scene();
+  Packing two;
+  two.radius = {1e-6, 1e-6};
+  two.position = {Vec3(5e-6, 5e-6, 5e-6), Vec3(10e-6, 5e-6, 5e-6)};
+  const std::string path = (std::filesystem::temp_directory_path() /
+                            ("granpack_format_" + std::to_string(::getpid()) + ".checkpoint")).string();
+  Simulation(scene, two).write_checkpoint(path);
+  EXPECT_EQ(Simulation::from_checkpoint(scene, path).size(), 2u);
+  auto message_of = [&](const std::string& p) {
+    try {
+      Simulation::from_checkpoint(scene, p);
+    } catch (const InputError& e) {
+      return std::string(e.what());
+    }
+    return std::string("(no error)");
+  };
+  {  // the format digits (the magic's last two bytes) of an older engine
+    std::FILE* f = std::fopen(path.c_str(), "r+b");
+    ASSERT_NE(f, nullptr);
+    std::fseek(f, 6, SEEK_SET);
+    std::fwrite("01", 1, 2, f);
+    std::fclose(f);
+  }
+  EXPECT_NE(message_of(path).find("format 01"), std::string::npos) << message_of(path);
+  {
+    std::FILE* f = std::fopen(path.c_str(), "wb");
+    ASSERT_NE(f, nullptr);
+    std::fputs("not a checkpoint at all", f);
+    std::fclose(f);
+  }
+  EXPECT_NE(message_of(path).find("not a granpack checkpoint"), std::string::npos) << message_of(path);
+  std::filesystem::remove(path);
+}

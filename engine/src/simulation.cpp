@@ -1026,8 +1026,12 @@ Simulation Simulation::from_checkpoint(const Scene& scene, const std::string& pa
   if (!rd.in) throw InputError("checkpoint", "cannot open " + path);
   char magic[8];
   rd.in.read(magic, sizeof magic);
-  if (!rd.in || std::memcmp(magic, kMagic, sizeof magic) != 0)
+  if (!rd.in || std::memcmp(magic, kMagic, 6) != 0)
     throw InputError("checkpoint", path + " is not a granpack checkpoint");
+  if (std::memcmp(magic, kMagic, sizeof magic) != 0)
+    throw InputError("checkpoint", path + " has checkpoint format " + std::string(magic + 6, 2) +
+                                       "; this engine reads format " + std::string(kMagic + 6, 2) +
+                                       " (rerun from the start, or resume with the engine that wrote it)");
   auto impl = std::make_unique<SimulationImpl>();
   SimulationImpl& s = *impl;
   s.scene = scene;
