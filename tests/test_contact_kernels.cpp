@@ -7,8 +7,9 @@
 // right, (x0·y0 + x1·y1) + x2·y2, as the lane code does), so any contraction into FMA or any
 // reassociation in a clone shows up as a bit difference: outputs are compared bit for bit.
 //
-// accumulate_cohesion sums its pair terms in 8 fixed lanes; it is checked bit for bit against
-// that documented order and, with a rounding tolerance, against a plain serial sum.
+// accumulate_cohesion sums its pair terms one by one in list order, and cohesion_terms gives
+// each pair's term; both are checked bit for bit against a plain serial sum of the scalar
+// terms, and the term from a partner's side against the negative of the owner's.
 #include <gtest/gtest.h>
 
 #include <algorithm>
