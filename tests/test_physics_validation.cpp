@@ -5,9 +5,11 @@
 // and exact restart. Every reference number is derived in the comment beside its test.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <random>
 #include <string>
@@ -647,6 +649,89 @@ TEST(Reproducibility, RestartFromCheckpointIsBitwiseIdentical) {
   }
   EXPECT_EQ(bitwise_mismatches(va, vb), 0);
   EXPECT_EQ(bitwise_mismatches(wa, wb), 0);
+}
+
+// One thread scatters each contact onto both spheres, several gather per sphere; a run that
+// changes its thread count at a checkpoint must still end with the same bits as one that
+// stays on one thread: positions, velocities, spins and forces, signed zeros included.
+TEST(Reproducibility, ThreadCountMayChangeAtACheckpoint) {
+  auto same_bits = [](const Vec3& a, const Vec3& b) { return std::memcmp(a.data(), b.data(), sizeof(double) * 3) == 0; };
+  struct Case {
+    const char* name;
+    double mu, mu_r, eps;
+  };
+  for (const Case& c : {Case{"full model", 0.3, 0.002, 5e-18}, Case{"no cohesion", 0.3, 0.002, 0.0},
+                        Case{"frictionless", 0.0, 0.0, 0.0}}) {
+    SCOPED_TRACE(c.name);
+    // A 3×3×3 lattice of 2 µm spheres 3.99 µm apart: every neighbour pair starts in contact
+    // (overlap 0.5 % of R), and the random velocities and spins open and close contacts.
+    std::mt19937_64 gen(7);
+    std::uniform_real_distribution<double> unit(-1.0, 1.0);
+    const double spacing = 3.99e-6;
+    const Box box{3 * spacing + 1e-6, 3 * spacing + 1e-6, 3 * spacing + 1e-6};
+    Packing p;
+    for (int i = 0; i < 3; ++i)
+      for (int j = 0; j < 3; ++j)
+        for (int l = 0; l < 3; ++l) {
+          p.position.emplace_back(2.5e-6 + i * spacing, 2.5e-6 + j * spacing, 2.5e-6 + l * spacing);
+          p.radius.push_back(2e-6);
+          p.velocity.emplace_back(0.002 * unit(gen), 0.002 * unit(gen), 0.002 * unit(gen));
+          p.spin.emplace_back(1e3 * unit(gen), 1e3 * unit(gen), 1e3 * unit(gen));
+        }
+    Material mat;
+    mat.youngs_modulus = 1e5;  // soft (paper-fast): the lattice sags under gravity instead of bursting
+    mat.friction = c.mu;
+    mat.rolling_friction = c.mu_r;
+    Scene scene = make_scene(box, mat, kGravity, p.size(), c.eps);
+    scene.threads = 1;
+    Simulation straight(scene, p);
+    std::size_t most_contacts = 0;
+    for (int k = 0; k < 2000; ++k) {
+      straight.step(1);
+      most_contacts = std::max(most_contacts, straight.contact_count());
+    }
+    EXPECT_GT(most_contacts, 20u) << "the lattice's neighbours should stay in contact";
+
+    const std::string path = (std::filesystem::temp_directory_path() /
+                              ("granpack_threads_" + std::to_string(::getpid()) + ".checkpoint")).string();
+    Simulation first(scene, p);
+    first.step(1000);
+    first.write_checkpoint(path);
+    Scene two = scene;
+    two.threads = 2;
+    Simulation resumed = Simulation::from_checkpoint(two, path);
+    std::filesystem::remove(path);
+    resumed.step(1000);
+    int bad = 0;
+    for (std::size_t i = 0; i < p.size(); ++i) {
+      bad += same_bits(resumed.positions()[i], straight.positions()[i]) ? 0 : 1;
+      bad += same_bits(resumed.velocity(i), straight.velocity(i)) ? 0 : 1;
+      bad += same_bits(resumed.spin(i), straight.spin(i)) ? 0 : 1;
+      bad += same_bits(resumed.force(i), straight.force(i)) ? 0 : 1;
+    }
+    EXPECT_EQ(bad, 0) << "vectors that differ in some bit";
+  }
+}
+
+TEST(Reproducibility, ACheckpointWithoutCohesionIsRefusedByASceneWithCohesion) {
+  Box box;
+  const Packing p = colliding_cluster(box);
+  Scene scene = make_scene(box, Material{}, kGravity, p.size(), 0.0);
+  Simulation sim(scene, p);
+  sim.step(10);
+  const std::string path = (std::filesystem::temp_directory_path() /
+                            ("granpack_nocohesion_" + std::to_string(::getpid()) + ".checkpoint")).string();
+  sim.write_checkpoint(path);
+  Scene cohesive = scene;
+  cohesive.cohesion.epsilon = 5e-18;
+  try {
+    Simulation::from_checkpoint(cohesive, path);
+    ADD_FAILURE() << "a scene with cohesion resumed a checkpoint that has no cohesion list";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("without a cohesion list"), std::string::npos) << e.what();
+  }
+  EXPECT_EQ(Simulation::from_checkpoint(scene, path).step_count(), 10);
+  std::filesystem::remove(path);
 }
 
 }  // namespace

@@ -209,6 +209,9 @@ class SimulationImpl {
       cc.constant_restitution = true;
       cc.restitution_factor = restitution_damping_factor(mat.restitution);
     }
+    // −0 components would make a sphere's force −0 where a sum of zero terms is +0 (the
+    // one-thread path skips the zero terms of separated pairs that several threads add).
+    scene.gravity += Vec3::Zero();
     const bool full = !scene.skip_unused_terms;
     tangential = full || mat.friction > 0;  // μ = 0: no history, no torque, no spin
     rolling = full || mat.rolling_friction > 0;
@@ -858,6 +861,30 @@ class SimulationImpl {
     if (!finite) throw SimulationError("blow-up at step " + std::to_string(steps) + ": a non-finite velocity or spin");
   }
 
+  // A restored state must fit together and fit the scene it continues: the lists index
+  // spheres that exist, and a scene with cohesion needs the checkpoint's cohesion list.
+  void check_restored(const std::string& path) const {
+    const std::size_t n = x.size();
+    auto refuse = [&](const std::string& why) { throw InputError("checkpoint", path + ": " + why); };
+    if (n == 0) refuse("holds no spheres");
+    for (std::size_t len : {v.size(), w.size(), f.size(), t.size(), r.size(), id.size(), x_ref.size()})
+      if (len != n) refuse("per-sphere arrays of different lengths (corrupt)");
+    for (const ContactEntry& e : contacts)
+      if (e.i >= n || e.j >= n) refuse("a contact names a sphere that does not exist (corrupt)");
+    for (const WallEntry& e : walls)
+      if (e.i >= n || e.wall > 5) refuse("a wall contact names a sphere or wall that does not exist (corrupt)");
+    if (cohesive) {
+      if (cohesion.start.size() != n + 1)
+        refuse("it was written without a cohesion list (ε = 0), and this scene has cohesion; "
+               "resume with the scene that wrote it");
+      if (cohesion.start.front() != 0 || cohesion.start.back() != cohesion.partner.size() ||
+          !std::is_sorted(cohesion.start.begin(), cohesion.start.end()))
+        refuse("its cohesion list is corrupt");
+      for (std::uint32_t j : cohesion.partner)
+        if (j >= n) refuse("its cohesion list names a sphere that does not exist (corrupt)");
+    }
+  }
+
   Vec3 sync_velocity(std::size_t k) const { return v[k] - (0.5 * dt * inv_m[k]) * f[k]; }
   Vec3 sync_spin(std::size_t k) const { return tangential ? Vec3(w[k] - (0.5 * dt * inv_i[k]) * t[k]) : w[k]; }
 
@@ -1056,6 +1083,7 @@ Simulation Simulation::from_checkpoint(const Scene& scene, const std::string& pa
   rd.vec(s.cohesion.start);
   rd.vec(s.cohesion.partner);
   rd.vec(s.walls);
+  s.check_restored(path);
   s.setup_masses();
   s.roll.assign(s.x.size(), 0.0);
   s.build_incidence();

@@ -98,7 +98,9 @@ class Simulation {
   Simulation(Simulation&&) noexcept;
   Simulation& operator=(Simulation&&) noexcept;
 
-  void step(std::int64_t n = 1);  // throws SimulationError on a blow-up
+  // Throws SimulationError on a blow-up; the state is then that of the failed step (its
+  // velocities may already be kicked), for diagnosis only.
+  void step(std::int64_t n = 1);
 
   double time() const;
   std::int64_t step_count() const;
