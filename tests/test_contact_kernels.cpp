@@ -656,6 +656,42 @@ TEST_P(CohesionKernel, MatchesSerialSumOfPairForces) {
   EXPECT_GT(active_total, 1000);  // the ranges above were mostly inside (ΣR, rc)
 }
 
+TEST_P(CohesionKernel, GroupOfSpheresGivesEachSpheresOwnSum) {
+  // Lists of different lengths side by side (one longer than a 256-partner chunk, one
+  // empty): each sum must be what the sphere alone gives, bit for bit.
+  kernels::CohesionParams law;
+  law.epsilon = 5e-18;
+  law.cutoff_factor = GetParam().cutoff_factor;
+  law.force_shifted = GetParam().force_shifted;
+  const std::uint32_t lengths[kernels::kCohesionGroup] = {77, 0, 300, 9};
+  std::vector<CohesionCase> cases;
+  for (std::uint32_t k = 0; k < kernels::kCohesionGroup; ++k)
+    cases.push_back(make_cohesion_case(lengths[k], law.cutoff_factor, PartnerPlacement::mixed, 900 + k));
+  // One shared coordinate array and one neighbour array, as the engine passes them.
+  std::vector<double> xyz, r;
+  std::vector<std::uint32_t> nbr, spheres, begins, ends;
+  for (const CohesionCase& c : cases) {
+    const std::uint32_t offset = static_cast<std::uint32_t>(r.size());
+    xyz.insert(xyz.end(), c.xyz.begin(), c.xyz.end());
+    r.insert(r.end(), c.r.begin(), c.r.end());
+    spheres.push_back(offset + c.i);
+    begins.push_back(static_cast<std::uint32_t>(nbr.size()));
+    for (std::uint32_t q = c.begin; q < c.end; ++q) nbr.push_back(offset + c.nbr[q]);
+    ends.push_back(static_cast<std::uint32_t>(nbr.size()));
+  }
+  for (std::uint32_t count = 1; count <= kernels::kCohesionGroup; ++count) {
+    std::vector<double> out(3 * count, kUntouched);
+    kernels::accumulate_cohesion_group(law, xyz.data(), r.data(), nbr.data(), spheres.data(), begins.data(),
+                                       ends.data(), count, out.data());
+    for (std::uint32_t k = 0; k < count; ++k) {
+      const Vec3 alone = run_cohesion(law, cases[k]);
+      for (int c = 0; c < 3; ++c)
+        EXPECT_EQ(bits_of(out[3 * k + c]), bits_of(alone[c]))
+            << "group of " << count << ", sphere " << k << " (" << lengths[k] << " partners), component " << c;
+    }
+  }
+}
+
 TEST_P(CohesionKernel, PairTermsAreThePerSphereTermsAndTheirNegatives) {
   // The one-thread path evaluates each half-list pair once and gives the partner the negative;
   // the several-thread path sums each sphere's own terms. Both must see the same bits.

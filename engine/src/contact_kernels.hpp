@@ -56,6 +56,14 @@ struct CohesionParams {
 void accumulate_cohesion(const CohesionParams& law, const double* xyz, const double* r, std::uint32_t i,
                          const std::uint32_t* nbr, std::uint32_t begin, std::uint32_t end, double out[3]);
 
+// accumulate_cohesion for up to kCohesionGroup spheres at once: sphere spheres[k] over its
+// neighbours nbr[begins[k], ends[k]) into out[3k..3k+2]. Each sum is the single sphere's, bit
+// for bit; the spheres' chains of additions are interleaved, which is what makes it faster.
+inline constexpr std::uint32_t kCohesionGroup = 4;
+void accumulate_cohesion_group(const CohesionParams& law, const double* xyz, const double* r, const std::uint32_t* nbr,
+                               const std::uint32_t* spheres, const std::uint32_t* begins, const std::uint32_t* ends,
+                               std::uint32_t count, double* out);
+
 // The LJ force on sphere i from each of partner[0, count): F(r)/r · (xi − xj) into
 // (gx, gy, gz)[q]. Symmetric in the pair: the term on j from i is its negative, bit for bit.
 void cohesion_terms(const CohesionParams& law, const double* xyz, const double* r, std::uint32_t i,

@@ -788,34 +788,44 @@ class SimulationImpl {
         touching_walls += static_cast<std::int64_t>(count);
       }
 #pragma omp barrier
+      // Spheres in groups of kernels::kCohesionGroup, whose cohesion sums run side by side.
+      constexpr std::int64_t kGroup = kernels::kCohesionGroup;
 #pragma omp for schedule(static) reduction(&& : finite)
-      for (std::int64_t i = 0; i < s.n; ++i) {
-        Vec3 fi = m[i] * scene.gravity;
-        Vec3 arms = Vec3::Zero();
-        double fn_sum = 0;
-        if (s.prefetch && i + 4 < s.n)
-          for (std::uint32_t q = contact_start[i + 4]; q < contact_start[i + 5]; ++q)
-            __builtin_prefetch(PF + (contact_of[q] >> 1));
-        for (std::uint32_t q = contact_start[i]; q < contact_start[i + 1]; ++q) {
-          const PairForce& pf = PF[contact_of[q] >> 1];
-          const double sign = 1.0 - 2.0 * static_cast<double>(contact_of[q] & 1u);  // j gets −F
-          fi += sign * pf.force;
-          arms += pf.arm;
-          fn_sum += pf.fn;
-        }
-        for (std::uint32_t q = wall_start[i]; q < wall_start[i + 1]; ++q) {
-          fi += WF[q].force;
-          arms += WF[q].arm;
-          fn_sum += WF[q].fn;
-        }
+      for (std::int64_t i0 = 0; i0 < s.n; i0 += kGroup) {
+        const std::int64_t count = std::min(kGroup, s.n - i0);
+        double fc[3 * kGroup];
         if (cohesive) {
-          double fc[3];
-          kernels::accumulate_cohesion(lj, X, R, static_cast<std::uint32_t>(i), cohesion_partner.data(),
-                                       cohesion_start[i], cohesion_start[i + 1], fc);
-          fi += Vec3(fc[0], fc[1], fc[2]);
+          std::uint32_t spheres[kGroup];
+          for (std::int64_t k = 0; k < count; ++k) spheres[k] = static_cast<std::uint32_t>(i0 + k);
+          kernels::accumulate_cohesion_group(lj, X, R, cohesion_partner.data(), spheres, &cohesion_start[i0],
+                                             &cohesion_start[i0 + 1], static_cast<std::uint32_t>(count), fc);
         }
-        const bool ok = finish_sphere(static_cast<std::size_t>(i), fi, arms, fn_sum, h);
-        finite = finite && ok;
+        for (std::int64_t i = i0; i < i0 + count; ++i) {
+          Vec3 fi = m[i] * scene.gravity;
+          Vec3 arms = Vec3::Zero();
+          double fn_sum = 0;
+          if (s.prefetch && i + 4 < s.n)
+            for (std::uint32_t q = contact_start[i + 4]; q < contact_start[i + 5]; ++q)
+              __builtin_prefetch(PF + (contact_of[q] >> 1));
+          for (std::uint32_t q = contact_start[i]; q < contact_start[i + 1]; ++q) {
+            const PairForce& pf = PF[contact_of[q] >> 1];
+            const double sign = 1.0 - 2.0 * static_cast<double>(contact_of[q] & 1u);  // j gets −F
+            fi += sign * pf.force;
+            arms += pf.arm;
+            fn_sum += pf.fn;
+          }
+          for (std::uint32_t q = wall_start[i]; q < wall_start[i + 1]; ++q) {
+            fi += WF[q].force;
+            arms += WF[q].arm;
+            fn_sum += WF[q].fn;
+          }
+          if (cohesive) {
+            const double* c = fc + 3 * (i - i0);
+            fi += Vec3(c[0], c[1], c[2]);
+          }
+          const bool ok = finish_sphere(static_cast<std::size_t>(i), fi, arms, fn_sum, h);
+          finite = finite && ok;
+        }
       }
     }
     max_overlap = worst;
