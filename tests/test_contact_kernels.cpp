@@ -7,9 +7,9 @@
 // right, (x0·y0 + x1·y1) + x2·y2, as the lane code does), so any contraction into FMA or any
 // reassociation in a clone shows up as a bit difference: outputs are compared bit for bit.
 //
-// accumulate_cohesion sums its pair terms one by one in list order, and cohesion_terms gives
-// each pair's term; both are checked bit for bit against a plain serial sum of the scalar
-// terms, and the term from a partner's side against the negative of the owner's.
+// cohesion_terms gives each pair's LJ term; the terms are checked bit for bit against the
+// scalar law (and their serial sums against the scalar terms' serial sums), and the term from
+// a partner's side against the negative of the owner's.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -605,10 +605,16 @@ Vec3 cohesion_term(const kernels::CohesionParams& law, const CohesionCase& c, st
 
 // The same terms summed in the kernel's documented order: the k-th listed partner into lane
 // k mod 8, the lanes then added pairwise, ((0+1)+(2+3))+((4+5)+(6+7)).
+// The kernel's terms on sphere c.i, summed one by one in list order from 0 (the order in
+// which the engine's scatter adds them to the sphere).
 Vec3 run_cohesion(const kernels::CohesionParams& law, const CohesionCase& c) {
-  double out[3] = {kUntouched, kUntouched, kUntouched};
-  kernels::accumulate_cohesion(law, c.xyz.data(), c.r.data(), c.i, c.nbr.data(), c.begin, c.end, out);
-  return Vec3(out[0], out[1], out[2]);
+  const std::uint32_t count = c.end - c.begin;
+  std::vector<double> gx(count, kUntouched), gy(count, kUntouched), gz(count, kUntouched);
+  kernels::cohesion_terms(law, c.xyz.data(), c.r.data(), c.i, c.nbr.data() + c.begin, count, gx.data(), gy.data(),
+                          gz.data());
+  Vec3 sum = Vec3::Zero();
+  for (std::uint32_t q = 0; q < count; ++q) sum += Vec3(gx[q], gy[q], gz[q]);
+  return sum;
 }
 
 struct CohesionLaw {
@@ -642,8 +648,8 @@ TEST_P(CohesionKernel, MatchesSerialSumOfPairForces) {
         largest = largest.cwiseMax(term.cwiseAbs());
         active_total += term != Vec3::Zero() ? 1 : 0;
       }
-      // The kernel adds its terms one by one in list order, as the reference does: the same
-      // bits on every instruction set.
+      // Terms summed one by one in list order, as the reference does: the same bits on every
+      // instruction set.
       const Vec3 got = run_cohesion(law, c);
       for (int k = 0; k < 3; ++k)
         EXPECT_EQ(bits_of(got[k]), bits_of(serial[k]))
@@ -654,42 +660,6 @@ TEST_P(CohesionKernel, MatchesSerialSumOfPairForces) {
       }
     }
   EXPECT_GT(active_total, 1000);  // the ranges above were mostly inside (ΣR, rc)
-}
-
-TEST_P(CohesionKernel, GroupOfSpheresGivesEachSpheresOwnSum) {
-  // Lists of different lengths side by side (one longer than a 256-partner chunk, one
-  // empty): each sum must be what the sphere alone gives, bit for bit.
-  kernels::CohesionParams law;
-  law.epsilon = 5e-18;
-  law.cutoff_factor = GetParam().cutoff_factor;
-  law.force_shifted = GetParam().force_shifted;
-  const std::uint32_t lengths[kernels::kCohesionGroup] = {77, 0, 300, 9};
-  std::vector<CohesionCase> cases;
-  for (std::uint32_t k = 0; k < kernels::kCohesionGroup; ++k)
-    cases.push_back(make_cohesion_case(lengths[k], law.cutoff_factor, PartnerPlacement::mixed, 900 + k));
-  // One shared coordinate array and one neighbour array, as the engine passes them.
-  std::vector<double> xyz, r;
-  std::vector<std::uint32_t> nbr, spheres, begins, ends;
-  for (const CohesionCase& c : cases) {
-    const std::uint32_t offset = static_cast<std::uint32_t>(r.size());
-    xyz.insert(xyz.end(), c.xyz.begin(), c.xyz.end());
-    r.insert(r.end(), c.r.begin(), c.r.end());
-    spheres.push_back(offset + c.i);
-    begins.push_back(static_cast<std::uint32_t>(nbr.size()));
-    for (std::uint32_t q = c.begin; q < c.end; ++q) nbr.push_back(offset + c.nbr[q]);
-    ends.push_back(static_cast<std::uint32_t>(nbr.size()));
-  }
-  for (std::uint32_t count = 1; count <= kernels::kCohesionGroup; ++count) {
-    std::vector<double> out(3 * count, kUntouched);
-    kernels::accumulate_cohesion_group(law, xyz.data(), r.data(), nbr.data(), spheres.data(), begins.data(),
-                                       ends.data(), count, out.data());
-    for (std::uint32_t k = 0; k < count; ++k) {
-      const Vec3 alone = run_cohesion(law, cases[k]);
-      for (int c = 0; c < 3; ++c)
-        EXPECT_EQ(bits_of(out[3 * k + c]), bits_of(alone[c]))
-            << "group of " << count << ", sphere " << k << " (" << lengths[k] << " partners), component " << c;
-    }
-  }
 }
 
 TEST_P(CohesionKernel, PairTermsAreThePerSphereTermsAndTheirNegatives) {

@@ -114,49 +114,6 @@ template <bool Shifted>
   }
 }
 
-// Per chunk of neighbours, each sphere's terms into its own buffer, then each sphere's sum
-// one by one in list order: the order in which the one-thread path scatters the same terms.
-// The spheres of a group are summed side by side: one sphere's sum is a chain of dependent
-// additions (~76 at 3(Ri+Rj)), several chains interleaved keep the adder busy.
-template <bool Shifted>
-[[gnu::always_inline]] inline void cohesion_group(const CohesionParams& law, const double* xyz, const double* r,
-                                                  const std::uint32_t* nbr, const std::uint32_t* spheres,
-                                                  const std::uint32_t* begins, const std::uint32_t* ends,
-                                                  std::uint32_t count, double* out) {
-  constexpr std::uint32_t kChunk = 256;
-  alignas(64) double g[kCohesionGroup][3][kChunk];
-  double s[kCohesionGroup][3] = {};
-  std::uint32_t next[kCohesionGroup], n[kCohesionGroup];
-  for (std::uint32_t k = 0; k < count; ++k) next[k] = begins[k];
-  for (;;) {
-    bool any = false;
-    std::uint32_t common = kChunk;
-    for (std::uint32_t k = 0; k < count; ++k) {
-      n[k] = std::min(kChunk, ends[k] - next[k]);
-      any = any || n[k] > 0;
-      common = std::min(common, n[k]);
-      cohesion_terms_on<Shifted>(law, xyz, r, spheres[k], nbr + next[k], n[k], g[k][0], g[k][1], g[k][2]);
-    }
-    if (!any) break;
-    for (std::uint32_t q = 0; q < common; ++q)
-      for (std::uint32_t k = 0; k < count; ++k) {
-        s[k][0] += g[k][0][q];
-        s[k][1] += g[k][1][q];
-        s[k][2] += g[k][2][q];
-      }
-    for (std::uint32_t k = 0; k < count; ++k) {
-      for (std::uint32_t q = common; q < n[k]; ++q) {
-        s[k][0] += g[k][0][q];
-        s[k][1] += g[k][1][q];
-        s[k][2] += g[k][2][q];
-      }
-      next[k] += n[k];
-    }
-  }
-  for (std::uint32_t k = 0; k < count; ++k)
-    for (int c = 0; c < 3; ++c) out[3 * k + c] = s[k][c];
-}
-
 }  // namespace
 
 GRANPACK_VECTOR_CLONES
@@ -168,19 +125,6 @@ void evaluate_contacts(const ContactLawParams& law, ContactBatch& b, std::size_t
     if (law.tangential) contact_lanes<true, false>(law, b, count);
     else contact_lanes<false, false>(law, b, count);
   }
-}
-
-GRANPACK_VECTOR_CLONES
-void accumulate_cohesion_group(const CohesionParams& law, const double* xyz, const double* r, const std::uint32_t* nbr,
-                               const std::uint32_t* spheres, const std::uint32_t* begins, const std::uint32_t* ends,
-                               std::uint32_t count, double* out) {
-  if (law.force_shifted) cohesion_group<true>(law, xyz, r, nbr, spheres, begins, ends, count, out);
-  else cohesion_group<false>(law, xyz, r, nbr, spheres, begins, ends, count, out);
-}
-
-void accumulate_cohesion(const CohesionParams& law, const double* xyz, const double* r, std::uint32_t i,
-                         const std::uint32_t* nbr, std::uint32_t begin, std::uint32_t end, double out[3]) {
-  accumulate_cohesion_group(law, xyz, r, nbr, &i, &begin, &end, 1, out);
 }
 
 GRANPACK_VECTOR_CLONES

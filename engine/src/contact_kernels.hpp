@@ -43,26 +43,13 @@ struct ContactLawParams {
 // Mindlin force.
 void evaluate_contacts(const ContactLawParams& law, ContactBatch& b, std::size_t count);
 
-// The LJ cohesion of eq. 10 on sphere i from its listed neighbours nbr[begin, end): the sum
-// of F(r)/r · (xi − xj) over the pairs with Ri + Rj < r < rc. xyz holds the positions as
-// x0 y0 z0 x1 ... The terms are summed one by one in list order (from 0.0), so the sum
-// depends neither on the vector width nor on the path: scattering cohesion_pair_terms over
-// a half list in entry order adds the same terms to each sphere in the same order.
+// The LJ cohesion of eq. 10: F(r)/r · (xi − xj) for pairs with Ri + Rj < r < rc,
+// rc = cutoff_factor (Ri + Rj); xyz holds the positions as x0 y0 z0 x1 ...
 struct CohesionParams {
   double epsilon = 0;
   double cutoff_factor = 3;  // rc = cutoff_factor (Ri + Rj)
   bool force_shifted = false;
 };
-void accumulate_cohesion(const CohesionParams& law, const double* xyz, const double* r, std::uint32_t i,
-                         const std::uint32_t* nbr, std::uint32_t begin, std::uint32_t end, double out[3]);
-
-// accumulate_cohesion for up to kCohesionGroup spheres at once: sphere spheres[k] over its
-// neighbours nbr[begins[k], ends[k]) into out[3k..3k+2]. Each sum is the single sphere's, bit
-// for bit; the spheres' chains of additions are interleaved, which is what makes it faster.
-inline constexpr std::uint32_t kCohesionGroup = 4;
-void accumulate_cohesion_group(const CohesionParams& law, const double* xyz, const double* r, const std::uint32_t* nbr,
-                               const std::uint32_t* spheres, const std::uint32_t* begins, const std::uint32_t* ends,
-                               std::uint32_t count, double* out);
 
 // The LJ force on sphere i from each of partner[0, count): F(r)/r · (xi − xj) into
 // (gx, gy, gz)[q]. Symmetric in the pair: the term on j from i is its negative, bit for bit.

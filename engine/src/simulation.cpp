@@ -329,10 +329,7 @@ class SimulationImpl {
   std::vector<PairForce> wall_force;   // per wall entry
   // Per sphere, the contact entries it takes part in, in entry order: (entry << 1) | (sphere is j).
   std::vector<std::uint32_t> contact_start, contact_of, wall_start;
-  // Per sphere, its cohesion partners (both directions of each half-list pair), in entry
-  // order: each sphere sums its own LJ force, so no pair force is stored or gathered.
-  std::vector<std::uint32_t> cohesion_start, cohesion_partner;
-  Vec3List cohesion_sum;  // one thread: per sphere, the LJ force summed over its pairs
+  Vec3List cohesion_sum;  // per sphere, the LJ force summed over its pairs
 
   // Per sphere, the entries k < count it takes part in (pair(k) gives the entry's two
   // spheres), in entry order: start[i]..start[i+1] in `of`, each as (entry << 1) | (sphere is j).
@@ -361,15 +358,6 @@ class SimulationImpl {
     const std::size_t n = x.size();
     incidence(n, contacts.size(), [&](std::size_t k) { return std::pair{contacts[k].i, contacts[k].j}; },
               contact_start, contact_of);
-    if (cohesive) {
-      // The owner of each cohesion entry, to name both spheres of entry k.
-      std::vector<std::uint32_t> owner(cohesion.size());
-      for (std::uint32_t i = 0; i < n; ++i)
-        for (std::uint32_t k = cohesion.start[i]; k < cohesion.start[i + 1]; ++k) owner[k] = i;
-      incidence(n, cohesion.size(), [&](std::size_t k) { return std::pair{owner[k], cohesion.partner[k]}; },
-                cohesion_start, cohesion_partner);
-      for (std::uint32_t& q : cohesion_partner) q = (q & 1u) ? owner[q >> 1] : cohesion.partner[q >> 1];
-    }
     wall_start.assign(n + 1, 0);  // wall entries are built in sphere order
     for (const WallEntry& e : walls) ++wall_start[e.i + 1];
     for (std::size_t i = 0; i < n; ++i) wall_start[i + 1] += wall_start[i];
@@ -752,17 +740,16 @@ class SimulationImpl {
     }
   }
 
-  // Several threads: pair forces are computed independently (in parallel) into per-entry
-  // records, then each sphere gathers its entries in entry order and sums its own cohesion
-  // over its both-ways partner list.
+  // Several threads: contact and wall forces are computed independently (in parallel) into
+  // per-entry records, then each sphere gathers its entries in entry order. The cohesion
+  // sums come from the one-thread path's scatter over the half list, run by one thread
+  // while the others take the contact batches (dynamically, as they come free): evaluating
+  // each pair once on one thread beats evaluating it twice on all of them.
   bool compute_forces_gathered(bool advance, double h) {
     const StateView s = view();
     const std::int64_t batch = static_cast<std::int64_t>(kernels::kBatch);
     const int threads = thread_count();
     const kernels::ContactLawParams law = contact_law_params(advance);
-    const kernels::CohesionParams lj = cohesion_params();
-    const double* X = s.X;
-    const double* R = s.R;
     PairForce* PF = pair_force.data();
     PairForce* WF = wall_force.data();
     double worst = 0;
@@ -773,14 +760,18 @@ class SimulationImpl {
     {
       kernels::ContactBatch b;
       Lanes lanes;
-#pragma omp for schedule(static) reduction(max : worst) reduction(+ : touching_pairs) nowait
+      if (cohesive) {
+#pragma omp single nowait
+        scatter_cohesion(s);
+      }
+#pragma omp for schedule(dynamic) reduction(max : worst) reduction(+ : touching_pairs) nowait
       for (std::int64_t k0 = 0; k0 < s.nc; k0 += batch) {
         const std::size_t count = load_contacts(s, k0, std::min(s.nc, k0 + batch), b, lanes, PF);
         kernels::evaluate_contacts(law, b, count);
         worst = std::max(worst, store_batch(b, lanes.entry, count, s.C, PF, tangential));
         touching_pairs += static_cast<std::int64_t>(count);
       }
-#pragma omp for schedule(static) reduction(max : worst) reduction(+ : touching_walls) nowait
+#pragma omp for schedule(dynamic) reduction(max : worst) reduction(+ : touching_walls) nowait
       for (std::int64_t k0 = 0; k0 < s.nw; k0 += batch) {
         const std::size_t count = load_walls(s, k0, std::min(s.nw, k0 + batch), b, lanes, WF);
         kernels::evaluate_contacts(law, b, count);
@@ -788,44 +779,30 @@ class SimulationImpl {
         touching_walls += static_cast<std::int64_t>(count);
       }
 #pragma omp barrier
-      // Spheres in groups of kernels::kCohesionGroup, whose cohesion sums run side by side.
-      constexpr std::int64_t kGroup = kernels::kCohesionGroup;
+      const double* FC = cohesive ? cohesion_sum.data()->data() : nullptr;
 #pragma omp for schedule(static) reduction(&& : finite)
-      for (std::int64_t i0 = 0; i0 < s.n; i0 += kGroup) {
-        const std::int64_t count = std::min(kGroup, s.n - i0);
-        double fc[3 * kGroup];
-        if (cohesive) {
-          std::uint32_t spheres[kGroup];
-          for (std::int64_t k = 0; k < count; ++k) spheres[k] = static_cast<std::uint32_t>(i0 + k);
-          kernels::accumulate_cohesion_group(lj, X, R, cohesion_partner.data(), spheres, &cohesion_start[i0],
-                                             &cohesion_start[i0 + 1], static_cast<std::uint32_t>(count), fc);
+      for (std::int64_t i = 0; i < s.n; ++i) {
+        Vec3 fi = m[i] * scene.gravity;
+        Vec3 arms = Vec3::Zero();
+        double fn_sum = 0;
+        if (s.prefetch && i + 4 < s.n)
+          for (std::uint32_t q = contact_start[i + 4]; q < contact_start[i + 5]; ++q)
+            __builtin_prefetch(PF + (contact_of[q] >> 1));
+        for (std::uint32_t q = contact_start[i]; q < contact_start[i + 1]; ++q) {
+          const PairForce& pf = PF[contact_of[q] >> 1];
+          const double sign = 1.0 - 2.0 * static_cast<double>(contact_of[q] & 1u);  // j gets −F
+          fi += sign * pf.force;
+          arms += pf.arm;
+          fn_sum += pf.fn;
         }
-        for (std::int64_t i = i0; i < i0 + count; ++i) {
-          Vec3 fi = m[i] * scene.gravity;
-          Vec3 arms = Vec3::Zero();
-          double fn_sum = 0;
-          if (s.prefetch && i + 4 < s.n)
-            for (std::uint32_t q = contact_start[i + 4]; q < contact_start[i + 5]; ++q)
-              __builtin_prefetch(PF + (contact_of[q] >> 1));
-          for (std::uint32_t q = contact_start[i]; q < contact_start[i + 1]; ++q) {
-            const PairForce& pf = PF[contact_of[q] >> 1];
-            const double sign = 1.0 - 2.0 * static_cast<double>(contact_of[q] & 1u);  // j gets −F
-            fi += sign * pf.force;
-            arms += pf.arm;
-            fn_sum += pf.fn;
-          }
-          for (std::uint32_t q = wall_start[i]; q < wall_start[i + 1]; ++q) {
-            fi += WF[q].force;
-            arms += WF[q].arm;
-            fn_sum += WF[q].fn;
-          }
-          if (cohesive) {
-            const double* c = fc + 3 * (i - i0);
-            fi += Vec3(c[0], c[1], c[2]);
-          }
-          const bool ok = finish_sphere(static_cast<std::size_t>(i), fi, arms, fn_sum, h);
-          finite = finite && ok;
+        for (std::uint32_t q = wall_start[i]; q < wall_start[i + 1]; ++q) {
+          fi += WF[q].force;
+          arms += WF[q].arm;
+          fn_sum += WF[q].fn;
         }
+        if (cohesive) fi += Vec3(FC[3 * i], FC[3 * i + 1], FC[3 * i + 2]);
+        const bool ok = finish_sphere(static_cast<std::size_t>(i), fi, arms, fn_sum, h);
+        finite = finite && ok;
       }
     }
     max_overlap = worst;
