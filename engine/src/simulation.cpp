@@ -611,8 +611,19 @@ class SimulationImpl {
     // Entries come grouped by owner i: the owner's sums stay in registers while its block
     // runs (same order of additions as sums in memory: no other entry touches them meanwhile).
     std::size_t owner = s.nc > 0 ? s.C[0].i : 0;
-    double ofx = F[3 * owner], ofy = F[3 * owner + 1], ofz = F[3 * owner + 2];
-    double oax = T[3 * owner], oay = T[3 * owner + 1], oaz = T[3 * owner + 2], ofn = FN[owner];
+    double ofx, ofy, ofz, oax, oay, oaz, ofn;
+    auto take_owner = [&](std::size_t i) {
+      owner = i;
+      ofx = F[3 * i], ofy = F[3 * i + 1], ofz = F[3 * i + 2];
+      oax = T[3 * i], oay = T[3 * i + 1], oaz = T[3 * i + 2];
+      ofn = FN[i];
+    };
+    auto put_owner = [&] {
+      F[3 * owner] = ofx, F[3 * owner + 1] = ofy, F[3 * owner + 2] = ofz;
+      T[3 * owner] = oax, T[3 * owner + 1] = oay, T[3 * owner + 2] = oaz;
+      FN[owner] = ofn;
+    };
+    take_owner(owner);
     for (std::int64_t k0 = 0; k0 < s.nc; k0 += batch) {
       const std::size_t count = load_contacts(s, k0, std::min(s.nc, k0 + batch), b, lanes, nullptr);
       kernels::evaluate_contacts(law, b, count);
@@ -620,21 +631,8 @@ class SimulationImpl {
         ContactEntry& e = s.C[lanes.entry[q]];
         const std::size_t i = e.i, j = e.j;
         if (i != owner) {
-          F[3 * owner] = ofx;
-          F[3 * owner + 1] = ofy;
-          F[3 * owner + 2] = ofz;
-          T[3 * owner] = oax;
-          T[3 * owner + 1] = oay;
-          T[3 * owner + 2] = oaz;
-          FN[owner] = ofn;
-          owner = i;
-          ofx = F[3 * i];
-          ofy = F[3 * i + 1];
-          ofz = F[3 * i + 2];
-          oax = T[3 * i];
-          oay = T[3 * i + 1];
-          oaz = T[3 * i + 2];
-          ofn = FN[i];
+          put_owner();
+          take_owner(i);
         }
         ofx += b.fx[q];
         ofy += b.fy[q];
@@ -662,15 +660,7 @@ class SimulationImpl {
       }
       touching_pairs += static_cast<std::int64_t>(count);
     }
-    if (s.nc > 0) {
-      F[3 * owner] = ofx;
-      F[3 * owner + 1] = ofy;
-      F[3 * owner + 2] = ofz;
-      T[3 * owner] = oax;
-      T[3 * owner + 1] = oay;
-      T[3 * owner + 2] = oaz;
-      FN[owner] = ofn;
-    }
+    if (s.nc > 0) put_owner();
     for (std::int64_t k0 = 0; k0 < s.nw; k0 += batch) {
       const std::size_t count = load_walls(s, k0, std::min(s.nw, k0 + batch), b, lanes, nullptr);
       kernels::evaluate_contacts(law, b, count);
