@@ -754,14 +754,14 @@ class SimulationImpl {
 #pragma omp single nowait
         scatter_cohesion(s);
       }
-#pragma omp for schedule(dynamic) reduction(max : worst) reduction(+ : touching_pairs) nowait
+#pragma omp for schedule(dynamic, 16) reduction(max : worst) reduction(+ : touching_pairs) nowait
       for (std::int64_t k0 = 0; k0 < s.nc; k0 += batch) {
         const std::size_t count = load_contacts(s, k0, std::min(s.nc, k0 + batch), b, lanes, PF);
         kernels::evaluate_contacts(law, b, count);
         worst = std::max(worst, store_batch(b, lanes.entry, count, s.C, PF, tangential));
         touching_pairs += static_cast<std::int64_t>(count);
       }
-#pragma omp for schedule(dynamic) reduction(max : worst) reduction(+ : touching_walls) nowait
+#pragma omp for schedule(dynamic, 16) reduction(max : worst) reduction(+ : touching_walls) nowait
       for (std::int64_t k0 = 0; k0 < s.nw; k0 += batch) {
         const std::size_t count = load_walls(s, k0, std::min(s.nw, k0 + batch), b, lanes, WF);
         kernels::evaluate_contacts(law, b, count);
