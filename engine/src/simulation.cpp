@@ -331,33 +331,22 @@ class SimulationImpl {
   std::vector<std::uint32_t> contact_start, contact_of, wall_start;
   Vec3List cohesion_sum;  // per sphere, the LJ force summed over its pairs
 
-  // Per sphere, the entries k < count it takes part in (pair(k) gives the entry's two
-  // spheres), in entry order: start[i]..start[i+1] in `of`, each as (entry << 1) | (sphere is j).
-  template <class PairOf>
-  static void incidence(std::size_t n, std::size_t count, PairOf pair, std::vector<std::uint32_t>& start,
-                        std::vector<std::uint32_t>& of) {
-    start.assign(n + 1, 0);
-    for (std::size_t k = 0; k < count; ++k) {
-      const auto [i, j] = pair(k);
-      ++start[i + 1];
-      ++start[j + 1];
-    }
-    for (std::size_t i = 0; i < n; ++i) start[i + 1] += start[i];
-    of.resize(start[n]);
-    std::vector<std::uint32_t> fill(start.begin(), start.end() - 1);
-    for (std::size_t k = 0; k < count; ++k) {
-      const auto [i, j] = pair(k);
-      of[fill[i]++] = static_cast<std::uint32_t>(k << 1);
-      of[fill[j]++] = static_cast<std::uint32_t>((k << 1) | 1u);
-    }
-  }
-
   // Only the gathering (several-thread) path needs the per-entry records and incidences.
   void build_incidence() {
     if (thread_count() == 1) return;
     const std::size_t n = x.size();
-    incidence(n, contacts.size(), [&](std::size_t k) { return std::pair{contacts[k].i, contacts[k].j}; },
-              contact_start, contact_of);
+    contact_start.assign(n + 1, 0);
+    for (const ContactEntry& e : contacts) {
+      ++contact_start[e.i + 1];
+      ++contact_start[e.j + 1];
+    }
+    for (std::size_t i = 0; i < n; ++i) contact_start[i + 1] += contact_start[i];
+    contact_of.resize(contact_start[n]);
+    std::vector<std::uint32_t> fill(contact_start.begin(), contact_start.end() - 1);
+    for (std::size_t k = 0; k < contacts.size(); ++k) {
+      contact_of[fill[contacts[k].i]++] = static_cast<std::uint32_t>(k << 1);
+      contact_of[fill[contacts[k].j]++] = static_cast<std::uint32_t>((k << 1) | 1u);
+    }
     wall_start.assign(n + 1, 0);  // wall entries are built in sphere order
     for (const WallEntry& e : walls) ++wall_start[e.i + 1];
     for (std::size_t i = 0; i < n; ++i) wall_start[i + 1] += wall_start[i];
@@ -410,6 +399,14 @@ class SimulationImpl {
       for (std::size_t q = 0; q < lanes.misses; ++q) entries[lanes.miss[q]].history.setZero();
   }
 
+  // Lane q's advanced tangential history back into its entry.
+  static void keep_history(const kernels::ContactBatch& b, std::size_t q, Vec3& history) {
+    double* h = history.data();
+    h[0] = b.hx[q];
+    h[1] = b.hy[q];
+    h[2] = b.hz[q];
+  }
+
   // Copies a batch's results to the per-entry force records and histories; returns the
   // largest overlap ratio of the batch.
   template <class Entry>
@@ -427,12 +424,7 @@ class SimulationImpl {
       a[1] = b.ay[q];
       a[2] = b.az[q];
       forces[k].fn = b.fn[q];
-      if (tangential) {
-        double* h = entries[k].history.data();
-        h[0] = b.hx[q];
-        h[1] = b.hy[q];
-        h[2] = b.hz[q];
-      }
+      if (tangential) keep_history(b, q, entries[k].history);
       worst = std::max(worst, b.overlap_ratio[q]);
     }
     return worst;
@@ -651,10 +643,7 @@ class SimulationImpl {
           T[3 * j] += b.ax[q];
           T[3 * j + 1] += b.ay[q];
           T[3 * j + 2] += b.az[q];
-          double* h = e.history.data();
-          h[0] = b.hx[q];
-          h[1] = b.hy[q];
-          h[2] = b.hz[q];
+          keep_history(b, q, e.history);
         }
         worst = std::max(worst, b.overlap_ratio[q]);
       }
@@ -675,10 +664,7 @@ class SimulationImpl {
           T[3 * i] += b.ax[q];
           T[3 * i + 1] += b.ay[q];
           T[3 * i + 2] += b.az[q];
-          double* h = e.history.data();
-          h[0] = b.hx[q];
-          h[1] = b.hy[q];
-          h[2] = b.hz[q];
+          keep_history(b, q, e.history);
         }
         worst = std::max(worst, b.overlap_ratio[q]);
       }
