@@ -139,8 +139,8 @@ inline void use_fixed_dt(Scene& s, double dt) {
   s.dt.value = dt;
 }
 
-inline Packing make_packing(const std::vector<Vec3>& x, const std::vector<double>& r,
-                            const std::vector<Vec3>& v = {}, const std::vector<Vec3>& w = {}) {
+inline Packing make_packing(const Vec3List& x, const std::vector<double>& r,
+                            const Vec3List& v = {}, const Vec3List& w = {}) {
   Packing p;
   p.position = x;
   p.radius = r;

@@ -713,6 +713,36 @@ TEST(Reproducibility, ThreadCountMayChangeAtACheckpoint) {
   }
 }
 
+// Within one step(n) call each kick pass also drifts the spheres for the next step; the
+// last step of a call does not. n calls of step(1) must give the same bits as one step(n),
+// across list rebuilds, on one thread and on two.
+TEST(Reproducibility, OneCallOfManyStepsEqualsManyCallsOfOne) {
+  auto same_bits = [](const Vec3& a, const Vec3& b) { return std::memcmp(a.data(), b.data(), sizeof(double) * 3) == 0; };
+  for (int threads : {1, 2}) {
+    for (double eps : {0.0, 5e-18}) {
+      SCOPED_TRACE("threads " + std::to_string(threads) + ", epsilon " + std::to_string(eps));
+      Box box;
+      const Packing p = colliding_cluster(box);
+      Scene scene = make_scene(box, Material{}, kGravity, p.size(), eps);
+      scene.threads = threads;
+      Simulation one_by_one(scene, p), at_once(scene, p);
+      for (int k = 0; k < 3000; ++k) one_by_one.step(1);
+      at_once.step(3000);
+      EXPECT_GE(at_once.neighbor_rebuilds(), 4) << "the run should cross list rebuilds (the first build counts)";
+      EXPECT_EQ(at_once.neighbor_rebuilds(), one_by_one.neighbor_rebuilds());
+      EXPECT_EQ(at_once.step_count(), one_by_one.step_count());
+      int bad = 0;
+      for (std::size_t i = 0; i < p.size(); ++i) {
+        bad += same_bits(at_once.positions()[i], one_by_one.positions()[i]) ? 0 : 1;
+        bad += same_bits(at_once.velocity(i), one_by_one.velocity(i)) ? 0 : 1;
+        bad += same_bits(at_once.spin(i), one_by_one.spin(i)) ? 0 : 1;
+        bad += same_bits(at_once.force(i), one_by_one.force(i)) ? 0 : 1;
+      }
+      EXPECT_EQ(bad, 0) << "vectors that differ in some bit";
+    }
+  }
+}
+
 TEST(Reproducibility, ACheckpointWithoutCohesionIsRefusedByASceneWithCohesion) {
   Box box;
   const Packing p = colliding_cluster(box);

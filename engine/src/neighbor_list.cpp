@@ -39,7 +39,7 @@ std::size_t CellGrid::cell_of(const Vec3& p) const {
   return (static_cast<std::size_t>(cz) * dims_[1] + cy) * dims_[0] + cx;
 }
 
-void build_half_list(const Vec3List& x, const std::vector<double>& r, const Box& box, double factor, double skin,
+void build_half_list(const Vec3List& x, std::span<const double> r, const Box& box, double factor, double skin,
                      CellGrid& grid, HalfList& out) {
   out.partner.clear();
   out.start.assign(x.size() + 1, 0);

@@ -162,17 +162,27 @@ class SimulationImpl {
   double cutoff_factor = 1.0;
 
   Vec3List x, v, w, f, t;  // v, w: half-step values v_{n+1/2}; f, t: at t_n
-  std::vector<double> r, m, inv_m, inv_i, inv_r, roll;
-  std::vector<std::uint32_t> id;
+  BulkVector<double> r, m, inv_m, inv_i, inv_r, roll;
+  BulkVector<std::uint32_t> id;
   Vec3List x_ref;
-  std::vector<ContactEntry> contacts;
+  BulkVector<ContactEntry> contacts;
   HalfList cohesion;
-  std::vector<WallEntry> walls;
+  BulkVector<WallEntry> walls;
   CellGrid grid;
   HalfList scratch;
 
   std::int64_t steps = 0;
   std::int64_t rebuilds = 0;
+  // The next step's drift, done sphere by sphere in this step's kick pass when step() has
+  // more steps to take: one pass over the spheres instead of three (drift, zeroed sums,
+  // kick). `sums_ready`: f, t and roll already hold the next step's starting sums. Nothing
+  // outside step() sees a drifted state: the last step of a call does not drift.
+  struct PendingDrift {
+    bool done = false;
+    bool need_rebuild = false;
+    std::int64_t escaped = 0;  // lowest index of a sphere outside the box (or non-finite); n if none
+  } drift;
+  bool sums_ready = false;
   double max_overlap = 0;
   std::size_t touching = 0, wall_touching = 0;
 
@@ -186,7 +196,7 @@ class SimulationImpl {
     dt = lim.dt_chosen;
     setup_constants();
     x = p.position;
-    r = p.radius;
+    r.assign(p.radius.begin(), p.radius.end());
     v = p.velocity.empty() ? Vec3List(n, Vec3::Zero()) : p.velocity;
     w = p.spin.empty() ? Vec3List(n, Vec3::Zero()) : p.spin;
     id.resize(n);
@@ -238,9 +248,9 @@ class SimulationImpl {
     return (static_cast<std::uint64_t>(a) << 32) | b;
   }
 
-  template <class T>
-  static void permute(std::vector<T>& a, const std::vector<std::uint32_t>& order) {
-    std::vector<T> out(a.size());
+  template <class Array>
+  static void permute(Array& a, const std::vector<std::uint32_t>& order) {
+    Array out(a.size());
     for (std::size_t k = 0; k < order.size(); ++k) out[k] = a[order[k]];
     a.swap(out);
   }
@@ -325,10 +335,10 @@ class SimulationImpl {
     Vec3 arm = Vec3::Zero();    // n̂ × F_t
     double fn = 0;              // |F_n|
   };
-  std::vector<PairForce> pair_force;   // per contact entry
-  std::vector<PairForce> wall_force;   // per wall entry
+  BulkVector<PairForce> pair_force;   // per contact entry
+  BulkVector<PairForce> wall_force;   // per wall entry
   // Per sphere, the contact entries it takes part in, in entry order: (entry << 1) | (sphere is j).
-  std::vector<std::uint32_t> contact_start, contact_of, wall_start;
+  BulkVector<std::uint32_t> contact_start, contact_of, wall_start;
   Vec3List cohesion_sum;  // per sphere, the LJ force summed over its pairs
 
   // Only the gathering (several-thread) path needs the per-entry records and incidences.
@@ -439,6 +449,7 @@ class SimulationImpl {
   // leave the vectors' own pointers alone, and would reload those for every entry.
   struct StateView {
     const double *X, *V, *W, *R, *IR, *M;
+    double *F, *T;  // the sums the scatter adds into
     ContactEntry* C;
     WallEntry* WE;
     std::int64_t n, nc, nw;
@@ -446,7 +457,7 @@ class SimulationImpl {
   };
   StateView view() {
     return {x.data()->data(), v.data()->data(), w.data()->data(), r.data(), inv_r.data(), m.data(),
-            contacts.data(), walls.data(), static_cast<std::int64_t>(x.size()),
+            f.data()->data(), t.data()->data(), contacts.data(), walls.data(), static_cast<std::int64_t>(x.size()),
             static_cast<std::int64_t>(contacts.size()), static_cast<std::int64_t>(walls.size()),
             static_cast<std::int64_t>(x.size()) >= kPrefetchFrom};
   }
@@ -466,10 +477,21 @@ class SimulationImpl {
       // Partners are near in space but not always in memory: ask for a later entry's
       // partner ahead (no hardware prefetcher follows an index).
       if (s.prefetch && k + kPrefetchDistance < s.nc) {
-        const std::size_t jp = C[k + kPrefetchDistance].j;
+        const ContactEntry& ahead = C[k + kPrefetchDistance];
+        const std::size_t ip = ahead.i, jp = ahead.j;
         __builtin_prefetch(X + 3 * jp);
         __builtin_prefetch(V + 3 * jp);
-        if (tangential) __builtin_prefetch(W + 3 * jp);
+        __builtin_prefetch(R + jp);
+        __builtin_prefetch(IR + jp);
+        __builtin_prefetch(s.F + 3 * jp, 1);
+        __builtin_prefetch(s.F + 3 * ip, 1);
+        __builtin_prefetch(IR + ip);
+        if (tangential) {
+          __builtin_prefetch(W + 3 * jp);
+          __builtin_prefetch(s.T + 3 * jp, 1);
+          __builtin_prefetch(s.T + 3 * ip, 1);
+        }
+        __builtin_prefetch(C + k + 4 * kPrefetchDistance);
       }
       const double dx = X[3 * i] - X[3 * j], dy = X[3 * i + 1] - X[3 * j + 1], dz = X[3 * i + 2] - X[3 * j + 2];
       const double sum_r = R[i] + R[j];
@@ -577,25 +599,42 @@ class SimulationImpl {
   // cohesion pairs in entry order).
   // The kick over h follows at once, sphere by sphere (f, t and roll are kept for the
   // synchronised velocities). Returns false on a non-finite velocity or spin.
-  bool compute_forces_and_kick(bool advance, double h) {
-    return thread_count() > 1 ? compute_forces_gathered(advance, h) : compute_forces_scattered(advance, h);
+  bool compute_forces_and_kick(bool advance, double h, bool drift_next = false) {
+    return thread_count() > 1 ? compute_forces_gathered(advance, h, drift_next)
+                              : compute_forces_scattered(advance, h, drift_next);
+  }
+
+  // Sphere i's drift over dt (x += dt·v), and what the step needs to know of it: whether
+  // the lists must be rebuilt, and the lowest index of a sphere that left the box.
+  void drift_sphere(std::int64_t i, double half_skin2, bool& need_rebuild, std::int64_t& escaped) {
+    x[i] += dt * v[i];
+    need_rebuild = need_rebuild || (x[i] - x_ref[i]).squaredNorm() > half_skin2;
+    const Vec3& p = x[i];
+    const Box& box = scene.box;
+    // Written so that NaN fails it too.
+    if (!(p.x() >= 0.0 && p.x() <= box.lx && p.y() >= 0.0 && p.y() <= box.ly && p.z() >= 0.0 && p.z() <= box.lz))
+      escaped = std::min(escaped, i);
+  }
+
+  // The one-thread path's sums for sphere i before its terms come in.
+  void start_sums(std::int64_t i) {
+    f[i] = m[i] * scene.gravity;
+    t[i].setZero();
+    roll[i] = 0.0;
   }
 
   // One thread: each contact's result goes straight onto its two spheres (Newton's third
   // law), and each cohesion pair is evaluated once. Pairs come grouped by their owner i, so
   // the owner's sums are kept in registers while its block runs.
-  bool compute_forces_scattered(bool advance, double h) {
+  bool compute_forces_scattered(bool advance, double h, bool drift_next) {
     const StateView s = view();
     const kernels::ContactLawParams law = contact_law_params(advance);
     const std::int64_t batch = static_cast<std::int64_t>(kernels::kBatch);
     double* F = f.data()->data();
     double* T = t.data()->data();
     double* FN = roll.data();
-    for (std::int64_t i = 0; i < s.n; ++i) {
-      f[i] = m[i] * scene.gravity;
-      t[i].setZero();
-      roll[i] = 0.0;
-    }
+    if (!sums_ready)
+      for (std::int64_t i = 0; i < s.n; ++i) start_sums(i);
     double worst = 0;
     std::int64_t touching_pairs = 0, touching_walls = 0;
     kernels::ContactBatch b;
@@ -673,11 +712,20 @@ class SimulationImpl {
     if (cohesive) scatter_cohesion(s);
     const double* FC = cohesive ? cohesion_sum.data()->data() : nullptr;
     bool finite = true;
+    const double half_skin2 = 0.25 * scene.skin * scene.skin;
+    bool need_rebuild = false;
+    std::int64_t escaped = s.n;
     for (std::int64_t i = 0; i < s.n; ++i) {
       Vec3 fi = f[i];
       if (cohesive) fi += Vec3(FC[3 * i], FC[3 * i + 1], FC[3 * i + 2]);
       finite &= finish_sphere(static_cast<std::size_t>(i), fi, t[i], roll[i], h);
+      if (drift_next) {
+        drift_sphere(i, half_skin2, need_rebuild, escaped);
+        start_sums(i);
+      }
     }
+    drift = {drift_next, need_rebuild, escaped};
+    sums_ready = drift_next;
     max_overlap = worst;
     touching = static_cast<std::size_t>(touching_pairs);
     wall_touching = static_cast<std::size_t>(touching_walls);
@@ -721,7 +769,7 @@ class SimulationImpl {
   // sums come from the one-thread path's scatter over the half list, run by one thread
   // while the others take the contact batches (dynamically, as they come free): evaluating
   // each pair once on one thread beats evaluating it twice on all of them.
-  bool compute_forces_gathered(bool advance, double h) {
+  bool compute_forces_gathered(bool advance, double h, bool drift_next) {
     const StateView s = view();
     const std::int64_t batch = static_cast<std::int64_t>(kernels::kBatch);
     const int threads = thread_count();
@@ -731,6 +779,9 @@ class SimulationImpl {
     double worst = 0;
     std::int64_t touching_pairs = 0, touching_walls = 0;
     bool finite = true;
+    const double half_skin2 = 0.25 * scene.skin * scene.skin;
+    bool need_rebuild = false;
+    std::int64_t escaped = s.n;
 
 #pragma omp parallel num_threads(threads)
     {
@@ -756,7 +807,7 @@ class SimulationImpl {
       }
 #pragma omp barrier
       const double* FC = cohesive ? cohesion_sum.data()->data() : nullptr;
-#pragma omp for schedule(static) reduction(&& : finite)
+#pragma omp for schedule(static) reduction(&& : finite) reduction(|| : need_rebuild) reduction(min : escaped)
       for (std::int64_t i = 0; i < s.n; ++i) {
         Vec3 fi = m[i] * scene.gravity;
         Vec3 arms = Vec3::Zero();
@@ -779,8 +830,11 @@ class SimulationImpl {
         if (cohesive) fi += Vec3(FC[3 * i], FC[3 * i + 1], FC[3 * i + 2]);
         const bool ok = finish_sphere(static_cast<std::size_t>(i), fi, arms, fn_sum, h);
         finite = finite && ok;
+        if (drift_next) drift_sphere(i, half_skin2, need_rebuild, escaped);
       }
     }
+    drift = {drift_next, need_rebuild, escaped};
+    sums_ready = false;
     max_overlap = worst;
     touching = static_cast<std::size_t>(touching_pairs);
     wall_touching = static_cast<std::size_t>(touching_walls);
@@ -795,30 +849,30 @@ class SimulationImpl {
     }
   }
 
-  void step_once() {
+  // One leapfrog step: drift (unless the previous step's kick pass did it), rebuild the
+  // lists if a sphere moved more than half the skin, forces at the new positions, kick.
+  // `more` says another step follows in this call, so this step's kick pass may drift.
+  void step_once(bool more) {
     const std::int64_t n = static_cast<std::int64_t>(x.size());
-    const double half_skin2 = 0.25 * scene.skin * scene.skin;
-    const double lx = scene.box.lx, ly = scene.box.ly, lz = scene.box.lz;
-    const int threads = thread_count();
-    bool need_rebuild = false;
-    std::int64_t escaped = n;  // lowest index of a sphere outside the box (or non-finite)
+    bool need_rebuild = drift.need_rebuild;
+    std::int64_t escaped = drift.escaped;
+    if (!drift.done) {
+      const double half_skin2 = 0.25 * scene.skin * scene.skin;
+      const int threads = thread_count();
+      need_rebuild = false;
+      escaped = n;
 #pragma omp parallel for num_threads(threads) if (threads > 1) schedule(static) \
     reduction(|| : need_rebuild) reduction(min : escaped)
-    for (std::int64_t i = 0; i < n; ++i) {
-      x[i] += dt * v[i];
-      need_rebuild = need_rebuild || (x[i] - x_ref[i]).squaredNorm() > half_skin2;
-      const Vec3& p = x[i];
-      // Written so that NaN fails it too.
-      if (!(p.x() >= 0.0 && p.x() <= lx && p.y() >= 0.0 && p.y() <= ly && p.z() >= 0.0 && p.z() <= lz))
-        escaped = std::min(escaped, i);
+      for (std::int64_t i = 0; i < n; ++i) drift_sphere(i, half_skin2, need_rebuild, escaped);
     }
+    drift.done = false;
     if (escaped < n) {
       throw SimulationError("blow-up at step " + std::to_string(steps + 1) + " (t = " + fmt_g((steps + 1) * dt) +
                             " s): sphere " + std::to_string(id[escaped]) +
                             (x[escaped].allFinite() ? " left the box" : " has a non-finite position"));
     }
     if (need_rebuild) rebuild();
-    const bool finite = compute_forces_and_kick(true, dt);
+    const bool finite = compute_forces_and_kick(true, dt, more);
     check_forces();
     ++steps;
     if (!finite) throw SimulationError("blow-up at step " + std::to_string(steps) + ": a non-finite velocity or spin");
@@ -868,7 +922,7 @@ Simulation::Simulation(Simulation&&) noexcept = default;
 Simulation& Simulation::operator=(Simulation&&) noexcept = default;
 
 void Simulation::step(std::int64_t n) {
-  for (std::int64_t k = 0; k < n; ++k) impl_->step_once();
+  for (std::int64_t k = 0; k < n; ++k) impl_->step_once(k + 1 < n);
 }
 
 double Simulation::time() const { return static_cast<double>(impl_->steps) * impl_->dt; }
@@ -896,8 +950,8 @@ Packing Simulation::state() const {
 }
 
 const Vec3List& Simulation::positions() const { return impl_->x; }
-const std::vector<double>& Simulation::radii() const { return impl_->r; }
-const std::vector<double>& Simulation::masses() const { return impl_->m; }
+std::vector<double> Simulation::radii() const { return {impl_->r.begin(), impl_->r.end()}; }
+std::vector<double> Simulation::masses() const { return {impl_->m.begin(), impl_->m.end()}; }
 Vec3 Simulation::velocity(std::size_t i) const { return impl_->sync_velocity(impl_->slot_of_id()[i]); }
 Vec3 Simulation::spin(std::size_t i) const { return impl_->sync_spin(impl_->slot_of_id()[i]); }
 Vec3 Simulation::force(std::size_t i) const { return impl_->f[impl_->slot_of_id()[i]]; }
@@ -950,8 +1004,8 @@ struct Writer {
   void pod(const T& value) {
     out.write(reinterpret_cast<const char*>(&value), sizeof(T));
   }
-  template <class T>
-  void vec(const std::vector<T>& a) {
+  template <class T, class A>
+  void vec(const std::vector<T, A>& a) {
     pod<std::uint64_t>(a.size());
     out.write(reinterpret_cast<const char*>(a.data()), static_cast<std::streamsize>(a.size() * sizeof(T)));
   }
@@ -967,8 +1021,8 @@ struct Reader {
     if (!in) throw InputError("checkpoint", path + " is truncated or unreadable");
     return value;
   }
-  template <class T>
-  void vec(std::vector<T>& a) {
+  template <class T, class A>
+  void vec(std::vector<T, A>& a) {
     const auto size = pod<std::uint64_t>();
     if (size > (1ULL << 34)) throw InputError("checkpoint", path + " is corrupt");
     a.resize(size);

@@ -5,6 +5,7 @@
 // 1:7 radius ratio this keeps the many small spheres' searches short instead of making
 // every sphere search as far as the largest pair needs.
 #include <cstdint>
+#include <span>
 #include <vector>
 
 #include "granpack/scene.hpp"
@@ -15,8 +16,8 @@ namespace granpack {
 // A half list by owner: owner i's partners are partner[start[i] .. start[i+1]), in index
 // order. Entry k is the pair (owner, partner[k]); 4 bytes a pair.
 struct HalfList {
-  std::vector<std::uint32_t> start;  // size n + 1
-  std::vector<std::uint32_t> partner;
+  BulkVector<std::uint32_t> start;  // size n + 1
+  BulkVector<std::uint32_t> partner;
   std::size_t size() const { return partner.size(); }
 };
 
@@ -59,7 +60,7 @@ class CellGrid {
 
 // Half list of pairs with |xi − xj| < factor·(Ri + Rj) + skin, each pair once, owned by the
 // larger sphere (ties by index).
-void build_half_list(const Vec3List& x, const std::vector<double>& r, const Box& box, double factor, double skin,
+void build_half_list(const Vec3List& x, std::span<const double> r, const Box& box, double factor, double skin,
                      CellGrid& grid, HalfList& out);
 
 // A permutation that orders particles by cell, cells in Morton order (for memory locality of

@@ -110,8 +110,8 @@ class Simulation {
 
   Packing state() const;          // positions, radii, synchronised velocities and spins
   const Vec3List& positions() const;
-  const std::vector<double>& radii() const;
-  const std::vector<double>& masses() const;
+  std::vector<double> radii() const;  // copies, in the order of positions()
+  std::vector<double> masses() const;
   Vec3 velocity(std::size_t i) const;   // synchronised to t_n
   Vec3 spin(std::size_t i) const;       // synchronised to t_n
   Vec3 force(std::size_t i) const;      // total force at t_n (contacts, cohesion, walls, gravity)
