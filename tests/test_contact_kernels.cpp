@@ -21,6 +21,7 @@
 #include <memory>
 #include <ostream>
 #include <random>
+#include <set>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -541,6 +542,15 @@ struct CohesionCase {
   std::vector<double> xyz, r;
   std::vector<std::uint32_t> nbr;
   std::uint32_t i = 0, begin = 0, end = 0;
+  // x y z R per sphere, the kernels' layout
+  std::vector<double> packed() const {
+    std::vector<double> xr(4 * r.size());
+    for (std::size_t k = 0; k < r.size(); ++k) {
+      for (int d = 0; d < 3; ++d) xr[4 * k + d] = xyz[3 * k + d];
+      xr[4 * k + 3] = r[k];
+    }
+    return xr;
+  }
 };
 
 enum class PartnerPlacement { mixed, all_outside };
@@ -610,8 +620,8 @@ Vec3 cohesion_term(const kernels::CohesionParams& law, const CohesionCase& c, st
 Vec3 run_cohesion(const kernels::CohesionParams& law, const CohesionCase& c) {
   const std::uint32_t count = c.end - c.begin;
   std::vector<double> gx(count, kUntouched), gy(count, kUntouched), gz(count, kUntouched);
-  kernels::cohesion_terms(law, c.xyz.data(), c.r.data(), c.i, c.nbr.data() + c.begin, count, gx.data(), gy.data(),
-                          gz.data());
+  const std::vector<double> xr = c.packed();
+  kernels::cohesion_terms(law, xr.data(), c.i, c.nbr.data() + c.begin, count, gx.data(), gy.data(), gz.data());
   Vec3 sum = Vec3::Zero();
   for (std::uint32_t q = 0; q < count; ++q) sum += Vec3(gx[q], gy[q], gz[q]);
   return sum;
@@ -674,11 +684,11 @@ TEST_P(CohesionKernel, PairTermsAreThePerSphereTermsAndTheirNegatives) {
     const CohesionCase c = make_cohesion_case(300, law.cutoff_factor, PartnerPlacement::mixed, 7000 + seed);
     const std::uint32_t np = c.end - c.begin;
     std::vector<double> fx(np), fy(np), fz(np), bx(np), by(np), bz(np);
-    kernels::cohesion_terms(law, c.xyz.data(), c.r.data(), c.i, c.nbr.data() + c.begin, np, fx.data(), fy.data(),
-                            fz.data());
+    const std::vector<double> xr = c.packed();
+    kernels::cohesion_terms(law, xr.data(), c.i, c.nbr.data() + c.begin, np, fx.data(), fy.data(), fz.data());
     // From each partner's side, i as its only partner.
     for (std::uint32_t q = 0; q < np; ++q)
-      kernels::cohesion_terms(law, c.xyz.data(), c.r.data(), c.nbr[c.begin + q], &c.i, 1, &bx[q], &by[q], &bz[q]);
+      kernels::cohesion_terms(law, xr.data(), c.nbr[c.begin + q], &c.i, 1, &bx[q], &by[q], &bz[q]);
     // Values against the reference (out of range it returns +0 where the kernel's 0·d may
     // be −0), bits between the two directions.
     for (std::size_t q = 0; q < np; ++q) {
@@ -742,6 +752,62 @@ TEST_P(CohesionKernel, SinglePartnerAttractsWithEq10) {
   EXPECT_NEAR(got.y(), -f, 1e-12 * std::abs(f));  // (xi − xj)/r = −ŷ: pulls i up, towards j
   EXPECT_EQ(got.x(), 0.0);
   EXPECT_EQ(got.z(), 0.0);
+}
+
+// The whole-list scatter (one term a pair, + to the owner, − to the partner) against the
+// same done serially with the reference term: owners in order, partners in list order.
+// Both paths (AVX2 where the CPU has it, and the plain one) must give the reference's bits,
+// with owners of every partner count mod 4 (the AVX2 path takes partners four at a time).
+TEST_P(CohesionKernel, ScatterOverAHalfListMatchesTheSerialReference) {
+  kernels::CohesionParams law;
+  law.epsilon = 5e-18;
+  law.cutoff_factor = GetParam().cutoff_factor;
+  law.force_shifted = GetParam().force_shifted;
+  std::mt19937_64 rng(41);
+  std::uniform_real_distribution<double> radius(1e-6, 7e-6), coord(0.0, 60e-6);
+  CohesionCase c;
+  const std::uint32_t n = 300;
+  for (std::uint32_t k = 0; k < n; ++k) {
+    c.r.push_back(radius(rng));
+    for (int d = 0; d < 3; ++d) c.xyz.push_back(coord(rng));
+  }
+  // Owner i lists the j > i within 1.1 rc (some beyond rc, some overlapping), shuffled.
+  std::vector<std::uint32_t> start{0};
+  std::set<std::uint32_t> counts_mod4;
+  for (std::uint32_t i = 0; i < n; ++i) {
+    std::vector<std::uint32_t> mine;
+    for (std::uint32_t j = i + 1; j < n; ++j) {
+      const Vec3 d(c.xyz[3 * i] - c.xyz[3 * j], c.xyz[3 * i + 1] - c.xyz[3 * j + 1], c.xyz[3 * i + 2] - c.xyz[3 * j + 2]);
+      if (d.norm() < 1.1 * law.cutoff_factor * (c.r[i] + c.r[j])) mine.push_back(j);
+    }
+    std::shuffle(mine.begin(), mine.end(), rng);
+    counts_mod4.insert(static_cast<std::uint32_t>(mine.size() % 4));
+    c.nbr.insert(c.nbr.end(), mine.begin(), mine.end());
+    start.push_back(static_cast<std::uint32_t>(c.nbr.size()));
+  }
+  ASSERT_EQ(counts_mod4.size(), 4u) << "owners of every partner count mod 4";
+  std::vector<double> want(4 * n, 0.0);
+  int active = 0;
+  for (std::uint32_t i = 0; i < n; ++i) {
+    c.i = i;
+    for (std::uint32_t k = start[i]; k < start[i + 1]; ++k) {
+      const Vec3 term = cohesion_term(law, c, c.nbr[k]);
+      active += term != Vec3::Zero() ? 1 : 0;
+      for (int d = 0; d < 3; ++d) {
+        want[4 * i + d] += term[d];
+        want[4 * c.nbr[k] + d] -= term[d];
+      }
+    }
+  }
+  EXPECT_GT(active, 2000);
+  const std::vector<double> xr = c.packed();
+  for (kernels::Isa isa : {kernels::Isa::best, kernels::Isa::portable}) {
+    std::vector<double> got(4 * n, 0.0);
+    kernels::scatter_cohesion(law, xr.data(), start.data(), c.nbr.data(), n, got.data(), isa);
+    int bad = 0;
+    for (std::size_t k = 0; k < got.size(); ++k) bad += bits_of(got[k]) != bits_of(want[k]) ? 1 : 0;
+    EXPECT_EQ(bad, 0) << (isa == kernels::Isa::best ? "best" : "portable") << " path: components off the reference";
+  }
 }
 
 INSTANTIATE_TEST_SUITE_P(Cutoffs, CohesionKernel,

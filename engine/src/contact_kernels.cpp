@@ -3,6 +3,10 @@
 #include <algorithm>
 #include <cmath>
 
+#if defined(__x86_64__) && defined(__GNUC__)
+#include <immintrin.h>
+#endif
+
 // Each kernel is compiled for the baseline and for x86-64-v3 (AVX2) and -v4 (AVX-512); the
 // loader picks the best the CPU runs. The build turns floating-point contraction off, so
 // the clones differ in speed only.
@@ -99,20 +103,147 @@ template <bool Shifted>
 // The terms on sphere i from its partners: a plain loop the compiler vectorises (xi
 // broadcast, xj gathered).
 template <bool Shifted>
-[[gnu::always_inline]] inline void cohesion_terms_on(const CohesionParams& law, const double* xyz, const double* r,
-                                                      std::uint32_t i, const std::uint32_t* partner,
-                                                      std::uint32_t count, double* gx, double* gy, double* gz) {
-  const double xi = xyz[3 * i], yi = xyz[3 * i + 1], zi = xyz[3 * i + 2], ri = r[i];
+[[gnu::always_inline]] inline void cohesion_terms_on(const CohesionParams& law, const double* xr, std::uint32_t i,
+                                                      const std::uint32_t* partner, std::uint32_t count, double* gx,
+                                                      double* gy, double* gz) {
+  const double xi = xr[4 * i], yi = xr[4 * i + 1], zi = xr[4 * i + 2], ri = xr[4 * i + 3];
 #pragma omp simd
   for (std::uint32_t q = 0; q < count; ++q) {
     const std::uint32_t j = partner[q];
-    const double dx = xi - xyz[3 * j], dy = yi - xyz[3 * j + 1], dz = zi - xyz[3 * j + 2];
-    const double f_over_r = cohesion_f_over_r<Shifted>(law, dx * dx + dy * dy + dz * dz, ri + r[j]);
+    const double dx = xi - xr[4 * j], dy = yi - xr[4 * j + 1], dz = zi - xr[4 * j + 2];
+    const double f_over_r = cohesion_f_over_r<Shifted>(law, dx * dx + dy * dy + dz * dz, ri + xr[4 * j + 3]);
     gx[q] = f_over_r * dx;
     gy[q] = f_over_r * dy;
     gz[q] = f_over_r * dz;
   }
 }
+
+template <bool Shifted>
+void scatter_cohesion_portable(const CohesionParams& law, const double* xr, const std::uint32_t* start,
+                               const std::uint32_t* partner, std::size_t n, double* sum4) {
+  constexpr std::uint32_t kChunk = 256;
+  alignas(64) double gx[kChunk], gy[kChunk], gz[kChunk];
+  for (std::size_t i = 0; i < n; ++i) {
+    double sx = sum4[4 * i], sy = sum4[4 * i + 1], sz = sum4[4 * i + 2];
+    for (std::uint32_t k0 = start[i]; k0 < start[i + 1]; k0 += kChunk) {
+      const std::uint32_t count = std::min(kChunk, start[i + 1] - k0);
+      cohesion_terms_on<Shifted>(law, xr, static_cast<std::uint32_t>(i), partner + k0, count, gx, gy, gz);
+      for (std::uint32_t q = 0; q < count; ++q) {
+        double* sj = sum4 + 4 * std::size_t{partner[k0 + q]};
+        sx += gx[q];
+        sy += gy[q];
+        sz += gz[q];
+        sj[0] -= gx[q];
+        sj[1] -= gy[q];
+        sj[2] -= gz[q];
+      }
+    }
+    sum4[4 * i] = sx;
+    sum4[4 * i + 1] = sy;
+    sum4[4 * i + 2] = sz;
+  }
+}
+
+#if defined(__x86_64__) && defined(__GNUC__)
+#define GRANPACK_HAVE_AVX2_PATH 1
+
+// lj_force(ε, σ, r) of contact_law.hpp, four lanes: 24ε/σ · s⁷(2s⁶ − 1), s = σ/r.
+__attribute__((target("avx2"), always_inline)) inline __m256d lj_force_avx2(__m256d eps24, __m256d sigma, __m256d r) {
+  const __m256d one = _mm256_set1_pd(1.0), two = _mm256_set1_pd(2.0);
+  const __m256d s = _mm256_div_pd(sigma, r);
+  const __m256d s2 = _mm256_mul_pd(s, s);
+  const __m256d s6 = _mm256_mul_pd(_mm256_mul_pd(s2, s2), s2);
+  const __m256d s7 = _mm256_mul_pd(s6, s);
+  return _mm256_mul_pd(_mm256_mul_pd(_mm256_div_pd(eps24, sigma), s7), _mm256_sub_pd(_mm256_mul_pd(two, s6), one));
+}
+
+// Four partners at a time: their x y z R rows are loaded whole and transposed into lanes,
+// the four terms are transposed back into x y z 0 rows, so the owner's sum is one vector
+// add a partner and the partner's sum one load, subtract and store (the plain path spends
+// ~20 scalar loads and stores a pair). Lane arithmetic is cohesion_f_over_r's, operation
+// for operation (no FMA: the target is AVX2 alone).
+template <bool Shifted>
+__attribute__((target("avx2"))) void scatter_cohesion_avx2(const CohesionParams& law, const double* xr,
+                                                           const std::uint32_t* start, const std::uint32_t* partner,
+                                                           std::size_t n, double* sum4) {
+  const __m256d cutoff = _mm256_set1_pd(law.cutoff_factor);
+  const __m256d sigma_factor = _mm256_set1_pd(lj_sigma_factor());
+  const __m256d eps24 = _mm256_set1_pd(24.0 * law.epsilon);
+  const __m256d one = _mm256_set1_pd(1.0), two = _mm256_set1_pd(2.0), zero = _mm256_setzero_pd();
+  for (std::size_t i = 0; i < n; ++i) {
+    const __m256d xi = _mm256_set1_pd(xr[4 * i]), yi = _mm256_set1_pd(xr[4 * i + 1]),
+                  zi = _mm256_set1_pd(xr[4 * i + 2]), ri = _mm256_set1_pd(xr[4 * i + 3]);
+    __m256d sum = _mm256_loadu_pd(sum4 + 4 * i);
+    const std::uint32_t end = start[i + 1];
+    for (std::uint32_t k = start[i]; k < end; k += 4) {
+      // A short last group is filled up with the owner itself: its lanes see r = 0, outside
+      // the range, and add +0 (no change to any sum); their subtractions land on the owner's
+      // slot in memory, which the owner's sum overwrites below.
+      const std::uint32_t own = static_cast<std::uint32_t>(i);
+      const std::uint32_t j0 = partner[k];
+      const std::uint32_t j1 = k + 1 < end ? partner[k + 1] : own;
+      const std::uint32_t j2 = k + 2 < end ? partner[k + 2] : own;
+      const std::uint32_t j3 = k + 3 < end ? partner[k + 3] : own;
+      double* s0 = sum4 + 4 * std::size_t{j0};
+      double* s1 = sum4 + 4 * std::size_t{j1};
+      double* s2 = sum4 + 4 * std::size_t{j2};
+      double* s3 = sum4 + 4 * std::size_t{j3};
+      const __m256d a0 = _mm256_loadu_pd(xr + 4 * std::size_t{j0});
+      const __m256d a1 = _mm256_loadu_pd(xr + 4 * std::size_t{j1});
+      const __m256d a2 = _mm256_loadu_pd(xr + 4 * std::size_t{j2});
+      const __m256d a3 = _mm256_loadu_pd(xr + 4 * std::size_t{j3});
+      const __m256d t0 = _mm256_unpacklo_pd(a0, a1);  // x0 x1 z0 z1
+      const __m256d t1 = _mm256_unpackhi_pd(a0, a1);  // y0 y1 R0 R1
+      const __m256d t2 = _mm256_unpacklo_pd(a2, a3);
+      const __m256d t3 = _mm256_unpackhi_pd(a2, a3);
+      const __m256d dx = _mm256_sub_pd(xi, _mm256_permute2f128_pd(t0, t2, 0x20));
+      const __m256d dy = _mm256_sub_pd(yi, _mm256_permute2f128_pd(t1, t3, 0x20));
+      const __m256d dz = _mm256_sub_pd(zi, _mm256_permute2f128_pd(t0, t2, 0x31));
+      const __m256d sum_r = _mm256_add_pd(ri, _mm256_permute2f128_pd(t1, t3, 0x31));
+      const __m256d r2 = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
+                                       _mm256_mul_pd(dz, dz));
+      // cohesion_f_over_r
+      const __m256d rc = _mm256_mul_pd(cutoff, sum_r);
+      const __m256d contact2 = _mm256_mul_pd(sum_r, sum_r);
+      const __m256d in_range = _mm256_and_pd(_mm256_cmp_pd(r2, contact2, _CMP_GT_OQ),
+                                             _mm256_cmp_pd(r2, _mm256_mul_pd(rc, rc), _CMP_LT_OQ));
+      const __m256d sigma = _mm256_mul_pd(sigma_factor, sum_r);
+      const __m256d safe_r2 = _mm256_blendv_pd(contact2, r2, in_range);
+      __m256d f_over_r;
+      if constexpr (Shifted) {
+        const __m256d dist = _mm256_sqrt_pd(safe_r2);
+        f_over_r = _mm256_div_pd(_mm256_sub_pd(lj_force_avx2(eps24, sigma, dist), lj_force_avx2(eps24, sigma, rc)), dist);
+      } else {
+        const __m256d inv_r2 = _mm256_div_pd(one, safe_r2);
+        const __m256d q2 = _mm256_mul_pd(_mm256_mul_pd(sigma, sigma), inv_r2);
+        const __m256d q6 = _mm256_mul_pd(_mm256_mul_pd(q2, q2), q2);
+        f_over_r = _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(eps24, q6), _mm256_sub_pd(_mm256_mul_pd(two, q6), one)),
+                                 inv_r2);
+      }
+      f_over_r = _mm256_blendv_pd(zero, f_over_r, in_range);
+      const __m256d gx = _mm256_mul_pd(f_over_r, dx), gy = _mm256_mul_pd(f_over_r, dy),
+                    gz = _mm256_mul_pd(f_over_r, dz);
+      const __m256d u0 = _mm256_unpacklo_pd(gx, gy);    // gx0 gy0 gx2 gy2
+      const __m256d u1 = _mm256_unpackhi_pd(gx, gy);    // gx1 gy1 gx3 gy3
+      const __m256d u2 = _mm256_unpacklo_pd(gz, zero);  // gz0 0 gz2 0
+      const __m256d u3 = _mm256_unpackhi_pd(gz, zero);
+      const __m256d g0 = _mm256_permute2f128_pd(u0, u2, 0x20);
+      const __m256d g1 = _mm256_permute2f128_pd(u1, u3, 0x20);
+      const __m256d g2 = _mm256_permute2f128_pd(u0, u2, 0x31);
+      const __m256d g3 = _mm256_permute2f128_pd(u1, u3, 0x31);
+      sum = _mm256_add_pd(sum, g0);
+      sum = _mm256_add_pd(sum, g1);
+      sum = _mm256_add_pd(sum, g2);
+      sum = _mm256_add_pd(sum, g3);
+      _mm256_storeu_pd(s0, _mm256_sub_pd(_mm256_loadu_pd(s0), g0));
+      _mm256_storeu_pd(s1, _mm256_sub_pd(_mm256_loadu_pd(s1), g1));
+      _mm256_storeu_pd(s2, _mm256_sub_pd(_mm256_loadu_pd(s2), g2));
+      _mm256_storeu_pd(s3, _mm256_sub_pd(_mm256_loadu_pd(s3), g3));
+    }
+    _mm256_storeu_pd(sum4 + 4 * i, sum);
+  }
+}
+#endif
 
 }  // namespace
 
@@ -128,10 +259,30 @@ void evaluate_contacts(const ContactLawParams& law, ContactBatch& b, std::size_t
 }
 
 GRANPACK_VECTOR_CLONES
-void cohesion_terms(const CohesionParams& law, const double* xyz, const double* r, std::uint32_t i,
-                    const std::uint32_t* partner, std::uint32_t count, double* gx, double* gy, double* gz) {
-  if (law.force_shifted) cohesion_terms_on<true>(law, xyz, r, i, partner, count, gx, gy, gz);
-  else cohesion_terms_on<false>(law, xyz, r, i, partner, count, gx, gy, gz);
+void cohesion_terms(const CohesionParams& law, const double* xr, std::uint32_t i, const std::uint32_t* partner,
+                    std::uint32_t count, double* gx, double* gy, double* gz) {
+  if (law.force_shifted) cohesion_terms_on<true>(law, xr, i, partner, count, gx, gy, gz);
+  else cohesion_terms_on<false>(law, xr, i, partner, count, gx, gy, gz);
+}
+
+GRANPACK_VECTOR_CLONES
+static void scatter_cohesion_plain(const CohesionParams& law, const double* xr, const std::uint32_t* start,
+                                   const std::uint32_t* partner, std::size_t n, double* sum4) {
+  if (law.force_shifted) scatter_cohesion_portable<true>(law, xr, start, partner, n, sum4);
+  else scatter_cohesion_portable<false>(law, xr, start, partner, n, sum4);
+}
+
+void scatter_cohesion(const CohesionParams& law, const double* xr, const std::uint32_t* start,
+                      const std::uint32_t* partner, std::size_t n, double* sum4, Isa isa) {
+#ifdef GRANPACK_HAVE_AVX2_PATH
+  static const bool avx2 = __builtin_cpu_supports("avx2");
+  if (avx2 && isa == Isa::best) {
+    if (law.force_shifted) scatter_cohesion_avx2<true>(law, xr, start, partner, n, sum4);
+    else scatter_cohesion_avx2<false>(law, xr, start, partner, n, sum4);
+    return;
+  }
+#endif
+  scatter_cohesion_plain(law, xr, start, partner, n, sum4);
 }
 
 }  // namespace granpack::kernels

@@ -44,7 +44,8 @@ struct ContactLawParams {
 void evaluate_contacts(const ContactLawParams& law, ContactBatch& b, std::size_t count);
 
 // The LJ cohesion of eq. 10: F(r)/r · (xi − xj) for pairs with Ri + Rj < r < rc,
-// rc = cutoff_factor (Ri + Rj); xyz holds the positions as x0 y0 z0 x1 ...
+// rc = cutoff_factor (Ri + Rj). Spheres are packed as x y z R, 4 doubles a sphere (one
+// 32-byte load a partner), and sums as x y z 0.
 struct CohesionParams {
   double epsilon = 0;
   double cutoff_factor = 3;  // rc = cutoff_factor (Ri + Rj)
@@ -53,7 +54,17 @@ struct CohesionParams {
 
 // The LJ force on sphere i from each of partner[0, count): F(r)/r · (xi − xj) into
 // (gx, gy, gz)[q]. Symmetric in the pair: the term on j from i is its negative, bit for bit.
-void cohesion_terms(const CohesionParams& law, const double* xyz, const double* r, std::uint32_t i,
-                    const std::uint32_t* partner, std::uint32_t count, double* gx, double* gy, double* gz);
+void cohesion_terms(const CohesionParams& law, const double* xr, std::uint32_t i, const std::uint32_t* partner,
+                    std::uint32_t count, double* gx, double* gy, double* gz);
+
+enum class Isa { best, portable };
+
+// The LJ sums of spheres [0, n) over a half list by owner (owner i's partners are
+// partner[start[i] .. start[i+1])): each pair's term is computed once, added to its owner's
+// sum and subtracted from its partner's. Owners run in order and each owner's partners in
+// list order, so every sphere's sum takes its terms in one fixed order: the same bits with
+// or without AVX2 (`Isa::portable` forces the plain path, for tests). sum4 starts at zero.
+void scatter_cohesion(const CohesionParams& law, const double* xr, const std::uint32_t* start,
+                      const std::uint32_t* partner, std::size_t n, double* sum4, Isa isa = Isa::best);
 
 }  // namespace granpack::kernels

@@ -339,7 +339,8 @@ class SimulationImpl {
   BulkVector<PairForce> wall_force;   // per wall entry
   // Per sphere, the contact entries it takes part in, in entry order: (entry << 1) | (sphere is j).
   BulkVector<std::uint32_t> contact_start, contact_of, wall_start;
-  Vec3List cohesion_sum;  // per sphere, the LJ force summed over its pairs
+  BulkVector<double> cohesion_sum;  // per sphere, the LJ force summed over its pairs: x y z 0
+  BulkVector<double> packed_xr;     // per sphere x y z R, for the cohesion kernel
 
   // Only the gathering (several-thread) path needs the per-entry records and incidences.
   void build_incidence() {
@@ -710,14 +711,14 @@ class SimulationImpl {
       touching_walls += static_cast<std::int64_t>(count);
     }
     if (cohesive) scatter_cohesion(s);
-    const double* FC = cohesive ? cohesion_sum.data()->data() : nullptr;
+    const double* FC = cohesive ? cohesion_sum.data() : nullptr;
     bool finite = true;
     const double half_skin2 = 0.25 * scene.skin * scene.skin;
     bool need_rebuild = false;
     std::int64_t escaped = s.n;
     for (std::int64_t i = 0; i < s.n; ++i) {
       Vec3 fi = f[i];
-      if (cohesive) fi += Vec3(FC[3 * i], FC[3 * i + 1], FC[3 * i + 2]);
+      if (cohesive) fi += Vec3(FC[4 * i], FC[4 * i + 1], FC[4 * i + 2]);
       finite &= finish_sphere(static_cast<std::size_t>(i), fi, t[i], roll[i], h);
       if (drift_next) {
         drift_sphere(i, half_skin2, need_rebuild, escaped);
@@ -732,36 +733,21 @@ class SimulationImpl {
     return finite;
   }
 
-  // LJ sums per sphere over the half list, each pair's term computed once and added to
-  // its owner and taken from its partner, in entry order. The owner's sums stay in
-  // registers while its partners run.
+  // LJ sums per sphere over the half list (kernels::scatter_cohesion), from positions and
+  // radii packed as x y z R for it.
   void scatter_cohesion(const StateView& s) {
-    constexpr std::uint32_t kChunk = 256;
-    alignas(64) double gx[kChunk], gy[kChunk], gz[kChunk];
-    const kernels::CohesionParams lj = cohesion_params();
-    cohesion_sum.assign(x.size(), Vec3::Zero());
-    double* FC = cohesion_sum.data()->data();
-    const std::uint32_t* start = cohesion.start.data();
-    const std::uint32_t* partner = cohesion.partner.data();
-    for (std::int64_t i = 0; i < s.n; ++i) {
-      double sx = FC[3 * i], sy = FC[3 * i + 1], sz = FC[3 * i + 2];
-      for (std::uint32_t k0 = start[i]; k0 < start[i + 1]; k0 += kChunk) {
-        const std::uint32_t count = std::min(kChunk, start[i + 1] - k0);
-        kernels::cohesion_terms(lj, s.X, s.R, static_cast<std::uint32_t>(i), partner + k0, count, gx, gy, gz);
-        for (std::uint32_t q = 0; q < count; ++q) {
-          const std::size_t j = partner[k0 + q];
-          sx += gx[q];
-          sy += gy[q];
-          sz += gz[q];
-          FC[3 * j] -= gx[q];
-          FC[3 * j + 1] -= gy[q];
-          FC[3 * j + 2] -= gz[q];
-        }
-      }
-      FC[3 * i] = sx;
-      FC[3 * i + 1] = sy;
-      FC[3 * i + 2] = sz;
+    const std::size_t n = x.size();
+    packed_xr.resize(4 * n);
+    double* XR = packed_xr.data();
+    for (std::size_t i = 0; i < n; ++i) {
+      XR[4 * i] = s.X[3 * i];
+      XR[4 * i + 1] = s.X[3 * i + 1];
+      XR[4 * i + 2] = s.X[3 * i + 2];
+      XR[4 * i + 3] = s.R[i];
     }
+    cohesion_sum.assign(4 * n, 0.0);
+    kernels::scatter_cohesion(cohesion_params(), XR, cohesion.start.data(), cohesion.partner.data(), n,
+                              cohesion_sum.data());
   }
 
   // Several threads: contact and wall forces are computed independently (in parallel) into
@@ -806,7 +792,7 @@ class SimulationImpl {
         touching_walls += static_cast<std::int64_t>(count);
       }
 #pragma omp barrier
-      const double* FC = cohesive ? cohesion_sum.data()->data() : nullptr;
+      const double* FC = cohesive ? cohesion_sum.data() : nullptr;
 #pragma omp for schedule(static) reduction(&& : finite) reduction(|| : need_rebuild) reduction(min : escaped)
       for (std::int64_t i = 0; i < s.n; ++i) {
         Vec3 fi = m[i] * scene.gravity;
@@ -827,7 +813,7 @@ class SimulationImpl {
           arms += WF[q].arm;
           fn_sum += WF[q].fn;
         }
-        if (cohesive) fi += Vec3(FC[3 * i], FC[3 * i + 1], FC[3 * i + 2]);
+        if (cohesive) fi += Vec3(FC[4 * i], FC[4 * i + 1], FC[4 * i + 2]);
         const bool ok = finish_sphere(static_cast<std::size_t>(i), fi, arms, fn_sum, h);
         finite = finite && ok;
         if (drift_next) drift_sphere(i, half_skin2, need_rebuild, escaped);
