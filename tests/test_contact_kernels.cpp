@@ -801,12 +801,13 @@ TEST_P(CohesionKernel, ScatterOverAHalfListMatchesTheSerialReference) {
   }
   EXPECT_GT(active, 2000);
   const std::vector<double> xr = c.packed();
-  for (kernels::Isa isa : {kernels::Isa::best, kernels::Isa::portable}) {
+  for (kernels::Isa isa : {kernels::Isa::best, kernels::Isa::avx2, kernels::Isa::portable}) {
     std::vector<double> got(4 * n, 0.0);
     kernels::scatter_cohesion(law, xr.data(), start.data(), c.nbr.data(), n, got.data(), isa);
     int bad = 0;
     for (std::size_t k = 0; k < got.size(); ++k) bad += bits_of(got[k]) != bits_of(want[k]) ? 1 : 0;
-    EXPECT_EQ(bad, 0) << (isa == kernels::Isa::best ? "best" : "portable") << " path: components off the reference";
+    EXPECT_EQ(bad, 0) << (isa == kernels::Isa::best ? "best" : (isa == kernels::Isa::avx2 ? "avx2" : "portable"))
+                      << " path: components off the reference";
   }
 }
 

@@ -243,6 +243,102 @@ __attribute__((target("avx2"))) void scatter_cohesion_avx2(const CohesionParams&
     _mm256_storeu_pd(sum4 + 4 * i, sum);
   }
 }
+
+// The same as scatter_cohesion_avx2, eight partners at a time in 512-bit registers: rows
+// are paired into registers and transposed with two-source permutes, the terms transposed
+// back into x y z 0 rows the same way; the owner takes its terms in list order as before.
+__attribute__((target("avx512f"), always_inline)) inline __m512d lj_force_avx512(__m512d eps24, __m512d sigma,
+                                                                                 __m512d r) {
+  const __m512d one = _mm512_set1_pd(1.0), two = _mm512_set1_pd(2.0);
+  const __m512d s = _mm512_div_pd(sigma, r);
+  const __m512d s2 = _mm512_mul_pd(s, s);
+  const __m512d s6 = _mm512_mul_pd(_mm512_mul_pd(s2, s2), s2);
+  const __m512d s7 = _mm512_mul_pd(s6, s);
+  return _mm512_mul_pd(_mm512_mul_pd(_mm512_div_pd(eps24, sigma), s7), _mm512_sub_pd(_mm512_mul_pd(two, s6), one));
+}
+
+template <bool Shifted>
+__attribute__((target("avx512f"))) void scatter_cohesion_avx512(const CohesionParams& law, const double* xr,
+                                                               const std::uint32_t* start,
+                                                               const std::uint32_t* partner, std::size_t n,
+                                                               double* sum4) {
+  const __m512d cutoff = _mm512_set1_pd(law.cutoff_factor);
+  const __m512d sigma_factor = _mm512_set1_pd(lj_sigma_factor());
+  const __m512d eps24 = _mm512_set1_pd(24.0 * law.epsilon);
+  const __m512d one = _mm512_set1_pd(1.0), two = _mm512_set1_pd(2.0), zero = _mm512_setzero_pd();
+  // Lanes 2k, 2k+1 of the first source and of the second, alternating by pairs.
+  const __m512i even_pairs = _mm512_setr_epi64(0, 1, 8, 9, 4, 5, 12, 13);
+  const __m512i odd_pairs = _mm512_setr_epi64(2, 3, 10, 11, 6, 7, 14, 15);
+  const __m512i low_rows = _mm512_setr_epi64(0, 1, 8, 9, 2, 3, 10, 11);
+  const __m512i high_rows = _mm512_setr_epi64(4, 5, 12, 13, 6, 7, 14, 15);
+  for (std::size_t i = 0; i < n; ++i) {
+    const __m512d xi = _mm512_set1_pd(xr[4 * i]), yi = _mm512_set1_pd(xr[4 * i + 1]),
+                  zi = _mm512_set1_pd(xr[4 * i + 2]), ri = _mm512_set1_pd(xr[4 * i + 3]);
+    __m256d sum = _mm256_loadu_pd(sum4 + 4 * i);
+    const std::uint32_t end = start[i + 1];
+    for (std::uint32_t k = start[i]; k < end; k += 8) {
+      // A short last group is filled up with the owner itself, as in the AVX2 path.
+      std::uint32_t j[8];
+      for (int e = 0; e < 8; ++e) j[e] = k + e < end ? partner[k + e] : static_cast<std::uint32_t>(i);
+      __m256d row[8];
+      for (int e = 0; e < 8; ++e) row[e] = _mm256_loadu_pd(xr + 4 * std::size_t{j[e]});
+      // z_e = rows e and e+4: x_e y_e z_e R_e x_{e+4} ...
+      const __m512d z0 = _mm512_insertf64x4(_mm512_castpd256_pd512(row[0]), row[4], 1);
+      const __m512d z1 = _mm512_insertf64x4(_mm512_castpd256_pd512(row[1]), row[5], 1);
+      const __m512d z2 = _mm512_insertf64x4(_mm512_castpd256_pd512(row[2]), row[6], 1);
+      const __m512d z3 = _mm512_insertf64x4(_mm512_castpd256_pd512(row[3]), row[7], 1);
+      const __m512d t0 = _mm512_unpacklo_pd(z0, z1);  // x0 x1 z0 z1 x4 x5 z4 z5
+      const __m512d t1 = _mm512_unpackhi_pd(z0, z1);  // y0 y1 R0 R1 y4 y5 R4 R5
+      const __m512d t2 = _mm512_unpacklo_pd(z2, z3);  // x2 x3 z2 z3 x6 x7 z6 z7
+      const __m512d t3 = _mm512_unpackhi_pd(z2, z3);
+      const __m512d dx = _mm512_sub_pd(xi, _mm512_permutex2var_pd(t0, even_pairs, t2));
+      const __m512d dy = _mm512_sub_pd(yi, _mm512_permutex2var_pd(t1, even_pairs, t3));
+      const __m512d dz = _mm512_sub_pd(zi, _mm512_permutex2var_pd(t0, odd_pairs, t2));
+      const __m512d sum_r = _mm512_add_pd(ri, _mm512_permutex2var_pd(t1, odd_pairs, t3));
+      const __m512d r2 = _mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy)),
+                                       _mm512_mul_pd(dz, dz));
+      // cohesion_f_over_r
+      const __m512d rc = _mm512_mul_pd(cutoff, sum_r);
+      const __m512d contact2 = _mm512_mul_pd(sum_r, sum_r);
+      const __mmask8 in_range = _mm512_cmp_pd_mask(r2, contact2, _CMP_GT_OQ) &
+                                _mm512_cmp_pd_mask(r2, _mm512_mul_pd(rc, rc), _CMP_LT_OQ);
+      const __m512d sigma = _mm512_mul_pd(sigma_factor, sum_r);
+      const __m512d safe_r2 = _mm512_mask_blend_pd(in_range, contact2, r2);
+      __m512d f_over_r;
+      if constexpr (Shifted) {
+        const __m512d dist = _mm512_sqrt_pd(safe_r2);
+        f_over_r =
+            _mm512_div_pd(_mm512_sub_pd(lj_force_avx512(eps24, sigma, dist), lj_force_avx512(eps24, sigma, rc)), dist);
+      } else {
+        const __m512d inv_r2 = _mm512_div_pd(one, safe_r2);
+        const __m512d q2 = _mm512_mul_pd(_mm512_mul_pd(sigma, sigma), inv_r2);
+        const __m512d q6 = _mm512_mul_pd(_mm512_mul_pd(q2, q2), q2);
+        f_over_r = _mm512_mul_pd(_mm512_mul_pd(_mm512_mul_pd(eps24, q6), _mm512_sub_pd(_mm512_mul_pd(two, q6), one)),
+                                 inv_r2);
+      }
+      f_over_r = _mm512_mask_blend_pd(in_range, zero, f_over_r);
+      const __m512d gx = _mm512_mul_pd(f_over_r, dx), gy = _mm512_mul_pd(f_over_r, dy),
+                    gz = _mm512_mul_pd(f_over_r, dz);
+      const __m512d u0 = _mm512_unpacklo_pd(gx, gy);    // gx0 gy0 gx2 gy2 gx4 gy4 gx6 gy6
+      const __m512d u1 = _mm512_unpackhi_pd(gx, gy);    // gx1 gy1 gx3 gy3 ...
+      const __m512d u2 = _mm512_unpacklo_pd(gz, zero);  // gz0 0 gz2 0 ...
+      const __m512d u3 = _mm512_unpackhi_pd(gz, zero);
+      const __m512d p0 = _mm512_permutex2var_pd(u0, low_rows, u2);   // row 0 | row 2
+      const __m512d p1 = _mm512_permutex2var_pd(u1, low_rows, u3);   // row 1 | row 3
+      const __m512d p2 = _mm512_permutex2var_pd(u0, high_rows, u2);  // row 4 | row 6
+      const __m512d p3 = _mm512_permutex2var_pd(u1, high_rows, u3);  // row 5 | row 7
+      const __m256d g[8] = {_mm512_castpd512_pd256(p0), _mm512_castpd512_pd256(p1), _mm512_extractf64x4_pd(p0, 1),
+                            _mm512_extractf64x4_pd(p1, 1), _mm512_castpd512_pd256(p2), _mm512_castpd512_pd256(p3),
+                            _mm512_extractf64x4_pd(p2, 1), _mm512_extractf64x4_pd(p3, 1)};
+      for (int e = 0; e < 8; ++e) {
+        double* se = sum4 + 4 * std::size_t{j[e]};
+        sum = _mm256_add_pd(sum, g[e]);
+        _mm256_storeu_pd(se, _mm256_sub_pd(_mm256_loadu_pd(se), g[e]));
+      }
+    }
+    _mm256_storeu_pd(sum4 + 4 * i, sum);
+  }
+}
 #endif
 
 }  // namespace
@@ -275,8 +371,14 @@ static void scatter_cohesion_plain(const CohesionParams& law, const double* xr, 
 void scatter_cohesion(const CohesionParams& law, const double* xr, const std::uint32_t* start,
                       const std::uint32_t* partner, std::size_t n, double* sum4, Isa isa) {
 #ifdef GRANPACK_HAVE_AVX2_PATH
+  static const bool avx512 = __builtin_cpu_supports("avx512f");
   static const bool avx2 = __builtin_cpu_supports("avx2");
-  if (avx2 && isa == Isa::best) {
+  if (avx512 && isa == Isa::best) {
+    if (law.force_shifted) scatter_cohesion_avx512<true>(law, xr, start, partner, n, sum4);
+    else scatter_cohesion_avx512<false>(law, xr, start, partner, n, sum4);
+    return;
+  }
+  if (avx2 && (isa == Isa::best || isa == Isa::avx2)) {
     if (law.force_shifted) scatter_cohesion_avx2<true>(law, xr, start, partner, n, sum4);
     else scatter_cohesion_avx2<false>(law, xr, start, partner, n, sum4);
     return;

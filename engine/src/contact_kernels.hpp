@@ -57,13 +57,14 @@ struct CohesionParams {
 void cohesion_terms(const CohesionParams& law, const double* xr, std::uint32_t i, const std::uint32_t* partner,
                     std::uint32_t count, double* gx, double* gy, double* gz);
 
-enum class Isa { best, portable };
+enum class Isa { best, avx2, portable };
 
 // The LJ sums of spheres [0, n) over a half list by owner (owner i's partners are
 // partner[start[i] .. start[i+1])): each pair's term is computed once, added to its owner's
 // sum and subtracted from its partner's. Owners run in order and each owner's partners in
 // list order, so every sphere's sum takes its terms in one fixed order: the same bits with
-// or without AVX2 (`Isa::portable` forces the plain path, for tests). sum4 starts at zero.
+// or without AVX-512 or AVX2 (`Isa` picks a path, for tests; `best` is the best the CPU
+// runs). sum4 starts at zero.
 void scatter_cohesion(const CohesionParams& law, const double* xr, const std::uint32_t* start,
                       const std::uint32_t* partner, std::size_t n, double* sum4, Isa isa = Isa::best);
 
