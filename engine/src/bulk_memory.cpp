@@ -13,11 +13,14 @@ namespace {
 
 constexpr std::size_t kHugePage = std::size_t{2} << 20;
 constexpr std::size_t kBulkFrom = 2 * kHugePage;  // below this the rounding would waste too much
+// Below it, cache-line aligned: the kernels load 32-byte rows (x y z R), which must not
+// straddle two lines.
+constexpr std::align_val_t kLine{64};
 
 }  // namespace
 
 void* allocate_bulk(std::size_t bytes) {
-  if (bytes < kBulkFrom) return ::operator new(bytes);
+  if (bytes < kBulkFrom) return ::operator new(bytes, kLine);
   const std::size_t rounded = (bytes + kHugePage - 1) / kHugePage * kHugePage;
   void* p = std::aligned_alloc(kHugePage, rounded);
   if (!p) throw std::bad_alloc();
@@ -29,7 +32,7 @@ void* allocate_bulk(std::size_t bytes) {
 }
 
 void free_bulk(void* p, std::size_t bytes) noexcept {
-  if (bytes < kBulkFrom) ::operator delete(p);
+  if (bytes < kBulkFrom) ::operator delete(p, kLine);
   else std::free(p);
 }
 

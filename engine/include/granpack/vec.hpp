@@ -8,7 +8,7 @@
 namespace granpack {
 
 // Allocates arrays of 4 MB and more on 2 MB-aligned blocks marked for transparent huge
-// pages (Linux madvise), smaller ones as usual. A step reads each sphere's partners by
+// pages (Linux madvise), smaller ones on 64-byte (cache-line) boundaries. A step reads each sphere's partners by
 // index, all over the per-sphere arrays: at 1e6 spheres those span ~600 MB, and with 4 KB
 // pages nearly every such read also misses the TLB (measured: 8 % of the step at 1e6).
 void* allocate_bulk(std::size_t bytes);
