@@ -39,8 +39,10 @@ add_library(granpack_engine STATIC ${GRANPACK_ENGINE_SOURCES})
 # The vector clones gather neighbour positions; GCC's generic tuning would emulate each
 # gather with scalar loads.
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
+  # GCC 12's AVX-512 headers start some intrinsics from an undefined register, which
+  # -Wmaybe-uninitialized reports inside the header (a false positive).
   set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/engine/src/contact_kernels.cpp PROPERTIES
-    COMPILE_OPTIONS "-mtune-ctrl=use_gather_4parts,use_gather")
+    COMPILE_OPTIONS "-mtune-ctrl=use_gather_4parts,use_gather;-Wno-maybe-uninitialized")
 endif()
 target_include_directories(granpack_engine PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/engine/include)
 target_link_libraries(granpack_engine PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json OpenMP::OpenMP_CXX)

@@ -16,6 +16,7 @@
 #include <bit>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <cstring>
 #include <limits>
 #include <memory>
@@ -757,7 +758,8 @@ TEST_P(CohesionKernel, SinglePartnerAttractsWithEq10) {
 // The whole-list scatter (one term a pair, + to the owner, − to the partner) against the
 // same done serially with the reference term: owners in order, partners in list order.
 // Both paths (AVX2 where the CPU has it, and the plain one) must give the reference's bits,
-// with owners of every partner count mod 4 (the AVX2 path takes partners four at a time).
+// with owners of every partner count mod 8 (the AVX-512 path takes partners eight at a
+// time, the AVX2 path four).
 TEST_P(CohesionKernel, ScatterOverAHalfListMatchesTheSerialReference) {
   kernels::CohesionParams law;
   law.epsilon = 5e-18;
@@ -771,21 +773,28 @@ TEST_P(CohesionKernel, ScatterOverAHalfListMatchesTheSerialReference) {
     c.r.push_back(radius(rng));
     for (int d = 0; d < 3; ++d) c.xyz.push_back(coord(rng));
   }
-  // Owner i lists the j > i within 1.1 rc (some beyond rc, some overlapping), shuffled.
+  // Owner i lists the smaller spheres within 1.1 rc (the engine's rule: partners of lower
+  // and of higher index; some beyond rc, some overlapping), shuffled.
   std::vector<std::uint32_t> start{0};
-  std::set<std::uint32_t> counts_mod4;
+  std::set<std::uint32_t> counts_mod8;
   for (std::uint32_t i = 0; i < n; ++i) {
     std::vector<std::uint32_t> mine;
-    for (std::uint32_t j = i + 1; j < n; ++j) {
+    for (std::uint32_t j = 0; j < n; ++j) {
+      if (!(c.r[j] < c.r[i] || (c.r[j] == c.r[i] && j < i))) continue;
       const Vec3 d(c.xyz[3 * i] - c.xyz[3 * j], c.xyz[3 * i + 1] - c.xyz[3 * j + 1], c.xyz[3 * i + 2] - c.xyz[3 * j + 2]);
       if (d.norm() < 1.1 * law.cutoff_factor * (c.r[i] + c.r[j])) mine.push_back(j);
     }
     std::shuffle(mine.begin(), mine.end(), rng);
-    counts_mod4.insert(static_cast<std::uint32_t>(mine.size() % 4));
+    counts_mod8.insert(static_cast<std::uint32_t>(mine.size() % 8));
     c.nbr.insert(c.nbr.end(), mine.begin(), mine.end());
     start.push_back(static_cast<std::uint32_t>(c.nbr.size()));
   }
-  ASSERT_EQ(counts_mod4.size(), 4u) << "owners of every partner count mod 4";
+  ASSERT_EQ(counts_mod8.size(), 8u) << "owners of every partner count mod 8 (the AVX-512 groups)";
+  // Isa::best and Isa::avx2 fall back to the plain path where the CPU lacks the instructions:
+  // say which paths this run really compared.
+  std::printf("[measured] paths compared on this CPU: AVX-512 %s, AVX2 %s, plain yes\n",
+              __builtin_cpu_supports("avx512f") ? "yes" : "no (best = AVX2 or plain)",
+              __builtin_cpu_supports("avx2") ? "yes" : "no (plain)");
   std::vector<double> want(4 * n, 0.0);
   int active = 0;
   for (std::uint32_t i = 0; i < n; ++i) {

@@ -173,16 +173,6 @@ class SimulationImpl {
 
   std::int64_t steps = 0;
   std::int64_t rebuilds = 0;
-  // The next step's drift, done sphere by sphere in this step's kick pass when step() has
-  // more steps to take: one pass over the spheres instead of three (drift, zeroed sums,
-  // kick). `sums_ready`: f, t and roll already hold the next step's starting sums. Nothing
-  // outside step() sees a drifted state: the last step of a call does not drift.
-  struct PendingDrift {
-    bool done = false;
-    bool need_rebuild = false;
-    std::int64_t escaped = 0;  // lowest index of a sphere outside the box (or non-finite); n if none
-  } drift;
-  bool sums_ready = false;
   double max_overlap = 0;
   std::size_t touching = 0, wall_touching = 0;
 
@@ -484,13 +474,15 @@ class SimulationImpl {
         __builtin_prefetch(V + 3 * jp);
         __builtin_prefetch(R + jp);
         __builtin_prefetch(IR + jp);
-        __builtin_prefetch(s.F + 3 * jp, 1);
-        __builtin_prefetch(s.F + 3 * ip, 1);
         __builtin_prefetch(IR + ip);
-        if (tangential) {
-          __builtin_prefetch(W + 3 * jp);
-          __builtin_prefetch(s.T + 3 * jp, 1);
-          __builtin_prefetch(s.T + 3 * ip, 1);
+        if (tangential) __builtin_prefetch(W + 3 * jp);
+        if (!cleared) {  // the one-thread path adds into both spheres' sums next
+          __builtin_prefetch(s.F + 3 * jp, 1);
+          __builtin_prefetch(s.F + 3 * ip, 1);
+          if (tangential) {
+            __builtin_prefetch(s.T + 3 * jp, 1);
+            __builtin_prefetch(s.T + 3 * ip, 1);
+          }
         }
         __builtin_prefetch(C + k + 4 * kPrefetchDistance);
       }
@@ -600,9 +592,8 @@ class SimulationImpl {
   // cohesion pairs in entry order).
   // The kick over h follows at once, sphere by sphere (f, t and roll are kept for the
   // synchronised velocities). Returns false on a non-finite velocity or spin.
-  bool compute_forces_and_kick(bool advance, double h, bool drift_next = false) {
-    return thread_count() > 1 ? compute_forces_gathered(advance, h, drift_next)
-                              : compute_forces_scattered(advance, h, drift_next);
+  bool compute_forces_and_kick(bool advance, double h) {
+    return thread_count() > 1 ? compute_forces_gathered(advance, h) : compute_forces_scattered(advance, h);
   }
 
   // Sphere i's drift over dt (x += dt·v), and what the step needs to know of it: whether
@@ -627,15 +618,14 @@ class SimulationImpl {
   // One thread: each contact's result goes straight onto its two spheres (Newton's third
   // law), and each cohesion pair is evaluated once. Pairs come grouped by their owner i, so
   // the owner's sums are kept in registers while its block runs.
-  bool compute_forces_scattered(bool advance, double h, bool drift_next) {
+  bool compute_forces_scattered(bool advance, double h) {
     const StateView s = view();
     const kernels::ContactLawParams law = contact_law_params(advance);
     const std::int64_t batch = static_cast<std::int64_t>(kernels::kBatch);
     double* F = f.data()->data();
     double* T = t.data()->data();
     double* FN = roll.data();
-    if (!sums_ready)
-      for (std::int64_t i = 0; i < s.n; ++i) start_sums(i);
+    for (std::int64_t i = 0; i < s.n; ++i) start_sums(i);
     double worst = 0;
     std::int64_t touching_pairs = 0, touching_walls = 0;
     kernels::ContactBatch b;
@@ -713,20 +703,11 @@ class SimulationImpl {
     if (cohesive) scatter_cohesion(s);
     const double* FC = cohesive ? cohesion_sum.data() : nullptr;
     bool finite = true;
-    const double half_skin2 = 0.25 * scene.skin * scene.skin;
-    bool need_rebuild = false;
-    std::int64_t escaped = s.n;
     for (std::int64_t i = 0; i < s.n; ++i) {
       Vec3 fi = f[i];
       if (cohesive) fi += Vec3(FC[4 * i], FC[4 * i + 1], FC[4 * i + 2]);
       finite &= finish_sphere(static_cast<std::size_t>(i), fi, t[i], roll[i], h);
-      if (drift_next) {
-        drift_sphere(i, half_skin2, need_rebuild, escaped);
-        start_sums(i);
-      }
     }
-    drift = {drift_next, need_rebuild, escaped};
-    sums_ready = drift_next;
     max_overlap = worst;
     touching = static_cast<std::size_t>(touching_pairs);
     wall_touching = static_cast<std::size_t>(touching_walls);
@@ -755,7 +736,7 @@ class SimulationImpl {
   // sums come from the one-thread path's scatter over the half list, run by one thread
   // while the others take the contact batches (dynamically, as they come free): evaluating
   // each pair once on one thread beats evaluating it twice on all of them.
-  bool compute_forces_gathered(bool advance, double h, bool drift_next) {
+  bool compute_forces_gathered(bool advance, double h) {
     const StateView s = view();
     const std::int64_t batch = static_cast<std::int64_t>(kernels::kBatch);
     const int threads = thread_count();
@@ -765,9 +746,6 @@ class SimulationImpl {
     double worst = 0;
     std::int64_t touching_pairs = 0, touching_walls = 0;
     bool finite = true;
-    const double half_skin2 = 0.25 * scene.skin * scene.skin;
-    bool need_rebuild = false;
-    std::int64_t escaped = s.n;
 
 #pragma omp parallel num_threads(threads)
     {
@@ -793,7 +771,7 @@ class SimulationImpl {
       }
 #pragma omp barrier
       const double* FC = cohesive ? cohesion_sum.data() : nullptr;
-#pragma omp for schedule(static) reduction(&& : finite) reduction(|| : need_rebuild) reduction(min : escaped)
+#pragma omp for schedule(static) reduction(&& : finite)
       for (std::int64_t i = 0; i < s.n; ++i) {
         Vec3 fi = m[i] * scene.gravity;
         Vec3 arms = Vec3::Zero();
@@ -816,11 +794,8 @@ class SimulationImpl {
         if (cohesive) fi += Vec3(FC[4 * i], FC[4 * i + 1], FC[4 * i + 2]);
         const bool ok = finish_sphere(static_cast<std::size_t>(i), fi, arms, fn_sum, h);
         finite = finite && ok;
-        if (drift_next) drift_sphere(i, half_skin2, need_rebuild, escaped);
       }
     }
-    drift = {drift_next, need_rebuild, escaped};
-    sums_ready = false;
     max_overlap = worst;
     touching = static_cast<std::size_t>(touching_pairs);
     wall_touching = static_cast<std::size_t>(touching_walls);
@@ -835,30 +810,24 @@ class SimulationImpl {
     }
   }
 
-  // One leapfrog step: drift (unless the previous step's kick pass did it), rebuild the
-  // lists if a sphere moved more than half the skin, forces at the new positions, kick.
-  // `more` says another step follows in this call, so this step's kick pass may drift.
-  void step_once(bool more) {
+  // One leapfrog step: drift, rebuild the lists if a sphere moved more than half the skin,
+  // forces at the new positions, kick.
+  void step_once() {
     const std::int64_t n = static_cast<std::int64_t>(x.size());
-    bool need_rebuild = drift.need_rebuild;
-    std::int64_t escaped = drift.escaped;
-    if (!drift.done) {
-      const double half_skin2 = 0.25 * scene.skin * scene.skin;
-      const int threads = thread_count();
-      need_rebuild = false;
-      escaped = n;
+    const double half_skin2 = 0.25 * scene.skin * scene.skin;
+    const int threads = thread_count();
+    bool need_rebuild = false;
+    std::int64_t escaped = n;
 #pragma omp parallel for num_threads(threads) if (threads > 1) schedule(static) \
     reduction(|| : need_rebuild) reduction(min : escaped)
-      for (std::int64_t i = 0; i < n; ++i) drift_sphere(i, half_skin2, need_rebuild, escaped);
-    }
-    drift.done = false;
+    for (std::int64_t i = 0; i < n; ++i) drift_sphere(i, half_skin2, need_rebuild, escaped);
     if (escaped < n) {
       throw SimulationError("blow-up at step " + std::to_string(steps + 1) + " (t = " + fmt_g((steps + 1) * dt) +
                             " s): sphere " + std::to_string(id[escaped]) +
                             (x[escaped].allFinite() ? " left the box" : " has a non-finite position"));
     }
     if (need_rebuild) rebuild();
-    const bool finite = compute_forces_and_kick(true, dt, more);
+    const bool finite = compute_forces_and_kick(true, dt);
     check_forces();
     ++steps;
     if (!finite) throw SimulationError("blow-up at step " + std::to_string(steps) + ": a non-finite velocity or spin");
@@ -908,7 +877,7 @@ Simulation::Simulation(Simulation&&) noexcept = default;
 Simulation& Simulation::operator=(Simulation&&) noexcept = default;
 
 void Simulation::step(std::int64_t n) {
-  for (std::int64_t k = 0; k < n; ++k) impl_->step_once(k + 1 < n);
+  for (std::int64_t k = 0; k < n; ++k) impl_->step_once();
 }
 
 double Simulation::time() const { return static_cast<double>(impl_->steps) * impl_->dt; }
