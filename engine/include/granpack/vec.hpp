@@ -10,7 +10,8 @@ namespace granpack {
 // Allocates arrays of 4 MB and more on 2 MB-aligned blocks marked for transparent huge
 // pages (Linux madvise), smaller ones on 64-byte (cache-line) boundaries. A step reads each sphere's partners by
 // index, all over the per-sphere arrays: at 1e6 spheres those span ~600 MB, and with 4 KB
-// pages nearly every such read also misses the TLB (measured: 8 % of the step at 1e6).
+// pages such reads can also miss the TLB (glibc's huge-page option took ~7 % off the step
+// at 1e6; bench/RESULTS.md).
 void* allocate_bulk(std::size_t bytes);
 void free_bulk(void* p, std::size_t bytes) noexcept;
 
