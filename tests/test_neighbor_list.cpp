@@ -57,7 +57,9 @@ TEST(HalfList, MatchesBruteForceForContactAndCohesionCutoffs) {
         const std::uint32_t j = list.partner[k];
         // Owned by the larger sphere (ties: the lower index), partners in index order.
         EXPECT_TRUE(c.r[i] > c.r[j] || (c.r[i] == c.r[j] && i < j));
-        if (k > list.start[i]) EXPECT_LT(list.partner[k - 1], j);
+        if (k > list.start[i]) {
+          EXPECT_LT(list.partner[k - 1], j);
+        }
         const bool fresh = found.insert({std::min(i, j), std::max(i, j)}).second;
         EXPECT_TRUE(fresh) << "pair listed twice";
       }
