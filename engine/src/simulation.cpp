@@ -596,25 +596,6 @@ class SimulationImpl {
     return thread_count() > 1 ? compute_forces_gathered(advance, h) : compute_forces_scattered(advance, h);
   }
 
-  // Sphere i's drift over dt (x += dt·v), and what the step needs to know of it: whether
-  // the lists must be rebuilt, and the lowest index of a sphere that left the box.
-  void drift_sphere(std::int64_t i, double half_skin2, bool& need_rebuild, std::int64_t& escaped) {
-    x[i] += dt * v[i];
-    need_rebuild = need_rebuild || (x[i] - x_ref[i]).squaredNorm() > half_skin2;
-    const Vec3& p = x[i];
-    const Box& box = scene.box;
-    // Written so that NaN fails it too.
-    if (!(p.x() >= 0.0 && p.x() <= box.lx && p.y() >= 0.0 && p.y() <= box.ly && p.z() >= 0.0 && p.z() <= box.lz))
-      escaped = std::min(escaped, i);
-  }
-
-  // The one-thread path's sums for sphere i before its terms come in.
-  void start_sums(std::int64_t i) {
-    f[i] = m[i] * scene.gravity;
-    t[i].setZero();
-    roll[i] = 0.0;
-  }
-
   // One thread: each contact's result goes straight onto its two spheres (Newton's third
   // law), and each cohesion pair is evaluated once. Pairs come grouped by their owner i, so
   // the owner's sums are kept in registers while its block runs.
@@ -625,7 +606,11 @@ class SimulationImpl {
     double* F = f.data()->data();
     double* T = t.data()->data();
     double* FN = roll.data();
-    for (std::int64_t i = 0; i < s.n; ++i) start_sums(i);
+    for (std::int64_t i = 0; i < s.n; ++i) {
+      f[i] = m[i] * scene.gravity;
+      t[i].setZero();
+      roll[i] = 0.0;
+    }
     double worst = 0;
     std::int64_t touching_pairs = 0, touching_walls = 0;
     kernels::ContactBatch b;
@@ -810,17 +795,23 @@ class SimulationImpl {
     }
   }
 
-  // One leapfrog step: drift, rebuild the lists if a sphere moved more than half the skin,
-  // forces at the new positions, kick.
   void step_once() {
     const std::int64_t n = static_cast<std::int64_t>(x.size());
     const double half_skin2 = 0.25 * scene.skin * scene.skin;
+    const double lx = scene.box.lx, ly = scene.box.ly, lz = scene.box.lz;
     const int threads = thread_count();
     bool need_rebuild = false;
-    std::int64_t escaped = n;
+    std::int64_t escaped = n;  // lowest index of a sphere outside the box (or non-finite)
 #pragma omp parallel for num_threads(threads) if (threads > 1) schedule(static) \
     reduction(|| : need_rebuild) reduction(min : escaped)
-    for (std::int64_t i = 0; i < n; ++i) drift_sphere(i, half_skin2, need_rebuild, escaped);
+    for (std::int64_t i = 0; i < n; ++i) {
+      x[i] += dt * v[i];
+      need_rebuild = need_rebuild || (x[i] - x_ref[i]).squaredNorm() > half_skin2;
+      const Vec3& p = x[i];
+      // Written so that NaN fails it too.
+      if (!(p.x() >= 0.0 && p.x() <= lx && p.y() >= 0.0 && p.y() <= ly && p.z() >= 0.0 && p.z() <= lz))
+        escaped = std::min(escaped, i);
+    }
     if (escaped < n) {
       throw SimulationError("blow-up at step " + std::to_string(steps + 1) + " (t = " + fmt_g((steps + 1) * dt) +
                             " s): sphere " + std::to_string(id[escaped]) +
