@@ -590,6 +590,21 @@ int bitwise_mismatches(const Vec3List& a, const Vec3List& b) {
   return bad;
 }
 
+// Positions, velocities, spins and forces of every sphere that differ in any bit (signed
+// zeros included): -1 if the runs differ in size.
+int state_bit_mismatches(const Simulation& a, const Simulation& b) {
+  if (a.size() != b.size()) return -1;
+  auto same_bits = [](const Vec3& u, const Vec3& w) { return std::memcmp(u.data(), w.data(), sizeof(double) * 3) == 0; };
+  int bad = 0;
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    bad += same_bits(a.positions()[i], b.positions()[i]) ? 0 : 1;
+    bad += same_bits(a.velocity(i), b.velocity(i)) ? 0 : 1;
+    bad += same_bits(a.spin(i), b.spin(i)) ? 0 : 1;
+    bad += same_bits(a.force(i), b.force(i)) ? 0 : 1;
+  }
+  return bad;
+}
+
 TEST(Reproducibility, SameSceneAndSeedGiveBitwiseIdenticalRuns) {
   Scene scene;
   scene.box = Box{30e-6, 30e-6, 30e-6};
@@ -655,7 +670,6 @@ TEST(Reproducibility, RestartFromCheckpointIsBitwiseIdentical) {
 // changes its thread count at a checkpoint must still end with the same bits as one that
 // stays on one thread: positions, velocities, spins and forces, signed zeros included.
 TEST(Reproducibility, ThreadCountMayChangeAtACheckpoint) {
-  auto same_bits = [](const Vec3& a, const Vec3& b) { return std::memcmp(a.data(), b.data(), sizeof(double) * 3) == 0; };
   struct Case {
     const char* name;
     double mu, mu_r, eps;
@@ -702,14 +716,7 @@ TEST(Reproducibility, ThreadCountMayChangeAtACheckpoint) {
     Simulation resumed = Simulation::from_checkpoint(two, path);
     std::filesystem::remove(path);
     resumed.step(1000);
-    int bad = 0;
-    for (std::size_t i = 0; i < p.size(); ++i) {
-      bad += same_bits(resumed.positions()[i], straight.positions()[i]) ? 0 : 1;
-      bad += same_bits(resumed.velocity(i), straight.velocity(i)) ? 0 : 1;
-      bad += same_bits(resumed.spin(i), straight.spin(i)) ? 0 : 1;
-      bad += same_bits(resumed.force(i), straight.force(i)) ? 0 : 1;
-    }
-    EXPECT_EQ(bad, 0) << "vectors that differ in some bit";
+    EXPECT_EQ(state_bit_mismatches(resumed, straight), 0) << "vectors that differ in some bit";
   }
 }
 
@@ -717,7 +724,6 @@ TEST(Reproducibility, ThreadCountMayChangeAtACheckpoint) {
 // last step of a call does not. n calls of step(1) must give the same bits as one step(n),
 // across list rebuilds, on one thread and on two.
 TEST(Reproducibility, OneCallOfManyStepsEqualsManyCallsOfOne) {
-  auto same_bits = [](const Vec3& a, const Vec3& b) { return std::memcmp(a.data(), b.data(), sizeof(double) * 3) == 0; };
   for (int threads : {1, 2}) {
     for (double eps : {0.0, 5e-18}) {
       SCOPED_TRACE("threads " + std::to_string(threads) + ", epsilon " + std::to_string(eps));
@@ -731,14 +737,7 @@ TEST(Reproducibility, OneCallOfManyStepsEqualsManyCallsOfOne) {
       EXPECT_GE(at_once.neighbor_rebuilds(), 4) << "the run should cross list rebuilds (the first build counts)";
       EXPECT_EQ(at_once.neighbor_rebuilds(), one_by_one.neighbor_rebuilds());
       EXPECT_EQ(at_once.step_count(), one_by_one.step_count());
-      int bad = 0;
-      for (std::size_t i = 0; i < p.size(); ++i) {
-        bad += same_bits(at_once.positions()[i], one_by_one.positions()[i]) ? 0 : 1;
-        bad += same_bits(at_once.velocity(i), one_by_one.velocity(i)) ? 0 : 1;
-        bad += same_bits(at_once.spin(i), one_by_one.spin(i)) ? 0 : 1;
-        bad += same_bits(at_once.force(i), one_by_one.force(i)) ? 0 : 1;
-      }
-      EXPECT_EQ(bad, 0) << "vectors that differ in some bit";
+      EXPECT_EQ(state_bit_mismatches(at_once, one_by_one), 0) << "vectors that differ in some bit";
     }
   }
 }
