@@ -614,10 +614,7 @@ Vec3 cohesion_term(const kernels::CohesionParams& law, const CohesionCase& c, st
   return f_over_r * Vec3(dx, dy, dz);
 }
 
-// The same terms summed in the kernel's documented order: the k-th listed partner into lane
-// k mod 8, the lanes then added pairwise, ((0+1)+(2+3))+((4+5)+(6+7)).
-// The kernel's terms on sphere c.i, summed one by one in list order from 0 (the order in
-// which the engine's scatter adds them to the sphere).
+// The kernel's terms on sphere c.i, summed one by one in list order from 0.
 Vec3 run_cohesion(const kernels::CohesionParams& law, const CohesionCase& c) {
   const std::uint32_t count = c.end - c.begin;
   std::vector<double> gx(count, kUntouched), gy(count, kUntouched), gz(count, kUntouched);
@@ -756,10 +753,13 @@ TEST_P(CohesionKernel, SinglePartnerAttractsWithEq10) {
 }
 
 // The whole-list scatter (one term a pair, + to the owner, − to the partner) against the
-// same done serially with the reference term: owners in order, partners in list order.
-// Both paths (AVX2 where the CPU has it, and the plain one) must give the reference's bits,
-// with owners of every partner count mod 8 (the AVX-512 path takes partners eight at a
-// time, the AVX2 path four).
+// same done serially with the reference term, in the order contact_kernels.hpp states:
+// owners in order, a partner's sum taking −term as each owner comes; an owner's own terms
+// in eight lane sums (its k-th partner into lane k mod 8, the list padded with +0 terms to
+// a multiple of 8), totalled ((0+4)+(2+6))+((1+5)+(3+7)) and added to its slot. Every path
+// (AVX-512 and AVX2 where the CPU has them, the plain one) must give the reference's bits,
+// with owners of every partner count mod 8 (the vector paths take partners in groups of
+// eight).
 TEST_P(CohesionKernel, ScatterOverAHalfListMatchesTheSerialReference) {
   kernels::CohesionParams law;
   law.epsilon = 5e-18;
@@ -799,14 +799,24 @@ TEST_P(CohesionKernel, ScatterOverAHalfListMatchesTheSerialReference) {
   int active = 0;
   for (std::uint32_t i = 0; i < n; ++i) {
     c.i = i;
-    for (std::uint32_t k = start[i]; k < start[i + 1]; ++k) {
-      const Vec3 term = cohesion_term(law, c, c.nbr[k]);
+    double lane[8][3] = {};
+    const std::uint32_t count = start[i + 1] - start[i];
+    for (std::uint32_t q = 0; q < (count + 7) / 8 * 8; ++q) {
+      if (q >= count) {  // padding: a +0 term
+        for (int d = 0; d < 3; ++d) lane[q % 8][d] += 0.0;
+        continue;
+      }
+      const std::uint32_t j = c.nbr[start[i] + q];
+      const Vec3 term = cohesion_term(law, c, j);
       active += term != Vec3::Zero() ? 1 : 0;
       for (int d = 0; d < 3; ++d) {
-        want[4 * i + d] += term[d];
-        want[4 * c.nbr[k] + d] -= term[d];
+        lane[q % 8][d] += term[d];
+        want[4 * j + d] -= term[d];
       }
     }
+    for (int d = 0; d < 3; ++d)
+      want[4 * i + d] += ((lane[0][d] + lane[4][d]) + (lane[2][d] + lane[6][d])) +
+                         ((lane[1][d] + lane[5][d]) + (lane[3][d] + lane[7][d]));
   }
   EXPECT_GT(active, 2000);
   const std::vector<double> xr = c.packed();

@@ -118,29 +118,43 @@ template <bool Shifted>
   }
 }
 
+// The order in which an owner takes its own terms, the same on every path: its k-th listed
+// partner goes into lane k mod kLanes (an owner's list padded with the owner itself to a
+// multiple of kLanes: r = 0 there, outside the range, a +0 term), each lane summed in list
+// order from +0, then the lanes pairwise, ((0+4) + (2+6)) + ((1+5) + (3+7)), and that total
+// added to what the owner's slot holds (the terms of earlier owners). Eight lanes are the
+// AVX-512 path's registers; the owner's sum is then no serial chain of one add a partner.
+constexpr std::uint32_t kLanes = 8;
+
+inline double lane_total(const double* a) { return ((a[0] + a[4]) + (a[2] + a[6])) + ((a[1] + a[5]) + (a[3] + a[7])); }
+
 template <bool Shifted>
 void scatter_cohesion_portable(const CohesionParams& law, const double* xr, const std::uint32_t* start,
                                const std::uint32_t* partner, std::size_t n, double* sum4) {
-  constexpr std::uint32_t kChunk = 256;
+  constexpr std::uint32_t kChunk = 256;  // a multiple of kLanes
   alignas(64) double gx[kChunk], gy[kChunk], gz[kChunk];
+  std::uint32_t padded[kChunk];
   for (std::size_t i = 0; i < n; ++i) {
-    double sx = sum4[4 * i], sy = sum4[4 * i + 1], sz = sum4[4 * i + 2];
+    const std::uint32_t own = static_cast<std::uint32_t>(i);
+    double ax[kLanes] = {}, ay[kLanes] = {}, az[kLanes] = {};
     for (std::uint32_t k0 = start[i]; k0 < start[i + 1]; k0 += kChunk) {
       const std::uint32_t count = std::min(kChunk, start[i + 1] - k0);
-      cohesion_terms_on<Shifted>(law, xr, static_cast<std::uint32_t>(i), partner + k0, count, gx, gy, gz);
-      for (std::uint32_t q = 0; q < count; ++q) {
-        double* sj = sum4 + 4 * std::size_t{partner[k0 + q]};
-        sx += gx[q];
-        sy += gy[q];
-        sz += gz[q];
+      const std::uint32_t lanes = (count + kLanes - 1) / kLanes * kLanes;
+      for (std::uint32_t q = 0; q < lanes; ++q) padded[q] = q < count ? partner[k0 + q] : own;
+      cohesion_terms_on<Shifted>(law, xr, own, padded, lanes, gx, gy, gz);
+      for (std::uint32_t q = 0; q < lanes; ++q) {
+        double* sj = sum4 + 4 * std::size_t{padded[q]};
+        ax[q % kLanes] += gx[q];
+        ay[q % kLanes] += gy[q];
+        az[q % kLanes] += gz[q];
         sj[0] -= gx[q];
         sj[1] -= gy[q];
         sj[2] -= gz[q];
       }
     }
-    sum4[4 * i] = sx;
-    sum4[4 * i + 1] = sy;
-    sum4[4 * i + 2] = sz;
+    sum4[4 * i] = sum4[4 * i] + lane_total(ax);
+    sum4[4 * i + 1] = sum4[4 * i + 1] + lane_total(ay);
+    sum4[4 * i + 2] = sum4[4 * i + 2] + lane_total(az);
   }
 }
 
@@ -157,11 +171,25 @@ __attribute__((target("avx2"), always_inline)) inline __m256d lj_force_avx2(__m2
   return _mm256_mul_pd(_mm256_mul_pd(_mm256_div_pd(eps24, sigma), s7), _mm256_sub_pd(_mm256_mul_pd(two, s6), one));
 }
 
-// Four partners at a time: their x y z R rows are loaded whole and transposed into lanes,
-// the four terms are transposed back into x y z 0 rows, so the owner's sum is one vector
-// add a partner and the partner's sum one load, subtract and store (the plain path spends
-// ~20 scalar loads and stores a pair). Lane arithmetic is cohesion_f_over_r's, operation
-// for operation (no FMA: the target is AVX2 alone).
+// The owner's lane sums (x: lanes 0–3 in lo, 4–7 in hi; y, z alike) totalled in lane_total's
+// order and added to its row x y z 0.
+__attribute__((target("avx2"), always_inline)) inline void add_lane_totals(double* row, __m256d x_lo, __m256d x_hi,
+                                                                           __m256d y_lo, __m256d y_hi, __m256d z_lo,
+                                                                           __m256d z_hi) {
+  const __m256d sx = _mm256_add_pd(x_lo, x_hi), sy = _mm256_add_pd(y_lo, y_hi), sz = _mm256_add_pd(z_lo, z_hi);
+  const __m256d zero = _mm256_setzero_pd();
+  const __m256d xy02 = _mm256_unpacklo_pd(sx, sy), xy13 = _mm256_unpackhi_pd(sx, sy);  // x0 y0 x2 y2, x1 y1 x3 y3
+  const __m256d z02 = _mm256_unpacklo_pd(sz, zero), z13 = _mm256_unpackhi_pd(sz, zero);
+  const __m256d t02 = _mm256_add_pd(_mm256_permute2f128_pd(xy02, z02, 0x20), _mm256_permute2f128_pd(xy02, z02, 0x31));
+  const __m256d t13 = _mm256_add_pd(_mm256_permute2f128_pd(xy13, z13, 0x20), _mm256_permute2f128_pd(xy13, z13, 0x31));
+  _mm256_storeu_pd(row, _mm256_add_pd(_mm256_loadu_pd(row), _mm256_add_pd(t02, t13)));
+}
+
+// Eight partners a group, as two halves of four: their x y z R rows are loaded whole and
+// transposed into lanes, the four terms transposed back into x y z 0 rows, so a partner's
+// sum is one load, subtract and store (the plain path spends ~20 scalar loads and stores a
+// pair). Lane arithmetic is cohesion_f_over_r's, operation for operation (no FMA: the
+// target is AVX2 alone).
 template <bool Shifted>
 __attribute__((target("avx2"))) void scatter_cohesion_avx2(const CohesionParams& law, const double* xr,
                                                            const std::uint32_t* start, const std::uint32_t* partner,
@@ -171,82 +199,80 @@ __attribute__((target("avx2"))) void scatter_cohesion_avx2(const CohesionParams&
   const __m256d eps24 = _mm256_set1_pd(24.0 * law.epsilon);
   const __m256d one = _mm256_set1_pd(1.0), two = _mm256_set1_pd(2.0), zero = _mm256_setzero_pd();
   for (std::size_t i = 0; i < n; ++i) {
+    const std::uint32_t own = static_cast<std::uint32_t>(i);
     const __m256d xi = _mm256_set1_pd(xr[4 * i]), yi = _mm256_set1_pd(xr[4 * i + 1]),
                   zi = _mm256_set1_pd(xr[4 * i + 2]), ri = _mm256_set1_pd(xr[4 * i + 3]);
-    __m256d sum = _mm256_loadu_pd(sum4 + 4 * i);
+    __m256d ax[2] = {zero, zero}, ay[2] = {zero, zero}, az[2] = {zero, zero};
     const std::uint32_t end = start[i + 1];
-    for (std::uint32_t k = start[i]; k < end; k += 4) {
-      // A short last group is filled up with the owner itself: its lanes see r = 0, outside
-      // the range, and add +0 (no change to any sum); their subtractions land on the owner's
-      // slot in memory, which the owner's sum overwrites below.
-      const std::uint32_t own = static_cast<std::uint32_t>(i);
-      const std::uint32_t j0 = partner[k];
-      const std::uint32_t j1 = k + 1 < end ? partner[k + 1] : own;
-      const std::uint32_t j2 = k + 2 < end ? partner[k + 2] : own;
-      const std::uint32_t j3 = k + 3 < end ? partner[k + 3] : own;
-      double* s0 = sum4 + 4 * std::size_t{j0};
-      double* s1 = sum4 + 4 * std::size_t{j1};
-      double* s2 = sum4 + 4 * std::size_t{j2};
-      double* s3 = sum4 + 4 * std::size_t{j3};
-      const __m256d a0 = _mm256_loadu_pd(xr + 4 * std::size_t{j0});
-      const __m256d a1 = _mm256_loadu_pd(xr + 4 * std::size_t{j1});
-      const __m256d a2 = _mm256_loadu_pd(xr + 4 * std::size_t{j2});
-      const __m256d a3 = _mm256_loadu_pd(xr + 4 * std::size_t{j3});
-      const __m256d t0 = _mm256_unpacklo_pd(a0, a1);  // x0 x1 z0 z1
-      const __m256d t1 = _mm256_unpackhi_pd(a0, a1);  // y0 y1 R0 R1
-      const __m256d t2 = _mm256_unpacklo_pd(a2, a3);
-      const __m256d t3 = _mm256_unpackhi_pd(a2, a3);
-      const __m256d dx = _mm256_sub_pd(xi, _mm256_permute2f128_pd(t0, t2, 0x20));
-      const __m256d dy = _mm256_sub_pd(yi, _mm256_permute2f128_pd(t1, t3, 0x20));
-      const __m256d dz = _mm256_sub_pd(zi, _mm256_permute2f128_pd(t0, t2, 0x31));
-      const __m256d sum_r = _mm256_add_pd(ri, _mm256_permute2f128_pd(t1, t3, 0x31));
-      const __m256d r2 = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
-                                       _mm256_mul_pd(dz, dz));
-      // cohesion_f_over_r
-      const __m256d rc = _mm256_mul_pd(cutoff, sum_r);
-      const __m256d contact2 = _mm256_mul_pd(sum_r, sum_r);
-      const __m256d in_range = _mm256_and_pd(_mm256_cmp_pd(r2, contact2, _CMP_GT_OQ),
-                                             _mm256_cmp_pd(r2, _mm256_mul_pd(rc, rc), _CMP_LT_OQ));
-      const __m256d sigma = _mm256_mul_pd(sigma_factor, sum_r);
-      const __m256d safe_r2 = _mm256_blendv_pd(contact2, r2, in_range);
-      __m256d f_over_r;
-      if constexpr (Shifted) {
-        const __m256d dist = _mm256_sqrt_pd(safe_r2);
-        f_over_r = _mm256_div_pd(_mm256_sub_pd(lj_force_avx2(eps24, sigma, dist), lj_force_avx2(eps24, sigma, rc)), dist);
-      } else {
-        const __m256d inv_r2 = _mm256_div_pd(one, safe_r2);
-        const __m256d q2 = _mm256_mul_pd(_mm256_mul_pd(sigma, sigma), inv_r2);
-        const __m256d q6 = _mm256_mul_pd(_mm256_mul_pd(q2, q2), q2);
-        f_over_r = _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(eps24, q6), _mm256_sub_pd(_mm256_mul_pd(two, q6), one)),
-                                 inv_r2);
+    for (std::uint32_t k0 = start[i]; k0 < end; k0 += kLanes)
+      for (std::uint32_t h = 0; h < 2; ++h) {
+        // A short last group is filled up with the owner itself: its lanes see r = 0,
+        // outside the range, add +0 to the lane sums and take −(+0) from the owner's slot.
+        const std::uint32_t k = k0 + 4 * h;
+        const std::uint32_t j0 = k < end ? partner[k] : own;
+        const std::uint32_t j1 = k + 1 < end ? partner[k + 1] : own;
+        const std::uint32_t j2 = k + 2 < end ? partner[k + 2] : own;
+        const std::uint32_t j3 = k + 3 < end ? partner[k + 3] : own;
+        double* s0 = sum4 + 4 * std::size_t{j0};
+        double* s1 = sum4 + 4 * std::size_t{j1};
+        double* s2 = sum4 + 4 * std::size_t{j2};
+        double* s3 = sum4 + 4 * std::size_t{j3};
+        const __m256d a0 = _mm256_loadu_pd(xr + 4 * std::size_t{j0});
+        const __m256d a1 = _mm256_loadu_pd(xr + 4 * std::size_t{j1});
+        const __m256d a2 = _mm256_loadu_pd(xr + 4 * std::size_t{j2});
+        const __m256d a3 = _mm256_loadu_pd(xr + 4 * std::size_t{j3});
+        const __m256d t0 = _mm256_unpacklo_pd(a0, a1);  // x0 x1 z0 z1
+        const __m256d t1 = _mm256_unpackhi_pd(a0, a1);  // y0 y1 R0 R1
+        const __m256d t2 = _mm256_unpacklo_pd(a2, a3);
+        const __m256d t3 = _mm256_unpackhi_pd(a2, a3);
+        const __m256d dx = _mm256_sub_pd(xi, _mm256_permute2f128_pd(t0, t2, 0x20));
+        const __m256d dy = _mm256_sub_pd(yi, _mm256_permute2f128_pd(t1, t3, 0x20));
+        const __m256d dz = _mm256_sub_pd(zi, _mm256_permute2f128_pd(t0, t2, 0x31));
+        const __m256d sum_r = _mm256_add_pd(ri, _mm256_permute2f128_pd(t1, t3, 0x31));
+        const __m256d r2 = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
+                                         _mm256_mul_pd(dz, dz));
+        // cohesion_f_over_r
+        const __m256d rc = _mm256_mul_pd(cutoff, sum_r);
+        const __m256d contact2 = _mm256_mul_pd(sum_r, sum_r);
+        const __m256d in_range = _mm256_and_pd(_mm256_cmp_pd(r2, contact2, _CMP_GT_OQ),
+                                               _mm256_cmp_pd(r2, _mm256_mul_pd(rc, rc), _CMP_LT_OQ));
+        const __m256d sigma = _mm256_mul_pd(sigma_factor, sum_r);
+        const __m256d safe_r2 = _mm256_blendv_pd(contact2, r2, in_range);
+        __m256d f_over_r;
+        if constexpr (Shifted) {
+          const __m256d dist = _mm256_sqrt_pd(safe_r2);
+          f_over_r =
+              _mm256_div_pd(_mm256_sub_pd(lj_force_avx2(eps24, sigma, dist), lj_force_avx2(eps24, sigma, rc)), dist);
+        } else {
+          const __m256d inv_r2 = _mm256_div_pd(one, safe_r2);
+          const __m256d q2 = _mm256_mul_pd(_mm256_mul_pd(sigma, sigma), inv_r2);
+          const __m256d q6 = _mm256_mul_pd(_mm256_mul_pd(q2, q2), q2);
+          f_over_r = _mm256_mul_pd(
+              _mm256_mul_pd(_mm256_mul_pd(eps24, q6), _mm256_sub_pd(_mm256_mul_pd(two, q6), one)), inv_r2);
+        }
+        f_over_r = _mm256_blendv_pd(zero, f_over_r, in_range);
+        const __m256d gx = _mm256_mul_pd(f_over_r, dx), gy = _mm256_mul_pd(f_over_r, dy),
+                      gz = _mm256_mul_pd(f_over_r, dz);
+        ax[h] = _mm256_add_pd(ax[h], gx);
+        ay[h] = _mm256_add_pd(ay[h], gy);
+        az[h] = _mm256_add_pd(az[h], gz);
+        const __m256d u0 = _mm256_unpacklo_pd(gx, gy);    // gx0 gy0 gx2 gy2
+        const __m256d u1 = _mm256_unpackhi_pd(gx, gy);    // gx1 gy1 gx3 gy3
+        const __m256d u2 = _mm256_unpacklo_pd(gz, zero);  // gz0 0 gz2 0
+        const __m256d u3 = _mm256_unpackhi_pd(gz, zero);
+        _mm256_storeu_pd(s0, _mm256_sub_pd(_mm256_loadu_pd(s0), _mm256_permute2f128_pd(u0, u2, 0x20)));
+        _mm256_storeu_pd(s1, _mm256_sub_pd(_mm256_loadu_pd(s1), _mm256_permute2f128_pd(u1, u3, 0x20)));
+        _mm256_storeu_pd(s2, _mm256_sub_pd(_mm256_loadu_pd(s2), _mm256_permute2f128_pd(u0, u2, 0x31)));
+        _mm256_storeu_pd(s3, _mm256_sub_pd(_mm256_loadu_pd(s3), _mm256_permute2f128_pd(u1, u3, 0x31)));
       }
-      f_over_r = _mm256_blendv_pd(zero, f_over_r, in_range);
-      const __m256d gx = _mm256_mul_pd(f_over_r, dx), gy = _mm256_mul_pd(f_over_r, dy),
-                    gz = _mm256_mul_pd(f_over_r, dz);
-      const __m256d u0 = _mm256_unpacklo_pd(gx, gy);    // gx0 gy0 gx2 gy2
-      const __m256d u1 = _mm256_unpackhi_pd(gx, gy);    // gx1 gy1 gx3 gy3
-      const __m256d u2 = _mm256_unpacklo_pd(gz, zero);  // gz0 0 gz2 0
-      const __m256d u3 = _mm256_unpackhi_pd(gz, zero);
-      const __m256d g0 = _mm256_permute2f128_pd(u0, u2, 0x20);
-      const __m256d g1 = _mm256_permute2f128_pd(u1, u3, 0x20);
-      const __m256d g2 = _mm256_permute2f128_pd(u0, u2, 0x31);
-      const __m256d g3 = _mm256_permute2f128_pd(u1, u3, 0x31);
-      sum = _mm256_add_pd(sum, g0);
-      sum = _mm256_add_pd(sum, g1);
-      sum = _mm256_add_pd(sum, g2);
-      sum = _mm256_add_pd(sum, g3);
-      _mm256_storeu_pd(s0, _mm256_sub_pd(_mm256_loadu_pd(s0), g0));
-      _mm256_storeu_pd(s1, _mm256_sub_pd(_mm256_loadu_pd(s1), g1));
-      _mm256_storeu_pd(s2, _mm256_sub_pd(_mm256_loadu_pd(s2), g2));
-      _mm256_storeu_pd(s3, _mm256_sub_pd(_mm256_loadu_pd(s3), g3));
-    }
-    _mm256_storeu_pd(sum4 + 4 * i, sum);
+    add_lane_totals(sum4 + 4 * i, ax[0], ax[1], ay[0], ay[1], az[0], az[1]);
   }
 }
 
-// The same as scatter_cohesion_avx2, eight partners at a time in 512-bit registers: rows
-// are paired into registers and transposed with two-source permutes, the terms transposed
-// back into x y z 0 rows the same way; the owner takes its terms in list order as before.
+// Eight partners a group in 512-bit registers: rows are paired into registers (e, e+4) and
+// transposed into lanes with two-source permutes. The terms go to the partners without a
+// transpose back: each lane's F/r is broadcast over its row, times the row's xi − xj, with
+// the R column masked to 0, so two partners' sums take one 512-bit subtract.
 __attribute__((target("avx512f"), always_inline)) inline __m512d lj_force_avx512(__m512d eps24, __m512d sigma,
                                                                                  __m512d r) {
   const __m512d one = _mm512_set1_pd(1.0), two = _mm512_set1_pd(2.0);
@@ -269,17 +295,20 @@ __attribute__((target("avx512f"))) void scatter_cohesion_avx512(const CohesionPa
   // Lanes 2k, 2k+1 of the first source and of the second, alternating by pairs.
   const __m512i even_pairs = _mm512_setr_epi64(0, 1, 8, 9, 4, 5, 12, 13);
   const __m512i odd_pairs = _mm512_setr_epi64(2, 3, 10, 11, 6, 7, 14, 15);
-  const __m512i low_rows = _mm512_setr_epi64(0, 1, 8, 9, 2, 3, 10, 11);
-  const __m512i high_rows = _mm512_setr_epi64(4, 5, 12, 13, 6, 7, 14, 15);
+  // Lane e over the first row of a register, lane e+4 over the second.
+  const __m512i lane_over_rows[4] = {
+      _mm512_setr_epi64(0, 0, 0, 0, 4, 4, 4, 4), _mm512_setr_epi64(1, 1, 1, 1, 5, 5, 5, 5),
+      _mm512_setr_epi64(2, 2, 2, 2, 6, 6, 6, 6), _mm512_setr_epi64(3, 3, 3, 3, 7, 7, 7, 7)};
   for (std::size_t i = 0; i < n; ++i) {
     const __m512d xi = _mm512_set1_pd(xr[4 * i]), yi = _mm512_set1_pd(xr[4 * i + 1]),
                   zi = _mm512_set1_pd(xr[4 * i + 2]), ri = _mm512_set1_pd(xr[4 * i + 3]);
-    __m256d sum = _mm256_loadu_pd(sum4 + 4 * i);
+    const __m512d xi_rows = _mm512_broadcast_f64x4(_mm256_loadu_pd(xr + 4 * i));  // x y z R, twice
+    __m512d ax = zero, ay = zero, az = zero;
     const std::uint32_t end = start[i + 1];
-    for (std::uint32_t k = start[i]; k < end; k += 8) {
+    for (std::uint32_t k = start[i]; k < end; k += kLanes) {
       // A short last group is filled up with the owner itself, as in the AVX2 path.
-      std::uint32_t j[8];
-      for (int e = 0; e < 8; ++e) j[e] = k + e < end ? partner[k + e] : static_cast<std::uint32_t>(i);
+      std::uint32_t j[kLanes];
+      for (std::uint32_t e = 0; e < kLanes; ++e) j[e] = k + e < end ? partner[k + e] : static_cast<std::uint32_t>(i);
       __m256d row[8];
       for (int e = 0; e < 8; ++e) row[e] = _mm256_loadu_pd(xr + 4 * std::size_t{j[e]});
       // z_e = rows e and e+4: x_e y_e z_e R_e x_{e+4} ...
@@ -317,26 +346,25 @@ __attribute__((target("avx512f"))) void scatter_cohesion_avx512(const CohesionPa
                                  inv_r2);
       }
       f_over_r = _mm512_mask_blend_pd(in_range, zero, f_over_r);
-      const __m512d gx = _mm512_mul_pd(f_over_r, dx), gy = _mm512_mul_pd(f_over_r, dy),
-                    gz = _mm512_mul_pd(f_over_r, dz);
-      const __m512d u0 = _mm512_unpacklo_pd(gx, gy);    // gx0 gy0 gx2 gy2 gx4 gy4 gx6 gy6
-      const __m512d u1 = _mm512_unpackhi_pd(gx, gy);    // gx1 gy1 gx3 gy3 ...
-      const __m512d u2 = _mm512_unpacklo_pd(gz, zero);  // gz0 0 gz2 0 ...
-      const __m512d u3 = _mm512_unpackhi_pd(gz, zero);
-      const __m512d p0 = _mm512_permutex2var_pd(u0, low_rows, u2);   // row 0 | row 2
-      const __m512d p1 = _mm512_permutex2var_pd(u1, low_rows, u3);   // row 1 | row 3
-      const __m512d p2 = _mm512_permutex2var_pd(u0, high_rows, u2);  // row 4 | row 6
-      const __m512d p3 = _mm512_permutex2var_pd(u1, high_rows, u3);  // row 5 | row 7
-      const __m256d g[8] = {_mm512_castpd512_pd256(p0), _mm512_castpd512_pd256(p1), _mm512_extractf64x4_pd(p0, 1),
-                            _mm512_extractf64x4_pd(p1, 1), _mm512_castpd512_pd256(p2), _mm512_castpd512_pd256(p3),
-                            _mm512_extractf64x4_pd(p2, 1), _mm512_extractf64x4_pd(p3, 1)};
-      for (int e = 0; e < 8; ++e) {
-        double* se = sum4 + 4 * std::size_t{j[e]};
-        sum = _mm256_add_pd(sum, g[e]);
-        _mm256_storeu_pd(se, _mm256_sub_pd(_mm256_loadu_pd(se), g[e]));
+      ax = _mm512_add_pd(ax, _mm512_mul_pd(f_over_r, dx));
+      ay = _mm512_add_pd(ay, _mm512_mul_pd(f_over_r, dy));
+      az = _mm512_add_pd(az, _mm512_mul_pd(f_over_r, dz));
+      const __m512d pair_rows[4] = {z0, z1, z2, z3};
+      for (int e = 0; e < 4; ++e) {
+        // x y z of the terms on partners e and e+4 (0 in the R column): F/r · (xi − xj),
+        // the same product as the lanes' f_over_r · dx.
+        const __m512d fe = _mm512_permutexvar_pd(lane_over_rows[e], f_over_r);
+        const __m512d ge = _mm512_maskz_mul_pd(0x77, fe, _mm512_sub_pd(xi_rows, pair_rows[e]));
+        double* lo = sum4 + 4 * std::size_t{j[e]};
+        double* hi = sum4 + 4 * std::size_t{j[e + 4]};
+        const __m512d sums = _mm512_insertf64x4(_mm512_castpd256_pd512(_mm256_loadu_pd(lo)), _mm256_loadu_pd(hi), 1);
+        const __m512d left = _mm512_sub_pd(sums, ge);
+        _mm256_storeu_pd(lo, _mm512_castpd512_pd256(left));
+        _mm256_storeu_pd(hi, _mm512_extractf64x4_pd(left, 1));
       }
     }
-    _mm256_storeu_pd(sum4 + 4 * i, sum);
+    add_lane_totals(sum4 + 4 * i, _mm512_castpd512_pd256(ax), _mm512_extractf64x4_pd(ax, 1), _mm512_castpd512_pd256(ay),
+                    _mm512_extractf64x4_pd(ay, 1), _mm512_castpd512_pd256(az), _mm512_extractf64x4_pd(az, 1));
   }
 }
 #endif

@@ -61,10 +61,11 @@ enum class Isa { best, avx2, portable };
 
 // The LJ sums of spheres [0, n) over a half list by owner (owner i's partners are
 // partner[start[i] .. start[i+1])): each pair's term is computed once, added to its owner's
-// sum and subtracted from its partner's. Owners run in order and each owner's partners in
-// list order, so every sphere's sum takes its terms in one fixed order: the same bits with
-// or without AVX-512 or AVX2 (`Isa` picks a path, for tests; `best` is the best the CPU
-// runs). sum4 starts at zero.
+// sum and subtracted from its partner's. Owners run in order; a partner's sum takes its
+// terms in owner order, and an owner its own in eight lanes (the k-th partner into lane
+// k mod 8, lanes totalled pairwise, ((0+4)+(2+6))+((1+5)+(3+7)), added to what its slot
+// holds): one fixed order, so the same bits with or without AVX-512 or AVX2 (`Isa` picks a
+// path, for tests; `best` is the best the CPU runs). sum4 starts at zero.
 void scatter_cohesion(const CohesionParams& law, const double* xr, const std::uint32_t* start,
                       const std::uint32_t* partner, std::size_t n, double* sum4, Isa isa = Isa::best);
 
