@@ -10,6 +10,8 @@
 // cohesion_terms gives each pair's LJ term; the terms are checked bit for bit against the
 // scalar law (and their serial sums against the scalar terms' serial sums), and the term from
 // a partner's side against the negative of the owner's.
+//
+// The kick is checked bit for bit against a sphere-by-sphere Vec3 form of it.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -888,6 +890,148 @@ TEST(ContactKernelDeterminism, LaneResultDoesNotDependOnItsSlot) {
       EXPECT_EQ(bits_of(out.fn), bits_of(alone.fn)) << "slot " << q;
     }
   }
+}
+
+// ---------------------------------------------------------------------------------------
+// The kick
+
+// The leapfrog kick of one sphere written with Vec3 (the engine's sphere-by-sphere form
+// before the kick became a kernel): the kernel must give its bits on every path.
+struct KickSphere {
+  Vec3 f, arms, v, w, cohesion;
+  double fn, r, inv_m, inv_i;
+};
+
+bool reference_kick(const kernels::KickParams& p, bool cohesive, KickSphere& s, double& roll, Vec3& torque) {
+  if (cohesive) s.f += s.cohesion;
+  torque = -s.r * s.arms;
+  roll = p.rolling ? rolling_resistance_torque(p.mu_r, s.r, s.fn) : 0.0;
+  s.v += (p.h * s.inv_m) * s.f;
+  if (p.tangential) s.w += (p.h * s.inv_i) * torque;
+  if (p.rolling && roll != 0.0) {
+    const double wn = s.w.norm();
+    const double dw = p.h * roll * s.inv_i;
+    if (wn <= dw) s.w.setZero();
+    else s.w *= (wn - dw) / wn;
+  }
+  return s.v.allFinite() && s.w.allFinite();
+}
+
+// Spins that the rolling resistance stops, slows, or (no contact: ΣF_n = 0) leaves alone,
+// spins of exactly 0, and −0 components.
+KickSphere random_sphere(std::mt19937_64& rng) {
+  std::uniform_real_distribution<double> u(-1.0, 1.0), unit(0.0, 1.0);
+  auto vec = [&](double scale) { return Vec3(scale * u(rng), scale * u(rng), scale * u(rng)); };
+  KickSphere s;
+  s.r = 1e-6 + 6e-6 * unit(rng);
+  const double m = 2500.0 * 4.19 * s.r * s.r * s.r;
+  s.inv_m = 1.0 / m;
+  s.inv_i = 1.0 / (0.4 * m * s.r * s.r);
+  s.f = vec(1e-9);
+  s.cohesion = vec(1e-11);
+  const double kind = unit(rng);
+  // |ω| after the torque's kick spans the rolling resistance's h·μr R ΣF_n / I (~1e-2 rad/s).
+  s.arms = vec(kind < 0.5 ? 1e-17 : 1e-10);
+  s.v = vec(1e-3);
+  s.fn = kind < 0.2 ? 0.0 : 1e-9 * unit(rng);
+  s.w = kind > 0.9 ? Vec3::Zero() : vec(kind < 0.5 ? 1e-3 : 1e2);
+  if (kind > 0.95) s.w = Vec3(-0.0, 0.0, -0.0);
+  return s;
+}
+
+TEST(KickKernel, EveryPathGivesTheSphereBySphereKickBitForBit) {
+  std::mt19937_64 rng(57);
+  int stopped = 0, slowed = 0, free_spin = 0;
+  for (int flags = 0; flags < 8; ++flags) {
+    kernels::KickParams p;
+    p.h = 2.7e-8;
+    p.mu_r = 0.002;
+    p.tangential = (flags & 1) != 0;
+    p.rolling = (flags & 2) != 0;
+    const bool cohesive = (flags & 4) != 0;
+    // Ranges that start off a multiple of eight and leave tails of every length.
+    for (std::size_t n : {1u, 7u, 8u, 9u, 16u, 23u, 64u}) {
+      const std::size_t begin = n % 3;
+      const std::size_t total = begin + n;
+      std::vector<KickSphere> spheres;
+      for (std::size_t k = 0; k < total; ++k) spheres.push_back(random_sphere(rng));
+      std::vector<double> want_f(3 * total), want_t(3 * total), want_v(3 * total), want_w(3 * total), want_fn(total);
+      for (std::size_t k = begin; k < total; ++k) {
+        KickSphere s = spheres[k];
+        double roll = 0;
+        Vec3 torque;
+        EXPECT_TRUE(reference_kick(p, cohesive, s, roll, torque));
+        for (int c = 0; c < 3; ++c) {
+          want_f[3 * k + c] = s.f[c];
+          want_t[3 * k + c] = torque[c];
+          want_v[3 * k + c] = s.v[c];
+          want_w[3 * k + c] = s.w[c];
+        }
+        want_fn[k] = roll;
+        if (p.rolling && p.tangential && roll != 0.0) {
+          if (s.w == Vec3::Zero()) ++stopped;
+          else ++slowed;
+        }
+        if (p.rolling && roll == 0.0 && s.w != Vec3::Zero()) ++free_spin;
+      }
+      for (kernels::Isa isa : {kernels::Isa::best, kernels::Isa::portable}) {
+        std::vector<double> F(3 * total), T(3 * total), V(3 * total), W(3 * total), FN(total), C(4 * total), R(total),
+            IM(total), II(total);
+        for (std::size_t k = 0; k < total; ++k) {
+          for (int c = 0; c < 3; ++c) {
+            F[3 * k + c] = spheres[k].f[c];
+            T[3 * k + c] = spheres[k].arms[c];
+            V[3 * k + c] = spheres[k].v[c];
+            W[3 * k + c] = spheres[k].w[c];
+            C[4 * k + c] = spheres[k].cohesion[c];
+          }
+          FN[k] = spheres[k].fn;
+          R[k] = spheres[k].r;
+          IM[k] = spheres[k].inv_m;
+          II[k] = spheres[k].inv_i;
+        }
+        const kernels::KickState st{F.data(), T.data(), FN.data(), V.data(), W.data(), cohesive ? C.data() : nullptr,
+                                    R.data(), IM.data(), II.data()};
+        EXPECT_TRUE(kernels::kick(p, st, begin, total, isa));
+        const char* path = isa == kernels::Isa::best ? "best" : "portable";
+        for (std::size_t k = begin; k < total; ++k) {
+          for (int c = 0; c < 3; ++c) {
+            EXPECT_EQ(bits_of(F[3 * k + c]), bits_of(want_f[3 * k + c])) << path << " F, sphere " << k << ", flags " << flags;
+            EXPECT_EQ(bits_of(T[3 * k + c]), bits_of(want_t[3 * k + c])) << path << " T, sphere " << k << ", flags " << flags;
+            EXPECT_EQ(bits_of(V[3 * k + c]), bits_of(want_v[3 * k + c])) << path << " V, sphere " << k << ", flags " << flags;
+            EXPECT_EQ(bits_of(W[3 * k + c]), bits_of(want_w[3 * k + c])) << path << " W, sphere " << k << ", flags " << flags;
+          }
+          EXPECT_EQ(bits_of(FN[k]), bits_of(want_fn[k])) << path << " FN, sphere " << k << ", flags " << flags;
+        }
+        for (std::size_t k = 0; k < begin; ++k)  // outside the range: untouched
+          EXPECT_EQ(V[3 * k], spheres[k].v[0]) << path;
+      }
+    }
+  }
+  // The cases the selects must get right all occurred.
+  EXPECT_GT(stopped, 20);
+  EXPECT_GT(slowed, 20);
+  EXPECT_GT(free_spin, 20);
+  std::printf("[measured] kick paths compared on this CPU: AVX-512 %s, plain yes\n",
+              __builtin_cpu_supports("avx512f") ? "yes" : "no (best = plain)");
+}
+
+TEST(KickKernel, ANonFiniteVelocityOrSpinIsReported) {
+  kernels::KickParams p;
+  p.h = 1e-8;
+  p.mu_r = 0.002;
+  for (kernels::Isa isa : {kernels::Isa::best, kernels::Isa::portable})
+    for (std::size_t bad = 0; bad < 11; ++bad)
+      for (int what = 0; what < 2; ++what) {
+        const std::size_t n = 11;
+        std::vector<double> F(3 * n, 1e-9), T(3 * n, 0.0), V(3 * n, 0.0), W(3 * n, 0.0), FN(n, 0.0), R(n, 2e-6),
+            IM(n, 1e10), II(n, 1e20);
+        (what == 0 ? F : W)[3 * bad + 1] = what == 0 ? std::numeric_limits<double>::infinity()
+                                                     : std::numeric_limits<double>::quiet_NaN();
+        const kernels::KickState st{F.data(), T.data(), FN.data(), V.data(), W.data(), nullptr, R.data(), IM.data(),
+                                    II.data()};
+        EXPECT_FALSE(kernels::kick(p, st, 0, n, isa)) << "sphere " << bad << (what == 0 ? ": infinite force" : ": NaN spin");
+      }
 }
 
 }  // namespace

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #if defined(__x86_64__) && defined(__GNUC__)
 #include <immintrin.h>
@@ -380,6 +381,196 @@ void evaluate_contacts(const ContactLawParams& law, ContactBatch& b, std::size_t
     if (law.tangential) contact_lanes<true, false>(law, b, count);
     else contact_lanes<false, false>(law, b, count);
   }
+}
+
+namespace {
+
+template <bool Cohesive, bool Tangential, bool Rolling>
+[[gnu::always_inline]] inline bool kick_spheres(const KickParams& p, const KickState& s, std::size_t begin,
+                                                std::size_t end) {
+  double* __restrict F = s.F;
+  double* __restrict T = s.T;
+  double* __restrict FN = s.FN;
+  double* __restrict V = s.V;
+  double* __restrict W = s.W;
+  const double* __restrict C = s.cohesion;
+  const double* __restrict R = s.R;
+  const double* __restrict IM = s.inv_m;
+  const double* __restrict II = s.inv_i;
+  const double h = p.h;
+  bool bad = false;
+  for (std::size_t i = begin; i < end; ++i) {
+    double fx = F[3 * i], fy = F[3 * i + 1], fz = F[3 * i + 2];
+    if constexpr (Cohesive) {
+      fx = fx + C[4 * i];
+      fy = fy + C[4 * i + 1];
+      fz = fz + C[4 * i + 2];
+    }
+    F[3 * i] = fx;
+    F[3 * i + 1] = fy;
+    F[3 * i + 2] = fz;
+    const double cv = h * IM[i];
+    const double vx = V[3 * i] + cv * fx, vy = V[3 * i + 1] + cv * fy, vz = V[3 * i + 2] + cv * fz;
+    V[3 * i] = vx;
+    V[3 * i + 1] = vy;
+    V[3 * i + 2] = vz;
+    bool finite = (std::fabs(vx) <= std::numeric_limits<double>::max()) &
+                  (std::fabs(vy) <= std::numeric_limits<double>::max()) &
+                  (std::fabs(vz) <= std::numeric_limits<double>::max());
+    const double roll = Rolling ? rolling_resistance_torque(p.mu_r, R[i], FN[i]) : 0.0;
+    FN[i] = roll;
+    const double nr = -R[i];
+    const double tx = nr * T[3 * i], ty = nr * T[3 * i + 1], tz = nr * T[3 * i + 2];
+    T[3 * i] = tx;
+    T[3 * i + 1] = ty;
+    T[3 * i + 2] = tz;
+    double wx = W[3 * i], wy = W[3 * i + 1], wz = W[3 * i + 2];
+    if constexpr (Tangential) {
+      const double cw = h * II[i];
+      wx = wx + cw * tx;
+      wy = wy + cw * ty;
+      wz = wz + cw * tz;
+    }
+    if constexpr (Rolling) {
+      // Selects, not branches: ω stops where the resistance exceeds |ω|, else shrinks.
+      const bool resisted = roll != 0.0;
+      const double wn = std::sqrt((wx * wx + wy * wy) + wz * wz);
+      const double dw = h * roll * II[i];
+      const bool stops = resisted & (wn <= dw);
+      const double keep = (wn - dw) / (stops | !resisted ? 1.0 : wn);
+      wx = stops ? 0.0 : (resisted ? wx * keep : wx);
+      wy = stops ? 0.0 : (resisted ? wy * keep : wy);
+      wz = stops ? 0.0 : (resisted ? wz * keep : wz);
+    }
+    W[3 * i] = wx;
+    W[3 * i + 1] = wy;
+    W[3 * i + 2] = wz;
+    finite = finite & (std::fabs(wx) <= std::numeric_limits<double>::max()) &
+             (std::fabs(wy) <= std::numeric_limits<double>::max()) &
+             (std::fabs(wz) <= std::numeric_limits<double>::max());
+    bad |= !finite;
+  }
+  return !bad;
+}
+
+#ifdef GRANPACK_HAVE_AVX2_PATH
+// kick_spheres, eight spheres a pass: their x y z triples fill three registers as they lie in
+// memory (sphere k's component c at element 3k + c), per-sphere factors are spread over
+// their triples by permutes, and |ω| takes the triples apart into x, y, z lanes. Every
+// element sees kick_spheres' operations in its order; the rest of the range goes to it.
+template <bool Cohesive, bool Tangential, bool Rolling>
+__attribute__((target("avx512f"))) bool kick_avx512(const KickParams& p, const KickState& s, std::size_t begin,
+                                                    std::size_t end) {
+  // Sphere of each element of the three registers of a triple row.
+  const __m512i spread[3] = {_mm512_setr_epi64(0, 0, 0, 1, 1, 1, 2, 2), _mm512_setr_epi64(2, 3, 3, 3, 4, 4, 4, 5),
+                             _mm512_setr_epi64(5, 5, 6, 6, 6, 7, 7, 7)};
+  // x y z 0 rows of four registers into x y z triples: elements of (a, b) pairs.
+  const __m512i rows_to_triples[3] = {_mm512_setr_epi64(0, 1, 2, 4, 5, 6, 8, 9),
+                                      _mm512_setr_epi64(2, 4, 5, 6, 8, 9, 10, 12),
+                                      _mm512_setr_epi64(5, 6, 8, 9, 10, 12, 13, 14)};
+  // Component c of the spheres from the first two registers, then from the third.
+  // (x: spheres 0–5 then 6–7; y and z: 0–4 then 5–7.)
+  const __m512i first_six[3] = {_mm512_setr_epi64(0, 3, 6, 9, 12, 15, 0, 0), _mm512_setr_epi64(1, 4, 7, 10, 13, 0, 0, 0),
+                                _mm512_setr_epi64(2, 5, 8, 11, 14, 0, 0, 0)};
+  const __m512i last_two[3] = {_mm512_setr_epi64(0, 0, 0, 0, 0, 0, 2, 5), _mm512_setr_epi64(0, 0, 0, 0, 0, 0, 3, 6),
+                               _mm512_setr_epi64(0, 0, 0, 0, 0, 1, 4, 7)};
+  const __mmask8 from_third[3] = {0xC0, 0xE0, 0xE0};
+  const __m512d h = _mm512_set1_pd(p.h), mu_r = _mm512_set1_pd(p.mu_r), one = _mm512_set1_pd(1.0);
+  const __m512d zero = _mm512_setzero_pd(), largest = _mm512_set1_pd(std::numeric_limits<double>::max());
+  const __m512i sign = _mm512_set1_epi64(static_cast<long long>(0x8000000000000000ULL));
+  __mmask8 all_finite = 0xFF;
+  std::size_t i = begin;
+  for (; i + 8 <= end; i += 8) {
+    double* F = s.F + 3 * i;
+    double* T = s.T + 3 * i;
+    double* V = s.V + 3 * i;
+    double* W = s.W + 3 * i;
+    __m512d f[3], t[3], v[3], w[3];
+    for (int c = 0; c < 3; ++c) f[c] = _mm512_loadu_pd(F + 8 * c);
+    if constexpr (Cohesive) {
+      const double* C = s.cohesion + 4 * i;
+      const __m512d c0 = _mm512_loadu_pd(C), c1 = _mm512_loadu_pd(C + 8), c2 = _mm512_loadu_pd(C + 16),
+                    c3 = _mm512_loadu_pd(C + 24);
+      f[0] = _mm512_add_pd(f[0], _mm512_permutex2var_pd(c0, rows_to_triples[0], c1));
+      f[1] = _mm512_add_pd(f[1], _mm512_permutex2var_pd(c1, rows_to_triples[1], c2));
+      f[2] = _mm512_add_pd(f[2], _mm512_permutex2var_pd(c2, rows_to_triples[2], c3));
+    }
+    const __m512d cv = _mm512_mul_pd(h, _mm512_loadu_pd(s.inv_m + i));
+    const __m512d radius = _mm512_loadu_pd(s.R + i);
+    const __m512d nr = _mm512_castsi512_pd(_mm512_xor_si512(_mm512_castpd_si512(radius), sign));  // −R
+    const __m512d inv_i = _mm512_loadu_pd(s.inv_i + i);
+    const __m512d cw = _mm512_mul_pd(h, inv_i);
+    for (int c = 0; c < 3; ++c) {
+      _mm512_storeu_pd(F + 8 * c, f[c]);
+      v[c] = _mm512_add_pd(_mm512_loadu_pd(V + 8 * c), _mm512_mul_pd(_mm512_permutexvar_pd(spread[c], cv), f[c]));
+      _mm512_storeu_pd(V + 8 * c, v[c]);
+      all_finite &= _mm512_cmp_pd_mask(_mm512_abs_pd(v[c]), largest, _CMP_LE_OQ);
+      t[c] = _mm512_mul_pd(_mm512_permutexvar_pd(spread[c], nr), _mm512_loadu_pd(T + 8 * c));
+      _mm512_storeu_pd(T + 8 * c, t[c]);
+      w[c] = _mm512_loadu_pd(W + 8 * c);
+      if constexpr (Tangential)
+        w[c] = _mm512_add_pd(w[c], _mm512_mul_pd(_mm512_permutexvar_pd(spread[c], cw), t[c]));
+    }
+    __m512d roll = zero;
+    if constexpr (Rolling) {
+      roll = _mm512_mul_pd(_mm512_mul_pd(mu_r, radius), _mm512_loadu_pd(s.FN + i));
+      __m512d wc[3];
+      for (int c = 0; c < 3; ++c)
+        wc[c] = _mm512_mask_permutexvar_pd(_mm512_permutex2var_pd(w[0], first_six[c], w[1]), from_third[c], last_two[c],
+                                           w[2]);
+      const __m512d wn = _mm512_sqrt_pd(
+          _mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(wc[0], wc[0]), _mm512_mul_pd(wc[1], wc[1])),
+                        _mm512_mul_pd(wc[2], wc[2])));
+      const __m512d dw = _mm512_mul_pd(_mm512_mul_pd(h, roll), inv_i);
+      const __mmask8 resisted = _mm512_cmp_pd_mask(roll, zero, _CMP_NEQ_UQ);
+      const __mmask8 stops = resisted & _mm512_cmp_pd_mask(wn, dw, _CMP_LE_OQ);
+      const __m512d keep = _mm512_div_pd(_mm512_sub_pd(wn, dw), _mm512_mask_blend_pd(resisted & ~stops, one, wn));
+      // Per-element masks from per-sphere ones, through 1.0 / 0.0 flags.
+      const __m512d resisted_flag = _mm512_mask_blend_pd(resisted, zero, one);
+      const __m512d stops_flag = _mm512_mask_blend_pd(stops, zero, one);
+      for (int c = 0; c < 3; ++c) {
+        const __mmask8 r_el = _mm512_cmp_pd_mask(_mm512_permutexvar_pd(spread[c], resisted_flag), zero, _CMP_NEQ_UQ);
+        const __mmask8 s_el = _mm512_cmp_pd_mask(_mm512_permutexvar_pd(spread[c], stops_flag), zero, _CMP_NEQ_UQ);
+        w[c] = _mm512_mask_mul_pd(w[c], r_el, w[c], _mm512_permutexvar_pd(spread[c], keep));
+        w[c] = _mm512_maskz_mov_pd(static_cast<__mmask8>(~s_el), w[c]);
+      }
+    }
+    _mm512_storeu_pd(s.FN + i, roll);
+    for (int c = 0; c < 3; ++c) {
+      _mm512_storeu_pd(W + 8 * c, w[c]);
+      all_finite &= _mm512_cmp_pd_mask(_mm512_abs_pd(w[c]), largest, _CMP_LE_OQ);
+    }
+  }
+  const bool rest = kick_spheres<Cohesive, Tangential, Rolling>(p, s, i, end);
+  return all_finite == 0xFF && rest;
+}
+#endif
+
+template <bool Cohesive, bool Tangential, bool Rolling>
+bool kick_on(const KickParams& p, const KickState& s, std::size_t begin, std::size_t end, Isa isa) {
+#ifdef GRANPACK_HAVE_AVX2_PATH
+  static const bool avx512 = __builtin_cpu_supports("avx512f");
+  if (avx512 && isa == Isa::best) return kick_avx512<Cohesive, Tangential, Rolling>(p, s, begin, end);
+#endif
+  (void)isa;
+  return kick_spheres<Cohesive, Tangential, Rolling>(p, s, begin, end);
+}
+
+template <bool Cohesive, bool Tangential>
+bool kick_by_rolling(const KickParams& p, const KickState& s, std::size_t begin, std::size_t end, Isa isa) {
+  return p.rolling ? kick_on<Cohesive, Tangential, true>(p, s, begin, end, isa)
+                   : kick_on<Cohesive, Tangential, false>(p, s, begin, end, isa);
+}
+
+}  // namespace
+
+bool kick(const KickParams& p, const KickState& s, std::size_t begin, std::size_t end, Isa isa) {
+  if (s.cohesion) {
+    return p.tangential ? kick_by_rolling<true, true>(p, s, begin, end, isa)
+                        : kick_by_rolling<true, false>(p, s, begin, end, isa);
+  }
+  return p.tangential ? kick_by_rolling<false, true>(p, s, begin, end, isa)
+                      : kick_by_rolling<false, false>(p, s, begin, end, isa);
 }
 
 GRANPACK_VECTOR_CLONES

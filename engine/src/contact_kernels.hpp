@@ -57,7 +57,25 @@ struct CohesionParams {
 void cohesion_terms(const CohesionParams& law, const double* xr, std::uint32_t i, const std::uint32_t* partner,
                     std::uint32_t count, double* gx, double* gy, double* gz);
 
+// The kick of spheres [begin, end) once their sums are in (leapfrog, over h): per sphere
+// 3 doubles of F (the force sum; the cohesion sum of `cohesion`, x y z 0 rows, is added when
+// given) and of T (in: the summed arms n̂×F_t, out: the torque −R·arms), and FN (in: the
+// summed |F_n|, out: the rolling resistance μr R ΣF_n). Then v += h/m·F, ω += h/I·T, and
+// the rolling resistance takes up to h·FN/I off |ω| without reversing it. Elementwise, so
+// the same bits on every instruction set. Returns false on a non-finite velocity or spin.
+struct KickParams {
+  double h = 0;
+  double mu_r = 0;
+  bool tangential = true;  // false: the torque does not turn ω (μ = 0 shortcut)
+  bool rolling = true;     // false: FN is set to 0 and nothing is taken off ω (μr = 0)
+};
+struct KickState {
+  double *F, *T, *FN, *V, *W;
+  const double *cohesion, *R, *inv_m, *inv_i;
+};
 enum class Isa { best, avx2, portable };
+
+bool kick(const KickParams& p, const KickState& s, std::size_t begin, std::size_t end, Isa isa = Isa::best);
 
 // The LJ sums of spheres [0, n) over a half list by owner (owner i's partners are
 // partner[start[i] .. start[i+1])): each pair's term is computed once, added to its owner's

@@ -573,23 +573,18 @@ class SimulationImpl {
     return lj;
   }
 
-  // Sphere i once its sums are in: the torque from the summed arms, the rolling resistance
-  // from the summed |F_n|; then the kick over h (leapfrog: v += h·a, ω += h·τ/I, then the
-  // rolling resistance takes up to h·Σ μr R |F_n| / I off |ω| without reversing it, a
-  // Coulomb-like limiter). Returns false on a non-finite velocity or spin.
-  bool finish_sphere(std::size_t i, const Vec3& force, const Vec3& arms, double fn_sum, double h) {
-    f[i] = force;
-    t[i] = -r[i] * arms;
-    roll[i] = rolling ? rolling_resistance_torque(cc.mu_r, r[i], fn_sum) : 0.0;
-    v[i] += (h * inv_m[i]) * f[i];
-    if (tangential) w[i] += (h * inv_i[i]) * t[i];
-    if (rolling && roll[i] != 0.0) {
-      const double wn = w[i].norm();
-      const double dw = h * roll[i] * inv_i[i];
-      if (wn <= dw) w[i].setZero();
-      else w[i] *= (wn - dw) / wn;
-    }
-    return v[i].allFinite() && w[i].allFinite();
+  // The kick over h of spheres [begin, end) once f, t and roll hold their sums (force,
+  // arms n̂×F_t, |F_n|); afterwards they hold the force, torque and rolling resistance kept
+  // for the synchronised velocities. Returns false on a non-finite velocity or spin.
+  bool kick(std::int64_t begin, std::int64_t end, double h) {
+    kernels::KickParams p;
+    p.h = h;
+    p.mu_r = cc.mu_r;
+    p.tangential = tangential;
+    p.rolling = rolling;
+    const kernels::KickState k{f.data()->data(), t.data()->data(), roll.data(), v.data()->data(), w.data()->data(),
+                               cohesive ? cohesion_sum.data() : nullptr, r.data(), inv_m.data(), inv_i.data()};
+    return kernels::kick(p, k, static_cast<std::size_t>(begin), static_cast<std::size_t>(end));
   }
 
   // Forces at t_n. Every sphere's sums run over the same terms in the same order on either
@@ -692,13 +687,7 @@ class SimulationImpl {
       touching_walls += static_cast<std::int64_t>(count);
     }
     if (cohesive) scatter_cohesion(s);
-    const double* FC = cohesive ? cohesion_sum.data() : nullptr;
-    bool finite = true;
-    for (std::int64_t i = 0; i < s.n; ++i) {
-      Vec3 fi = f[i];
-      if (cohesive) fi += Vec3(FC[4 * i], FC[4 * i + 1], FC[4 * i + 2]);
-      finite &= finish_sphere(static_cast<std::size_t>(i), fi, t[i], roll[i], h);
-    }
+    const bool finite = kick(0, s.n, h);
     max_overlap = worst;
     touching = static_cast<std::size_t>(touching_pairs);
     wall_touching = static_cast<std::size_t>(touching_walls);
@@ -761,8 +750,7 @@ class SimulationImpl {
         touching_walls += static_cast<std::int64_t>(count);
       }
 #pragma omp barrier
-      const double* FC = cohesive ? cohesion_sum.data() : nullptr;
-#pragma omp for schedule(static) reduction(&& : finite)
+#pragma omp for schedule(static)
       for (std::int64_t i = 0; i < s.n; ++i) {
         Vec3 fi = m[i] * scene.gravity;
         Vec3 arms = Vec3::Zero();
@@ -782,8 +770,15 @@ class SimulationImpl {
           arms += WF[q].arm;
           fn_sum += WF[q].fn;
         }
-        if (cohesive) fi += Vec3(FC[4 * i], FC[4 * i + 1], FC[4 * i + 2]);
-        const bool ok = finish_sphere(static_cast<std::size_t>(i), fi, arms, fn_sum, h);
+        f[i] = fi;
+        t[i] = arms;
+        roll[i] = fn_sum;
+      }
+      // The cohesion sums are added in the kick, as on one thread.
+      constexpr std::int64_t kBlock = 1024;
+#pragma omp for schedule(static) reduction(&& : finite)
+      for (std::int64_t b0 = 0; b0 < s.n; b0 += kBlock) {
+        const bool ok = kick(b0, std::min(s.n, b0 + kBlock), h);
         finite = finite && ok;
       }
     }
