@@ -11,7 +11,7 @@
 // scalar law (and their serial sums against the scalar terms' serial sums), and the term from
 // a partner's side against the negative of the owner's.
 //
-// The kick is checked bit for bit against a sphere-by-sphere Vec3 form of it.
+// The kick and the drift are checked bit for bit against sphere-by-sphere Vec3 forms of them.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -1032,6 +1032,62 @@ TEST(KickKernel, ANonFiniteVelocityOrSpinIsReported) {
                                     II.data()};
         EXPECT_FALSE(kernels::kick(p, st, 0, n, isa)) << "sphere " << bad << (what == 0 ? ": infinite force" : ": NaN spin");
       }
+}
+
+// ---------------------------------------------------------------------------------------
+// The drift
+
+TEST(DriftKernel, EveryPathMovesTheSpheresAndFlagsRebuildsAndEscapesAsTheVec3Form) {
+  std::mt19937_64 rng(61);
+  std::uniform_real_distribution<double> unit(0.0, 1.0), u(-1.0, 1.0);
+  kernels::DriftParams p;
+  p.dt = 4.5e-9;
+  p.half_skin2 = 0.25 * 0.5e-6 * 0.5e-6;
+  p.box[0] = 80e-6;
+  p.box[1] = 70e-6;
+  p.box[2] = 100e-6;
+  int rebuilds = 0, escapes = 0, quiet = 0;
+  for (int trial = 0; trial < 300; ++trial) {
+    const std::size_t n = 1 + trial % 29, begin = trial % 5, total = begin + n;
+    std::vector<double> X(3 * total), V(3 * total), XR(3 * total);
+    for (std::size_t k = 0; k < total; ++k)
+      for (int c = 0; c < 3; ++c) {
+        XR[3 * k + c] = p.box[c] * (0.01 + 0.98 * unit(rng));
+        // Displacements well inside, near and past half the skin (0.25 µm).
+        X[3 * k + c] = XR[3 * k + c] + 0.2e-6 * u(rng) * (trial % 3 == 0 ? 1.0 : 0.4);
+        V[3 * k + c] = 1e-3 * u(rng);
+      }
+    const std::size_t odd = begin + (trial * 7) % n;  // a sphere placed at an edge or set NaN
+    if (trial % 4 == 1) X[3 * odd + trial % 3] = (trial % 8 == 1) ? std::numeric_limits<double>::quiet_NaN()
+                                                                   : (trial % 2 ? p.box[trial % 3] : 0.0) + 1e-7 * u(rng);
+    // The Vec3 form (the engine's drift loop before it became a kernel).
+    bool want_rebuild = false, want_outside = false;
+    std::vector<double> want(X);
+    for (std::size_t k = begin; k < total; ++k) {
+      Vec3 x(X[3 * k], X[3 * k + 1], X[3 * k + 2]);
+      x += p.dt * Vec3(V[3 * k], V[3 * k + 1], V[3 * k + 2]);
+      for (int c = 0; c < 3; ++c) want[3 * k + c] = x[c];
+      want_rebuild = want_rebuild || (x - Vec3(XR[3 * k], XR[3 * k + 1], XR[3 * k + 2])).squaredNorm() > p.half_skin2;
+      if (!(x.x() >= 0.0 && x.x() <= p.box[0] && x.y() >= 0.0 && x.y() <= p.box[1] && x.z() >= 0.0 &&
+            x.z() <= p.box[2]))
+        want_outside = true;
+    }
+    rebuilds += want_rebuild;
+    escapes += want_outside;
+    quiet += !want_rebuild && !want_outside;
+    for (kernels::Isa isa : {kernels::Isa::best, kernels::Isa::portable}) {
+      std::vector<double> got(X);
+      const kernels::DriftCheck c = kernels::drift(p, begin, total, got.data(), V.data(), XR.data(), isa);
+      const char* path = isa == kernels::Isa::best ? "best" : "portable";
+      EXPECT_EQ(c.past_half_skin, want_rebuild) << path << ", trial " << trial;
+      EXPECT_EQ(c.outside, want_outside) << path << ", trial " << trial;
+      for (std::size_t k = 0; k < 3 * total; ++k)
+        EXPECT_EQ(bits_of(got[k]), bits_of(want[k])) << path << ", trial " << trial << ", element " << k;
+    }
+  }
+  EXPECT_GT(rebuilds, 30);
+  EXPECT_GT(escapes, 20);
+  EXPECT_GT(quiet, 30);
 }
 
 }  // namespace

@@ -454,6 +454,20 @@ template <bool Cohesive, bool Tangential, bool Rolling>
 }
 
 #ifdef GRANPACK_HAVE_AVX2_PATH
+// Eight spheres' x y z triples as they lie in memory (three registers, sphere k's component c
+// at element 3k + c) taken apart into x, y and z lanes.
+__attribute__((target("avx512f"), always_inline)) inline void triples_to_lanes(const __m512d* t, __m512d* lanes) {
+  // Component c of the spheres from the first two registers, then from the third
+  // (x: spheres 0–5 then 6–7; y and z: 0–4 then 5–7).
+  const __m512i first[3] = {_mm512_setr_epi64(0, 3, 6, 9, 12, 15, 0, 0), _mm512_setr_epi64(1, 4, 7, 10, 13, 0, 0, 0),
+                            _mm512_setr_epi64(2, 5, 8, 11, 14, 0, 0, 0)};
+  const __m512i last[3] = {_mm512_setr_epi64(0, 0, 0, 0, 0, 0, 2, 5), _mm512_setr_epi64(0, 0, 0, 0, 0, 0, 3, 6),
+                           _mm512_setr_epi64(0, 0, 0, 0, 0, 1, 4, 7)};
+  const __mmask8 from_third[3] = {0xC0, 0xE0, 0xE0};
+  for (int c = 0; c < 3; ++c)
+    lanes[c] = _mm512_mask_permutexvar_pd(_mm512_permutex2var_pd(t[0], first[c], t[1]), from_third[c], last[c], t[2]);
+}
+
 // kick_spheres, eight spheres a pass: their x y z triples fill three registers as they lie in
 // memory (sphere k's component c at element 3k + c), per-sphere factors are spread over
 // their triples by permutes, and |ω| takes the triples apart into x, y, z lanes. Every
@@ -468,13 +482,6 @@ __attribute__((target("avx512f"))) bool kick_avx512(const KickParams& p, const K
   const __m512i rows_to_triples[3] = {_mm512_setr_epi64(0, 1, 2, 4, 5, 6, 8, 9),
                                       _mm512_setr_epi64(2, 4, 5, 6, 8, 9, 10, 12),
                                       _mm512_setr_epi64(5, 6, 8, 9, 10, 12, 13, 14)};
-  // Component c of the spheres from the first two registers, then from the third.
-  // (x: spheres 0–5 then 6–7; y and z: 0–4 then 5–7.)
-  const __m512i first_six[3] = {_mm512_setr_epi64(0, 3, 6, 9, 12, 15, 0, 0), _mm512_setr_epi64(1, 4, 7, 10, 13, 0, 0, 0),
-                                _mm512_setr_epi64(2, 5, 8, 11, 14, 0, 0, 0)};
-  const __m512i last_two[3] = {_mm512_setr_epi64(0, 0, 0, 0, 0, 0, 2, 5), _mm512_setr_epi64(0, 0, 0, 0, 0, 0, 3, 6),
-                               _mm512_setr_epi64(0, 0, 0, 0, 0, 1, 4, 7)};
-  const __mmask8 from_third[3] = {0xC0, 0xE0, 0xE0};
   const __m512d h = _mm512_set1_pd(p.h), mu_r = _mm512_set1_pd(p.mu_r), one = _mm512_set1_pd(1.0);
   const __m512d zero = _mm512_setzero_pd(), largest = _mm512_set1_pd(std::numeric_limits<double>::max());
   const __m512i sign = _mm512_set1_epi64(static_cast<long long>(0x8000000000000000ULL));
@@ -515,9 +522,7 @@ __attribute__((target("avx512f"))) bool kick_avx512(const KickParams& p, const K
     if constexpr (Rolling) {
       roll = _mm512_mul_pd(_mm512_mul_pd(mu_r, radius), _mm512_loadu_pd(s.FN + i));
       __m512d wc[3];
-      for (int c = 0; c < 3; ++c)
-        wc[c] = _mm512_mask_permutexvar_pd(_mm512_permutex2var_pd(w[0], first_six[c], w[1]), from_third[c], last_two[c],
-                                           w[2]);
+      triples_to_lanes(w, wc);
       const __m512d wn = _mm512_sqrt_pd(
           _mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(wc[0], wc[0]), _mm512_mul_pd(wc[1], wc[1])),
                         _mm512_mul_pd(wc[2], wc[2])));
@@ -546,6 +551,57 @@ __attribute__((target("avx512f"))) bool kick_avx512(const KickParams& p, const K
 }
 #endif
 
+DriftCheck drift_spheres(const DriftParams& p, std::size_t begin, std::size_t end, double* X, const double* V,
+                         const double* X_ref) {
+  DriftCheck out;
+  for (std::size_t i = begin; i < end; ++i) {
+    double d2 = 0;
+    bool inside = true;
+    for (int c = 0; c < 3; ++c) {
+      const double x = X[3 * i + c] + p.dt * V[3 * i + c];
+      X[3 * i + c] = x;
+      const double d = x - X_ref[3 * i + c];
+      d2 = c == 0 ? d * d : d2 + d * d;
+      inside = inside & (x >= 0.0) & (x <= p.box[c]);  // NaN fails
+    }
+    out.past_half_skin = out.past_half_skin | (d2 > p.half_skin2);
+    out.outside = out.outside | !inside;
+  }
+  return out;
+}
+
+#ifdef GRANPACK_HAVE_AVX2_PATH
+// drift_spheres, eight spheres a pass on the triples in place.
+__attribute__((target("avx512f"))) DriftCheck drift_avx512(const DriftParams& p, std::size_t begin, std::size_t end,
+                                                          double* X, const double* V, const double* X_ref) {
+  const __m512d dt = _mm512_set1_pd(p.dt), zero = _mm512_setzero_pd(), half_skin2 = _mm512_set1_pd(p.half_skin2);
+  const double lx = p.box[0], ly = p.box[1], lz = p.box[2];
+  const __m512d upper[3] = {_mm512_setr_pd(lx, ly, lz, lx, ly, lz, lx, ly), _mm512_setr_pd(lz, lx, ly, lz, lx, ly, lz, lx),
+                            _mm512_setr_pd(ly, lz, lx, ly, lz, lx, ly, lz)};
+  __mmask8 inside = 0xFF, past = 0;
+  std::size_t i = begin;
+  for (; i + 8 <= end; i += 8) {
+    __m512d d[3];
+    for (int c = 0; c < 3; ++c) {
+      const std::size_t at = 3 * i + 8 * static_cast<std::size_t>(c);
+      const __m512d x = _mm512_add_pd(_mm512_loadu_pd(X + at), _mm512_mul_pd(dt, _mm512_loadu_pd(V + at)));
+      _mm512_storeu_pd(X + at, x);
+      d[c] = _mm512_sub_pd(x, _mm512_loadu_pd(X_ref + at));
+      inside &= _mm512_cmp_pd_mask(x, zero, _CMP_GE_OQ) & _mm512_cmp_pd_mask(x, upper[c], _CMP_LE_OQ);
+    }
+    __m512d dc[3];
+    triples_to_lanes(d, dc);
+    const __m512d d2 =
+        _mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(dc[0], dc[0]), _mm512_mul_pd(dc[1], dc[1])), _mm512_mul_pd(dc[2], dc[2]));
+    past |= _mm512_cmp_pd_mask(d2, half_skin2, _CMP_GT_OQ);
+  }
+  DriftCheck out = drift_spheres(p, i, end, X, V, X_ref);
+  out.past_half_skin = out.past_half_skin | (past != 0);
+  out.outside = out.outside | (inside != 0xFF);
+  return out;
+}
+#endif
+
 template <bool Cohesive, bool Tangential, bool Rolling>
 bool kick_on(const KickParams& p, const KickState& s, std::size_t begin, std::size_t end, Isa isa) {
 #ifdef GRANPACK_HAVE_AVX2_PATH
@@ -563,6 +619,16 @@ bool kick_by_rolling(const KickParams& p, const KickState& s, std::size_t begin,
 }
 
 }  // namespace
+
+DriftCheck drift(const DriftParams& p, std::size_t begin, std::size_t end, double* X, const double* V,
+                 const double* X_ref, Isa isa) {
+#ifdef GRANPACK_HAVE_AVX2_PATH
+  static const bool avx512 = __builtin_cpu_supports("avx512f");
+  if (avx512 && isa == Isa::best) return drift_avx512(p, begin, end, X, V, X_ref);
+#endif
+  (void)isa;
+  return drift_spheres(p, begin, end, X, V, X_ref);
+}
 
 bool kick(const KickParams& p, const KickState& s, std::size_t begin, std::size_t end, Isa isa) {
   if (s.cohesion) {

@@ -77,6 +77,21 @@ enum class Isa { best, avx2, portable };
 
 bool kick(const KickParams& p, const KickState& s, std::size_t begin, std::size_t end, Isa isa = Isa::best);
 
+// The drift of spheres [begin, end): x += dt·v (3 doubles a sphere), and whether any moved
+// more than half the skin from X_ref (|x − x_ref|² > half_skin2: the lists need a rebuild)
+// or left the box [0, box[c]] (or has a non-finite position).
+struct DriftParams {
+  double dt = 0;
+  double half_skin2 = 0;
+  double box[3] = {0, 0, 0};
+};
+struct DriftCheck {
+  bool past_half_skin = false;
+  bool outside = false;
+};
+DriftCheck drift(const DriftParams& p, std::size_t begin, std::size_t end, double* X, const double* V,
+                 const double* X_ref, Isa isa = Isa::best);
+
 // The LJ sums of spheres [0, n) over a half list by owner (owner i's partners are
 // partner[start[i] .. start[i+1])): each pair's term is computed once, added to its owner's
 // sum and subtracted from its partner's. Owners run in order; a partner's sum takes its

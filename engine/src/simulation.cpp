@@ -798,22 +798,40 @@ class SimulationImpl {
 
   void step_once() {
     const std::int64_t n = static_cast<std::int64_t>(x.size());
-    const double half_skin2 = 0.25 * scene.skin * scene.skin;
-    const double lx = scene.box.lx, ly = scene.box.ly, lz = scene.box.lz;
+    kernels::DriftParams drift;
+    drift.dt = dt;
+    drift.half_skin2 = 0.25 * scene.skin * scene.skin;
+    drift.box[0] = scene.box.lx;
+    drift.box[1] = scene.box.ly;
+    drift.box[2] = scene.box.lz;
     const int threads = thread_count();
-    bool need_rebuild = false;
-    std::int64_t escaped = n;  // lowest index of a sphere outside the box (or non-finite)
-#pragma omp parallel for num_threads(threads) if (threads > 1) schedule(static) \
-    reduction(|| : need_rebuild) reduction(min : escaped)
-    for (std::int64_t i = 0; i < n; ++i) {
-      x[i] += dt * v[i];
-      need_rebuild = need_rebuild || (x[i] - x_ref[i]).squaredNorm() > half_skin2;
-      const Vec3& p = x[i];
-      // Written so that NaN fails it too.
-      if (!(p.x() >= 0.0 && p.x() <= lx && p.y() >= 0.0 && p.y() <= ly && p.z() >= 0.0 && p.z() <= lz))
-        escaped = std::min(escaped, i);
+    double* X = x.data()->data();
+    const double* V = v.data()->data();
+    const double* XR = x_ref.data()->data();
+    bool need_rebuild = false, outside = false;
+    if (threads == 1) {
+      const kernels::DriftCheck c = kernels::drift(drift, 0, static_cast<std::size_t>(n), X, V, XR);
+      need_rebuild = c.past_half_skin;
+      outside = c.outside;
+    } else {
+      constexpr std::int64_t kBlock = 4096;
+#pragma omp parallel for num_threads(threads) schedule(static) reduction(|| : need_rebuild, outside)
+      for (std::int64_t b0 = 0; b0 < n; b0 += kBlock) {
+        const kernels::DriftCheck c = kernels::drift(drift, static_cast<std::size_t>(b0),
+                                                     static_cast<std::size_t>(std::min(n, b0 + kBlock)), X, V, XR);
+        need_rebuild = need_rebuild || c.past_half_skin;
+        outside = outside || c.outside;
+      }
     }
-    if (escaped < n) {
+    if (outside) {
+      std::int64_t escaped = 0;  // the lowest index of a sphere outside the box (or non-finite)
+      for (; escaped + 1 < n; ++escaped) {
+        const Vec3& p = x[escaped];
+        // Written so that NaN fails it too.
+        if (!(p.x() >= 0.0 && p.x() <= drift.box[0] && p.y() >= 0.0 && p.y() <= drift.box[1] && p.z() >= 0.0 &&
+              p.z() <= drift.box[2]))
+          break;
+      }
       throw SimulationError("blow-up at step " + std::to_string(steps + 1) + " (t = " + fmt_g((steps + 1) * dt) +
                             " s): sphere " + std::to_string(id[escaped]) +
                             (x[escaped].allFinite() ? " left the box" : " has a non-finite position"));
