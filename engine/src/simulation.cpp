@@ -526,26 +526,37 @@ class SimulationImpl {
   }
 
   // Wall entries [k0, k1) into the lanes, through the same law: a wall is a sphere of
-  // infinite radius and mass.
+  // infinite radius and mass. Two passes as for the contacts, and no branch on the wall:
+  // a sphere's entries name walls in no predictable order.
   std::size_t load_walls(const StateView& s, std::int64_t k0, std::int64_t k1, kernels::ContactBatch& b,
                          Lanes& lanes, PairForce* cleared) const {
-    const double *V = s.V, *W = s.W, *R = s.R, *IR = s.IR, *M = s.M;
+    const double *X = s.X, *V = s.V, *W = s.W, *R = s.R, *IR = s.IR, *M = s.M;
     WallEntry* WE = s.WE;
+    const double far_side[3] = {scene.box.lx, scene.box.ly, scene.box.lz};
     lanes.count = lanes.misses = 0;
     for (std::int64_t k = k0; k < k1; ++k) {
       const WallEntry& e = WE[k];
       const std::size_t i = e.i;
       const std::uint32_t axis = e.wall / 2;
-      const double gap = wall_gap(e);
-      // d = gap · n̂; n̂ points into the box: up the axis from the wall at 0, down from the other.
-      const double signed_gap = e.wall % 2 == 0 ? gap : -gap;
+      const bool far = (e.wall & 1u) != 0;
+      const double xa = X[3 * i + axis];
+      // wall_gap's distance, and d = gap · n̂: n̂ points into the box, up the axis from the
+      // wall at 0, down from the other.
+      const double gap = far ? far_side[axis] - xa : xa;
+      const double signed_gap = far ? -gap : gap;
       const std::size_t q = lanes.count;
       b.dx[q] = axis == 0 ? signed_gap : 0.0;
       b.dy[q] = axis == 1 ? signed_gap : 0.0;
       b.dz[q] = axis == 2 ? signed_gap : 0.0;
       b.sum_r[q] = R[i];
+      admit(gap < R[i], cleared ? cleared + k : nullptr, static_cast<std::uint32_t>(k), lanes);
+    }
+    forget_misses(lanes, WE);
+    for (std::size_t q = 0; q < lanes.count; ++q) {
+      const WallEntry& e = WE[lanes.entry[q]];
+      const std::size_t i = e.i;
       b.inv_r_min[q] = IR[i];
-      b.sqrt_rbar[q] = R[i];  // its root below, for the kept lanes only
+      b.sqrt_rbar[q] = std::sqrt(R[i]);
       b.mbar[q] = M[i];
       b.vx[q] = V[3 * i];
       b.vy[q] = V[3 * i + 1];
@@ -558,10 +569,7 @@ class SimulationImpl {
         b.hy[q] = e.history.y();
         b.hz[q] = e.history.z();
       }
-      admit(gap < R[i], cleared ? cleared + k : nullptr, static_cast<std::uint32_t>(k), lanes);
     }
-    forget_misses(lanes, WE);
-    for (std::size_t q = 0; q < lanes.count; ++q) b.sqrt_rbar[q] = std::sqrt(b.sqrt_rbar[q]);
     return lanes.count;
   }
 
