@@ -25,10 +25,7 @@ constexpr double kMaxOverlapRatio = 0.10;
 struct ContactEntry {
   std::uint32_t i, j;
   Vec3 history;  // Mindlin tangential displacement δt, lives from touch to separation
-  // Fixed for the pair, so computed at the list build instead of every step: a sqrt and two
-  // divisions (the scalar division for M̄ was the hottest line of the contact step).
-  double sqrt_rbar;  // √(RiRj/(Ri+Rj))
-  double mbar;       // MiMj/(Mi+Mj), read by the restitution damping only
+  double sqrt_rbar;  // √(RiRj/(Ri+Rj)), fixed for the pair: saves a division and a sqrt per step
 };
 
 struct WallEntry {
@@ -284,14 +281,14 @@ class SimulationImpl {
         for (std::uint32_t k = cohesion.start[i]; k < cohesion.start[i + 1]; ++k) {
           const std::uint32_t j = cohesion.partner[k];
           const double cut = r[i] + r[j] + skin;
-          if ((x[i] - x[j]).squaredNorm() < cut * cut) contacts.push_back({i, j, Vec3::Zero(), 0.0, 0.0});
+          if ((x[i] - x[j]).squaredNorm() < cut * cut) contacts.push_back({i, j, Vec3::Zero(), 0.0});
         }
     } else {
       build_half_list(x, r, scene.box, 1.0, skin, grid, scratch);
       contacts.reserve(scratch.size());
       for (std::uint32_t i = 0; i < n; ++i)
         for (std::uint32_t k = scratch.start[i]; k < scratch.start[i + 1]; ++k)
-          contacts.push_back({i, scratch.partner[k], Vec3::Zero(), 0.0, 0.0});
+          contacts.push_back({i, scratch.partner[k], Vec3::Zero(), 0.0});
     }
     walls.clear();
     const double len[3] = {scene.box.lx, scene.box.ly, scene.box.lz};
@@ -302,10 +299,7 @@ class SimulationImpl {
         if (len[d] - x[i][d] < reach) walls.push_back({i, static_cast<std::uint32_t>(2 * d + 1), Vec3::Zero()});
       }
     }
-    for (ContactEntry& e : contacts) {
-      e.sqrt_rbar = std::sqrt(r[e.i] * r[e.j] / (r[e.i] + r[e.j]));
-      e.mbar = m[e.i] * m[e.j] / (m[e.i] + m[e.j]);
-    }
+    for (ContactEntry& e : contacts) e.sqrt_rbar = std::sqrt(r[e.i] * r[e.j] / (r[e.i] + r[e.j]));
     if (!kept.empty()) {
       for (ContactEntry& e : contacts) {
         const auto it = kept.find(pair_key(id[e.i], id[e.j]));
@@ -465,7 +459,7 @@ class SimulationImpl {
   // lose their history. Then only the touching ones are loaded. Returns the lane count.
   std::size_t load_contacts(const StateView& s, std::int64_t k0, std::int64_t k1, kernels::ContactBatch& b,
                             Lanes& lanes, PairForce* cleared) const {
-    const double *X = s.X, *V = s.V, *W = s.W, *R = s.R, *IR = s.IR;
+    const double *X = s.X, *V = s.V, *W = s.W, *R = s.R, *IR = s.IR, *M = s.M;
     ContactEntry* C = s.C;
     lanes.count = lanes.misses = 0;
     for (std::int64_t k = k0; k < k1; ++k) {
@@ -509,7 +503,7 @@ class SimulationImpl {
       const std::size_t i = e.i, j = e.j;
       b.inv_r_min[q] = std::max(IR[i], IR[j]);
       b.sqrt_rbar[q] = e.sqrt_rbar;
-      if (restitution) b.mbar[q] = e.mbar;
+      if (restitution) b.mbar[q] = M[i] * M[j] / (M[i] + M[j]);
       b.vx[q] = V[3 * i] - V[3 * j];
       b.vy[q] = V[3 * i + 1] - V[3 * j + 1];
       b.vz[q] = V[3 * i + 2] - V[3 * j + 2];
@@ -969,7 +963,7 @@ EnergyBreakdown Simulation::energy() const {
 // Binary, native endianness (a checkpoint continues a run on the same kind of machine).
 namespace {
 
-constexpr char kMagic[8] = {'G', 'P', 'C', 'K', 'P', 'T', '0', '3'};
+constexpr char kMagic[8] = {'G', 'P', 'C', 'K', 'P', 'T', '0', '2'};
 
 struct Writer {
   std::ofstream out;
