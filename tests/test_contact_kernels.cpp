@@ -955,7 +955,7 @@ TEST(KickKernel, EveryPathGivesTheSphereBySphereKickBitForBit) {
       const std::size_t total = begin + n;
       std::vector<KickSphere> spheres;
       for (std::size_t k = 0; k < total; ++k) spheres.push_back(random_sphere(rng));
-      std::vector<double> want_f(3 * total), want_t(3 * total), want_v(3 * total), want_w(3 * total), want_fn(total);
+      std::vector<double> want_f(3 * total), want_t(3 * total), want_v(3 * total), want_w(3 * total);
       for (std::size_t k = begin; k < total; ++k) {
         KickSphere s = spheres[k];
         double roll = 0;
@@ -967,7 +967,6 @@ TEST(KickKernel, EveryPathGivesTheSphereBySphereKickBitForBit) {
           want_v[3 * k + c] = s.v[c];
           want_w[3 * k + c] = s.w[c];
         }
-        want_fn[k] = roll;
         if (p.rolling && p.tangential && roll != 0.0) {
           if (s.w == Vec3::Zero()) ++stopped;
           else ++slowed;
@@ -1001,7 +1000,7 @@ TEST(KickKernel, EveryPathGivesTheSphereBySphereKickBitForBit) {
             EXPECT_EQ(bits_of(V[3 * k + c]), bits_of(want_v[3 * k + c])) << path << " V, sphere " << k << ", flags " << flags;
             EXPECT_EQ(bits_of(W[3 * k + c]), bits_of(want_w[3 * k + c])) << path << " W, sphere " << k << ", flags " << flags;
           }
-          EXPECT_EQ(bits_of(FN[k]), bits_of(want_fn[k])) << path << " FN, sphere " << k << ", flags " << flags;
+          EXPECT_EQ(bits_of(FN[k]), bits_of(spheres[k].fn)) << path << " FN (read only), sphere " << k;
         }
         for (std::size_t k = 0; k < begin; ++k)  // outside the range: untouched
           EXPECT_EQ(V[3 * k], spheres[k].v[0]) << path;

@@ -406,9 +406,11 @@ template <bool Cohesive, bool Tangential, bool Rolling>
       fy = fy + C[4 * i + 1];
       fz = fz + C[4 * i + 2];
     }
-    F[3 * i] = fx;
-    F[3 * i + 1] = fy;
-    F[3 * i + 2] = fz;
+    if constexpr (Cohesive) {  // else F holds its sum already: no store, no written-back line
+      F[3 * i] = fx;
+      F[3 * i + 1] = fy;
+      F[3 * i + 2] = fz;
+    }
     const double cv = h * IM[i];
     const double vx = V[3 * i] + cv * fx, vy = V[3 * i + 1] + cv * fy, vz = V[3 * i + 2] + cv * fz;
     V[3 * i] = vx;
@@ -418,7 +420,6 @@ template <bool Cohesive, bool Tangential, bool Rolling>
                   (std::fabs(vy) <= std::numeric_limits<double>::max()) &
                   (std::fabs(vz) <= std::numeric_limits<double>::max());
     const double roll = Rolling ? rolling_resistance_torque(p.mu_r, R[i], FN[i]) : 0.0;
-    FN[i] = roll;
     const double nr = -R[i];
     const double tx = nr * T[3 * i], ty = nr * T[3 * i + 1], tz = nr * T[3 * i + 2];
     T[3 * i] = tx;
@@ -508,7 +509,7 @@ __attribute__((target("avx512f"))) bool kick_avx512(const KickParams& p, const K
     const __m512d inv_i = _mm512_loadu_pd(s.inv_i + i);
     const __m512d cw = _mm512_mul_pd(h, inv_i);
     for (int c = 0; c < 3; ++c) {
-      _mm512_storeu_pd(F + 8 * c, f[c]);
+      if constexpr (Cohesive) _mm512_storeu_pd(F + 8 * c, f[c]);
       v[c] = _mm512_add_pd(_mm512_loadu_pd(V + 8 * c), _mm512_mul_pd(_mm512_permutexvar_pd(spread[c], cv), f[c]));
       _mm512_storeu_pd(V + 8 * c, v[c]);
       all_finite &= _mm512_cmp_pd_mask(_mm512_abs_pd(v[c]), largest, _CMP_LE_OQ);
@@ -540,7 +541,6 @@ __attribute__((target("avx512f"))) bool kick_avx512(const KickParams& p, const K
         w[c] = _mm512_maskz_mov_pd(static_cast<__mmask8>(~s_el), w[c]);
       }
     }
-    _mm512_storeu_pd(s.FN + i, roll);
     for (int c = 0; c < 3; ++c) {
       _mm512_storeu_pd(W + 8 * c, w[c]);
       all_finite &= _mm512_cmp_pd_mask(_mm512_abs_pd(w[c]), largest, _CMP_LE_OQ);

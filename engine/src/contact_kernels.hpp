@@ -59,15 +59,15 @@ void cohesion_terms(const CohesionParams& law, const double* xr, std::uint32_t i
 
 // The kick of spheres [begin, end) once their sums are in (leapfrog, over h): per sphere
 // 3 doubles of F (the force sum; the cohesion sum of `cohesion`, x y z 0 rows, is added when
-// given) and of T (in: the summed arms n̂×F_t, out: the torque −R·arms), and FN (in: the
-// summed |F_n|, out: the rolling resistance μr R ΣF_n). Then v += h/m·F, ω += h/I·T, and
-// the rolling resistance takes up to h·FN/I off |ω| without reversing it. Elementwise, so
-// the same bits on every instruction set. Returns false on a non-finite velocity or spin.
+// given) and of T (in: the summed arms n̂×F_t, out: the torque −R·arms), and FN (the summed
+// |F_n|, read only). Then v += h/m·F, ω += h/I·T, and the rolling resistance μr R ΣF_n takes
+// up to h·μr R ΣF_n / I off |ω| without reversing it. Elementwise, so the same bits on every
+// instruction set. Returns false on a non-finite velocity or spin.
 struct KickParams {
   double h = 0;
   double mu_r = 0;
   bool tangential = true;  // false: the torque does not turn ω (μ = 0 shortcut)
-  bool rolling = true;     // false: FN is set to 0 and nothing is taken off ω (μr = 0)
+  bool rolling = true;     // false: FN is not read and nothing is taken off ω (μr = 0)
 };
 struct KickState {
   double *F, *T, *FN, *V, *W;

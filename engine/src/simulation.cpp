@@ -162,7 +162,8 @@ class SimulationImpl {
   double cutoff_factor = 1.0;
 
   Vec3List x, v, w, f, t;  // v, w: half-step values v_{n+1/2}; f, t: at t_n
-  BulkVector<double> r, m, inv_m, inv_i, inv_r, roll;
+  BulkVector<double> r, m, inv_m, inv_i, inv_r;
+  BulkVector<double> fn_sum;  // per sphere Σ|F_n| of the step, for the rolling resistance
   BulkVector<std::uint32_t> id;
   Vec3List x_ref;
   BulkVector<ContactEntry> contacts;
@@ -194,7 +195,7 @@ class SimulationImpl {
     setup_masses();
     f.assign(n, Vec3::Zero());
     t.assign(n, Vec3::Zero());
-    roll.assign(n, 0.0);
+    fn_sum.assign(n, 0.0);
     rebuild();
     // Proper leapfrog start: a half kick takes v_0 to v_{1/2}.
     compute_forces_and_kick(false, 0.5 * dt);
@@ -575,16 +576,16 @@ class SimulationImpl {
     return lj;
   }
 
-  // The kick over h of spheres [begin, end) once f, t and roll hold their sums (force,
-  // arms n̂×F_t, |F_n|); afterwards they hold the force, torque and rolling resistance kept
-  // for the synchronised velocities. Returns false on a non-finite velocity or spin.
+  // The kick over h of spheres [begin, end) once f, t and fn_sum hold their sums (force,
+  // arms n̂×F_t, |F_n|); afterwards f and t hold the force and torque kept for the
+  // synchronised velocities. Returns false on a non-finite velocity or spin.
   bool kick(std::int64_t begin, std::int64_t end, double h) {
     kernels::KickParams p;
     p.h = h;
     p.mu_r = cc.mu_r;
     p.tangential = tangential;
     p.rolling = rolling;
-    const kernels::KickState k{f.data()->data(), t.data()->data(), roll.data(), v.data()->data(), w.data()->data(),
+    const kernels::KickState k{f.data()->data(), t.data()->data(), fn_sum.data(), v.data()->data(), w.data()->data(),
                                cohesive ? cohesion_sum.data() : nullptr, r.data(), inv_m.data(), inv_i.data()};
     return kernels::kick(p, k, static_cast<std::size_t>(begin), static_cast<std::size_t>(end));
   }
@@ -593,8 +594,8 @@ class SimulationImpl {
   // path, so the results do not depend on the thread count: gravity, then its contact
   // entries in entry order, then its wall entries, then its cohesion sum (from 0, over its
   // cohesion pairs in entry order).
-  // The kick over h follows at once, sphere by sphere (f, t and roll are kept for the
-  // synchronised velocities). Returns false on a non-finite velocity or spin.
+  // The kick over h follows (f and t are kept for the synchronised velocities). Returns
+  // false on a non-finite velocity or spin.
   bool compute_forces_and_kick(bool advance, double h) {
     return thread_count() > 1 ? compute_forces_gathered(advance, h) : compute_forces_scattered(advance, h);
   }
@@ -608,11 +609,11 @@ class SimulationImpl {
     const std::int64_t batch = static_cast<std::int64_t>(kernels::kBatch);
     double* F = f.data()->data();
     double* T = t.data()->data();
-    double* FN = roll.data();
+    double* FN = fn_sum.data();
     for (std::int64_t i = 0; i < s.n; ++i) {
       f[i] = m[i] * scene.gravity;
       t[i].setZero();
-      roll[i] = 0.0;
+      fn_sum[i] = 0.0;
     }
     double worst = 0;
     std::int64_t touching_pairs = 0, touching_walls = 0;
@@ -756,7 +757,7 @@ class SimulationImpl {
       for (std::int64_t i = 0; i < s.n; ++i) {
         Vec3 fi = m[i] * scene.gravity;
         Vec3 arms = Vec3::Zero();
-        double fn_sum = 0;
+        double fn_total = 0;
         if (s.prefetch && i + 4 < s.n)
           for (std::uint32_t q = contact_start[i + 4]; q < contact_start[i + 5]; ++q)
             __builtin_prefetch(PF + (contact_of[q] >> 1));
@@ -765,16 +766,16 @@ class SimulationImpl {
           const double sign = 1.0 - 2.0 * static_cast<double>(contact_of[q] & 1u);  // j gets −F
           fi += sign * pf.force;
           arms += pf.arm;
-          fn_sum += pf.fn;
+          fn_total += pf.fn;
         }
         for (std::uint32_t q = wall_start[i]; q < wall_start[i + 1]; ++q) {
           fi += WF[q].force;
           arms += WF[q].arm;
-          fn_sum += WF[q].fn;
+          fn_total += WF[q].fn;
         }
         f[i] = fi;
         t[i] = arms;
-        roll[i] = fn_sum;
+        fn_sum[i] = fn_total;
       }
       // The cohesion sums are added in the kick, as on one thread.
       constexpr std::int64_t kBlock = 1024;
@@ -1069,7 +1070,7 @@ Simulation Simulation::from_checkpoint(const Scene& scene, const std::string& pa
   rd.vec(s.walls);
   s.check_restored(path);
   s.setup_masses();
-  s.roll.assign(s.x.size(), 0.0);
+  s.fn_sum.assign(s.x.size(), 0.0);
   s.build_incidence();
   return Simulation(std::move(impl));
 }
