@@ -770,11 +770,14 @@ TEST_P(CohesionKernel, ScatterOverAHalfListMatchesTheSerialReference) {
   std::mt19937_64 rng(41);
   std::uniform_real_distribution<double> radius(1e-6, 7e-6), coord(0.0, 60e-6);
   CohesionCase c;
-  const std::uint32_t n = 300;
+  const std::uint32_t n = 400;
   for (std::uint32_t k = 0; k < n; ++k) {
     c.r.push_back(radius(rng));
     for (int d = 0; d < 3; ++d) c.xyz.push_back(coord(rng));
   }
+  // One big sphere in the middle that lists more than a 256-partner chunk of the plain path.
+  c.r[0] = 9e-6;
+  for (int d = 0; d < 3; ++d) c.xyz[d] = 30e-6;
   // Owner i lists the smaller spheres within 1.1 rc (the engine's rule: partners of lower
   // and of higher index; some beyond rc, some overlapping), shuffled.
   std::vector<std::uint32_t> start{0};
@@ -792,6 +795,7 @@ TEST_P(CohesionKernel, ScatterOverAHalfListMatchesTheSerialReference) {
     start.push_back(static_cast<std::uint32_t>(c.nbr.size()));
   }
   ASSERT_EQ(counts_mod8.size(), 8u) << "owners of every partner count mod 8 (the AVX-512 groups)";
+  ASSERT_GT(start[1] - start[0], 256u) << "an owner with more partners than the plain path's chunk";
   // Isa::best and Isa::avx2 fall back to the plain path where the CPU lacks the instructions:
   // say which paths this run really compared.
   std::printf("[measured] paths compared on this CPU: AVX-512 %s, AVX2 %s, plain yes\n",
@@ -1016,21 +1020,91 @@ TEST(KickKernel, EveryPathGivesTheSphereBySphereKickBitForBit) {
 }
 
 TEST(KickKernel, ANonFiniteVelocityOrSpinIsReported) {
+  // NaN and ±inf, in each component, through the force, the cohesion sum, the velocity and
+  // the spin, in the vector body and in the tail.
   kernels::KickParams p;
   p.h = 1e-8;
   p.mu_r = 0.002;
+  const double bad_values[3] = {std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity(),
+                                -std::numeric_limits<double>::infinity()};
+  const char* where_name[4] = {"force", "cohesion sum", "velocity", "spin"};
   for (kernels::Isa isa : {kernels::Isa::best, kernels::Isa::portable})
     for (std::size_t bad = 0; bad < 11; ++bad)
-      for (int what = 0; what < 2; ++what) {
-        const std::size_t n = 11;
-        std::vector<double> F(3 * n, 1e-9), T(3 * n, 0.0), V(3 * n, 0.0), W(3 * n, 0.0), FN(n, 0.0), R(n, 2e-6),
-            IM(n, 1e10), II(n, 1e20);
-        (what == 0 ? F : W)[3 * bad + 1] = what == 0 ? std::numeric_limits<double>::infinity()
-                                                     : std::numeric_limits<double>::quiet_NaN();
-        const kernels::KickState st{F.data(), T.data(), FN.data(), V.data(), W.data(), nullptr, R.data(), IM.data(),
-                                    II.data()};
-        EXPECT_FALSE(kernels::kick(p, st, 0, n, isa)) << "sphere " << bad << (what == 0 ? ": infinite force" : ": NaN spin");
+      for (int where = 0; where < 4; ++where)
+        for (int c = 0; c < 3; ++c)
+          for (double value : bad_values) {
+            const std::size_t n = 11;
+            std::vector<double> F(3 * n, 1e-9), T(3 * n, 0.0), V(3 * n, 0.0), W(3 * n, 0.0), C(4 * n, 0.0),
+                FN(n, 0.0), R(n, 2e-6), IM(n, 1e10), II(n, 1e20);
+            std::vector<double>& target = where == 0 ? F : (where == 1 ? C : (where == 2 ? V : W));
+            target[(where == 1 ? 4 : 3) * bad + c] = value;
+            const kernels::KickState st{F.data(), T.data(), FN.data(), V.data(),  W.data(),
+                                        C.data(), R.data(), IM.data(), II.data()};
+            EXPECT_FALSE(kernels::kick(p, st, 0, n, isa))
+                << "sphere " << bad << ", " << where_name[where] << " component " << c << " = " << value;
+          }
+}
+
+TEST(KickKernel, ASpinExactlyAtTheRollingLimitStops) {
+  // |ω| = h·μr R ΣF_n / I to the bit: ω stops (+0), where a strict comparison would leave
+  // ω·0 = −0 in a negative component.
+  kernels::KickParams p;
+  p.h = 2.7e-8;
+  p.mu_r = 0.002;
+  p.tangential = false;
+  for (kernels::Isa isa : {kernels::Isa::best, kernels::Isa::portable}) {
+    const std::size_t n = 9;
+    std::vector<double> F(3 * n, 0.0), T(3 * n, 0.0), V(3 * n, 0.0), W(3 * n, 0.0), FN(n, 1e-9), R(n, 3e-6),
+        IM(n, 1e12), II(n, 2.3e23);
+    for (std::size_t k = 0; k < n; ++k) {
+      const double dw = p.h * rolling_resistance_torque(p.mu_r, R[k], FN[k]) * II[k];
+      W[3 * k] = -dw;
+      W[3 * k + 2] = -0.0;
+    }
+    const kernels::KickState st{F.data(), T.data(), FN.data(), V.data(), W.data(), nullptr, R.data(), IM.data(), II.data()};
+    ASSERT_TRUE(kernels::kick(p, st, 0, n, isa));
+    for (std::size_t k = 0; k < n; ++k)
+      for (int c = 0; c < 3; ++c) EXPECT_EQ(bits_of(W[3 * k + c]), bits_of(0.0)) << "sphere " << k << ", component " << c;
+  }
+}
+
+TEST(DriftKernel, TheRebuildThresholdIsTheVec3SquaredNormToTheLastBit) {
+  // half_skin2 set to |x − x_ref|² as (dx² + dy²) + dz² gives it, and one ulp below: the
+  // flag must follow that sum exactly (another association can differ in the last bit).
+  std::mt19937_64 rng(67);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  int differs = 0;
+  for (int trial = 0; trial < 200; ++trial) {
+    const std::size_t n = 1 + trial % 17;
+    std::vector<double> X(3 * n), V(3 * n, 0.0), XR(3 * n);
+    for (std::size_t k = 0; k < 3 * n; ++k) {
+      XR[k] = 40e-6 + 10e-6 * u(rng);
+      X[k] = XR[k] + 0.2e-6 * u(rng);
+    }
+    const std::size_t pick = static_cast<std::size_t>(trial) % n;
+    const Vec3 d(X[3 * pick] - XR[3 * pick], X[3 * pick + 1] - XR[3 * pick + 1], X[3 * pick + 2] - XR[3 * pick + 2]);
+    const double d2 = d.squaredNorm();
+    differs += (d.x() * d.x() + (d.y() * d.y() + d.z() * d.z())) != d2 ? 1 : 0;
+    double largest_other = 0;
+    for (std::size_t k = 0; k < n; ++k)
+      if (k != pick) {
+        const Vec3 e(X[3 * k] - XR[3 * k], X[3 * k + 1] - XR[3 * k + 1], X[3 * k + 2] - XR[3 * k + 2]);
+        largest_other = std::max(largest_other, e.squaredNorm());
       }
+    if (largest_other >= std::nextafter(d2, 0.0)) continue;  // the picked sphere must decide it
+    kernels::DriftParams p;
+    p.dt = 1e-9;  // v = 0: x stays
+    p.box[0] = p.box[1] = p.box[2] = 100e-6;
+    for (kernels::Isa isa : {kernels::Isa::best, kernels::Isa::portable}) {
+      p.half_skin2 = d2;
+      std::vector<double> x1(X);
+      EXPECT_FALSE(kernels::drift(p, 0, n, x1.data(), V.data(), XR.data(), isa).past_half_skin) << "trial " << trial;
+      p.half_skin2 = std::nextafter(d2, 0.0);
+      std::vector<double> x2(X);
+      EXPECT_TRUE(kernels::drift(p, 0, n, x2.data(), V.data(), XR.data(), isa).past_half_skin) << "trial " << trial;
+    }
+  }
+  EXPECT_GT(differs, 10);  // cases where another association would have shown
 }
 
 // ---------------------------------------------------------------------------------------

@@ -114,6 +114,29 @@ TEST(RunScene, AllowUnstableRunsAndTheBlowUpIsCaughtNotWritten) {
   EXPECT_THROW(run_scene(scene, 1), SimulationError);
 }
 
+TEST(RunScene, ASphereThatLeavesTheBoxIsNamed) {
+  // Spheres 3 and 5 shoot up through the lid in the first step; the error names one of them.
+  Scene scene = small_scene();
+  scene.dt.automatic = false;
+  scene.dt.allow_unstable = true;
+  scene.dt.value = 1e-6;
+  Packing p;
+  for (int k = 0; k < 8; ++k) {
+    p.radius.push_back(1.5e-6);
+    p.position.push_back(Vec3(4e-6 + 3.2e-6 * k, 15e-6, k == 3 || k == 5 ? 38e-6 : 5e-6));
+    p.velocity.push_back(Vec3(0, 0, k == 3 || k == 5 ? 10.0 : 0.0));
+  }
+  Simulation sim(scene, p);
+  try {
+    sim.step(1);
+    ADD_FAILURE() << "no error";
+  } catch (const SimulationError& e) {
+    const std::string msg = e.what();
+    EXPECT_NE(msg.find("left the box"), std::string::npos) << msg;
+    EXPECT_TRUE(msg.find("sphere 3 ") != std::string::npos || msg.find("sphere 5 ") != std::string::npos) << msg;
+  }
+}
+
 TEST(RunScene, CancelFlagStopsTheRun) {
   Scene scene = small_scene();
   RunControl control;

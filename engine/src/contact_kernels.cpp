@@ -132,7 +132,8 @@ inline double lane_total(const double* a) { return ((a[0] + a[4]) + (a[2] + a[6]
 template <bool Shifted>
 void scatter_cohesion_portable(const CohesionParams& law, const double* xr, const std::uint32_t* start,
                                const std::uint32_t* partner, std::size_t n, double* sum4) {
-  constexpr std::uint32_t kChunk = 256;  // a multiple of kLanes
+  constexpr std::uint32_t kChunk = 256;
+  static_assert(kChunk % kLanes == 0, "a chunk holds whole lane groups");
   alignas(64) double gx[kChunk], gy[kChunk], gz[kChunk];
   std::uint32_t padded[kChunk];
   for (std::size_t i = 0; i < n; ++i) {
@@ -160,6 +161,7 @@ void scatter_cohesion_portable(const CohesionParams& law, const double* xr, cons
 }
 
 #if defined(__x86_64__) && defined(__GNUC__)
+// The intrinsics paths (AVX2 and AVX-512: the scatter, the kick, the drift), picked at run time.
 #define GRANPACK_HAVE_AVX2_PATH 1
 
 // lj_force(ε, σ, r) of contact_law.hpp, four lanes: 24ε/σ · s⁷(2s⁶ − 1), s = σ/r.

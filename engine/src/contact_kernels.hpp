@@ -73,6 +73,9 @@ struct KickState {
   double *F, *T, *FN, *V, *W;
   const double *cohesion, *R, *inv_m, *inv_i;
 };
+// Which path a kernel takes (for tests): `best` is the best the CPU runs. The kick and the
+// drift have an AVX-512 path and a plain one (`avx2` takes the plain one there); the
+// cohesion scatter has all three.
 enum class Isa { best, avx2, portable };
 
 bool kick(const KickParams& p, const KickState& s, std::size_t begin, std::size_t end, Isa isa = Isa::best);
@@ -97,8 +100,8 @@ DriftCheck drift(const DriftParams& p, std::size_t begin, std::size_t end, doubl
 // sum and subtracted from its partner's. Owners run in order; a partner's sum takes its
 // terms in owner order, and an owner its own in eight lanes (the k-th partner into lane
 // k mod 8, lanes totalled pairwise, ((0+4)+(2+6))+((1+5)+(3+7)), added to what its slot
-// holds): one fixed order, so the same bits with or without AVX-512 or AVX2 (`Isa` picks a
-// path, for tests; `best` is the best the CPU runs). sum4 starts at zero.
+// holds): one fixed order, so the same bits with or without AVX-512 or AVX2. An owner's
+// partners must be distinct (a half list's are). sum4 starts at zero.
 void scatter_cohesion(const CohesionParams& law, const double* xr, const std::uint32_t* start,
                       const std::uint32_t* partner, std::size_t n, double* sum4, Isa isa = Isa::best);
 

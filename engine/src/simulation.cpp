@@ -592,10 +592,10 @@ class SimulationImpl {
 
   // Forces at t_n. Every sphere's sums run over the same terms in the same order on either
   // path, so the results do not depend on the thread count: gravity, then its contact
-  // entries in entry order, then its wall entries, then its cohesion sum (from 0, over its
-  // cohesion pairs in entry order).
-  // The kick over h follows (f and t are kept for the synchronised velocities). Returns
-  // false on a non-finite velocity or spin.
+  // entries in entry order, then its wall entries, then its cohesion sum (the scatter's
+  // order, contact_kernels.hpp), added in the kick. The kick over h follows (`kick`: f and
+  // t are kept for the synchronised velocities). Returns false on a non-finite velocity or
+  // spin.
   bool compute_forces_and_kick(bool advance, double h) {
     return thread_count() > 1 ? compute_forces_gathered(advance, h) : compute_forces_scattered(advance, h);
   }
@@ -753,35 +753,36 @@ class SimulationImpl {
         touching_walls += static_cast<std::int64_t>(count);
       }
 #pragma omp barrier
-#pragma omp for schedule(static)
-      for (std::int64_t i = 0; i < s.n; ++i) {
-        Vec3 fi = m[i] * scene.gravity;
-        Vec3 arms = Vec3::Zero();
-        double fn_total = 0;
-        if (s.prefetch && i + 4 < s.n)
-          for (std::uint32_t q = contact_start[i + 4]; q < contact_start[i + 5]; ++q)
-            __builtin_prefetch(PF + (contact_of[q] >> 1));
-        for (std::uint32_t q = contact_start[i]; q < contact_start[i + 1]; ++q) {
-          const PairForce& pf = PF[contact_of[q] >> 1];
-          const double sign = 1.0 - 2.0 * static_cast<double>(contact_of[q] & 1u);  // j gets −F
-          fi += sign * pf.force;
-          arms += pf.arm;
-          fn_total += pf.fn;
-        }
-        for (std::uint32_t q = wall_start[i]; q < wall_start[i + 1]; ++q) {
-          fi += WF[q].force;
-          arms += WF[q].arm;
-          fn_total += WF[q].fn;
-        }
-        f[i] = fi;
-        t[i] = arms;
-        fn_sum[i] = fn_total;
-      }
-      // The cohesion sums are added in the kick, as on one thread.
-      constexpr std::int64_t kBlock = 1024;
+      // Each block of spheres gathers its sums, then is kicked while they are in cache (the
+      // cohesion sums are added in the kick, as on one thread).
+      constexpr std::int64_t kBlock = 512;
 #pragma omp for schedule(static) reduction(&& : finite)
       for (std::int64_t b0 = 0; b0 < s.n; b0 += kBlock) {
-        const bool ok = kick(b0, std::min(s.n, b0 + kBlock), h);
+        const std::int64_t b1 = std::min(s.n, b0 + kBlock);
+        for (std::int64_t i = b0; i < b1; ++i) {
+          Vec3 fi = m[i] * scene.gravity;
+          Vec3 arms = Vec3::Zero();
+          double fn_total = 0;
+          if (s.prefetch && i + 4 < s.n)
+            for (std::uint32_t q = contact_start[i + 4]; q < contact_start[i + 5]; ++q)
+              __builtin_prefetch(PF + (contact_of[q] >> 1));
+          for (std::uint32_t q = contact_start[i]; q < contact_start[i + 1]; ++q) {
+            const PairForce& pf = PF[contact_of[q] >> 1];
+            const double sign = 1.0 - 2.0 * static_cast<double>(contact_of[q] & 1u);  // j gets −F
+            fi += sign * pf.force;
+            arms += pf.arm;
+            fn_total += pf.fn;
+          }
+          for (std::uint32_t q = wall_start[i]; q < wall_start[i + 1]; ++q) {
+            fi += WF[q].force;
+            arms += WF[q].arm;
+            fn_total += WF[q].fn;
+          }
+          f[i] = fi;
+          t[i] = arms;
+          fn_sum[i] = fn_total;
+        }
+        const bool ok = kick(b0, b1, h);
         finite = finite && ok;
       }
     }
@@ -827,7 +828,9 @@ class SimulationImpl {
       }
     }
     if (outside) {
-      std::int64_t escaped = 0;  // the lowest index of a sphere outside the box (or non-finite)
+      // The lowest index of a sphere outside the box (or non-finite): the same test as the
+      // kernel's, so the loop stops at one.
+      std::int64_t escaped = 0;
       for (; escaped + 1 < n; ++escaped) {
         const Vec3& p = x[escaped];
         // Written so that NaN fails it too.
