@@ -302,6 +302,8 @@ __attribute__((target("avx512f"))) void scatter_cohesion_avx512(const CohesionPa
   const __m512i lane_over_rows[4] = {
       _mm512_setr_epi64(0, 0, 0, 0, 4, 4, 4, 4), _mm512_setr_epi64(1, 1, 1, 1, 5, 5, 5, 5),
       _mm512_setr_epi64(2, 2, 2, 2, 6, 6, 6, 6), _mm512_setr_epi64(3, 3, 3, 3, 7, 7, 7, 7)};
+  constexpr std::uint32_t kPrefetchAhead = 32;  // list entries, across owners
+  const std::uint32_t total = start[n];
   for (std::size_t i = 0; i < n; ++i) {
     const __m512d xi = _mm512_set1_pd(xr[4 * i]), yi = _mm512_set1_pd(xr[4 * i + 1]),
                   zi = _mm512_set1_pd(xr[4 * i + 2]), ri = _mm512_set1_pd(xr[4 * i + 3]);
@@ -312,6 +314,12 @@ __attribute__((target("avx512f"))) void scatter_cohesion_avx512(const CohesionPa
       // A short last group is filled up with the owner itself, as in the AVX2 path.
       std::uint32_t j[kLanes];
       for (std::uint32_t e = 0; e < kLanes; ++e) j[e] = k + e < end ? partner[k + e] : static_cast<std::uint32_t>(i);
+      if (law.prefetch && k + kPrefetchAhead + kLanes <= total)
+        for (std::uint32_t e = 0; e < kLanes; ++e) {
+          const std::size_t ahead = partner[k + kPrefetchAhead + e];
+          __builtin_prefetch(xr + 4 * ahead);
+          __builtin_prefetch(sum4 + 4 * ahead, 1);
+        }
       __m256d row[8];
       for (int e = 0; e < 8; ++e) row[e] = _mm256_loadu_pd(xr + 4 * std::size_t{j[e]});
       // z_e = rows e and e+4: x_e y_e z_e R_e x_{e+4} ...

@@ -50,6 +50,9 @@ struct CohesionParams {
   double epsilon = 0;
   double cutoff_factor = 3;  // rc = cutoff_factor (Ri + Rj)
   bool force_shifted = false;
+  // Not the law: whether the AVX-512 scatter asks for the rows and sums of the partners
+  // 32 list entries ahead (worth it only once they outgrow the caches).
+  bool prefetch = false;
 };
 
 // The LJ force on sphere i from each of partner[0, count): F(r)/r · (xi − xj) into

@@ -573,6 +573,7 @@ class SimulationImpl {
     lj.epsilon = scene.cohesion.epsilon;
     lj.cutoff_factor = cutoff_factor;
     lj.force_shifted = scene.cohesion.force_shifted;
+    lj.prefetch = static_cast<std::int64_t>(x.size()) >= kPrefetchFrom;
     return lj;
   }
 
