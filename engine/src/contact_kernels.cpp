@@ -411,12 +411,10 @@ template <bool Cohesive, bool Tangential, bool Rolling>
   bool bad = false;
   for (std::size_t i = begin; i < end; ++i) {
     double fx = F[3 * i], fy = F[3 * i + 1], fz = F[3 * i + 2];
-    if constexpr (Cohesive) {
+    if constexpr (Cohesive) {  // else F holds its sum already: no store, no written-back line
       fx = fx + C[4 * i];
       fy = fy + C[4 * i + 1];
       fz = fz + C[4 * i + 2];
-    }
-    if constexpr (Cohesive) {  // else F holds its sum already: no store, no written-back line
       F[3 * i] = fx;
       F[3 * i + 1] = fy;
       F[3 * i + 2] = fz;
@@ -566,16 +564,14 @@ DriftCheck drift_spheres(const DriftParams& p, std::size_t begin, std::size_t en
   DriftCheck out;
   for (std::size_t i = begin; i < end; ++i) {
     double d2 = 0;
-    bool inside = true;
     for (int c = 0; c < 3; ++c) {
       const double x = X[3 * i + c] + p.dt * V[3 * i + c];
       X[3 * i + c] = x;
       const double d = x - X_ref[3 * i + c];
       d2 = c == 0 ? d * d : d2 + d * d;
-      inside = inside & (x >= 0.0) & (x <= p.box[c]);  // NaN fails
     }
     out.past_half_skin = out.past_half_skin | (d2 > p.half_skin2);
-    out.outside = out.outside | !inside;
+    out.outside = out.outside | !inside_box(X + 3 * i, p.box);
   }
   return out;
 }

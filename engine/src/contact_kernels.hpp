@@ -98,6 +98,11 @@ struct DriftCheck {
 DriftCheck drift(const DriftParams& p, std::size_t begin, std::size_t end, double* X, const double* V,
                  const double* X_ref, Isa isa = Isa::best);
 
+// Whether a position x y z lies in the box [0, box[c]]; NaN fails.
+inline bool inside_box(const double* x, const double* box) {
+  return (x[0] >= 0.0) & (x[0] <= box[0]) & (x[1] >= 0.0) & (x[1] <= box[1]) & (x[2] >= 0.0) & (x[2] <= box[2]);
+}
+
 // The LJ sums of spheres [0, n) over a half list by owner (owner i's partners are
 // partner[start[i] .. start[i+1])): each pair's term is computed once, added to its owner's
 // sum and subtracted from its partner's. Owners run in order; a partner's sum takes its

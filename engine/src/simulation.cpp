@@ -359,11 +359,12 @@ class SimulationImpl {
   int thread_count() const { return std::max(1, scene.threads); }
 
   // Distance from a sphere's centre to the wall of a wall entry.
+  // Selects, no branch: a sphere's entries name walls in no predictable order.
   double wall_gap(const WallEntry& e) const {
-    const int axis = static_cast<int>(e.wall / 2);
-    if (e.wall % 2 == 0) return x[e.i][axis];
-    const double len = axis == 0 ? scene.box.lx : (axis == 1 ? scene.box.ly : scene.box.lz);
-    return len - x[e.i][axis];
+    const std::uint32_t axis = e.wall / 2;
+    const double far_side[3] = {scene.box.lx, scene.box.ly, scene.box.lz};
+    const double xa = x[e.i][axis];
+    return (e.wall & 1u) != 0 ? far_side[axis] - xa : xa;
   }
 
   kernels::ContactLawParams contact_law_params(bool advance) const {
@@ -521,24 +522,19 @@ class SimulationImpl {
   }
 
   // Wall entries [k0, k1) into the lanes, through the same law: a wall is a sphere of
-  // infinite radius and mass. Two passes as for the contacts, and no branch on the wall:
-  // a sphere's entries name walls in no predictable order.
+  // infinite radius and mass. Two passes, as for the contacts.
   std::size_t load_walls(const StateView& s, std::int64_t k0, std::int64_t k1, kernels::ContactBatch& b,
                          Lanes& lanes, PairForce* cleared) const {
-    const double *X = s.X, *V = s.V, *W = s.W, *R = s.R, *IR = s.IR, *M = s.M;
+    const double *V = s.V, *W = s.W, *R = s.R, *IR = s.IR, *M = s.M;
     WallEntry* WE = s.WE;
-    const double far_side[3] = {scene.box.lx, scene.box.ly, scene.box.lz};
     lanes.count = lanes.misses = 0;
     for (std::int64_t k = k0; k < k1; ++k) {
       const WallEntry& e = WE[k];
       const std::size_t i = e.i;
       const std::uint32_t axis = e.wall / 2;
-      const bool far = (e.wall & 1u) != 0;
-      const double xa = X[3 * i + axis];
-      // wall_gap's distance, and d = gap · n̂: n̂ points into the box, up the axis from the
-      // wall at 0, down from the other.
-      const double gap = far ? far_side[axis] - xa : xa;
-      const double signed_gap = far ? -gap : gap;
+      const double gap = wall_gap(e);
+      // d = gap · n̂; n̂ points into the box: up the axis from the wall at 0, down from the other.
+      const double signed_gap = (e.wall & 1u) != 0 ? -gap : gap;
       const std::size_t q = lanes.count;
       b.dx[q] = axis == 0 ? signed_gap : 0.0;
       b.dy[q] = axis == 1 ? signed_gap : 0.0;
@@ -814,31 +810,20 @@ class SimulationImpl {
     const double* V = v.data()->data();
     const double* XR = x_ref.data()->data();
     bool need_rebuild = false, outside = false;
-    if (threads == 1) {
-      const kernels::DriftCheck c = kernels::drift(drift, 0, static_cast<std::size_t>(n), X, V, XR);
-      need_rebuild = c.past_half_skin;
-      outside = c.outside;
-    } else {
-      constexpr std::int64_t kBlock = 4096;
-#pragma omp parallel for num_threads(threads) schedule(static) reduction(|| : need_rebuild, outside)
-      for (std::int64_t b0 = 0; b0 < n; b0 += kBlock) {
-        const kernels::DriftCheck c = kernels::drift(drift, static_cast<std::size_t>(b0),
-                                                     static_cast<std::size_t>(std::min(n, b0 + kBlock)), X, V, XR);
-        need_rebuild = need_rebuild || c.past_half_skin;
-        outside = outside || c.outside;
-      }
+    constexpr std::int64_t kBlock = 4096;
+#pragma omp parallel for num_threads(threads) if (threads > 1) schedule(static) \
+    reduction(|| : need_rebuild, outside)
+    for (std::int64_t b0 = 0; b0 < n; b0 += kBlock) {
+      const kernels::DriftCheck c = kernels::drift(drift, static_cast<std::size_t>(b0),
+                                                   static_cast<std::size_t>(std::min(n, b0 + kBlock)), X, V, XR);
+      need_rebuild = need_rebuild || c.past_half_skin;
+      outside = outside || c.outside;
     }
     if (outside) {
-      // The lowest index of a sphere outside the box (or non-finite): the same test as the
-      // kernel's, so the loop stops at one.
+      // The lowest index of a sphere outside the box (or non-finite): the kernel's test, so
+      // the loop stops at one.
       std::int64_t escaped = 0;
-      for (; escaped + 1 < n; ++escaped) {
-        const Vec3& p = x[escaped];
-        // Written so that NaN fails it too.
-        if (!(p.x() >= 0.0 && p.x() <= drift.box[0] && p.y() >= 0.0 && p.y() <= drift.box[1] && p.z() >= 0.0 &&
-              p.z() <= drift.box[2]))
-          break;
-      }
+      while (escaped + 1 < n && kernels::inside_box(x[escaped].data(), drift.box)) ++escaped;
       throw SimulationError("blow-up at step " + std::to_string(steps + 1) + " (t = " + fmt_g((steps + 1) * dt) +
                             " s): sphere " + std::to_string(id[escaped]) +
                             (x[escaped].allFinite() ? " left the box" : " has a non-finite position"));
