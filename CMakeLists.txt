@@ -12,6 +12,7 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 option(GRANPACK_NATIVE "Tune for the build machine (-march=native); results stay bitwise reproducible only on the same CPU" OFF)
 option(GRANPACK_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(GRANPACK_BUILD_BENCH "Build the Google Benchmark kernels" ON)
+option(GRANPACK_NO_AVX512_CLONES "Compile the vectorised contact kernels for SSE2 and AVX2 only (to measure the AVX2 code on an AVX-512 CPU)" OFF)
 
 add_compile_options(-Wall -Wextra -Wpedantic)
 # No fused multiply-add contraction: the force kernels are compiled for several instruction
@@ -41,8 +42,14 @@ add_library(granpack_engine STATIC ${GRANPACK_ENGINE_SOURCES})
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
   # GCC 12's AVX-512 headers start some intrinsics from an undefined register, which
   # -Wmaybe-uninitialized reports inside the header (a false positive).
+  # -fno-trapping-math lets GCC evaluate both sides of the contact law's selects (the Mindlin
+  # slip branch) as vector code; without masked instructions (AVX2, SSE2) it otherwise keeps
+  # those loops scalar. It changes no result: nothing here reads the floating-point flags.
   set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/engine/src/contact_kernels.cpp PROPERTIES
-    COMPILE_OPTIONS "-mtune-ctrl=use_gather_4parts,use_gather;-Wno-maybe-uninitialized")
+    COMPILE_OPTIONS "-mtune-ctrl=use_gather_4parts,use_gather;-Wno-maybe-uninitialized;-fno-trapping-math")
+endif()
+if(GRANPACK_NO_AVX512_CLONES)
+  target_compile_definitions(granpack_engine PRIVATE GRANPACK_NO_AVX512_CLONES)
 endif()
 target_include_directories(granpack_engine PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/engine/include)
 target_link_libraries(granpack_engine PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json OpenMP::OpenMP_CXX)

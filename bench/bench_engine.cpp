@@ -1,4 +1,4 @@
-// Kernel and per-step benchmarks on a settled bed. Prints µs per particle-step; these are
+// Kernel and per-step benchmarks (the step ones on a settled bed). Prints µs per particle-step; these are
 // figures, not tests. usage: build/bench/bench_engine [--benchmark_filter=...]
 // GRANPACK_BENCH_N sets the bed size (default 2000 spheres, paper-fast, Gaussian 1–7 µm).
 // GRANPACK_BENCH_BED names a file that keeps the settled bed between runs: read when it
@@ -9,7 +9,9 @@
 #include <cstdlib>
 #include <filesystem>
 #include <memory>
+#include <random>
 
+#include "../engine/src/contact_kernels.hpp"
 #include "granpack/configuration_file.hpp"
 
 #include "granpack/neighbor_list.hpp"
@@ -65,8 +67,13 @@ const Packing& settled_bed() {
   return bed;
 }
 
-void step_benchmark(benchmark::State& state, double mu, double mu_r, double eps, double cutoff, bool skip) {
+void step_benchmark(benchmark::State& state, double mu, double mu_r, double eps, double cutoff, bool skip,
+                    bool restitution = false) {
   Scene s = bed_scene();
+  if (restitution) {  // the peers' damping (bench/peers.sh): constant restitution 0.5
+    s.material.damping_model = Material::Damping::Restitution;
+    s.material.restitution = 0.5;
+  }
   s.material.friction = mu;
   s.material.rolling_friction = mu_r;
   s.cohesion.epsilon = eps;
@@ -84,6 +91,7 @@ void step_benchmark(benchmark::State& state, double mu, double mu_r, double eps,
 }
 
 void BM_Step_ContactOnly(benchmark::State& s) { step_benchmark(s, 0.3, 0.002, 0.0, 3.0, true); }
+void BM_Step_ContactOnly_Restitution(benchmark::State& s) { step_benchmark(s, 0.3, 0.002, 0.0, 3.0, true, true); }
 void BM_Step_ContactOnly_FullModel(benchmark::State& s) { step_benchmark(s, 0.3, 0.002, 0.0, 3.0, false); }
 void BM_Step_Frictionless(benchmark::State& s) { step_benchmark(s, 0.0, 0.0, 0.0, 3.0, true); }
 void BM_Step_Frictionless_FullModel(benchmark::State& s) { step_benchmark(s, 0.0, 0.0, 0.0, 3.0, false); }
@@ -91,6 +99,42 @@ void BM_Step_NoRolling(benchmark::State& s) { step_benchmark(s, 0.3, 0.0, 0.0, 3
 void BM_Step_Cohesion_3(benchmark::State& s) { step_benchmark(s, 0.3, 0.002, 5e-18, 3.0, true); }
 void BM_Step_Cohesion_2(benchmark::State& s) { step_benchmark(s, 0.3, 0.002, 5e-18, 2.0, true); }
 void BM_Step_Cohesion_1_5(benchmark::State& s) { step_benchmark(s, 0.3, 0.002, 5e-18, 1.5, true); }
+
+// The contact law alone: kernels::evaluate_contacts on a full batch of touching lanes
+// (radii 1–7 µm, overlaps up to 1e-3 of ΣR, sticking histories), evaluated over and over in
+// place; ns per lane. Arg 0: eq. 3's viscoelastic damping, 1: constant restitution.
+void BM_ContactLanes(benchmark::State& state) {
+  kernels::ContactLawParams law;
+  law.cc = make_contact_constants(1e5, 0.3, 7.92e-7, 0.3, 0.002);
+  if (state.range(0) == 1) {
+    law.cc.constant_restitution = true;
+    law.cc.restitution_factor = restitution_damping_factor(0.5);
+  }
+  law.history_dt = 2.7e-8;
+  auto b = std::make_unique<kernels::ContactBatch>();
+  std::mt19937_64 rng(1);
+  std::uniform_real_distribution<double> unit(0.0, 1.0), radius(1e-6, 7e-6);
+  for (std::size_t q = 0; q < kernels::kBatch; ++q) {
+    const double ri = radius(rng), rj = radius(rng);
+    Vec3 n(unit(rng) - 0.5, unit(rng) - 0.5, unit(rng) - 0.5);
+    n.normalize();
+    const Vec3 d = (ri + rj) * (1.0 - 1e-3 * unit(rng)) * n;
+    b->dx[q] = d.x(), b->dy[q] = d.y(), b->dz[q] = d.z();
+    b->sum_r[q] = ri + rj;
+    b->inv_r_min[q] = 1.0 / std::min(ri, rj);
+    b->sqrt_rbar[q] = std::sqrt(effective_radius(ri, rj));
+    b->mbar[q] = 1e-14;
+    b->vx[q] = 1e-3 * (unit(rng) - 0.5), b->vy[q] = 1e-3 * (unit(rng) - 0.5), b->vz[q] = 1e-3 * (unit(rng) - 0.5);
+    b->wx[q] = 1e-3 * (unit(rng) - 0.5), b->wy[q] = 1e-3 * (unit(rng) - 0.5), b->wz[q] = 1e-3 * (unit(rng) - 0.5);
+    b->hx[q] = 1e-10 * (unit(rng) - 0.5), b->hy[q] = 1e-10 * (unit(rng) - 0.5), b->hz[q] = 1e-10 * (unit(rng) - 0.5);
+  }
+  for (auto _ : state) {
+    kernels::evaluate_contacts(law, *b, kernels::kBatch);
+    benchmark::ClobberMemory();
+  }
+  state.counters["ns_per_lane"] = benchmark::Counter(static_cast<double>(state.iterations()) * kernels::kBatch * 1e-9,
+                                                     benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
+}
 
 void BM_HalfListBuild(benchmark::State& state) {
   const Packing& p = settled_bed();
@@ -120,6 +164,7 @@ void BM_Observables(benchmark::State& state) {
 }  // namespace
 
 BENCHMARK(BM_Step_ContactOnly)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_Step_ContactOnly_Restitution)->Arg(1)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Step_ContactOnly_FullModel)->Arg(1)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Step_Frictionless)->Arg(1)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Step_Frictionless_FullModel)->Arg(1)->Unit(benchmark::kMillisecond);
@@ -127,6 +172,7 @@ BENCHMARK(BM_Step_NoRolling)->Arg(1)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Step_Cohesion_3)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Step_Cohesion_2)->Arg(1)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Step_Cohesion_1_5)->Arg(1)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_ContactLanes)->Arg(0)->Arg(1);
 BENCHMARK(BM_HalfListBuild)->Arg(2)->Arg(6)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Observables)->Unit(benchmark::kMillisecond);
 BENCHMARK_MAIN();

@@ -516,6 +516,36 @@ TEST(ContactKernelPhysics, SlidingContactIsAtTheCoulombLimitAndTruncatesTheHisto
   EXPECT_EQ(checked, 300);
 }
 
+TEST(ContactKernelPhysics, GrazingContactsAndTinyHistoriesGiveFiniteForces) {
+  // Lanes the loader admits (|d|² < (Ri+Rj)²) at the last representable overlaps, with
+  // histories from 1 m down to 1e-300 m (squares underflowing to subnormals and to zero).
+  std::mt19937_64 rng(19);
+  std::uniform_real_distribution<double> radius(1e-6, 7e-6), unit(0.0, 1.0);
+  for (bool restitution : {false, true}) {
+    ContactLawParams law;
+    law.cc = test_constants(restitution);
+    law.history_dt = 1e-9;
+    int admitted = 0;
+    for (int k = 0; k < 400; ++k) {
+      const Vec3 n = random_unit(rng);
+      const double ri = radius(rng), rj = radius(rng);
+      LaneInput in = pair_lane(n, ri, rj, 0.0);
+      in.d = (in.sum_r * (1.0 - std::ldexp(1.0, -53 + static_cast<int>(k % 4)))) * n;
+      if (!(in.d.squaredNorm() < in.sum_r * in.sum_r)) continue;
+      ++admitted;
+      in.v = 0.1 * unit(rng) * random_unit(rng);
+      in.wi = 1e5 * unit(rng) * random_unit(rng);
+      in.h = std::pow(10.0, -300.0 * unit(rng)) * random_tangent(rng, n);
+      const LaneOutput out = run_one(law, in);
+      EXPECT_TRUE(out.f.allFinite() && out.arm.allFinite() && out.h.allFinite()) << describe(in);
+      EXPECT_TRUE(std::isfinite(out.fn) && out.fn >= 0.0) << describe(in);
+      EXPECT_GE(out.overlap_ratio, 0.0) << describe(in);
+      EXPECT_LT(out.overlap_ratio, 1e-14) << describe(in);
+    }
+    EXPECT_GT(admitted, 200);
+  }
+}
+
 TEST(ContactKernelPhysics, StickingContactFollowsMindlin) {
   std::mt19937_64 rng(17);
   std::uniform_real_distribution<double> radius(1e-6, 7e-6), unit(0.0, 1.0);

@@ -71,6 +71,18 @@ TEST(Mindlin, SmallDisplacementStiffnessIsThreeHalvesFnOverDmax) {
   EXPECT_NEAR(-ft.x() / history.x(), 1.5 * mu * fn / dmax, 1e-5 * 1.5 * mu * fn / dmax);
 }
 
+TEST(Mindlin, HistoriesFarBelowAnyPhysicalLengthGiveNoForceAndStayFinite) {
+  // |δt| of 1e-100 m and less against δmax ~ 4e-9 m: |δt|/δmax is lost against 1 in the
+  // stick law's bracket (and |δt|² underflows), so the force is 0 and the history stays.
+  const double fn = 1e-6, delta_n = 1e-8, mu = 0.3;
+  for (double len : {1e-100, 1e-160, 1e-310}) {
+    Vec3 history(len, 0, 0);
+    const Vec3 ft = mindlin_tangential_force(history, fn, delta_n, mu, kPaper.slip_ratio);
+    EXPECT_EQ(ft, Vec3::Zero()) << len;
+    EXPECT_EQ(history.x(), len) << len;
+  }
+}
+
 TEST(Mindlin, NoFrictionMeansNoForceAndNoHistory) {
   Vec3 history(1e-9, 0, 0);
   const Vec3 ft = mindlin_tangential_force(history, 1e-6, 1e-8, 0.0, kPaper.slip_ratio);

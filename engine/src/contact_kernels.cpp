@@ -11,7 +11,11 @@
 // Each kernel is compiled for the baseline and for x86-64-v3 (AVX2) and -v4 (AVX-512); the
 // loader picks the best the CPU runs. The build turns floating-point contraction off, so
 // the clones differ in speed only.
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+// GRANPACK_NO_AVX512_CLONES (CMake option of that name) leaves the -v4 clone out, so that a
+// CPU with AVX-512 can measure the AVX2 code.
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && defined(GRANPACK_NO_AVX512_CLONES)
+#define GRANPACK_VECTOR_CLONES __attribute__((target_clones("default", "arch=x86-64-v3")))
+#elif defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
 #define GRANPACK_VECTOR_CLONES __attribute__((target_clones("default", "arch=x86-64-v3", "arch=x86-64-v4")))
 #else
 #define GRANPACK_VECTOR_CLONES
