@@ -766,6 +766,11 @@ int cmd_demo(const Args& args) {
       const json final_status = watch(client, id, 0.5, true);
       const json results = client.get("/v1/sweeps/" + std::to_string(id) + "/results");
       std::printf("\n%s", results_table(results).c_str());
+      if (!p.has("--sweep"))
+        std::printf(
+            "\nThe built-in sweep is a smoke test of the pipeline: 150 spheres a few layers deep, so its phi\n"
+            "and z are not the paper's figures and need not follow its trend with eps (5000-sphere runs:\n"
+            "bench/RESULTS.md; a sweep of your own: granpack demo --sweep FILE or granpack submit).\n");
       std::printf("\ndemo finished in %s\n",
                   format_duration(std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count()).c_str());
       code = exit_code_for_final(final_status);

@@ -82,6 +82,31 @@ template <bool Tangential, bool Restitution>
 }
 
 template <bool Tangential, bool Restitution>
+[[gnu::always_inline]] inline void fill_contact_lanes(const LaneSources& s, const std::uint32_t* entry,
+                                                      std::size_t count, ContactBatch& b) {
+  const double *V = s.V, *W = s.W, *R = s.R, *IR = s.IR, *M = s.M;
+#pragma omp simd
+  for (std::size_t q = 0; q < count; ++q) {
+    const ContactEntry& e = s.C[entry[q]];
+    const std::size_t i = e.i, j = e.j;
+    b.inv_r_min[q] = std::max(IR[i], IR[j]);
+    b.sqrt_rbar[q] = e.sqrt_rbar;
+    if constexpr (Restitution) b.mbar[q] = M[i] * M[j] / (M[i] + M[j]);
+    b.vx[q] = V[3 * i] - V[3 * j];
+    b.vy[q] = V[3 * i + 1] - V[3 * j + 1];
+    b.vz[q] = V[3 * i + 2] - V[3 * j + 2];
+    if constexpr (Tangential) {
+      b.wx[q] = R[i] * W[3 * i] + R[j] * W[3 * j];
+      b.wy[q] = R[i] * W[3 * i + 1] + R[j] * W[3 * j + 1];
+      b.wz[q] = R[i] * W[3 * i + 2] + R[j] * W[3 * j + 2];
+      b.hx[q] = e.history.x();
+      b.hy[q] = e.history.y();
+      b.hz[q] = e.history.z();
+    }
+  }
+}
+
+template <bool Tangential, bool Restitution>
 [[gnu::always_inline]] inline void contact_lanes(const ContactLawParams& law, ContactBatch& b, std::size_t count) {
 #pragma omp simd
   for (std::size_t q = 0; q < count; ++q) contact_lane<Tangential, Restitution>(law, b, q);
@@ -394,6 +419,18 @@ void evaluate_contacts(const ContactLawParams& law, ContactBatch& b, std::size_t
   } else {
     if (law.tangential) contact_lanes<true, false>(law, b, count);
     else contact_lanes<false, false>(law, b, count);
+  }
+}
+
+GRANPACK_VECTOR_CLONES
+void load_contact_lanes(const LaneSources& s, const std::uint32_t* entry, std::size_t count, bool tangential,
+                        bool restitution, ContactBatch& b) {
+  if (restitution) {
+    if (tangential) fill_contact_lanes<true, true>(s, entry, count, b);
+    else fill_contact_lanes<false, true>(s, entry, count, b);
+  } else {
+    if (tangential) fill_contact_lanes<true, false>(s, entry, count, b);
+    else fill_contact_lanes<false, false>(s, entry, count, b);
   }
 }
 

@@ -32,6 +32,25 @@ struct ContactBatch {
   alignas(64) double overlap_ratio[kBatch];                // δn / min(Ri, Rj)
 };
 
+// A sphere–sphere entry of the contact list (pairs within Ri + Rj + skin).
+struct ContactEntry {
+  std::uint32_t i, j;
+  Vec3 history;      // Mindlin tangential displacement δt, lives from touch to separation
+  double sqrt_rbar;  // √(RiRj/(Ri+Rj)), fixed for the pair: saves a division and a sqrt per step
+};
+
+// The per-sphere arrays the lanes are filled from (V, W: 3 doubles a sphere).
+struct LaneSources {
+  const double *V, *W, *R, *IR, *M;
+  const ContactEntry* C;
+};
+
+// Fills lanes [0, count) of the batch, past the positions and ΣR the touch test wrote, for
+// contact entries entry[0, count): 1/min(Ri, Rj), √R̄, M̄ (restitution only), vi − vj, and
+// with the tangential law Ri ωi + Rj ωj and the history. Vectorised (gathers), elementwise.
+void load_contact_lanes(const LaneSources& s, const std::uint32_t* entry, std::size_t count, bool tangential,
+                        bool restitution, ContactBatch& b);
+
 struct ContactLawParams {
   ContactConstants cc;
   double history_dt = 0;    // dt, or 0 when the history is not advanced (the first force pass)

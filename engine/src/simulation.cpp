@@ -22,11 +22,7 @@ constexpr double kPi = 3.14159265358979323846;
 // Hertz theory is meaningless there and it only happens when dt is far too large.
 constexpr double kMaxOverlapRatio = 0.10;
 
-struct ContactEntry {
-  std::uint32_t i, j;
-  Vec3 history;  // Mindlin tangential displacement δt, lives from touch to separation
-  double sqrt_rbar;  // √(RiRj/(Ri+Rj)), fixed for the pair: saves a division and a sqrt per step
-};
+using kernels::ContactEntry;
 
 struct WallEntry {
   std::uint32_t i;
@@ -499,25 +495,8 @@ class SimulationImpl {
             lanes);
     }
     forget_misses(lanes, C);
-    const bool restitution = cc.constant_restitution;
-    for (std::size_t q = 0; q < lanes.count; ++q) {
-      const ContactEntry& e = C[lanes.entry[q]];
-      const std::size_t i = e.i, j = e.j;
-      b.inv_r_min[q] = std::max(IR[i], IR[j]);
-      b.sqrt_rbar[q] = e.sqrt_rbar;
-      if (restitution) b.mbar[q] = M[i] * M[j] / (M[i] + M[j]);
-      b.vx[q] = V[3 * i] - V[3 * j];
-      b.vy[q] = V[3 * i + 1] - V[3 * j + 1];
-      b.vz[q] = V[3 * i + 2] - V[3 * j + 2];
-      if (tangential) {
-        b.wx[q] = R[i] * W[3 * i] + R[j] * W[3 * j];
-        b.wy[q] = R[i] * W[3 * i + 1] + R[j] * W[3 * j + 1];
-        b.wz[q] = R[i] * W[3 * i + 2] + R[j] * W[3 * j + 2];
-        b.hx[q] = e.history.x();
-        b.hy[q] = e.history.y();
-        b.hz[q] = e.history.z();
-      }
-    }
+    const kernels::LaneSources src{V, W, R, IR, M, C};
+    kernels::load_contact_lanes(src, lanes.entry, lanes.count, tangential, cc.constant_restitution, b);
     return lanes.count;
   }
 
