@@ -49,7 +49,8 @@ if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_
     COMPILE_OPTIONS "-mtune-ctrl=use_gather_4parts,use_gather;-Wno-maybe-uninitialized;-fno-trapping-math")
 endif()
 if(GRANPACK_NO_AVX512_CLONES)
-  target_compile_definitions(granpack_engine PRIVATE GRANPACK_NO_AVX512_CLONES)
+  set_property(SOURCE ${CMAKE_CURRENT_SOURCE_DIR}/engine/src/contact_kernels.cpp APPEND PROPERTY
+    COMPILE_DEFINITIONS GRANPACK_NO_AVX512_CLONES)
 endif()
 target_include_directories(granpack_engine PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/engine/include)
 target_link_libraries(granpack_engine PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json OpenMP::OpenMP_CXX)
@@ -76,6 +77,16 @@ if(TARGET granpack_server)
 endif()
 
 if(GRANPACK_BUILD_TESTS)
+  # The contact kernels alone, without their AVX-512 clone (avx2) and without any clone
+  # (sse2), for tests/: their bit-for-bit tests then also run, on a CPU with AVX-512, the code
+  # that CPUs without it run. Defined here, where the kernel file's compile options apply.
+  foreach(variant avx2 sse2)
+    add_library(granpack_kernels_${variant} STATIC ${CMAKE_CURRENT_SOURCE_DIR}/engine/src/contact_kernels.cpp)
+    target_include_directories(granpack_kernels_${variant} PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/engine/include)
+    target_link_libraries(granpack_kernels_${variant} PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX)
+  endforeach()
+  target_compile_definitions(granpack_kernels_avx2 PRIVATE GRANPACK_NO_AVX512_CLONES)
+  target_compile_definitions(granpack_kernels_sse2 PRIVATE GRANPACK_NO_VECTOR_CLONES)
   enable_testing()
   add_subdirectory(tests)
 endif()

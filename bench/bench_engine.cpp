@@ -101,8 +101,9 @@ void BM_Step_Cohesion_2(benchmark::State& s) { step_benchmark(s, 0.3, 0.002, 5e-
 void BM_Step_Cohesion_1_5(benchmark::State& s) { step_benchmark(s, 0.3, 0.002, 5e-18, 1.5, true); }
 
 // The contact law alone: kernels::evaluate_contacts on a full batch of touching lanes
-// (radii 1–7 µm, overlaps up to 1e-3 of ΣR, sticking histories), evaluated over and over in
-// place; ns per lane. Arg 0: eq. 3's viscoelastic damping, 1: constant restitution.
+// (radii 1–7 µm, overlaps up to 1e-3 of ΣR, sticking histories, not advanced so that the
+// mix stays), evaluated over and over in place; ns per lane. Arg 0: eq. 3's viscoelastic
+// damping, 1: constant restitution.
 void BM_ContactLanes(benchmark::State& state) {
   kernels::ContactLawParams law;
   law.cc = make_contact_constants(1e5, 0.3, 7.92e-7, 0.3, 0.002);
@@ -110,7 +111,7 @@ void BM_ContactLanes(benchmark::State& state) {
     law.cc.constant_restitution = true;
     law.cc.restitution_factor = restitution_damping_factor(0.5);
   }
-  law.history_dt = 2.7e-8;
+  law.history_dt = 0.0;  // the histories stay as drawn (all sticking) however often it runs
   auto b = std::make_unique<kernels::ContactBatch>();
   std::mt19937_64 rng(1);
   std::uniform_real_distribution<double> unit(0.0, 1.0), radius(1e-6, 7e-6);

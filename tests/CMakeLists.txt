@@ -20,3 +20,14 @@ foreach(src ${GRANPACK_TEST_SOURCES})
   # not spin on a core the other test needs (results do not depend on it, only the time).
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900 ENVIRONMENT OMP_WAIT_POLICY=passive)
 endforeach()
+
+# The kernel tests once more against the kernels without the AVX-512 clone and without any
+# clone (CMakeLists.txt: granpack_kernels_avx2, _sse2): the AVX2 and SSE2 code checked bit for
+# bit on any x86-64 CPU (the AVX2 one where the CPU has AVX2).
+foreach(variant avx2 sse2)
+  set(name test_contact_kernels_${variant})
+  add_executable(${name} test_contact_kernels.cpp)
+  target_link_libraries(${name} PRIVATE granpack_kernels_${variant} GTest::gtest GTest::gtest_main)
+  gtest_discover_tests(${name} TEST_PREFIX "${variant}:" DISCOVERY_TIMEOUT 60
+    PROPERTIES TIMEOUT 900 ENVIRONMENT OMP_WAIT_POLICY=passive)
+endforeach()

@@ -516,33 +516,48 @@ TEST(ContactKernelPhysics, SlidingContactIsAtTheCoulombLimitAndTruncatesTheHisto
   EXPECT_EQ(checked, 300);
 }
 
-TEST(ContactKernelPhysics, GrazingContactsAndTinyHistoriesGiveFiniteForces) {
+TEST(ContactKernelPhysics, GrazingContactsAndTinyHistoriesGiveFiniteForcesAndTheScalarLawsBits) {
   // Lanes the loader admits (|d|² < (Ri+Rj)²) at the last representable overlaps, with
-  // histories from 1 m down to 1e-300 m (squares underflowing to subnormals and to zero).
+  // histories from 1 m down to 1e-300 m (squares underflowing to subnormals and to zero), in
+  // whole batches so that the vector body runs, not only the tail.
   std::mt19937_64 rng(19);
   std::uniform_real_distribution<double> radius(1e-6, 7e-6), unit(0.0, 1.0);
   for (bool restitution : {false, true}) {
     ContactLawParams law;
     law.cc = test_constants(restitution);
     law.history_dt = 1e-9;
-    int admitted = 0;
-    for (int k = 0; k < 400; ++k) {
-      const Vec3 n = random_unit(rng);
-      const double ri = radius(rng), rj = radius(rng);
-      LaneInput in = pair_lane(n, ri, rj, 0.0);
-      in.d = (in.sum_r * (1.0 - std::ldexp(1.0, -53 + static_cast<int>(k % 4)))) * n;
-      if (!(in.d.squaredNorm() < in.sum_r * in.sum_r)) continue;
-      ++admitted;
-      in.v = 0.1 * unit(rng) * random_unit(rng);
-      in.wi = 1e5 * unit(rng) * random_unit(rng);
-      in.h = std::pow(10.0, -300.0 * unit(rng)) * random_tangent(rng, n);
-      const LaneOutput out = run_one(law, in);
-      EXPECT_TRUE(out.f.allFinite() && out.arm.allFinite() && out.h.allFinite()) << describe(in);
-      EXPECT_TRUE(std::isfinite(out.fn) && out.fn >= 0.0) << describe(in);
-      EXPECT_GE(out.overlap_ratio, 0.0) << describe(in);
-      EXPECT_LT(out.overlap_ratio, 1e-14) << describe(in);
+    for (int batch = 0; batch < 6; ++batch) {
+      auto b = filled_batch();
+      std::vector<LaneInput> lanes;
+      while (lanes.size() < kBatch) {
+        const Vec3 n = random_unit(rng);
+        const double ri = radius(rng), rj = radius(rng);
+        LaneInput in = pair_lane(n, ri, rj, 0.0);
+        in.d = (in.sum_r * (1.0 - std::ldexp(1.0, -53 + static_cast<int>(lanes.size() % 4)))) * n;
+        if (!(in.d.squaredNorm() < in.sum_r * in.sum_r)) continue;
+        in.v = 0.1 * unit(rng) * random_unit(rng);
+        in.wi = 1e5 * unit(rng) * random_unit(rng);
+        in.h = std::pow(10.0, -300.0 * unit(rng)) * random_tangent(rng, n);
+        load_lane(*b, lanes.size(), in);
+        lanes.push_back(in);
+      }
+      kernels::evaluate_contacts(law, *b, kBatch);
+      for (std::size_t q = 0; q < kBatch; ++q) {
+        const LaneInput& in = lanes[q];
+        const LaneOutput out = read_lane(*b, q);
+        const LaneOutput want = reference_lane(law, in);
+        EXPECT_TRUE(out.f.allFinite() && out.arm.allFinite() && out.h.allFinite()) << describe(in);
+        EXPECT_TRUE(std::isfinite(out.fn) && out.fn >= 0.0) << describe(in);
+        EXPECT_GE(out.overlap_ratio, 0.0) << describe(in);
+        EXPECT_LT(out.overlap_ratio, 1e-14) << describe(in);
+        for (int k = 0; k < 3; ++k) {
+          expect_same_bits("f", q, out.f[k], want.f[k], in);
+          expect_same_bits("arm", q, out.arm[k], want.arm[k], in);
+          expect_same_bits("h", q, out.h[k], want.h[k], in);
+        }
+        expect_same_bits("fn", q, out.fn, want.fn, in);
+      }
     }
-    EXPECT_GT(admitted, 200);
   }
 }
 

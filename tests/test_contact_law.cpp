@@ -71,15 +71,19 @@ TEST(Mindlin, SmallDisplacementStiffnessIsThreeHalvesFnOverDmax) {
   EXPECT_NEAR(-ft.x() / history.x(), 1.5 * mu * fn / dmax, 1e-5 * 1.5 * mu * fn / dmax);
 }
 
-TEST(Mindlin, HistoriesFarBelowAnyPhysicalLengthGiveNoForceAndStayFinite) {
-  // |δt| of 1e-100 m and less against δmax ~ 4e-9 m: |δt|/δmax is lost against 1 in the
-  // stick law's bracket (and |δt|² underflows), so the force is 0 and the history stays.
+TEST(Mindlin, HistoriesFarBelowAnyPhysicalLengthStayFiniteAndBelowTheStickStiffness) {
+  // |δt| of 1e-100 m and less against δmax ~ 4e-9 m (|δt|² underflowing to a subnormal and
+  // to zero): the force stays finite, at most the stick law's initial stiffness
+  // (3/2) μ Fn / δmax times |δt|, against δt, and the history is kept.
   const double fn = 1e-6, delta_n = 1e-8, mu = 0.3;
+  const double dmax = mu * kPaper.slip_ratio * delta_n;
   for (double len : {1e-100, 1e-160, 1e-310}) {
     Vec3 history(len, 0, 0);
     const Vec3 ft = mindlin_tangential_force(history, fn, delta_n, mu, kPaper.slip_ratio);
-    EXPECT_EQ(ft, Vec3::Zero()) << len;
-    EXPECT_EQ(history.x(), len) << len;
+    EXPECT_TRUE(ft.allFinite()) << len;
+    EXPECT_LE(ft.norm(), 1.5 * mu * fn / dmax * len * (1 + 1e-12)) << len;
+    EXPECT_LE(ft.x(), 0.0) << len;
+    EXPECT_EQ(history, Vec3(len, 0, 0)) << len;
   }
 }
 

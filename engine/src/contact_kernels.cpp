@@ -12,8 +12,11 @@
 // loader picks the best the CPU runs. The build turns floating-point contraction off, so
 // the clones differ in speed only.
 // GRANPACK_NO_AVX512_CLONES (CMake option of that name) leaves the -v4 clone out, so that a
-// CPU with AVX-512 can measure the AVX2 code.
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && defined(GRANPACK_NO_AVX512_CLONES)
+// CPU with AVX-512 can measure the AVX2 code; GRANPACK_NO_VECTOR_CLONES leaves the baseline
+// only (the kernel tests are also built both ways, to run that code on any CPU).
+#if defined(GRANPACK_NO_VECTOR_CLONES)
+#define GRANPACK_VECTOR_CLONES
+#elif defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && defined(GRANPACK_NO_AVX512_CLONES)
 #define GRANPACK_VECTOR_CLONES __attribute__((target_clones("default", "arch=x86-64-v3")))
 #elif defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
 #define GRANPACK_VECTOR_CLONES __attribute__((target_clones("default", "arch=x86-64-v3", "arch=x86-64-v4")))
