@@ -495,8 +495,12 @@ class SimulationImpl {
             lanes);
     }
     forget_misses(lanes, C);
-    const kernels::LaneSources src{V, W, R, IR, M, C};
-    kernels::load_contact_lanes(src, lanes.entry, lanes.count, tangential, cc.constant_restitution, b);
+    // While the spheres fall most batches touch nowhere: no call then (it costs ~8 % of an
+    // early-fall step otherwise).
+    if (lanes.count > 0) {
+      const kernels::LaneSources src{V, W, R, IR, M, C};
+      kernels::load_contact_lanes(src, lanes.entry, lanes.count, tangential, cc.constant_restitution, b);
+    }
     return lanes.count;
   }
 
