@@ -590,11 +590,17 @@ class SimulationImpl {
     double* F = f.data()->data();
     double* T = t.data()->data();
     double* FN = fn_sum.data();
+    // The sums start at the weight and at zero, on raw arrays (the Vec3 loop stored one
+    // component at a time).
+    const double gx = scene.gravity.x(), gy = scene.gravity.y(), gz = scene.gravity.z();
+    const double* Mass = m.data();
     for (std::int64_t i = 0; i < s.n; ++i) {
-      f[i] = m[i] * scene.gravity;
-      t[i].setZero();
-      fn_sum[i] = 0.0;
+      F[3 * i] = Mass[i] * gx;
+      F[3 * i + 1] = Mass[i] * gy;
+      F[3 * i + 2] = Mass[i] * gz;
     }
+    std::fill(T, T + 3 * s.n, 0.0);
+    std::fill(FN, FN + s.n, 0.0);
     double worst = 0;
     std::int64_t touching_pairs = 0, touching_walls = 0;
     kernels::ContactBatch b;
