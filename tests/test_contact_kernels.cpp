@@ -1004,7 +1004,7 @@ TEST(KickKernel, EveryPathGivesTheSphereBySphereKickBitForBit) {
       const std::size_t total = begin + n;
       std::vector<KickSphere> spheres;
       for (std::size_t k = 0; k < total; ++k) spheres.push_back(random_sphere(rng));
-      std::vector<double> want_f(3 * total), want_t(3 * total), want_v(3 * total), want_w(3 * total);
+      std::vector<double> want_f(3 * total), want_v(3 * total), want_w(3 * total);
       for (std::size_t k = begin; k < total; ++k) {
         KickSphere s = spheres[k];
         double roll = 0;
@@ -1012,7 +1012,6 @@ TEST(KickKernel, EveryPathGivesTheSphereBySphereKickBitForBit) {
         EXPECT_TRUE(reference_kick(p, cohesive, s, roll, torque));
         for (int c = 0; c < 3; ++c) {
           want_f[3 * k + c] = s.f[c];
-          want_t[3 * k + c] = torque[c];
           want_v[3 * k + c] = s.v[c];
           want_w[3 * k + c] = s.w[c];
         }
@@ -1023,33 +1022,39 @@ TEST(KickKernel, EveryPathGivesTheSphereBySphereKickBitForBit) {
         if (p.rolling && roll == 0.0 && s.w != Vec3::Zero()) ++free_spin;
       }
       for (kernels::Isa isa : {kernels::Isa::best, kernels::Isa::portable}) {
-        std::vector<double> F(3 * total), T(3 * total), V(3 * total), W(3 * total), FN(total), C(4 * total), R(total),
-            IM(total), II(total);
+        constexpr std::size_t kS = kernels::kSumsStride;
+        // The records' unused slot holds a marker that must survive.
+        std::vector<double> S(kS * total, 0.125), V(3 * total), W(3 * total), C(4 * total), R(total), IM(total),
+            II(total);
         for (std::size_t k = 0; k < total; ++k) {
           for (int c = 0; c < 3; ++c) {
-            F[3 * k + c] = spheres[k].f[c];
-            T[3 * k + c] = spheres[k].arms[c];
+            S[kS * k + kernels::kSumFx + c] = spheres[k].f[c];
+            S[kS * k + kernels::kSumAx + c] = spheres[k].arms[c];
             V[3 * k + c] = spheres[k].v[c];
             W[3 * k + c] = spheres[k].w[c];
             C[4 * k + c] = spheres[k].cohesion[c];
           }
-          FN[k] = spheres[k].fn;
+          S[kS * k + kernels::kSumFn] = spheres[k].fn;
           R[k] = spheres[k].r;
           IM[k] = spheres[k].inv_m;
           II[k] = spheres[k].inv_i;
         }
-        const kernels::KickState st{F.data(), T.data(), FN.data(), V.data(), W.data(), cohesive ? C.data() : nullptr,
-                                    R.data(), IM.data(), II.data()};
+        const kernels::KickState st{S.data(), V.data(), W.data(), cohesive ? C.data() : nullptr,
+                                    R.data(),  IM.data(), II.data()};
         EXPECT_TRUE(kernels::kick(p, st, begin, total, isa));
         const char* path = isa == kernels::Isa::best ? "best" : "portable";
         for (std::size_t k = begin; k < total; ++k) {
+          const double* rec = S.data() + kS * k;
           for (int c = 0; c < 3; ++c) {
-            EXPECT_EQ(bits_of(F[3 * k + c]), bits_of(want_f[3 * k + c])) << path << " F, sphere " << k << ", flags " << flags;
-            EXPECT_EQ(bits_of(T[3 * k + c]), bits_of(want_t[3 * k + c])) << path << " T, sphere " << k << ", flags " << flags;
+            EXPECT_EQ(bits_of(rec[kernels::kSumFx + c]), bits_of(want_f[3 * k + c]))
+                << path << " force, sphere " << k << ", flags " << flags;
+            EXPECT_EQ(bits_of(rec[kernels::kSumAx + c]), bits_of(spheres[k].arms[c]))
+                << path << " arms (read only), sphere " << k << ", flags " << flags;
             EXPECT_EQ(bits_of(V[3 * k + c]), bits_of(want_v[3 * k + c])) << path << " V, sphere " << k << ", flags " << flags;
             EXPECT_EQ(bits_of(W[3 * k + c]), bits_of(want_w[3 * k + c])) << path << " W, sphere " << k << ", flags " << flags;
           }
-          EXPECT_EQ(bits_of(FN[k]), bits_of(spheres[k].fn)) << path << " FN (read only), sphere " << k;
+          EXPECT_EQ(bits_of(rec[kernels::kSumFn]), bits_of(spheres[k].fn)) << path << " ΣF_n (read only), sphere " << k;
+          EXPECT_EQ(rec[kS - 1], 0.125) << path << " unused slot, sphere " << k;
         }
         for (std::size_t k = 0; k < begin; ++k)  // outside the range: untouched
           EXPECT_EQ(V[3 * k], spheres[k].v[0]) << path;
@@ -1079,12 +1084,14 @@ TEST(KickKernel, ANonFiniteVelocityOrSpinIsReported) {
         for (int c = 0; c < 3; ++c)
           for (double value : bad_values) {
             const std::size_t n = 11;
-            std::vector<double> F(3 * n, 1e-9), T(3 * n, 0.0), V(3 * n, 0.0), W(3 * n, 0.0), C(4 * n, 0.0),
-                FN(n, 0.0), R(n, 2e-6), IM(n, 1e10), II(n, 1e20);
-            std::vector<double>& target = where == 0 ? F : (where == 1 ? C : (where == 2 ? V : W));
-            target[(where == 1 ? 4 : 3) * bad + c] = value;
-            const kernels::KickState st{F.data(), T.data(), FN.data(), V.data(),  W.data(),
-                                        C.data(), R.data(), IM.data(), II.data()};
+            std::vector<double> S(kernels::kSumsStride * n, 0.0), V(3 * n, 0.0), W(3 * n, 0.0), C(4 * n, 0.0),
+                R(n, 2e-6), IM(n, 1e10), II(n, 1e20);
+            for (std::size_t k = 0; k < n; ++k)
+              for (int d = 0; d < 3; ++d) S[kernels::kSumsStride * k + kernels::kSumFx + d] = 1e-9;
+            std::vector<double>& target = where == 0 ? S : (where == 1 ? C : (where == 2 ? V : W));
+            const std::size_t stride = where == 0 ? kernels::kSumsStride : (where == 1 ? 4 : 3);
+            target[stride * bad + c] = value;
+            const kernels::KickState st{S.data(), V.data(),  W.data(), C.data(), R.data(), IM.data(), II.data()};
             EXPECT_FALSE(kernels::kick(p, st, 0, n, isa))
                 << "sphere " << bad << ", " << where_name[where] << " component " << c << " = " << value;
           }
@@ -1099,14 +1106,15 @@ TEST(KickKernel, ASpinExactlyAtTheRollingLimitStops) {
   p.tangential = false;
   for (kernels::Isa isa : {kernels::Isa::best, kernels::Isa::portable}) {
     const std::size_t n = 9;
-    std::vector<double> F(3 * n, 0.0), T(3 * n, 0.0), V(3 * n, 0.0), W(3 * n, 0.0), FN(n, 1e-9), R(n, 3e-6),
-        IM(n, 1e12), II(n, 2.3e23);
+    std::vector<double> S(kernels::kSumsStride * n, 0.0), V(3 * n, 0.0), W(3 * n, 0.0), R(n, 3e-6), IM(n, 1e12),
+        II(n, 2.3e23);
+    for (std::size_t k = 0; k < n; ++k) S[kernels::kSumsStride * k + kernels::kSumFn] = 1e-9;
     for (std::size_t k = 0; k < n; ++k) {
-      const double dw = p.h * rolling_resistance_torque(p.mu_r, R[k], FN[k]) * II[k];
+      const double dw = p.h * rolling_resistance_torque(p.mu_r, R[k], S[kernels::kSumsStride * k + kernels::kSumFn]) * II[k];
       W[3 * k] = -dw;
       W[3 * k + 2] = -0.0;
     }
-    const kernels::KickState st{F.data(), T.data(), FN.data(), V.data(), W.data(), nullptr, R.data(), IM.data(), II.data()};
+    const kernels::KickState st{S.data(), V.data(), W.data(), nullptr, R.data(), IM.data(), II.data()};
     ASSERT_TRUE(kernels::kick(p, st, 0, n, isa));
     for (std::size_t k = 0; k < n; ++k)
       for (int c = 0; c < 3; ++c) EXPECT_EQ(bits_of(W[3 * k + c]), bits_of(0.0)) << "sphere " << k << ", component " << c;

@@ -437,14 +437,93 @@ void load_contact_lanes(const LaneSources& s, const std::uint32_t* entry, std::s
   }
 }
 
+void OwnerSums::take(const double* S, std::size_t i) {
+  owner = i;
+  std::copy_n(S + kSumsStride * i, 4, lo);
+  std::copy_n(S + kSumsStride * i + 4, 4, hi);
+}
+
+void OwnerSums::put(double* S) const {
+  std::copy_n(lo, 4, S + kSumsStride * owner);
+  std::copy_n(hi, 4, S + kSumsStride * owner + 4);
+}
+
+namespace {
+
+// Four doubles as one value: a record's half, one vector operation on every instruction set.
+typedef double Half __attribute__((vector_size(32)));
+
+// Always inlined, internal: no call passes a Half, so the AVX calling-convention note
+// (-Wpsabi) does not apply.
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wpsabi"
+[[gnu::always_inline]] inline Half load_half(const double* p) {
+  Half h;
+  __builtin_memcpy(&h, p, sizeof h);
+  return h;
+}
+[[gnu::always_inline]] inline void store_half(double* p, Half h) { __builtin_memcpy(p, &h, sizeof h); }
+
+template <bool Rolling, bool Tangential>
+[[gnu::always_inline]] inline double scatter_lanes(const ContactBatch& b, const std::uint32_t* lane_entry,
+                                                   std::size_t count, ContactEntry* C, double* S, OwnerSums& o) {
+  static_assert(kSumFx == 0 && kSumFn == 3 && kSumAx == 4 && kSumsStride == 8, "the halves assume this record");
+  // j gets −F and +|F_n|: a + (−b) is a − b to the bit.
+  const Half to_partner = {-1.0, -1.0, -1.0, 1.0};
+  Half own_lo = load_half(o.lo), own_hi = load_half(o.hi);
+  std::size_t owner = o.owner;
+  double worst = 0;
+  for (std::size_t q = 0; q < count; ++q) {
+    ContactEntry& e = C[lane_entry[q]];
+    const std::size_t i = e.i;
+    if (i != owner) {
+      store_half(S + kSumsStride * owner, own_lo);
+      store_half(S + kSumsStride * owner + 4, own_hi);
+      owner = i;
+      own_lo = load_half(S + kSumsStride * i);
+      own_hi = load_half(S + kSumsStride * i + 4);
+    }
+    double* rj = S + kSumsStride * e.j;
+    const Half lo = {b.fx[q], b.fy[q], b.fz[q], Rolling ? b.fn[q] : 0.0};
+    own_lo += lo;
+    store_half(rj, load_half(rj) + lo * to_partner);
+    if constexpr (Tangential) {
+      const Half hi = {b.ax[q], b.ay[q], b.az[q], 0.0};
+      own_hi += hi;
+      store_half(rj + 4, load_half(rj + 4) + hi);
+      double* h = e.history.data();
+      h[0] = b.hx[q];
+      h[1] = b.hy[q];
+      h[2] = b.hz[q];
+    }
+    worst = std::max(worst, b.overlap_ratio[q]);
+  }
+  o.owner = owner;
+  store_half(o.lo, own_lo);
+  store_half(o.hi, own_hi);
+  return worst;
+}
+#pragma GCC diagnostic pop
+
+}  // namespace
+
+GRANPACK_VECTOR_CLONES
+double scatter_contact_lanes(const ContactBatch& b, const std::uint32_t* lane_entry, std::size_t count,
+                             ContactEntry* C, double* S, OwnerSums& owner, bool rolling, bool tangential) {
+  if (rolling) {
+    return tangential ? scatter_lanes<true, true>(b, lane_entry, count, C, S, owner)
+                      : scatter_lanes<true, false>(b, lane_entry, count, C, S, owner);
+  }
+  return tangential ? scatter_lanes<false, true>(b, lane_entry, count, C, S, owner)
+                    : scatter_lanes<false, false>(b, lane_entry, count, C, S, owner);
+}
+
 namespace {
 
 template <bool Cohesive, bool Tangential, bool Rolling>
 [[gnu::always_inline]] inline bool kick_spheres(const KickParams& p, const KickState& s, std::size_t begin,
                                                 std::size_t end) {
-  double* __restrict F = s.F;
-  double* __restrict T = s.T;
-  double* __restrict FN = s.FN;
+  double* __restrict S = s.S;
   double* __restrict V = s.V;
   double* __restrict W = s.W;
   const double* __restrict C = s.cohesion;
@@ -454,14 +533,15 @@ template <bool Cohesive, bool Tangential, bool Rolling>
   const double h = p.h;
   bool bad = false;
   for (std::size_t i = begin; i < end; ++i) {
-    double fx = F[3 * i], fy = F[3 * i + 1], fz = F[3 * i + 2];
-    if constexpr (Cohesive) {  // else F holds its sum already: no store, no written-back line
+    double* sum = S + kSumsStride * i;
+    double fx = sum[kSumFx], fy = sum[kSumFx + 1], fz = sum[kSumFx + 2];
+    if constexpr (Cohesive) {  // else the record holds the total already: no store
       fx = fx + C[4 * i];
       fy = fy + C[4 * i + 1];
       fz = fz + C[4 * i + 2];
-      F[3 * i] = fx;
-      F[3 * i + 1] = fy;
-      F[3 * i + 2] = fz;
+      sum[kSumFx] = fx;
+      sum[kSumFx + 1] = fy;
+      sum[kSumFx + 2] = fz;
     }
     const double cv = h * IM[i];
     const double vx = V[3 * i] + cv * fx, vy = V[3 * i + 1] + cv * fy, vz = V[3 * i + 2] + cv * fz;
@@ -471,12 +551,9 @@ template <bool Cohesive, bool Tangential, bool Rolling>
     bool finite = (std::fabs(vx) <= std::numeric_limits<double>::max()) &
                   (std::fabs(vy) <= std::numeric_limits<double>::max()) &
                   (std::fabs(vz) <= std::numeric_limits<double>::max());
-    const double roll = Rolling ? rolling_resistance_torque(p.mu_r, R[i], FN[i]) : 0.0;
+    const double roll = Rolling ? rolling_resistance_torque(p.mu_r, R[i], sum[kSumFn]) : 0.0;
     const double nr = -R[i];
-    const double tx = nr * T[3 * i], ty = nr * T[3 * i + 1], tz = nr * T[3 * i + 2];
-    T[3 * i] = tx;
-    T[3 * i + 1] = ty;
-    T[3 * i + 2] = tz;
+    const double tx = nr * sum[kSumAx], ty = nr * sum[kSumAx + 1], tz = nr * sum[kSumAx + 2];
     double wx = W[3 * i], wy = W[3 * i + 1], wz = W[3 * i + 2];
     if constexpr (Tangential) {
       const double cw = h * II[i];
@@ -538,15 +615,30 @@ __attribute__((target("avx512f"))) bool kick_avx512(const KickParams& p, const K
   const __m512d h = _mm512_set1_pd(p.h), mu_r = _mm512_set1_pd(p.mu_r), one = _mm512_set1_pd(1.0);
   const __m512d zero = _mm512_setzero_pd(), largest = _mm512_set1_pd(std::numeric_limits<double>::max());
   const __m512i sign = _mm512_set1_epi64(static_cast<long long>(0x8000000000000000ULL));
+  // Where element e of triple register c (sphere (8c + e) / 3, component (8c + e) % 3) lies
+  // in the eight spheres' records (for the cohesive total's store).
+  const __m512i triple_at[3] = {_mm512_setr_epi64(0, 1, 2, 8, 9, 10, 16, 17),
+                                _mm512_setr_epi64(18, 24, 25, 26, 32, 33, 34, 40),
+                                _mm512_setr_epi64(41, 42, 48, 49, 50, 56, 57, 58)};
+  // Element 3 of each half of two registers: Σ|F_n| of four spheres.
+  const __m512i fn_of_rows = _mm512_setr_epi64(3, 7, 11, 15, 0, 0, 0, 0);
+  static_assert(kSumsStride == 8 && kSumFx == 0 && kSumFn == 3 && kSumAx == 4, "the shuffles assume this record");
   __mmask8 all_finite = 0xFF;
   std::size_t i = begin;
   for (; i + 8 <= end; i += 8) {
-    double* F = s.F + 3 * i;
-    double* T = s.T + 3 * i;
+    double* S = s.S + kSumsStride * i;
     double* V = s.V + 3 * i;
     double* W = s.W + 3 * i;
     __m512d f[3], t[3], v[3], w[3];
-    for (int c = 0; c < 3; ++c) f[c] = _mm512_loadu_pd(F + 8 * c);
+    // The records' halves in rows of two spheres (force x y z Σ|F_n|; arms x y z 0), as the
+    // cohesion sums lie, then into triples.
+    __m512d lo[4], hi[4];
+    for (int k = 0; k < 4; ++k) {
+      const __m512d a = _mm512_loadu_pd(S + 16 * k), b = _mm512_loadu_pd(S + 16 * k + 8);
+      lo[k] = _mm512_shuffle_f64x2(a, b, 0x44);
+      hi[k] = _mm512_shuffle_f64x2(a, b, 0xEE);
+    }
+    for (int c = 0; c < 3; ++c) f[c] = _mm512_permutex2var_pd(lo[c], rows_to_triples[c], lo[c + 1]);
     if constexpr (Cohesive) {
       const double* C = s.cohesion + 4 * i;
       const __m512d c0 = _mm512_loadu_pd(C), c1 = _mm512_loadu_pd(C + 8), c2 = _mm512_loadu_pd(C + 16),
@@ -561,19 +653,21 @@ __attribute__((target("avx512f"))) bool kick_avx512(const KickParams& p, const K
     const __m512d inv_i = _mm512_loadu_pd(s.inv_i + i);
     const __m512d cw = _mm512_mul_pd(h, inv_i);
     for (int c = 0; c < 3; ++c) {
-      if constexpr (Cohesive) _mm512_storeu_pd(F + 8 * c, f[c]);
+      if constexpr (Cohesive) _mm512_i64scatter_pd(S, triple_at[c], f[c], 8);
       v[c] = _mm512_add_pd(_mm512_loadu_pd(V + 8 * c), _mm512_mul_pd(_mm512_permutexvar_pd(spread[c], cv), f[c]));
       _mm512_storeu_pd(V + 8 * c, v[c]);
       all_finite &= _mm512_cmp_pd_mask(_mm512_abs_pd(v[c]), largest, _CMP_LE_OQ);
-      t[c] = _mm512_mul_pd(_mm512_permutexvar_pd(spread[c], nr), _mm512_loadu_pd(T + 8 * c));
-      _mm512_storeu_pd(T + 8 * c, t[c]);
+      const __m512d arms = _mm512_permutex2var_pd(hi[c], rows_to_triples[c], hi[c + 1]);
+      t[c] = _mm512_mul_pd(_mm512_permutexvar_pd(spread[c], nr), arms);
       w[c] = _mm512_loadu_pd(W + 8 * c);
       if constexpr (Tangential)
         w[c] = _mm512_add_pd(w[c], _mm512_mul_pd(_mm512_permutexvar_pd(spread[c], cw), t[c]));
     }
     __m512d roll = zero;
     if constexpr (Rolling) {
-      roll = _mm512_mul_pd(_mm512_mul_pd(mu_r, radius), _mm512_loadu_pd(s.FN + i));
+      const __m512d fn = _mm512_shuffle_f64x2(_mm512_permutex2var_pd(lo[0], fn_of_rows, lo[1]),
+                                              _mm512_permutex2var_pd(lo[2], fn_of_rows, lo[3]), 0x44);
+      roll = _mm512_mul_pd(_mm512_mul_pd(mu_r, radius), fn);
       __m512d wc[3];
       triples_to_lanes(w, wc);
       const __m512d wn = _mm512_sqrt_pd(

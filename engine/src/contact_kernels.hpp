@@ -51,6 +51,23 @@ struct LaneSources {
 void load_contact_lanes(const LaneSources& s, const std::uint32_t* entry, std::size_t count, bool tangential,
                         bool restitution, ContactBatch& b);
 
+// The sums of the sphere whose entries are being added (contact entries come grouped by
+// their owner i): held here between batches, written to its record when the owner changes
+// and by `put`. lo: force x y z, Σ|F_n|; hi: arms x y z, 0 (a record's two halves).
+struct OwnerSums {
+  std::size_t owner = 0;
+  double lo[4] = {0, 0, 0, 0}, hi[4] = {0, 0, 0, 0};
+  void take(const double* S, std::size_t i);
+  void put(double* S) const;
+};
+
+// Adds lanes [0, count) of an evaluated batch onto both spheres' records of S (entry
+// lane_entry[q]: i gets the force, j minus it; both the arms and, with `rolling`, |F_n|),
+// in lane order, and with `tangential` writes each lane's history back into its entry.
+// Returns the largest overlap ratio of the lanes (0 when none).
+double scatter_contact_lanes(const ContactBatch& b, const std::uint32_t* lane_entry, std::size_t count,
+                             ContactEntry* C, double* S, OwnerSums& owner, bool rolling, bool tangential);
+
 struct ContactLawParams {
   ContactConstants cc;
   double history_dt = 0;    // dt, or 0 when the history is not advanced (the first force pass)
@@ -79,20 +96,25 @@ struct CohesionParams {
 void cohesion_terms(const CohesionParams& law, const double* xr, std::uint32_t i, const std::uint32_t* partner,
                     std::uint32_t count, double* gx, double* gy, double* gz);
 
-// The kick of spheres [begin, end) once their sums are in (leapfrog, over h): per sphere
-// 3 doubles of F (the force sum; the cohesion sum of `cohesion`, x y z 0 rows, is added when
-// given) and of T (in: the summed arms n̂×F_t, out: the torque −R·arms), and FN (the summed
-// |F_n|, read only). Then v += h/m·F, ω += h/I·T, and the rolling resistance μr R ΣF_n takes
-// up to h·μr R ΣF_n / I off |ω| without reversing it. Elementwise, so the same bits on every
+// Per sphere, the sums a step adds its forces into: one 64-byte record, so that a partner's
+// sums are one cache line (force x y z, Σ|F_n|, the summed arms n̂×F_t x y z, unused).
+inline constexpr std::size_t kSumsStride = 8;
+enum SumsField : std::size_t { kSumFx = 0, kSumFn = 3, kSumAx = 4 };
+
+// The kick of spheres [begin, end) once their sums are in (leapfrog, over h): per sphere the
+// record of S (kSumsStride doubles; when `cohesion`, x y z 0 rows, is given its sum is added
+// into the record's force, which then holds the total). The torque is −R·arms. Then
+// v += h/m·F, ω += h/I·torque, and the rolling resistance μr R ΣF_n takes up to
+// h·μr R ΣF_n / I off |ω| without reversing it. Elementwise, so the same bits on every
 // instruction set. Returns false on a non-finite velocity or spin.
 struct KickParams {
   double h = 0;
   double mu_r = 0;
   bool tangential = true;  // false: the torque does not turn ω (μ = 0 shortcut)
-  bool rolling = true;     // false: FN is not read and nothing is taken off ω (μr = 0)
+  bool rolling = true;     // false: Σ|F_n| is not read and nothing is taken off ω (μr = 0)
 };
 struct KickState {
-  double *F, *T, *FN, *V, *W;
+  double *S, *V, *W;
   const double *cohesion, *R, *inv_m, *inv_i;
 };
 // Which path a kernel takes (for tests): `best` is the best the CPU runs. The kick and the

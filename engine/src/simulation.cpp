@@ -157,9 +157,12 @@ class SimulationImpl {
   bool tangential = false, rolling = false, cohesive = false;
   double cutoff_factor = 1.0;
 
-  Vec3List x, v, w, f, t;  // v, w: half-step values v_{n+1/2}; f, t: at t_n
+  Vec3List x, v, w;  // v, w: half-step values v_{n+1/2}
   BulkVector<double> r, m, inv_m, inv_i, inv_r;
-  BulkVector<double> fn_sum;  // per sphere Σ|F_n| of the step, for the rolling resistance
+  // Per sphere the step's sums, one record each (kernels::kSumsStride): force, Σ|F_n| (for
+  // the rolling resistance) and the arms Σ n̂×F_t, at t_n once the kick has run (the force
+  // then includes the cohesion; the torque is −R·arms).
+  BulkVector<double> sums;
   BulkVector<std::uint32_t> id;
   Vec3List x_ref;
   BulkVector<ContactEntry> contacts;
@@ -189,9 +192,7 @@ class SimulationImpl {
     id.resize(n);
     for (std::size_t i = 0; i < n; ++i) id[i] = static_cast<std::uint32_t>(i);
     setup_masses();
-    f.assign(n, Vec3::Zero());
-    t.assign(n, Vec3::Zero());
-    fn_sum.assign(n, 0.0);
+    sums.assign(kernels::kSumsStride * n, 0.0);
     rebuild();
     // Proper leapfrog start: a half kick takes v_0 to v_{1/2}.
     compute_forces_and_kick(false, 0.5 * dt);
@@ -241,6 +242,13 @@ class SimulationImpl {
     for (std::size_t k = 0; k < order.size(); ++k) out[k] = a[order[k]];
     a.swap(out);
   }
+  static void permute_records(BulkVector<double>& a, std::size_t stride, const std::vector<std::uint32_t>& order) {
+    BulkVector<double> out(a.size());
+    for (std::size_t k = 0; k < order.size(); ++k)
+      std::copy_n(a.begin() + static_cast<std::ptrdiff_t>(stride * order[k]), stride,
+                  out.begin() + static_cast<std::ptrdiff_t>(stride * k));
+    a.swap(out);
+  }
 
   void rebuild() {
     // Histories survive the rebuild keyed by the spheres' permanent ids.
@@ -257,8 +265,7 @@ class SimulationImpl {
     permute(x, order);
     permute(v, order);
     permute(w, order);
-    permute(f, order);
-    permute(t, order);
+    permute_records(sums, kernels::kSumsStride, order);
     permute(r, order);
     permute(m, order);
     permute(inv_m, order);
@@ -438,7 +445,7 @@ class SimulationImpl {
   // leave the vectors' own pointers alone, and would reload those for every entry.
   struct StateView {
     const double *X, *V, *W, *R, *IR, *M;
-    double *F, *T;  // the sums the scatter adds into
+    double* S;  // the sums the scatter adds into (records of kernels::kSumsStride)
     ContactEntry* C;
     WallEntry* WE;
     std::int64_t n, nc, nw;
@@ -446,7 +453,7 @@ class SimulationImpl {
   };
   StateView view() {
     return {x.data()->data(), v.data()->data(), w.data()->data(), r.data(), inv_r.data(), m.data(),
-            f.data()->data(), t.data()->data(), contacts.data(), walls.data(), static_cast<std::int64_t>(x.size()),
+            sums.data(), contacts.data(), walls.data(), static_cast<std::int64_t>(x.size()),
             static_cast<std::int64_t>(contacts.size()), static_cast<std::int64_t>(walls.size()),
             static_cast<std::int64_t>(x.size()) >= kPrefetchFrom};
   }
@@ -475,12 +482,8 @@ class SimulationImpl {
         __builtin_prefetch(IR + ip);
         if (tangential) __builtin_prefetch(W + 3 * jp);
         if (!cleared) {  // the one-thread path adds into both spheres' sums next
-          __builtin_prefetch(s.F + 3 * jp, 1);
-          __builtin_prefetch(s.F + 3 * ip, 1);
-          if (tangential) {
-            __builtin_prefetch(s.T + 3 * jp, 1);
-            __builtin_prefetch(s.T + 3 * ip, 1);
-          }
+          __builtin_prefetch(s.S + kernels::kSumsStride * jp, 1);
+          __builtin_prefetch(s.S + kernels::kSumsStride * ip, 1);
         }
         __builtin_prefetch(C + k + 4 * kPrefetchDistance);
       }
@@ -556,8 +559,8 @@ class SimulationImpl {
     return lj;
   }
 
-  // The kick over h of spheres [begin, end) once f, t and fn_sum hold their sums (force,
-  // arms n̂×F_t, |F_n|); afterwards f and t hold the force and torque kept for the
+  // The kick over h of spheres [begin, end) once their records in `sums` hold the step's
+  // sums; afterwards the records keep the force (cohesion included) and the arms for the
   // synchronised velocities. Returns false on a non-finite velocity or spin.
   bool kick(std::int64_t begin, std::int64_t end, double h) {
     kernels::KickParams p;
@@ -565,7 +568,7 @@ class SimulationImpl {
     p.mu_r = cc.mu_r;
     p.tangential = tangential;
     p.rolling = rolling;
-    const kernels::KickState k{f.data()->data(), t.data()->data(), fn_sum.data(), v.data()->data(), w.data()->data(),
+    const kernels::KickState k{sums.data(), v.data()->data(), w.data()->data(),
                                cohesive ? cohesion_sum.data() : nullptr, r.data(), inv_m.data(), inv_i.data()};
     return kernels::kick(p, k, static_cast<std::size_t>(begin), static_cast<std::size_t>(end));
   }
@@ -587,88 +590,47 @@ class SimulationImpl {
     const StateView s = view();
     const kernels::ContactLawParams law = contact_law_params(advance);
     const std::int64_t batch = static_cast<std::int64_t>(kernels::kBatch);
-    double* F = f.data()->data();
-    double* T = t.data()->data();
-    double* FN = fn_sum.data();
-    // The sums start at the weight and at zero, on raw arrays (the Vec3 loop stored one
-    // component at a time).
+    constexpr std::size_t kS = kernels::kSumsStride, kF = kernels::kSumFx, kN = kernels::kSumFn, kA = kernels::kSumAx;
+    double* S = s.S;
+    // Each record starts at the weight and zeros.
     const double gx = scene.gravity.x(), gy = scene.gravity.y(), gz = scene.gravity.z();
     const double* Mass = m.data();
     for (std::int64_t i = 0; i < s.n; ++i) {
-      F[3 * i] = Mass[i] * gx;
-      F[3 * i + 1] = Mass[i] * gy;
-      F[3 * i + 2] = Mass[i] * gz;
+      double* rec = S + kS * i;
+      rec[kF] = Mass[i] * gx;
+      rec[kF + 1] = Mass[i] * gy;
+      rec[kF + 2] = Mass[i] * gz;
+      for (std::size_t c = 3; c < kS; ++c) rec[c] = 0.0;
     }
-    std::fill(T, T + 3 * s.n, 0.0);
-    std::fill(FN, FN + s.n, 0.0);
     double worst = 0;
     std::int64_t touching_pairs = 0, touching_walls = 0;
     kernels::ContactBatch b;
     Lanes lanes;
     // Entries come grouped by owner i: the owner's sums stay in registers while its block
     // runs (same order of additions as sums in memory: no other entry touches them meanwhile).
-    std::size_t owner = s.nc > 0 ? s.C[0].i : 0;
-    double ofx, ofy, ofz, oax, oay, oaz, ofn;
-    auto take_owner = [&](std::size_t i) {
-      owner = i;
-      ofx = F[3 * i], ofy = F[3 * i + 1], ofz = F[3 * i + 2];
-      oax = T[3 * i], oay = T[3 * i + 1], oaz = T[3 * i + 2];
-      ofn = FN[i];
-    };
-    auto put_owner = [&] {
-      F[3 * owner] = ofx, F[3 * owner + 1] = ofy, F[3 * owner + 2] = ofz;
-      T[3 * owner] = oax, T[3 * owner + 1] = oay, T[3 * owner + 2] = oaz;
-      FN[owner] = ofn;
-    };
-    take_owner(owner);
+    kernels::OwnerSums owner;
+    if (s.nc > 0) owner.take(S, s.C[0].i);
     for (std::int64_t k0 = 0; k0 < s.nc; k0 += batch) {
       const std::size_t count = load_contacts(s, k0, std::min(s.nc, k0 + batch), b, lanes, nullptr);
       kernels::evaluate_contacts(law, b, count);
-      for (std::size_t q = 0; q < count; ++q) {
-        ContactEntry& e = s.C[lanes.entry[q]];
-        const std::size_t i = e.i, j = e.j;
-        if (i != owner) {
-          put_owner();
-          take_owner(i);
-        }
-        ofx += b.fx[q];
-        ofy += b.fy[q];
-        ofz += b.fz[q];
-        F[3 * j] -= b.fx[q];
-        F[3 * j + 1] -= b.fy[q];
-        F[3 * j + 2] -= b.fz[q];
-        if (rolling) {
-          ofn += b.fn[q];
-          FN[j] += b.fn[q];
-        }
-        if (tangential) {
-          oax += b.ax[q];
-          oay += b.ay[q];
-          oaz += b.az[q];
-          T[3 * j] += b.ax[q];
-          T[3 * j + 1] += b.ay[q];
-          T[3 * j + 2] += b.az[q];
-          keep_history(b, q, e.history);
-        }
-        worst = std::max(worst, b.overlap_ratio[q]);
-      }
+      worst = std::max(worst, kernels::scatter_contact_lanes(b, lanes.entry, count, s.C, S, owner, rolling, tangential));
       touching_pairs += static_cast<std::int64_t>(count);
     }
-    if (s.nc > 0) put_owner();
+    if (s.nc > 0) owner.put(S);
     for (std::int64_t k0 = 0; k0 < s.nw; k0 += batch) {
       const std::size_t count = load_walls(s, k0, std::min(s.nw, k0 + batch), b, lanes, nullptr);
       kernels::evaluate_contacts(law, b, count);
       for (std::size_t q = 0; q < count; ++q) {
         WallEntry& e = s.WE[lanes.entry[q]];
-        const std::size_t i = e.i;
-        F[3 * i] += b.fx[q];
-        F[3 * i + 1] += b.fy[q];
-        F[3 * i + 2] += b.fz[q];
-        if (rolling) FN[i] += b.fn[q];
+        double* ri = S + kS * e.i;
+        ri[kF] += b.fx[q];
+        ri[kF + 1] += b.fy[q];
+        ri[kF + 2] += b.fz[q];
+        if (rolling) ri[kN] += b.fn[q];
         if (tangential) {
-          T[3 * i] += b.ax[q];
-          T[3 * i + 1] += b.ay[q];
-          T[3 * i + 2] += b.az[q];
+          ri[kA] += b.ax[q];
+          ri[kA + 1] += b.ay[q];
+          ri[kA + 2] += b.az[q];
           keep_history(b, q, e.history);
         }
         worst = std::max(worst, b.overlap_ratio[q]);
@@ -764,9 +726,10 @@ class SimulationImpl {
             arms += WF[q].arm;
             fn_total += WF[q].fn;
           }
-          f[i] = fi;
-          t[i] = arms;
-          fn_sum[i] = fn_total;
+          double* rec = sums.data() + kernels::kSumsStride * i;
+          std::copy_n(fi.data(), 3, rec + kernels::kSumFx);
+          rec[kernels::kSumFn] = fn_total;
+          std::copy_n(arms.data(), 3, rec + kernels::kSumAx);
         }
         const bool ok = kick(b0, b1, h);
         finite = finite && ok;
@@ -830,8 +793,9 @@ class SimulationImpl {
     const std::size_t n = x.size();
     auto refuse = [&](const std::string& why) { throw InputError("checkpoint", path + ": " + why); };
     if (n == 0) refuse("holds no spheres");
-    for (std::size_t len : {v.size(), w.size(), f.size(), t.size(), r.size(), id.size(), x_ref.size()})
+    for (std::size_t len : {v.size(), w.size(), sums.size() / kernels::kSumsStride, r.size(), id.size(), x_ref.size()})
       if (len != n) refuse("per-sphere arrays of different lengths (corrupt)");
+    if (sums.size() % kernels::kSumsStride != 0) refuse("per-sphere arrays of different lengths (corrupt)");
     for (const ContactEntry& e : contacts)
       if (e.i >= n || e.j >= n) refuse("a contact names a sphere that does not exist (corrupt)");
     for (const WallEntry& e : walls)
@@ -848,8 +812,18 @@ class SimulationImpl {
     }
   }
 
-  Vec3 sync_velocity(std::size_t k) const { return v[k] - (0.5 * dt * inv_m[k]) * f[k]; }
-  Vec3 sync_spin(std::size_t k) const { return tangential ? Vec3(w[k] - (0.5 * dt * inv_i[k]) * t[k]) : w[k]; }
+  // The force and torque at t_n, from the sphere's record once the kick has run.
+  Vec3 force_of(std::size_t k) const {
+    const double* rec = sums.data() + kernels::kSumsStride * k + kernels::kSumFx;
+    return {rec[0], rec[1], rec[2]};
+  }
+  Vec3 torque_of(std::size_t k) const {
+    const double* arms = sums.data() + kernels::kSumsStride * k + kernels::kSumAx;
+    const double nr = -r[k];
+    return {nr * arms[0], nr * arms[1], nr * arms[2]};
+  }
+  Vec3 sync_velocity(std::size_t k) const { return v[k] - (0.5 * dt * inv_m[k]) * force_of(k); }
+  Vec3 sync_spin(std::size_t k) const { return tangential ? Vec3(w[k] - (0.5 * dt * inv_i[k]) * torque_of(k)) : w[k]; }
 
   std::vector<std::size_t> slot_of_id() const {
     std::vector<std::size_t> slot(id.size());
@@ -900,7 +874,7 @@ std::vector<double> Simulation::radii() const { return {impl_->r.begin(), impl_-
 std::vector<double> Simulation::masses() const { return {impl_->m.begin(), impl_->m.end()}; }
 Vec3 Simulation::velocity(std::size_t i) const { return impl_->sync_velocity(impl_->slot_of_id()[i]); }
 Vec3 Simulation::spin(std::size_t i) const { return impl_->sync_spin(impl_->slot_of_id()[i]); }
-Vec3 Simulation::force(std::size_t i) const { return impl_->f[impl_->slot_of_id()[i]]; }
+Vec3 Simulation::force(std::size_t i) const { return impl_->force_of(impl_->slot_of_id()[i]); }
 std::size_t Simulation::contact_count() const { return impl_->touching; }
 std::size_t Simulation::wall_contact_count() const { return impl_->wall_touching; }
 std::int64_t Simulation::neighbor_rebuilds() const { return impl_->rebuilds; }
@@ -942,7 +916,7 @@ EnergyBreakdown Simulation::energy() const {
 // Binary, native endianness (a checkpoint continues a run on the same kind of machine).
 namespace {
 
-constexpr char kMagic[8] = {'G', 'P', 'C', 'K', 'P', 'T', '0', '2'};
+constexpr char kMagic[8] = {'G', 'P', 'C', 'K', 'P', 'T', '0', '3'};
 
 struct Writer {
   std::ofstream out;
@@ -997,8 +971,7 @@ void Simulation::write_checkpoint(const std::string& path) const {
     w.vec(s.x);
     w.vec(s.v);
     w.vec(s.w);
-    w.vec(s.f);
-    w.vec(s.t);
+    w.vec(s.sums);
     w.vec(s.r);
     w.vec(s.id);
     w.vec(s.x_ref);
@@ -1037,8 +1010,7 @@ Simulation Simulation::from_checkpoint(const Scene& scene, const std::string& pa
   rd.vec(s.x);
   rd.vec(s.v);
   rd.vec(s.w);
-  rd.vec(s.f);
-  rd.vec(s.t);
+  rd.vec(s.sums);
   rd.vec(s.r);
   rd.vec(s.id);
   rd.vec(s.x_ref);
@@ -1048,7 +1020,6 @@ Simulation Simulation::from_checkpoint(const Scene& scene, const std::string& pa
   rd.vec(s.walls);
   s.check_restored(path);
   s.setup_masses();
-  s.fn_sum.assign(s.x.size(), 0.0);
   s.build_incidence();
   return Simulation(std::move(impl));
 }
