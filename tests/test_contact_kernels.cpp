@@ -942,6 +942,96 @@ TEST(ContactKernelDeterminism, LaneResultDoesNotDependOnItsSlot) {
 }
 
 // ---------------------------------------------------------------------------------------
+// The touch test
+
+// Contact entries whose pairs are well apart, well inside, exactly at contact (|d| = Ri + Rj:
+// not touching, the test is strict) and one ulp inside it, along an axis or not, and lists of
+// every length up to a batch: every path must keep the same entries, in entry order, with
+// the same lanes, as the test written out per entry.
+TEST(TouchKernel, EveryPathKeepsTheTouchingEntriesInOrderWithTheirLanes) {
+  std::mt19937_64 rng(71);
+  std::uniform_real_distribution<double> unit(0.0, 1.0), u(-1.0, 1.0);
+  int touching = 0, apart = 0, at_contact = 0;
+  for (int trial = 0; trial < 120; ++trial) {
+    const std::size_t pairs = 1 + (trial * 37) % kernels::kBatch;
+    // Sphere 2q + 1 at the origin, sphere 2q displaced from it: xi − xj is the displacement exactly.
+    std::vector<double> XR(8 * pairs), V(6 * pairs, 0.0), W(6 * pairs, 0.0), IR(2 * pairs, 1e6),
+        S(kernels::kSumsStride * 2 * pairs, 0.0);
+    std::vector<kernels::ContactEntry> C(pairs);
+    for (std::size_t q = 0; q < pairs; ++q) {
+      const double ri = 1e-6 + 6e-6 * unit(rng), rj = 1e-6 + 6e-6 * unit(rng);
+      const double sum_r = ri + rj;
+      const int kind = static_cast<int>(rng() % 4);
+      double d[3] = {0, 0, 0};
+      if (kind == 0 || kind == 1) {  // at contact along an axis, or one ulp inside
+        d[rng() % 3] = (rng() % 2 ? 1.0 : -1.0) * (kind == 0 ? sum_r : std::nextafter(sum_r, 0.0));
+      } else {  // anywhere from deep inside to a skin apart
+        const double scale = sum_r * (0.5 + unit(rng)) / std::sqrt(3.0);
+        for (double& c : d) c = scale * u(rng);
+      }
+      double* a = XR.data() + 8 * q;
+      double* b = a + 4;
+      for (int c = 0; c < 3; ++c) {
+        a[c] = d[c];
+        b[c] = 0.0;
+      }
+      a[3] = ri;
+      b[3] = rj;
+      C[q].i = static_cast<std::uint32_t>(2 * q);
+      C[q].j = static_cast<std::uint32_t>(2 * q + 1);
+    }
+    // Start inside the list (lists are batched from any entry) and leave a tail.
+    const std::size_t k0 = pairs > 3 ? static_cast<std::size_t>(trial % 3) : 0;
+    std::vector<std::uint32_t> want_entry, want_miss;
+    for (std::size_t k = k0; k < pairs; ++k) {
+      const double* a = XR.data() + 4 * C[k].i;
+      const double* b = XR.data() + 4 * C[k].j;
+      const double dx = a[0] - b[0], dy = a[1] - b[1], dz = a[2] - b[2], sum_r = a[3] + b[3];
+      const bool touch = (dx * dx + dy * dy) + dz * dz < sum_r * sum_r;
+      (touch ? want_entry : want_miss).push_back(static_cast<std::uint32_t>(k));
+      if (dx * dx + dy * dy + dz * dz == sum_r * sum_r) ++at_contact;
+      touch ? ++touching : ++apart;
+    }
+    for (bool prefetch : {false, true})
+      for (kernels::Isa isa : {kernels::Isa::best, kernels::Isa::portable}) {
+        kernels::TouchSources src{XR.data(), C.data(), C.size()};
+        src.prefetch = prefetch;
+        src.tangential = true;
+        src.V = V.data();
+        src.W = W.data();
+        src.IR = IR.data();
+        src.S = S.data();
+        auto b = std::make_unique<kernels::ContactBatch>();
+        std::vector<std::uint32_t> entry(kernels::kBatch, 9999), miss(kernels::kBatch, 9999);
+        std::size_t misses = 0;
+        const std::size_t count = kernels::touch_contacts(src, k0, pairs, *b, entry.data(), miss.data(), misses, isa);
+        const char* path = isa == kernels::Isa::best ? "best" : "portable";
+        ASSERT_EQ(count, want_entry.size()) << path << ", trial " << trial;
+        ASSERT_EQ(misses, want_miss.size()) << path << ", trial " << trial;
+        for (std::size_t q = 0; q < count; ++q) {
+          ASSERT_EQ(entry[q], want_entry[q]) << path << ", trial " << trial << ", lane " << q;
+          const double* a = XR.data() + 4 * C[entry[q]].i;
+          const double* o = XR.data() + 4 * C[entry[q]].j;
+          EXPECT_EQ(bits_of(b->dx[q]), bits_of(a[0] - o[0])) << path << ", trial " << trial;
+          EXPECT_EQ(bits_of(b->dy[q]), bits_of(a[1] - o[1])) << path << ", trial " << trial;
+          EXPECT_EQ(bits_of(b->dz[q]), bits_of(a[2] - o[2])) << path << ", trial " << trial;
+          EXPECT_EQ(bits_of(b->sum_r[q]), bits_of(a[3] + o[3])) << path << ", trial " << trial;
+        }
+        for (std::size_t q = 0; q < misses; ++q) EXPECT_EQ(miss[q], want_miss[q]) << path << ", trial " << trial;
+        // Nothing written past the kept lanes' and misses' ends but the one slot the
+        // branch-free loop writes before it knows which list an entry belongs to.
+        for (std::size_t q = count + 1; q < kernels::kBatch; ++q)
+          ASSERT_EQ(entry[q], 9999u) << path << ", trial " << trial;
+        for (std::size_t q = misses + 1; q < kernels::kBatch; ++q)
+          ASSERT_EQ(miss[q], 9999u) << path << ", trial " << trial;
+      }
+  }
+  EXPECT_GT(touching, 500);
+  EXPECT_GT(apart, 500);
+  EXPECT_GT(at_contact, 100);
+}
+
+// ---------------------------------------------------------------------------------------
 // The kick
 
 // The leapfrog kick of one sphere written with Vec3 (the engine's sphere-by-sphere form
@@ -1151,10 +1241,12 @@ TEST(DriftKernel, TheRebuildThresholdIsTheVec3SquaredNormToTheLastBit) {
     for (kernels::Isa isa : {kernels::Isa::best, kernels::Isa::portable}) {
       p.half_skin2 = d2;
       std::vector<double> x1(X);
-      EXPECT_FALSE(kernels::drift(p, 0, n, x1.data(), V.data(), XR.data(), isa).past_half_skin) << "trial " << trial;
+      EXPECT_FALSE(kernels::drift(p, 0, n, x1.data(), V.data(), XR.data(), nullptr, nullptr, isa).past_half_skin)
+          << "trial " << trial;
       p.half_skin2 = std::nextafter(d2, 0.0);
       std::vector<double> x2(X);
-      EXPECT_TRUE(kernels::drift(p, 0, n, x2.data(), V.data(), XR.data(), isa).past_half_skin) << "trial " << trial;
+      EXPECT_TRUE(kernels::drift(p, 0, n, x2.data(), V.data(), XR.data(), nullptr, nullptr, isa).past_half_skin)
+          << "trial " << trial;
     }
   }
   EXPECT_GT(differs, 10);  // cases where another association would have shown
@@ -1164,6 +1256,8 @@ TEST(DriftKernel, TheRebuildThresholdIsTheVec3SquaredNormToTheLastBit) {
 // The drift
 
 TEST(DriftKernel, EveryPathMovesTheSpheresAndFlagsRebuildsAndEscapesAsTheVec3Form) {
+  // Odd trials also ask for the packed x y z R rows, which must hold the new positions and
+  // the radii to the bit, and nothing outside the range.
   std::mt19937_64 rng(61);
   std::uniform_real_distribution<double> unit(0.0, 1.0), u(-1.0, 1.0);
   kernels::DriftParams p;
@@ -1175,7 +1269,8 @@ TEST(DriftKernel, EveryPathMovesTheSpheresAndFlagsRebuildsAndEscapesAsTheVec3For
   int rebuilds = 0, escapes = 0, quiet = 0;
   for (int trial = 0; trial < 300; ++trial) {
     const std::size_t n = 1 + trial % 29, begin = trial % 5, total = begin + n;
-    std::vector<double> X(3 * total), V(3 * total), XR(3 * total);
+    std::vector<double> X(3 * total), V(3 * total), XR(3 * total), R(total);
+    for (std::size_t k = 0; k < total; ++k) R[k] = 1e-6 + 6e-6 * unit(rng);
     for (std::size_t k = 0; k < total; ++k)
       for (int c = 0; c < 3; ++c) {
         XR[3 * k + c] = p.box[c] * (0.01 + 0.98 * unit(rng));
@@ -1202,13 +1297,23 @@ TEST(DriftKernel, EveryPathMovesTheSpheresAndFlagsRebuildsAndEscapesAsTheVec3For
     escapes += want_outside;
     quiet += !want_rebuild && !want_outside;
     for (kernels::Isa isa : {kernels::Isa::best, kernels::Isa::portable}) {
-      std::vector<double> got(X);
-      const kernels::DriftCheck c = kernels::drift(p, begin, total, got.data(), V.data(), XR.data(), isa);
+      std::vector<double> got(X), rows(4 * total, -1.0);
+      const bool packed = trial % 2 == 1;
+      const kernels::DriftCheck c = kernels::drift(p, begin, total, got.data(), V.data(), XR.data(), R.data(),
+                                                   packed ? rows.data() : nullptr, isa);
       const char* path = isa == kernels::Isa::best ? "best" : "portable";
       EXPECT_EQ(c.past_half_skin, want_rebuild) << path << ", trial " << trial;
       EXPECT_EQ(c.outside, want_outside) << path << ", trial " << trial;
       for (std::size_t k = 0; k < 3 * total; ++k)
         EXPECT_EQ(bits_of(got[k]), bits_of(want[k])) << path << ", trial " << trial << ", element " << k;
+      for (std::size_t k = 0; k < total; ++k) {
+        const bool moved = packed && k >= begin;
+        for (int col = 0; col < 4; ++col) {
+          const double expect = !moved ? -1.0 : (col < 3 ? want[3 * k + col] : R[k]);
+          EXPECT_EQ(bits_of(rows[4 * k + col]), bits_of(expect))
+              << path << ", trial " << trial << ", row " << k << " column " << col;
+        }
+      }
     }
   }
   EXPECT_GT(rebuilds, 30);

@@ -1,6 +1,7 @@
 #include "contact_kernels.hpp"
 
 #include <algorithm>
+#include <cstddef>
 #include <cmath>
 #include <limits>
 
@@ -437,6 +438,127 @@ void load_contact_lanes(const LaneSources& s, const std::uint32_t* entry, std::s
   }
 }
 
+namespace {
+
+// Entry k's partner data, asked for ahead of the passes that read it (no hardware
+// prefetcher follows an index).
+[[gnu::always_inline]] inline void prefetch_entry(const TouchSources& s, std::size_t k) {
+  const ContactEntry& ahead = s.C[k];
+  const std::size_t i = ahead.i, j = ahead.j;
+  __builtin_prefetch(s.XR + 4 * j);
+  __builtin_prefetch(s.V + 3 * j);
+  __builtin_prefetch(s.IR + j);
+  __builtin_prefetch(s.IR + i);
+  if (s.tangential) __builtin_prefetch(s.W + 3 * j);
+  if (s.S) {  // the one-thread path adds into both spheres' sums next
+    __builtin_prefetch(s.S + kSumsStride * j, 1);
+    __builtin_prefetch(s.S + kSumsStride * i, 1);
+  }
+}
+
+constexpr std::size_t kPrefetchDistance = 16;  // contact entries
+
+// Entries [k0, k1) one at a time, branch-free (about half touch, in no predictable order):
+// each entry's lane is written whether or not it is kept, a store being cheaper than a
+// branch. `count` lanes and `missed` misses are there already.
+[[gnu::always_inline]] inline std::size_t touch_one_by_one(const TouchSources& s, std::size_t k0, std::size_t k1,
+                                                           ContactBatch& b, std::uint32_t* entry,
+                                                           std::uint32_t* miss, std::size_t count,
+                                                           std::size_t& missed) {
+  const double* XR = s.XR;
+  for (std::size_t k = k0; k < k1; ++k) {
+    if (s.prefetch && k + kPrefetchDistance < s.entries) {
+      prefetch_entry(s, k + kPrefetchDistance);
+      __builtin_prefetch(s.C + k + 4 * kPrefetchDistance);
+    }
+    const ContactEntry& e = s.C[k];
+    const double* a = XR + 4 * static_cast<std::size_t>(e.i);
+    const double* c = XR + 4 * static_cast<std::size_t>(e.j);
+    const double dx = a[0] - c[0], dy = a[1] - c[1], dz = a[2] - c[2];
+    const double sum_r = a[3] + c[3];
+    b.dx[count] = dx;
+    b.dy[count] = dy;
+    b.dz[count] = dz;
+    b.sum_r[count] = sum_r;
+    const bool touch = dx * dx + dy * dy + dz * dz < sum_r * sum_r;
+    entry[count] = static_cast<std::uint32_t>(k);
+    miss[missed] = static_cast<std::uint32_t>(k);
+    count += touch ? 1 : 0;
+    missed += touch ? 0 : 1;
+  }
+  return count;
+}
+
+#if defined(__x86_64__) && defined(__GNUC__)
+// Eight entries a pass: each entry's two rows (x y z R) loaded whole, xi − xj with Ri + Rj in
+// the R column, the eight rows transposed into lanes, the test as in touch_one_by_one, and
+// the touching lanes (the missing entries) packed to the front by compress and stored under
+// a mask.
+__attribute__((target("avx512f"))) std::size_t touch_avx512(const TouchSources& s, std::size_t k0, std::size_t k1,
+                                                           ContactBatch& b, std::uint32_t* entry,
+                                                           std::uint32_t* miss, std::size_t& missed) {
+  const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 0, 0, 0, 0, 0, 0, 0, 0);
+  // Two rows a register (row 2p in elements 0–3, 2p + 1 in 4–7): components 0, 1 (2, 3) of
+  // four rows from two registers.
+  const __m512i first_half = _mm512_setr_epi64(0, 4, 8, 12, 1, 5, 9, 13);
+  const __m512i second_half = _mm512_setr_epi64(2, 6, 10, 14, 3, 7, 11, 15);
+  const double* XR = s.XR;
+  std::size_t count = 0, k = k0;
+  for (; k + 8 <= k1; k += 8) {
+    if (s.prefetch)
+      for (std::size_t a = k + kPrefetchDistance; a < std::min(k + kPrefetchDistance + 8, s.entries); ++a) {
+        prefetch_entry(s, a);
+        __builtin_prefetch(s.C + a + 4 * kPrefetchDistance);
+      }
+    __m256d row[8];
+    for (int e = 0; e < 8; ++e) {
+      const ContactEntry& c = s.C[k + static_cast<std::size_t>(e)];
+      const __m256d a = _mm256_loadu_pd(XR + 4 * static_cast<std::size_t>(c.i));
+      const __m256d o = _mm256_loadu_pd(XR + 4 * static_cast<std::size_t>(c.j));
+      row[e] = _mm256_blend_pd(_mm256_sub_pd(a, o), _mm256_add_pd(a, o), 0x8);
+    }
+    __m512d pair[4];
+    for (int p = 0; p < 4; ++p)
+      pair[p] = _mm512_insertf64x4(_mm512_castpd256_pd512(row[2 * p]), row[2 * p + 1], 1);
+    const __m512d xy_lo = _mm512_permutex2var_pd(pair[0], first_half, pair[1]);
+    const __m512d zr_lo = _mm512_permutex2var_pd(pair[0], second_half, pair[1]);
+    const __m512d xy_hi = _mm512_permutex2var_pd(pair[2], first_half, pair[3]);
+    const __m512d zr_hi = _mm512_permutex2var_pd(pair[2], second_half, pair[3]);
+    const __m512d dx = _mm512_shuffle_f64x2(xy_lo, xy_hi, 0x44), dy = _mm512_shuffle_f64x2(xy_lo, xy_hi, 0xEE);
+    const __m512d dz = _mm512_shuffle_f64x2(zr_lo, zr_hi, 0x44), sum_r = _mm512_shuffle_f64x2(zr_lo, zr_hi, 0xEE);
+    const __m512d d2 = _mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy)), _mm512_mul_pd(dz, dz));
+    const __mmask8 touch = _mm512_cmp_pd_mask(d2, _mm512_mul_pd(sum_r, sum_r), _CMP_LT_OQ);
+    const unsigned kept = static_cast<unsigned>(__builtin_popcount(touch));
+    const __mmask8 first = static_cast<__mmask8>((1u << kept) - 1u);
+    _mm512_mask_storeu_pd(b.dx + count, first, _mm512_maskz_compress_pd(touch, dx));
+    _mm512_mask_storeu_pd(b.dy + count, first, _mm512_maskz_compress_pd(touch, dy));
+    _mm512_mask_storeu_pd(b.dz + count, first, _mm512_maskz_compress_pd(touch, dz));
+    _mm512_mask_storeu_pd(b.sum_r + count, first, _mm512_maskz_compress_pd(touch, sum_r));
+    const __m512i index = _mm512_add_epi32(_mm512_set1_epi32(static_cast<int>(k)), lane);
+    _mm512_mask_storeu_epi32(entry + count, first, _mm512_maskz_compress_epi32(touch, index));
+    const __mmask16 away = static_cast<__mmask16>(~touch & 0xFFu);
+    const __mmask16 first_away = static_cast<__mmask16>((1u << (8u - kept)) - 1u);
+    _mm512_mask_storeu_epi32(miss + missed, first_away, _mm512_maskz_compress_epi32(away, index));
+    count += kept;
+    missed += 8u - kept;
+  }
+  return touch_one_by_one(s, k, k1, b, entry, miss, count, missed);
+}
+#endif
+
+}  // namespace
+
+std::size_t touch_contacts(const TouchSources& s, std::size_t k0, std::size_t k1, ContactBatch& b,
+                           std::uint32_t* entry, std::uint32_t* miss, std::size_t& misses, Isa isa) {
+  misses = 0;
+#if defined(__x86_64__) && defined(__GNUC__)
+  static const bool avx512 = __builtin_cpu_supports("avx512f");
+  if (avx512 && isa == Isa::best) return touch_avx512(s, k0, k1, b, entry, miss, misses);
+#endif
+  (void)isa;
+  return touch_one_by_one(s, k0, k1, b, entry, miss, 0, misses);
+}
+
 void OwnerSums::take(const double* S, std::size_t i) {
   owner = i;
   std::copy_n(S + kSumsStride * i, 4, lo);
@@ -698,16 +820,18 @@ __attribute__((target("avx512f"))) bool kick_avx512(const KickParams& p, const K
 #endif
 
 DriftCheck drift_spheres(const DriftParams& p, std::size_t begin, std::size_t end, double* X, const double* V,
-                         const double* X_ref) {
+                         const double* X_ref, const double* R, double* XR) {
   DriftCheck out;
   for (std::size_t i = begin; i < end; ++i) {
     double d2 = 0;
     for (int c = 0; c < 3; ++c) {
       const double x = X[3 * i + c] + p.dt * V[3 * i + c];
       X[3 * i + c] = x;
+      if (XR) XR[4 * i + c] = x;
       const double d = x - X_ref[3 * i + c];
       d2 = c == 0 ? d * d : d2 + d * d;
     }
+    if (XR) XR[4 * i + 3] = R[i];
     out.past_half_skin = out.past_half_skin | (d2 > p.half_skin2);
     out.outside = out.outside | !inside_box(X + 3 * i, p.box);
   }
@@ -717,7 +841,15 @@ DriftCheck drift_spheres(const DriftParams& p, std::size_t begin, std::size_t en
 #ifdef GRANPACK_HAVE_AVX2_PATH
 // drift_spheres, eight spheres a pass on the triples in place.
 __attribute__((target("avx512f"))) DriftCheck drift_avx512(const DriftParams& p, std::size_t begin, std::size_t end,
-                                                          double* X, const double* V, const double* X_ref) {
+                                                          double* X, const double* V, const double* X_ref,
+                                                          const double* R, double* XR) {
+  // Rows (x y z R) of spheres 2p and 2p + 1 from the triple registers p·3/4 and the next:
+  // element indices into (register, next register), the R columns filled after.
+  const __m512i row_from[4] = {_mm512_setr_epi64(0, 1, 2, 0, 3, 4, 5, 0), _mm512_setr_epi64(6, 7, 8, 0, 9, 10, 11, 0),
+                               _mm512_setr_epi64(4, 5, 6, 0, 7, 8, 9, 0), _mm512_setr_epi64(2, 3, 4, 0, 5, 6, 7, 0)};
+  const int row_source[4] = {0, 0, 1, 2};
+  const __m512i radius_at[4] = {_mm512_setr_epi64(0, 0, 0, 0, 0, 0, 0, 1), _mm512_setr_epi64(0, 0, 0, 2, 0, 0, 0, 3),
+                                _mm512_setr_epi64(0, 0, 0, 4, 0, 0, 0, 5), _mm512_setr_epi64(0, 0, 0, 6, 0, 0, 0, 7)};
   const __m512d dt = _mm512_set1_pd(p.dt), zero = _mm512_setzero_pd(), half_skin2 = _mm512_set1_pd(p.half_skin2);
   const double lx = p.box[0], ly = p.box[1], lz = p.box[2];
   const __m512d upper[3] = {_mm512_setr_pd(lx, ly, lz, lx, ly, lz, lx, ly), _mm512_setr_pd(lz, lx, ly, lz, lx, ly, lz, lx),
@@ -725,13 +857,22 @@ __attribute__((target("avx512f"))) DriftCheck drift_avx512(const DriftParams& p,
   __mmask8 inside = 0xFF, past = 0;
   std::size_t i = begin;
   for (; i + 8 <= end; i += 8) {
-    __m512d d[3];
+    __m512d d[3], x[4];
     for (int c = 0; c < 3; ++c) {
       const std::size_t at = 3 * i + 8 * static_cast<std::size_t>(c);
-      const __m512d x = _mm512_add_pd(_mm512_loadu_pd(X + at), _mm512_mul_pd(dt, _mm512_loadu_pd(V + at)));
-      _mm512_storeu_pd(X + at, x);
-      d[c] = _mm512_sub_pd(x, _mm512_loadu_pd(X_ref + at));
-      inside &= _mm512_cmp_pd_mask(x, zero, _CMP_GE_OQ) & _mm512_cmp_pd_mask(x, upper[c], _CMP_LE_OQ);
+      x[c] = _mm512_add_pd(_mm512_loadu_pd(X + at), _mm512_mul_pd(dt, _mm512_loadu_pd(V + at)));
+      _mm512_storeu_pd(X + at, x[c]);
+      d[c] = _mm512_sub_pd(x[c], _mm512_loadu_pd(X_ref + at));
+      inside &= _mm512_cmp_pd_mask(x[c], zero, _CMP_GE_OQ) & _mm512_cmp_pd_mask(x[c], upper[c], _CMP_LE_OQ);
+    }
+    if (XR) {
+      x[3] = x[2];  // row pair 3 reads one register only
+      const __m512d radius = _mm512_loadu_pd(R + i);
+      for (int q = 0; q < 4; ++q) {
+        const __m512d rows = _mm512_permutex2var_pd(x[row_source[q]], row_from[q], x[row_source[q] + 1]);
+        _mm512_storeu_pd(XR + 4 * i + 8 * static_cast<std::size_t>(q),
+                         _mm512_mask_permutexvar_pd(rows, 0x88, radius_at[q], radius));
+      }
     }
     __m512d dc[3];
     triples_to_lanes(d, dc);
@@ -739,7 +880,7 @@ __attribute__((target("avx512f"))) DriftCheck drift_avx512(const DriftParams& p,
         _mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(dc[0], dc[0]), _mm512_mul_pd(dc[1], dc[1])), _mm512_mul_pd(dc[2], dc[2]));
     past |= _mm512_cmp_pd_mask(d2, half_skin2, _CMP_GT_OQ);
   }
-  DriftCheck out = drift_spheres(p, i, end, X, V, X_ref);
+  DriftCheck out = drift_spheres(p, i, end, X, V, X_ref, R, XR);
   out.past_half_skin = out.past_half_skin | (past != 0);
   out.outside = out.outside | (inside != 0xFF);
   return out;
@@ -765,13 +906,13 @@ bool kick_by_rolling(const KickParams& p, const KickState& s, std::size_t begin,
 }  // namespace
 
 DriftCheck drift(const DriftParams& p, std::size_t begin, std::size_t end, double* X, const double* V,
-                 const double* X_ref, Isa isa) {
+                 const double* X_ref, const double* R, double* XR, Isa isa) {
 #ifdef GRANPACK_HAVE_AVX2_PATH
   static const bool avx512 = __builtin_cpu_supports("avx512f");
-  if (avx512 && isa == Isa::best) return drift_avx512(p, begin, end, X, V, X_ref);
+  if (avx512 && isa == Isa::best) return drift_avx512(p, begin, end, X, V, X_ref, R, XR);
 #endif
   (void)isa;
-  return drift_spheres(p, begin, end, X, V, X_ref);
+  return drift_spheres(p, begin, end, X, V, X_ref, R, XR);
 }
 
 bool kick(const KickParams& p, const KickState& s, std::size_t begin, std::size_t end, Isa isa) {

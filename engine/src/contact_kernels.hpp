@@ -51,6 +51,29 @@ struct LaneSources {
 void load_contact_lanes(const LaneSources& s, const std::uint32_t* entry, std::size_t count, bool tangential,
                         bool restitution, ContactBatch& b);
 
+// Which path a kernel takes (for tests): `best` is the best the CPU runs. The touch test, the
+// kick and the drift have an AVX-512 path and a plain one (`avx2` takes the plain one there);
+// the cohesion scatter has all three.
+enum class Isa { best, avx2, portable };
+
+// What the touch test reads (XR: per sphere x y z R, 32-byte rows), and, from 5·10⁴ spheres
+// on (`prefetch`), what it asks the caches for ahead of the later passes: the partner's
+// row, v and 1/R (ω with `tangential`) and, on one thread (`S` given), both spheres' sums
+// records.
+struct TouchSources {
+  const double* XR;
+  const ContactEntry* C;
+  std::size_t entries = 0;  // size of C
+  bool prefetch = false, tangential = false;
+  const double *V = nullptr, *W = nullptr, *IR = nullptr, *S = nullptr;
+};
+// Which of contact entries [k0, k1) touch (|xi − xj|² < (Ri + Rj)², the squares summed as
+// (dx² + dy²) + dz²), in entry order: the touching ones' xi − xj and Ri + Rj into lanes
+// [0, count) of b and their indices into entry[0, count), the others' into miss[0, misses).
+// k1 − k0 ≤ kBatch. Returns count. Elementwise: the same lanes on every path.
+std::size_t touch_contacts(const TouchSources& s, std::size_t k0, std::size_t k1, ContactBatch& b,
+                           std::uint32_t* entry, std::uint32_t* miss, std::size_t& misses, Isa isa = Isa::best);
+
 // The sums of the sphere whose entries are being added (contact entries come grouped by
 // their owner i): held here between batches, written to its record when the owner changes
 // and by `put`. lo: force x y z, Σ|F_n|; hi: arms x y z, 0 (a record's two halves).
@@ -117,16 +140,13 @@ struct KickState {
   double *S, *V, *W;
   const double *cohesion, *R, *inv_m, *inv_i;
 };
-// Which path a kernel takes (for tests): `best` is the best the CPU runs. The kick and the
-// drift have an AVX-512 path and a plain one (`avx2` takes the plain one there); the
-// cohesion scatter has all three.
-enum class Isa { best, avx2, portable };
 
 bool kick(const KickParams& p, const KickState& s, std::size_t begin, std::size_t end, Isa isa = Isa::best);
 
 // The drift of spheres [begin, end): x += dt·v (3 doubles a sphere), and whether any moved
 // more than half the skin from X_ref (|x − x_ref|² > half_skin2: the lists need a rebuild)
-// or left the box [0, box[c]] (or has a non-finite position).
+// or left the box [0, box[c]] (or has a non-finite position). When XR is given, each
+// sphere's new x y z and its radius from R are also written as a row of XR (4 doubles).
 struct DriftParams {
   double dt = 0;
   double half_skin2 = 0;
@@ -137,7 +157,7 @@ struct DriftCheck {
   bool outside = false;
 };
 DriftCheck drift(const DriftParams& p, std::size_t begin, std::size_t end, double* X, const double* V,
-                 const double* X_ref, Isa isa = Isa::best);
+                 const double* X_ref, const double* R = nullptr, double* XR = nullptr, Isa isa = Isa::best);
 
 // Whether a position x y z lies in the box [0, box[c]]; NaN fails.
 inline bool inside_box(const double* x, const double* box) {

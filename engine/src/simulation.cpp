@@ -317,6 +317,7 @@ class SimulationImpl {
     x_ref = x;
     ++rebuilds;
     build_incidence();
+    pack_positions();
   }
 
   // What one contact gives its two spheres. Pair forces are computed independently (in
@@ -438,8 +439,8 @@ class SimulationImpl {
 
   // Software prefetch of partners' data, only where the state outgrows the caches (on a
   // 2000-sphere bed it costs ~10 %, at 1e5–1e6 spheres it saves 6–8 %).
-  static constexpr std::int64_t kPrefetchDistance = 16;  // contact entries
-  static constexpr std::int64_t kPrefetchFrom = 50000;   // spheres
+  // (the distance is the touch kernel's, contact_kernels.cpp)
+  static constexpr std::int64_t kPrefetchFrom = 50000;  // spheres
 
   // Raw pointers for the force loops: the compiler cannot prove that stores through them
   // leave the vectors' own pointers alone, and would reload those for every entry.
@@ -464,39 +465,19 @@ class SimulationImpl {
   // lose their history. Then only the touching ones are loaded. Returns the lane count.
   std::size_t load_contacts(const StateView& s, std::int64_t k0, std::int64_t k1, kernels::ContactBatch& b,
                             Lanes& lanes, PairForce* cleared) const {
-    const double *X = s.X, *V = s.V, *W = s.W, *R = s.R, *IR = s.IR, *M = s.M;
+    const double *V = s.V, *W = s.W, *R = s.R, *IR = s.IR, *M = s.M;
     ContactEntry* C = s.C;
-    lanes.count = lanes.misses = 0;
-    for (std::int64_t k = k0; k < k1; ++k) {
-      const ContactEntry& e = C[k];
-      const std::size_t i = e.i, j = e.j;
-      // Partners are near in space but not always in memory: ask for a later entry's
-      // partner ahead (no hardware prefetcher follows an index).
-      if (s.prefetch && k + kPrefetchDistance < s.nc) {
-        const ContactEntry& ahead = C[k + kPrefetchDistance];
-        const std::size_t ip = ahead.i, jp = ahead.j;
-        __builtin_prefetch(X + 3 * jp);
-        __builtin_prefetch(V + 3 * jp);
-        __builtin_prefetch(R + jp);
-        __builtin_prefetch(IR + jp);
-        __builtin_prefetch(IR + ip);
-        if (tangential) __builtin_prefetch(W + 3 * jp);
-        if (!cleared) {  // the one-thread path adds into both spheres' sums next
-          __builtin_prefetch(s.S + kernels::kSumsStride * jp, 1);
-          __builtin_prefetch(s.S + kernels::kSumsStride * ip, 1);
-        }
-        __builtin_prefetch(C + k + 4 * kPrefetchDistance);
-      }
-      const double dx = X[3 * i] - X[3 * j], dy = X[3 * i + 1] - X[3 * j + 1], dz = X[3 * i + 2] - X[3 * j + 2];
-      const double sum_r = R[i] + R[j];
-      // Written to the next lane whether or not it is kept: a store is cheaper than a branch.
-      b.dx[lanes.count] = dx;
-      b.dy[lanes.count] = dy;
-      b.dz[lanes.count] = dz;
-      b.sum_r[lanes.count] = sum_r;
-      admit(dx * dx + dy * dy + dz * dz < sum_r * sum_r, cleared ? cleared + k : nullptr, static_cast<std::uint32_t>(k),
-            lanes);
-    }
+    if (cleared)
+      for (std::int64_t k = k0; k < k1; ++k) clear(cleared[k]);
+    kernels::TouchSources touch{packed_xr.data(), C, static_cast<std::size_t>(s.nc)};
+    touch.prefetch = s.prefetch;
+    touch.tangential = tangential;
+    touch.V = V;
+    touch.W = W;
+    touch.IR = IR;
+    touch.S = cleared ? nullptr : s.S;
+    lanes.count = kernels::touch_contacts(touch, static_cast<std::size_t>(k0), static_cast<std::size_t>(k1), b,
+                                          lanes.entry, lanes.miss, lanes.misses);
     forget_misses(lanes, C);
     // While the spheres fall most batches touch nowhere: no call then (it costs ~8 % of an
     // early-fall step otherwise).
@@ -645,20 +626,28 @@ class SimulationImpl {
     return finite;
   }
 
-  // LJ sums per sphere over the half list (kernels::scatter_cohesion), from positions and
-  // radii packed as x y z R for it.
-  void scatter_cohesion(const StateView& s) {
+  // Positions and radii packed as x y z R rows for the touch test and the cohesion kernel:
+  // a partner's row is one 32-byte load. The drift keeps them current; this is for the
+  // positions set otherwise (start, rebuild's reordering, restore).
+  void pack_positions() {
     const std::size_t n = x.size();
     packed_xr.resize(4 * n);
     double* XR = packed_xr.data();
+    const double* X = x.data()->data();
+    const double* R = r.data();
     for (std::size_t i = 0; i < n; ++i) {
-      XR[4 * i] = s.X[3 * i];
-      XR[4 * i + 1] = s.X[3 * i + 1];
-      XR[4 * i + 2] = s.X[3 * i + 2];
-      XR[4 * i + 3] = s.R[i];
+      XR[4 * i] = X[3 * i];
+      XR[4 * i + 1] = X[3 * i + 1];
+      XR[4 * i + 2] = X[3 * i + 2];
+      XR[4 * i + 3] = R[i];
     }
+  }
+
+  // LJ sums per sphere over the half list (kernels::scatter_cohesion), from the packed rows.
+  void scatter_cohesion(const StateView&) {
+    const std::size_t n = x.size();
     cohesion_sum.assign(4 * n, 0.0);
-    kernels::scatter_cohesion(cohesion_params(), XR, cohesion.start.data(), cohesion.partner.data(), n,
+    kernels::scatter_cohesion(cohesion_params(), packed_xr.data(), cohesion.start.data(), cohesion.partner.data(), n,
                               cohesion_sum.data());
   }
 
@@ -761,13 +750,16 @@ class SimulationImpl {
     double* X = x.data()->data();
     const double* V = v.data()->data();
     const double* XR = x_ref.data()->data();
+    // The drift also writes the packed x y z R rows the touch test and the cohesion read.
+    const double* Rad = r.data();
+    double* Rows = packed_xr.data();
     bool need_rebuild = false, outside = false;
     constexpr std::int64_t kBlock = 4096;
 #pragma omp parallel for num_threads(threads) if (threads > 1) schedule(static) \
     reduction(|| : need_rebuild, outside)
     for (std::int64_t b0 = 0; b0 < n; b0 += kBlock) {
       const kernels::DriftCheck c = kernels::drift(drift, static_cast<std::size_t>(b0),
-                                                   static_cast<std::size_t>(std::min(n, b0 + kBlock)), X, V, XR);
+                                                   static_cast<std::size_t>(std::min(n, b0 + kBlock)), X, V, XR, Rad, Rows);
       need_rebuild = need_rebuild || c.past_half_skin;
       outside = outside || c.outside;
     }
@@ -1021,6 +1013,7 @@ Simulation Simulation::from_checkpoint(const Scene& scene, const std::string& pa
   s.check_restored(path);
   s.setup_masses();
   s.build_incidence();
+  s.pack_positions();
   return Simulation(std::move(impl));
 }
 
