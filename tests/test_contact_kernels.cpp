@@ -1241,11 +1241,11 @@ TEST(DriftKernel, TheRebuildThresholdIsTheVec3SquaredNormToTheLastBit) {
     for (kernels::Isa isa : {kernels::Isa::best, kernels::Isa::portable}) {
       p.half_skin2 = d2;
       std::vector<double> x1(X);
-      EXPECT_FALSE(kernels::drift(p, 0, n, x1.data(), V.data(), XR.data(), nullptr, nullptr, isa).past_half_skin)
+      EXPECT_FALSE(kernels::drift(p, 0, n, x1.data(), V.data(), XR.data(), {}, isa).past_half_skin)
           << "trial " << trial;
       p.half_skin2 = std::nextafter(d2, 0.0);
       std::vector<double> x2(X);
-      EXPECT_TRUE(kernels::drift(p, 0, n, x2.data(), V.data(), XR.data(), nullptr, nullptr, isa).past_half_skin)
+      EXPECT_TRUE(kernels::drift(p, 0, n, x2.data(), V.data(), XR.data(), {}, isa).past_half_skin)
           << "trial " << trial;
     }
   }
@@ -1256,8 +1256,9 @@ TEST(DriftKernel, TheRebuildThresholdIsTheVec3SquaredNormToTheLastBit) {
 // The drift
 
 TEST(DriftKernel, EveryPathMovesTheSpheresAndFlagsRebuildsAndEscapesAsTheVec3Form) {
-  // Odd trials also ask for the packed x y z R rows, which must hold the new positions and
-  // the radii to the bit, and nothing outside the range.
+  // Odd trials also ask for the packed x y z R rows and the started sums records, which must
+  // hold the new positions and the radii, and the weights M·g and +0, to the bit, and
+  // nothing outside the range.
   std::mt19937_64 rng(61);
   std::uniform_real_distribution<double> unit(0.0, 1.0), u(-1.0, 1.0);
   kernels::DriftParams p;
@@ -1266,11 +1267,17 @@ TEST(DriftKernel, EveryPathMovesTheSpheresAndFlagsRebuildsAndEscapesAsTheVec3For
   p.box[0] = 80e-6;
   p.box[1] = 70e-6;
   p.box[2] = 100e-6;
+  p.gravity[0] = 0.0;
+  p.gravity[1] = 1.5;
+  p.gravity[2] = -9.81;
   int rebuilds = 0, escapes = 0, quiet = 0;
   for (int trial = 0; trial < 300; ++trial) {
     const std::size_t n = 1 + trial % 29, begin = trial % 5, total = begin + n;
-    std::vector<double> X(3 * total), V(3 * total), XR(3 * total), R(total);
-    for (std::size_t k = 0; k < total; ++k) R[k] = 1e-6 + 6e-6 * unit(rng);
+    std::vector<double> X(3 * total), V(3 * total), XR(3 * total), R(total), M(total);
+    for (std::size_t k = 0; k < total; ++k) {
+      R[k] = 1e-6 + 6e-6 * unit(rng);
+      M[k] = 2500.0 * 4.19 * R[k] * R[k] * R[k];
+    }
     for (std::size_t k = 0; k < total; ++k)
       for (int c = 0; c < 3; ++c) {
         XR[3 * k + c] = p.box[c] * (0.01 + 0.98 * unit(rng));
@@ -1297,10 +1304,11 @@ TEST(DriftKernel, EveryPathMovesTheSpheresAndFlagsRebuildsAndEscapesAsTheVec3For
     escapes += want_outside;
     quiet += !want_rebuild && !want_outside;
     for (kernels::Isa isa : {kernels::Isa::best, kernels::Isa::portable}) {
-      std::vector<double> got(X), rows(4 * total, -1.0);
+      std::vector<double> got(X), rows(4 * total, -1.0), sums(kernels::kSumsStride * total, -1.0);
       const bool packed = trial % 2 == 1;
-      const kernels::DriftCheck c = kernels::drift(p, begin, total, got.data(), V.data(), XR.data(), R.data(),
-                                                   packed ? rows.data() : nullptr, isa);
+      kernels::DriftOutputs also;
+      if (packed) also = {R.data(), rows.data(), M.data(), sums.data()};
+      const kernels::DriftCheck c = kernels::drift(p, begin, total, got.data(), V.data(), XR.data(), also, isa);
       const char* path = isa == kernels::Isa::best ? "best" : "portable";
       EXPECT_EQ(c.past_half_skin, want_rebuild) << path << ", trial " << trial;
       EXPECT_EQ(c.outside, want_outside) << path << ", trial " << trial;
@@ -1312,6 +1320,11 @@ TEST(DriftKernel, EveryPathMovesTheSpheresAndFlagsRebuildsAndEscapesAsTheVec3For
           const double expect = !moved ? -1.0 : (col < 3 ? want[3 * k + col] : R[k]);
           EXPECT_EQ(bits_of(rows[4 * k + col]), bits_of(expect))
               << path << ", trial " << trial << ", row " << k << " column " << col;
+        }
+        for (std::size_t col = 0; col < kernels::kSumsStride; ++col) {
+          const double expect = !moved ? -1.0 : (col < 3 ? M[k] * p.gravity[col] : 0.0);
+          EXPECT_EQ(bits_of(sums[kernels::kSumsStride * k + col]), bits_of(expect))
+              << path << ", trial " << trial << ", record " << k << " slot " << col;
         }
       }
     }

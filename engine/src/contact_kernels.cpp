@@ -820,9 +820,16 @@ __attribute__((target("avx512f"))) bool kick_avx512(const KickParams& p, const K
 #endif
 
 DriftCheck drift_spheres(const DriftParams& p, std::size_t begin, std::size_t end, double* X, const double* V,
-                         const double* X_ref, const double* R, double* XR) {
+                         const double* X_ref, const DriftOutputs& also) {
+  const double* R = also.R;
+  double* XR = also.XR;
   DriftCheck out;
   for (std::size_t i = begin; i < end; ++i) {
+    if (also.S) {
+      double* rec = also.S + kSumsStride * i;
+      for (int c = 0; c < 3; ++c) rec[kSumFx + c] = also.M[i] * p.gravity[c];
+      for (std::size_t c = 3; c < kSumsStride; ++c) rec[c] = 0.0;
+    }
     double d2 = 0;
     for (int c = 0; c < 3; ++c) {
       const double x = X[3 * i + c] + p.dt * V[3 * i + c];
@@ -842,7 +849,11 @@ DriftCheck drift_spheres(const DriftParams& p, std::size_t begin, std::size_t en
 // drift_spheres, eight spheres a pass on the triples in place.
 __attribute__((target("avx512f"))) DriftCheck drift_avx512(const DriftParams& p, std::size_t begin, std::size_t end,
                                                           double* X, const double* V, const double* X_ref,
-                                                          const double* R, double* XR) {
+                                                          const DriftOutputs& also) {
+  const double* R = also.R;
+  double* XR = also.XR;
+  static_assert(kSumsStride == 8 && kSumFx == 0, "a record is one register, the force first");
+  const __m512d weight_per_mass = _mm512_setr_pd(p.gravity[0], p.gravity[1], p.gravity[2], 0, 0, 0, 0, 0);
   // Rows (x y z R) of spheres 2p and 2p + 1 from the triple registers p·3/4 and the next:
   // element indices into (register, next register), the R columns filled after.
   const __m512i row_from[4] = {_mm512_setr_epi64(0, 1, 2, 0, 3, 4, 5, 0), _mm512_setr_epi64(6, 7, 8, 0, 9, 10, 11, 0),
@@ -865,6 +876,13 @@ __attribute__((target("avx512f"))) DriftCheck drift_avx512(const DriftParams& p,
       d[c] = _mm512_sub_pd(x[c], _mm512_loadu_pd(X_ref + at));
       inside &= _mm512_cmp_pd_mask(x[c], zero, _CMP_GE_OQ) & _mm512_cmp_pd_mask(x[c], upper[c], _CMP_LE_OQ);
     }
+    if (also.S) {  // m·g x y z, then zeros: m·(+0) is +0 (m > 0, as in the separate pass)
+      const __m512d mass = _mm512_loadu_pd(also.M + i);
+      for (int k = 0; k < 8; ++k)
+        _mm512_storeu_pd(also.S + kSumsStride * (i + static_cast<std::size_t>(k)),
+                         _mm512_mask_mul_pd(_mm512_setzero_pd(), 0x07,
+                                            _mm512_permutexvar_pd(_mm512_set1_epi64(k), mass), weight_per_mass));
+    }
     if (XR) {
       x[3] = x[2];  // row pair 3 reads one register only
       const __m512d radius = _mm512_loadu_pd(R + i);
@@ -880,7 +898,7 @@ __attribute__((target("avx512f"))) DriftCheck drift_avx512(const DriftParams& p,
         _mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(dc[0], dc[0]), _mm512_mul_pd(dc[1], dc[1])), _mm512_mul_pd(dc[2], dc[2]));
     past |= _mm512_cmp_pd_mask(d2, half_skin2, _CMP_GT_OQ);
   }
-  DriftCheck out = drift_spheres(p, i, end, X, V, X_ref, R, XR);
+  DriftCheck out = drift_spheres(p, i, end, X, V, X_ref, also);
   out.past_half_skin = out.past_half_skin | (past != 0);
   out.outside = out.outside | (inside != 0xFF);
   return out;
@@ -906,13 +924,13 @@ bool kick_by_rolling(const KickParams& p, const KickState& s, std::size_t begin,
 }  // namespace
 
 DriftCheck drift(const DriftParams& p, std::size_t begin, std::size_t end, double* X, const double* V,
-                 const double* X_ref, const double* R, double* XR, Isa isa) {
+                 const double* X_ref, const DriftOutputs& also, Isa isa) {
 #ifdef GRANPACK_HAVE_AVX2_PATH
   static const bool avx512 = __builtin_cpu_supports("avx512f");
-  if (avx512 && isa == Isa::best) return drift_avx512(p, begin, end, X, V, X_ref, R, XR);
+  if (avx512 && isa == Isa::best) return drift_avx512(p, begin, end, X, V, X_ref, also);
 #endif
   (void)isa;
-  return drift_spheres(p, begin, end, X, V, X_ref, R, XR);
+  return drift_spheres(p, begin, end, X, V, X_ref, also);
 }
 
 bool kick(const KickParams& p, const KickState& s, std::size_t begin, std::size_t end, Isa isa) {

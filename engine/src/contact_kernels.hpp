@@ -145,19 +145,28 @@ bool kick(const KickParams& p, const KickState& s, std::size_t begin, std::size_
 
 // The drift of spheres [begin, end): x += dt·v (3 doubles a sphere), and whether any moved
 // more than half the skin from X_ref (|x − x_ref|² > half_skin2: the lists need a rebuild)
-// or left the box [0, box[c]] (or has a non-finite position). When XR is given, each
-// sphere's new x y z and its radius from R are also written as a row of XR (4 doubles).
+// or left the box [0, box[c]] (or has a non-finite position). Besides, when given (`also`):
+// each sphere's new x y z and its radius from R as a row of XR (4 doubles), and its sums
+// record in S started for the next forces at its weight M·gravity and zeros (the same
+// products as a separate pass; one pass over the spheres fewer).
 struct DriftParams {
   double dt = 0;
   double half_skin2 = 0;
   double box[3] = {0, 0, 0};
+  double gravity[3] = {0, 0, 0};  // only with `also.S`
+};
+struct DriftOutputs {
+  const double* R = nullptr;
+  double* XR = nullptr;
+  const double* M = nullptr;
+  double* S = nullptr;
 };
 struct DriftCheck {
   bool past_half_skin = false;
   bool outside = false;
 };
 DriftCheck drift(const DriftParams& p, std::size_t begin, std::size_t end, double* X, const double* V,
-                 const double* X_ref, const double* R = nullptr, double* XR = nullptr, Isa isa = Isa::best);
+                 const double* X_ref, const DriftOutputs& also = {}, Isa isa = Isa::best);
 
 // Whether a position x y z lies in the box [0, box[c]]; NaN fails.
 inline bool inside_box(const double* x, const double* box) {

@@ -163,6 +163,7 @@ class SimulationImpl {
   // the rolling resistance) and the arms Σ n̂×F_t, at t_n once the kick has run (the force
   // then includes the cohesion; the torque is −R·arms).
   BulkVector<double> sums;
+  bool sums_started = false;  // the drift has started this step's records
   BulkVector<std::uint32_t> id;
   Vec3List x_ref;
   BulkVector<ContactEntry> contacts;
@@ -573,16 +574,19 @@ class SimulationImpl {
     const std::int64_t batch = static_cast<std::int64_t>(kernels::kBatch);
     constexpr std::size_t kS = kernels::kSumsStride, kF = kernels::kSumFx, kN = kernels::kSumFn, kA = kernels::kSumAx;
     double* S = s.S;
-    // Each record starts at the weight and zeros.
-    const double gx = scene.gravity.x(), gy = scene.gravity.y(), gz = scene.gravity.z();
-    const double* Mass = m.data();
-    for (std::int64_t i = 0; i < s.n; ++i) {
-      double* rec = S + kS * i;
-      rec[kF] = Mass[i] * gx;
-      rec[kF + 1] = Mass[i] * gy;
-      rec[kF + 2] = Mass[i] * gz;
-      for (std::size_t c = 3; c < kS; ++c) rec[c] = 0.0;
+    // Each record starts at the weight and zeros (the drift's job, when one ran just before).
+    if (!sums_started) {
+      const double gx = scene.gravity.x(), gy = scene.gravity.y(), gz = scene.gravity.z();
+      const double* Mass = m.data();
+      for (std::int64_t i = 0; i < s.n; ++i) {
+        double* rec = S + kS * i;
+        rec[kF] = Mass[i] * gx;
+        rec[kF + 1] = Mass[i] * gy;
+        rec[kF + 2] = Mass[i] * gz;
+        for (std::size_t c = 3; c < kS; ++c) rec[c] = 0.0;
+      }
     }
+    sums_started = false;
     double worst = 0;
     std::int64_t touching_pairs = 0, touching_walls = 0;
     kernels::ContactBatch b;
@@ -750,16 +754,23 @@ class SimulationImpl {
     double* X = x.data()->data();
     const double* V = v.data()->data();
     const double* XR = x_ref.data()->data();
-    // The drift also writes the packed x y z R rows the touch test and the cohesion read.
-    const double* Rad = r.data();
-    double* Rows = packed_xr.data();
+    // The drift also writes the packed x y z R rows the touch test and the cohesion read,
+    // and on one thread starts the sums records (several threads gather whole records).
+    kernels::DriftOutputs also;
+    also.R = r.data();
+    also.XR = packed_xr.data();
+    if (threads == 1) {
+      also.M = m.data();
+      also.S = sums.data();
+      for (int c = 0; c < 3; ++c) drift.gravity[c] = scene.gravity[c];
+    }
     bool need_rebuild = false, outside = false;
     constexpr std::int64_t kBlock = 4096;
 #pragma omp parallel for num_threads(threads) if (threads > 1) schedule(static) \
     reduction(|| : need_rebuild, outside)
     for (std::int64_t b0 = 0; b0 < n; b0 += kBlock) {
       const kernels::DriftCheck c = kernels::drift(drift, static_cast<std::size_t>(b0),
-                                                   static_cast<std::size_t>(std::min(n, b0 + kBlock)), X, V, XR, Rad, Rows);
+                                                   static_cast<std::size_t>(std::min(n, b0 + kBlock)), X, V, XR, also);
       need_rebuild = need_rebuild || c.past_half_skin;
       outside = outside || c.outside;
     }
@@ -772,6 +783,7 @@ class SimulationImpl {
                             " s): sphere " + std::to_string(id[escaped]) +
                             (x[escaped].allFinite() ? " left the box" : " has a non-finite position"));
     }
+    sums_started = also.S != nullptr;
     if (need_rebuild) rebuild();
     const bool finite = compute_forces_and_kick(true, dt);
     check_forces();
