@@ -955,7 +955,7 @@ TEST(TouchKernel, EveryPathKeepsTheTouchingEntriesInOrderWithTheirLanes) {
   for (int trial = 0; trial < 120; ++trial) {
     const std::size_t pairs = 1 + (trial * 37) % kernels::kBatch;
     // Sphere 2q + 1 at the origin, sphere 2q displaced from it: xi − xj is the displacement exactly.
-    std::vector<double> XR(8 * pairs), V(6 * pairs, 0.0), W(6 * pairs, 0.0), IR(2 * pairs, 1e6),
+    std::vector<double> XR(8 * pairs), motion(kernels::kMotionStride * 2 * pairs, 0.0),
         S(kernels::kSumsStride * 2 * pairs, 0.0);
     std::vector<kernels::ContactEntry> C(pairs);
     for (std::size_t q = 0; q < pairs; ++q) {
@@ -996,10 +996,7 @@ TEST(TouchKernel, EveryPathKeepsTheTouchingEntriesInOrderWithTheirLanes) {
       for (kernels::Isa isa : {kernels::Isa::best, kernels::Isa::portable}) {
         kernels::TouchSources src{XR.data(), C.data(), C.size()};
         src.prefetch = prefetch;
-        src.tangential = true;
-        src.V = V.data();
-        src.W = W.data();
-        src.IR = IR.data();
+        src.motion = motion.data();
         src.S = S.data();
         auto b = std::make_unique<kernels::ContactBatch>();
         std::vector<std::uint32_t> entry(kernels::kBatch, 9999), miss(kernels::kBatch, 9999);
@@ -1029,6 +1026,68 @@ TEST(TouchKernel, EveryPathKeepsTheTouchingEntriesInOrderWithTheirLanes) {
   EXPECT_GT(touching, 500);
   EXPECT_GT(apart, 500);
   EXPECT_GT(at_contact, 100);
+}
+
+// ---------------------------------------------------------------------------------------
+// The lane loads
+
+// Entries in no particular order (as the touch test leaves them), lane counts of every
+// length up to a batch, each law variant: every path fills the lanes with the arithmetic
+// written out per lane on the spheres' own arrays (v, ω, R, m), to the bit.
+TEST(LaneLoads, EveryPathFillsTheLanesFromTheMotionRowsAsFromTheSpheresArrays) {
+  std::mt19937_64 rng(73);
+  std::uniform_real_distribution<double> unit(0.0, 1.0), u(-1.0, 1.0);
+  const std::size_t n = 300;
+  std::vector<double> V(3 * n), W(3 * n), R(n), IR(n), M(n), motion(kernels::kMotionStride * n);
+  for (std::size_t i = 0; i < n; ++i) {
+    R[i] = 1e-6 + 6e-6 * unit(rng);
+    IR[i] = 1.0 / R[i];
+    M[i] = 2500.0 * 4.19 * R[i] * R[i] * R[i];
+    for (int c = 0; c < 3; ++c) {
+      V[3 * i + c] = (i % 7 == 0) ? 0.0 : 1e-3 * u(rng);
+      W[3 * i + c] = (i % 11 == 0) ? -0.0 : 1e2 * u(rng);
+    }
+    kernels::write_motion_row(motion.data() + kernels::kMotionStride * i, V.data() + 3 * i, IR[i], R[i],
+                              W.data() + 3 * i, M[i]);
+  }
+  std::vector<kernels::ContactEntry> C(2 * kernels::kBatch);
+  for (kernels::ContactEntry& e : C) {
+    e.i = static_cast<std::uint32_t>(rng() % n);
+    e.j = static_cast<std::uint32_t>((e.i + 1 + rng() % (n - 1)) % n);
+    e.history = Vec3(1e-9 * u(rng), 1e-9 * u(rng), 1e-9 * u(rng));
+    e.sqrt_rbar = std::sqrt(R[e.i] * R[e.j] / (R[e.i] + R[e.j]));
+  }
+  for (int flags = 0; flags < 4; ++flags) {
+    const bool tangential = (flags & 1) != 0, restitution = (flags & 2) != 0;
+    for (std::size_t count = 1; count <= kernels::kBatch; count += 1 + count / 9) {
+      std::vector<std::uint32_t> entry(count);
+      for (std::uint32_t& k : entry) k = static_cast<std::uint32_t>(rng() % C.size());
+      for (kernels::Isa isa : {kernels::Isa::best, kernels::Isa::portable}) {
+        auto b = std::make_unique<kernels::ContactBatch>();
+        kernels::load_contact_lanes({motion.data(), C.data()}, entry.data(), count, tangential, restitution, *b, isa);
+        const char* path = isa == kernels::Isa::best ? "best" : "portable";
+        for (std::size_t q = 0; q < count; ++q) {
+          const kernels::ContactEntry& e = C[entry[q]];
+          const std::size_t i = e.i, j = e.j;
+          EXPECT_EQ(bits_of(b->inv_r_min[q]), bits_of(std::max(IR[i], IR[j]))) << path << ", lane " << q;
+          EXPECT_EQ(bits_of(b->sqrt_rbar[q]), bits_of(e.sqrt_rbar)) << path << ", lane " << q;
+          if (restitution) {
+            EXPECT_EQ(bits_of(b->mbar[q]), bits_of(M[i] * M[j] / (M[i] + M[j]))) << path;
+          }
+          const double* vd[3] = {b->vx, b->vy, b->vz};
+          const double* wd[3] = {b->wx, b->wy, b->wz};
+          const double* hd[3] = {b->hx, b->hy, b->hz};
+          for (int c = 0; c < 3; ++c) {
+            EXPECT_EQ(bits_of(vd[c][q]), bits_of(V[3 * i + c] - V[3 * j + c])) << path << ", lane " << q;
+            if (tangential) {
+              EXPECT_EQ(bits_of(wd[c][q]), bits_of(R[i] * W[3 * i + c] + R[j] * W[3 * j + c])) << path << ", lane " << q;
+              EXPECT_EQ(bits_of(hd[c][q]), bits_of(e.history[c])) << path << ", lane " << q;
+            }
+          }
+        }
+      }
+    }
+  }
 }
 
 // ---------------------------------------------------------------------------------------
@@ -1129,8 +1188,16 @@ TEST(KickKernel, EveryPathGivesTheSphereBySphereKickBitForBit) {
           IM[k] = spheres[k].inv_m;
           II[k] = spheres[k].inv_i;
         }
-        const kernels::KickState st{S.data(), V.data(), W.data(), cohesive ? C.data() : nullptr,
-                                    R.data(),  IM.data(), II.data()};
+        std::vector<double> IRad(total), Mass(total), motion(kernels::kMotionStride * total, -1.0);
+        for (std::size_t k = 0; k < total; ++k) {
+          IRad[k] = 1.0 / spheres[k].r;
+          Mass[k] = 1.0 / spheres[k].inv_m;
+        }
+        kernels::KickState st{S.data(), V.data(), W.data(), cohesive ? C.data() : nullptr,
+                              R.data(), IM.data(), II.data()};
+        st.motion = motion.data();
+        st.inv_r = IRad.data();
+        st.mass = Mass.data();
         EXPECT_TRUE(kernels::kick(p, st, begin, total, isa));
         const char* path = isa == kernels::Isa::best ? "best" : "portable";
         for (std::size_t k = begin; k < total; ++k) {
@@ -1145,7 +1212,15 @@ TEST(KickKernel, EveryPathGivesTheSphereBySphereKickBitForBit) {
           }
           EXPECT_EQ(bits_of(rec[kernels::kSumFn]), bits_of(spheres[k].fn)) << path << " ΣF_n (read only), sphere " << k;
           EXPECT_EQ(rec[kS - 1], 0.125) << path << " unused slot, sphere " << k;
+          // The motion row from the new v and ω.
+          double want_row[kernels::kMotionStride];
+          kernels::write_motion_row(want_row, want_v.data() + 3 * k, IRad[k], R[k], want_w.data() + 3 * k, Mass[k]);
+          for (std::size_t c = 0; c < kernels::kMotionStride; ++c)
+            EXPECT_EQ(bits_of(motion[kernels::kMotionStride * k + c]), bits_of(want_row[c]))
+                << path << " motion row, sphere " << k << ", slot " << c << ", flags " << flags;
         }
+        for (std::size_t k = 0; k < begin; ++k)  // outside the range: no row
+          EXPECT_EQ(motion[kernels::kMotionStride * k], -1.0) << path;
         for (std::size_t k = 0; k < begin; ++k)  // outside the range: untouched
           EXPECT_EQ(V[3 * k], spheres[k].v[0]) << path;
       }

@@ -85,29 +85,37 @@ template <bool Tangential, bool Restitution>
   b.fn[q] = fn;
 }
 
+// Lanes [first, count) from the entries' motion rows (A: sphere i's, O: sphere j's).
 template <bool Tangential, bool Restitution>
-[[gnu::always_inline]] inline void fill_contact_lanes(const LaneSources& s, const std::uint32_t* entry,
-                                                      std::size_t count, ContactBatch& b) {
-  const double *V = s.V, *W = s.W, *R = s.R, *IR = s.IR, *M = s.M;
+[[gnu::always_inline]] inline void fill_contact_lanes_from(const LaneSources& s, const std::uint32_t* entry,
+                                                           std::size_t first, std::size_t count, ContactBatch& b) {
+  const double* MR = s.motion;
 #pragma omp simd
-  for (std::size_t q = 0; q < count; ++q) {
+  for (std::size_t q = first; q < count; ++q) {
     const ContactEntry& e = s.C[entry[q]];
-    const std::size_t i = e.i, j = e.j;
-    b.inv_r_min[q] = std::max(IR[i], IR[j]);
+    const double* A = MR + kMotionStride * e.i;
+    const double* O = MR + kMotionStride * e.j;
+    b.inv_r_min[q] = std::max(A[kMotionInvR], O[kMotionInvR]);
     b.sqrt_rbar[q] = e.sqrt_rbar;
-    if constexpr (Restitution) b.mbar[q] = M[i] * M[j] / (M[i] + M[j]);
-    b.vx[q] = V[3 * i] - V[3 * j];
-    b.vy[q] = V[3 * i + 1] - V[3 * j + 1];
-    b.vz[q] = V[3 * i + 2] - V[3 * j + 2];
+    if constexpr (Restitution) b.mbar[q] = A[kMotionMass] * O[kMotionMass] / (A[kMotionMass] + O[kMotionMass]);
+    b.vx[q] = A[kMotionV] - O[kMotionV];
+    b.vy[q] = A[kMotionV + 1] - O[kMotionV + 1];
+    b.vz[q] = A[kMotionV + 2] - O[kMotionV + 2];
     if constexpr (Tangential) {
-      b.wx[q] = R[i] * W[3 * i] + R[j] * W[3 * j];
-      b.wy[q] = R[i] * W[3 * i + 1] + R[j] * W[3 * j + 1];
-      b.wz[q] = R[i] * W[3 * i + 2] + R[j] * W[3 * j + 2];
+      b.wx[q] = A[kMotionRW] + O[kMotionRW];
+      b.wy[q] = A[kMotionRW + 1] + O[kMotionRW + 1];
+      b.wz[q] = A[kMotionRW + 2] + O[kMotionRW + 2];
       b.hx[q] = e.history.x();
       b.hy[q] = e.history.y();
       b.hz[q] = e.history.z();
     }
   }
+}
+
+template <bool Tangential, bool Restitution>
+[[gnu::always_inline]] inline void fill_contact_lanes(const LaneSources& s, const std::uint32_t* entry,
+                                                      std::size_t count, ContactBatch& b) {
+  fill_contact_lanes_from<Tangential, Restitution>(s, entry, 0, count, b);
 }
 
 template <bool Tangential, bool Restitution>
@@ -427,8 +435,8 @@ void evaluate_contacts(const ContactLawParams& law, ContactBatch& b, std::size_t
 }
 
 GRANPACK_VECTOR_CLONES
-void load_contact_lanes(const LaneSources& s, const std::uint32_t* entry, std::size_t count, bool tangential,
-                        bool restitution, ContactBatch& b) {
+static void load_contact_lanes_plain(const LaneSources& s, const std::uint32_t* entry, std::size_t count,
+                                     bool tangential, bool restitution, ContactBatch& b) {
   if (restitution) {
     if (tangential) fill_contact_lanes<true, true>(s, entry, count, b);
     else fill_contact_lanes<false, true>(s, entry, count, b);
@@ -436,6 +444,104 @@ void load_contact_lanes(const LaneSources& s, const std::uint32_t* entry, std::s
     if (tangential) fill_contact_lanes<true, false>(s, entry, count, b);
     else fill_contact_lanes<false, false>(s, entry, count, b);
   }
+}
+
+#if defined(__x86_64__) && defined(__GNUC__)
+namespace {
+
+// Eight registers of eight doubles, rows into columns (element e of register k becomes
+// element k of register e): pairs unpacked, then 256- and 128-bit blocks exchanged.
+__attribute__((target("avx512f"), always_inline)) inline void transpose8x8(__m512d* r) {
+  __m512d a[8], b[8];
+  for (int k = 0; k < 4; ++k) {
+    a[2 * k] = _mm512_unpacklo_pd(r[2 * k], r[2 * k + 1]);      // e0 e2 e4 e6 of rows 2k, 2k+1
+    a[2 * k + 1] = _mm512_unpackhi_pd(r[2 * k], r[2 * k + 1]);  // e1 e3 e5 e7
+  }
+  for (int odd = 0; odd < 2; ++odd)
+    for (int h = 0; h < 2; ++h) {  // rows 0-3 (h = 0) or 4-7
+      b[4 * odd + 2 * h] = _mm512_shuffle_f64x2(a[4 * h + odd], a[4 * h + 2 + odd], 0x88);      // e0|e4 (e1|e5)
+      b[4 * odd + 2 * h + 1] = _mm512_shuffle_f64x2(a[4 * h + odd], a[4 * h + 2 + odd], 0xDD);  // e2|e6 (e3|e7)
+    }
+  for (int odd = 0; odd < 2; ++odd)
+    for (int pair = 0; pair < 2; ++pair) {  // (e0, e4) or (e2, e6), plus odd
+      r[odd + 2 * pair] = _mm512_shuffle_f64x2(b[4 * odd + pair], b[4 * odd + 2 + pair], 0x88);
+      r[odd + 2 * pair + 4] = _mm512_shuffle_f64x2(b[4 * odd + pair], b[4 * odd + 2 + pair], 0xDD);
+    }
+}
+
+// fill_contact_lanes eight lanes a pass: each entry's two motion rows loaded whole, combined
+// elementwise (vi − vj, max of 1/R, Ri ωi + Rj ωj) into one row, the eight rows transposed
+// into lanes; √R̄ and the histories gathered from the entries, M̄ in lanes. Same operations
+// per element as fill_contact_lanes_from, which takes the rest.
+template <bool Tangential, bool Restitution>
+__attribute__((target("avx512f"))) void fill_lanes_avx512(const LaneSources& s, const std::uint32_t* entry,
+                                                         std::size_t count, ContactBatch& b) {
+  static_assert(kMotionStride == 8 && kMotionV == 0 && kMotionInvR == 3 && kMotionRW == 4 && kMotionMass == 7,
+                "the masks assume this row");
+  static_assert(sizeof(ContactEntry) == 5 * sizeof(double) && offsetof(ContactEntry, history) == 8 &&
+                    offsetof(ContactEntry, sqrt_rbar) == 32,
+                "the gathers read an entry as five doubles: i j, history x y z, sqrt_rbar");
+  const double* MR = s.motion;
+  const double* words = reinterpret_cast<const double*>(s.C);
+  std::size_t q = 0;
+  for (; q + 8 <= count; q += 8) {
+    __m512d row[8];
+    alignas(64) double mass_i[8], mass_j[8];
+    for (int e = 0; e < 8; ++e) {
+      const ContactEntry& c = s.C[entry[q + static_cast<std::size_t>(e)]];
+      const double* A = MR + kMotionStride * c.i;
+      const double* O = MR + kMotionStride * c.j;
+      const __m512d a = _mm512_loadu_pd(A), o = _mm512_loadu_pd(O);
+      row[e] = _mm512_mask_max_pd(_mm512_mask_add_pd(_mm512_sub_pd(a, o), 0x70, a, o), 0x08, a, o);
+      if constexpr (Restitution) {
+        mass_i[e] = A[kMotionMass];
+        mass_j[e] = O[kMotionMass];
+      }
+    }
+    transpose8x8(row);
+    _mm512_storeu_pd(b.vx + q, row[0]);
+    _mm512_storeu_pd(b.vy + q, row[1]);
+    _mm512_storeu_pd(b.vz + q, row[2]);
+    _mm512_storeu_pd(b.inv_r_min + q, row[3]);
+    const __m512i k = _mm512_cvtepu32_epi64(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(entry + q)));
+    const __m512i at = _mm512_add_epi64(k, _mm512_slli_epi64(k, 2));  // 5 doubles an entry
+    _mm512_storeu_pd(b.sqrt_rbar + q, _mm512_i64gather_pd(_mm512_add_epi64(at, _mm512_set1_epi64(4)), words, 8));
+    if constexpr (Restitution) {
+      const __m512d mi = _mm512_load_pd(mass_i), mj = _mm512_load_pd(mass_j);
+      _mm512_storeu_pd(b.mbar + q, _mm512_div_pd(_mm512_mul_pd(mi, mj), _mm512_add_pd(mi, mj)));
+    }
+    if constexpr (Tangential) {
+      _mm512_storeu_pd(b.wx + q, row[4]);
+      _mm512_storeu_pd(b.wy + q, row[5]);
+      _mm512_storeu_pd(b.wz + q, row[6]);
+      _mm512_storeu_pd(b.hx + q, _mm512_i64gather_pd(_mm512_add_epi64(at, _mm512_set1_epi64(1)), words, 8));
+      _mm512_storeu_pd(b.hy + q, _mm512_i64gather_pd(_mm512_add_epi64(at, _mm512_set1_epi64(2)), words, 8));
+      _mm512_storeu_pd(b.hz + q, _mm512_i64gather_pd(_mm512_add_epi64(at, _mm512_set1_epi64(3)), words, 8));
+    }
+  }
+  fill_contact_lanes_from<Tangential, Restitution>(s, entry, q, count, b);
+}
+
+}  // namespace
+#endif
+
+void load_contact_lanes(const LaneSources& s, const std::uint32_t* entry, std::size_t count, bool tangential,
+                        bool restitution, ContactBatch& b, Isa isa) {
+#if defined(__x86_64__) && defined(__GNUC__)
+  static const bool avx512 = __builtin_cpu_supports("avx512f");
+  if (avx512 && isa == Isa::best) {
+    if (restitution) {
+      if (tangential) fill_lanes_avx512<true, true>(s, entry, count, b);
+      else fill_lanes_avx512<false, true>(s, entry, count, b);
+    } else {
+      if (tangential) fill_lanes_avx512<true, false>(s, entry, count, b);
+      else fill_lanes_avx512<false, false>(s, entry, count, b);
+    }
+    return;
+  }
+#endif
+  (void)isa;
+  load_contact_lanes_plain(s, entry, count, tangential, restitution, b);
 }
 
 namespace {
@@ -446,10 +552,7 @@ namespace {
   const ContactEntry& ahead = s.C[k];
   const std::size_t i = ahead.i, j = ahead.j;
   __builtin_prefetch(s.XR + 4 * j);
-  __builtin_prefetch(s.V + 3 * j);
-  __builtin_prefetch(s.IR + j);
-  __builtin_prefetch(s.IR + i);
-  if (s.tangential) __builtin_prefetch(s.W + 3 * j);
+  __builtin_prefetch(s.motion + kMotionStride * j);
   if (s.S) {  // the one-thread path adds into both spheres' sums next
     __builtin_prefetch(s.S + kSumsStride * j, 1);
     __builtin_prefetch(s.S + kSumsStride * i, 1);
@@ -697,6 +800,7 @@ template <bool Cohesive, bool Tangential, bool Rolling>
     W[3 * i] = wx;
     W[3 * i + 1] = wy;
     W[3 * i + 2] = wz;
+    if (s.motion) write_motion_row(s.motion + kMotionStride * i, V + 3 * i, s.inv_r[i], R[i], W + 3 * i, s.mass[i]);
     finite = finite & (std::fabs(wx) <= std::numeric_limits<double>::max()) &
              (std::fabs(wy) <= std::numeric_limits<double>::max()) &
              (std::fabs(wz) <= std::numeric_limits<double>::max());
@@ -718,6 +822,20 @@ __attribute__((target("avx512f"), always_inline)) inline void triples_to_lanes(c
   const __mmask8 from_third[3] = {0xC0, 0xE0, 0xE0};
   for (int c = 0; c < 3; ++c)
     lanes[c] = _mm512_mask_permutexvar_pd(_mm512_permutex2var_pd(t[0], first[c], t[1]), from_third[c], last[c], t[2]);
+}
+
+// Eight spheres' x y z triples (three registers) into rows x y z w, two spheres a register,
+// w from the eight lanes of `fourth`.
+__attribute__((target("avx512f"), always_inline)) inline void triples_to_rows(const __m512d* t, __m512d fourth,
+                                                                             __m512d* rows) {
+  // Elements of (register, next register) for spheres 2q and 2q + 1; their w columns after.
+  const __m512i row_from[4] = {_mm512_setr_epi64(0, 1, 2, 0, 3, 4, 5, 0), _mm512_setr_epi64(6, 7, 8, 0, 9, 10, 11, 0),
+                               _mm512_setr_epi64(4, 5, 6, 0, 7, 8, 9, 0), _mm512_setr_epi64(2, 3, 4, 0, 5, 6, 7, 0)};
+  const __m512i w_at[4] = {_mm512_setr_epi64(0, 0, 0, 0, 0, 0, 0, 1), _mm512_setr_epi64(0, 0, 0, 2, 0, 0, 0, 3),
+                           _mm512_setr_epi64(0, 0, 0, 4, 0, 0, 0, 5), _mm512_setr_epi64(0, 0, 0, 6, 0, 0, 0, 7)};
+  const __m512d first[4] = {t[0], t[0], t[1], t[2]}, next[4] = {t[1], t[1], t[2], t[2]};
+  for (int q = 0; q < 4; ++q)
+    rows[q] = _mm512_mask_permutexvar_pd(_mm512_permutex2var_pd(first[q], row_from[q], next[q]), 0x88, w_at[q], fourth);
 }
 
 // kick_spheres, eight spheres a pass: their x y z triples fill three registers as they lie in
@@ -813,6 +931,17 @@ __attribute__((target("avx512f"))) bool kick_avx512(const KickParams& p, const K
       _mm512_storeu_pd(W + 8 * c, w[c]);
       all_finite &= _mm512_cmp_pd_mask(_mm512_abs_pd(w[c]), largest, _CMP_LE_OQ);
     }
+    if (s.motion) {  // rows v x y z 1/R | R·ω x y z m: the two halves of each sphere's row
+      __m512d rw[3], v_rows[4], rw_rows[4];
+      for (int c = 0; c < 3; ++c) rw[c] = _mm512_mul_pd(_mm512_permutexvar_pd(spread[c], radius), w[c]);
+      triples_to_rows(v, _mm512_loadu_pd(s.inv_r + i), v_rows);
+      triples_to_rows(rw, _mm512_loadu_pd(s.mass + i), rw_rows);
+      double* M = s.motion + kMotionStride * i;
+      for (int q = 0; q < 4; ++q) {
+        _mm512_storeu_pd(M + kMotionStride * (2 * q), _mm512_shuffle_f64x2(v_rows[q], rw_rows[q], 0x44));
+        _mm512_storeu_pd(M + kMotionStride * (2 * q + 1), _mm512_shuffle_f64x2(v_rows[q], rw_rows[q], 0xEE));
+      }
+    }
   }
   const bool rest = kick_spheres<Cohesive, Tangential, Rolling>(p, s, i, end);
   return all_finite == 0xFF && rest;
@@ -854,13 +983,6 @@ __attribute__((target("avx512f"))) DriftCheck drift_avx512(const DriftParams& p,
   double* XR = also.XR;
   static_assert(kSumsStride == 8 && kSumFx == 0, "a record is one register, the force first");
   const __m512d weight_per_mass = _mm512_setr_pd(p.gravity[0], p.gravity[1], p.gravity[2], 0, 0, 0, 0, 0);
-  // Rows (x y z R) of spheres 2p and 2p + 1 from the triple registers p·3/4 and the next:
-  // element indices into (register, next register), the R columns filled after.
-  const __m512i row_from[4] = {_mm512_setr_epi64(0, 1, 2, 0, 3, 4, 5, 0), _mm512_setr_epi64(6, 7, 8, 0, 9, 10, 11, 0),
-                               _mm512_setr_epi64(4, 5, 6, 0, 7, 8, 9, 0), _mm512_setr_epi64(2, 3, 4, 0, 5, 6, 7, 0)};
-  const int row_source[4] = {0, 0, 1, 2};
-  const __m512i radius_at[4] = {_mm512_setr_epi64(0, 0, 0, 0, 0, 0, 0, 1), _mm512_setr_epi64(0, 0, 0, 2, 0, 0, 0, 3),
-                                _mm512_setr_epi64(0, 0, 0, 4, 0, 0, 0, 5), _mm512_setr_epi64(0, 0, 0, 6, 0, 0, 0, 7)};
   const __m512d dt = _mm512_set1_pd(p.dt), zero = _mm512_setzero_pd(), half_skin2 = _mm512_set1_pd(p.half_skin2);
   const double lx = p.box[0], ly = p.box[1], lz = p.box[2];
   const __m512d upper[3] = {_mm512_setr_pd(lx, ly, lz, lx, ly, lz, lx, ly), _mm512_setr_pd(lz, lx, ly, lz, lx, ly, lz, lx),
@@ -868,7 +990,7 @@ __attribute__((target("avx512f"))) DriftCheck drift_avx512(const DriftParams& p,
   __mmask8 inside = 0xFF, past = 0;
   std::size_t i = begin;
   for (; i + 8 <= end; i += 8) {
-    __m512d d[3], x[4];
+    __m512d d[3], x[3];
     for (int c = 0; c < 3; ++c) {
       const std::size_t at = 3 * i + 8 * static_cast<std::size_t>(c);
       x[c] = _mm512_add_pd(_mm512_loadu_pd(X + at), _mm512_mul_pd(dt, _mm512_loadu_pd(V + at)));
@@ -884,13 +1006,9 @@ __attribute__((target("avx512f"))) DriftCheck drift_avx512(const DriftParams& p,
                                             _mm512_permutexvar_pd(_mm512_set1_epi64(k), mass), weight_per_mass));
     }
     if (XR) {
-      x[3] = x[2];  // row pair 3 reads one register only
-      const __m512d radius = _mm512_loadu_pd(R + i);
-      for (int q = 0; q < 4; ++q) {
-        const __m512d rows = _mm512_permutex2var_pd(x[row_source[q]], row_from[q], x[row_source[q] + 1]);
-        _mm512_storeu_pd(XR + 4 * i + 8 * static_cast<std::size_t>(q),
-                         _mm512_mask_permutexvar_pd(rows, 0x88, radius_at[q], radius));
-      }
+      __m512d rows[4];
+      triples_to_rows(x, _mm512_loadu_pd(R + i), rows);
+      for (int q = 0; q < 4; ++q) _mm512_storeu_pd(XR + 4 * i + 8 * static_cast<std::size_t>(q), rows[q]);
     }
     __m512d dc[3];
     triples_to_lanes(d, dc);

@@ -39,33 +39,49 @@ struct ContactEntry {
   double sqrt_rbar;  // √(RiRj/(Ri+Rj)), fixed for the pair: saves a division and a sqrt per step
 };
 
-// The per-sphere arrays the lanes are filled from (V, W: 3 doubles a sphere).
+// Which path a kernel takes (for tests): `best` is the best the CPU runs. The touch test, the
+// lane loads, the kick and the drift have an AVX-512 path and a plain one (`avx2` takes the
+// plain one there); the cohesion scatter has all three.
+enum class Isa { best, avx2, portable };
+
+// Per sphere what a contact's lanes read of it, one 64-byte row (so a partner is one cache
+// line): v x y z, 1/R, R·ω x y z, m. The kick writes the rows as it updates v and ω
+// (`write_motion_row` where they are set otherwise).
+inline constexpr std::size_t kMotionStride = 8;
+enum MotionField : std::size_t { kMotionV = 0, kMotionInvR = 3, kMotionRW = 4, kMotionMass = 7 };
+inline void write_motion_row(double* row, const double* v, double inv_r, double r, const double* w, double m) {
+  for (int c = 0; c < 3; ++c) {
+    row[kMotionV + c] = v[c];
+    row[kMotionRW + c] = r * w[c];
+  }
+  row[kMotionInvR] = inv_r;
+  row[kMotionMass] = m;
+}
+
+// What the lanes are filled from: the motion rows and the entries.
 struct LaneSources {
-  const double *V, *W, *R, *IR, *M;
+  const double* motion;
   const ContactEntry* C;
 };
 
 // Fills lanes [0, count) of the batch, past the positions and ΣR the touch test wrote, for
-// contact entries entry[0, count): 1/min(Ri, Rj), √R̄, M̄ (restitution only), vi − vj, and
-// with the tangential law Ri ωi + Rj ωj and the history. Vectorised (gathers), elementwise.
+// contact entries entry[0, count): 1/min(Ri, Rj) (as max(1/Ri, 1/Rj)), √R̄, M̄ (restitution
+// only), vi − vj, and with the tangential law Ri ωi + Rj ωj and the history. Elementwise:
+// the same lanes on every path (AVX-512: the two rows of each entry loaded whole and the
+// eight lanes' rows transposed; elsewhere gathers).
 void load_contact_lanes(const LaneSources& s, const std::uint32_t* entry, std::size_t count, bool tangential,
-                        bool restitution, ContactBatch& b);
+                        bool restitution, ContactBatch& b, Isa isa = Isa::best);
 
-// Which path a kernel takes (for tests): `best` is the best the CPU runs. The touch test, the
-// kick and the drift have an AVX-512 path and a plain one (`avx2` takes the plain one there);
-// the cohesion scatter has all three.
-enum class Isa { best, avx2, portable };
 
 // What the touch test reads (XR: per sphere x y z R, 32-byte rows), and, from 5·10⁴ spheres
 // on (`prefetch`), what it asks the caches for ahead of the later passes: the partner's
-// row, v and 1/R (ω with `tangential`) and, on one thread (`S` given), both spheres' sums
-// records.
+// row and motion row and, on one thread (`S` given), both spheres' sums records.
 struct TouchSources {
   const double* XR;
   const ContactEntry* C;
   std::size_t entries = 0;  // size of C
-  bool prefetch = false, tangential = false;
-  const double *V = nullptr, *W = nullptr, *IR = nullptr, *S = nullptr;
+  bool prefetch = false;
+  const double *motion = nullptr, *S = nullptr;
 };
 // Which of contact entries [k0, k1) touch (|xi − xj|² < (Ri + Rj)², the squares summed as
 // (dx² + dy²) + dz²), in entry order: the touching ones' xi − xj and Ri + Rj into lanes
@@ -139,6 +155,9 @@ struct KickParams {
 struct KickState {
   double *S, *V, *W;
   const double *cohesion, *R, *inv_m, *inv_i;
+  // When given, each sphere's motion row is written from the new v and ω (with 1/R, m).
+  double* motion = nullptr;
+  const double *inv_r = nullptr, *mass = nullptr;
 };
 
 bool kick(const KickParams& p, const KickState& s, std::size_t begin, std::size_t end, Isa isa = Isa::best);

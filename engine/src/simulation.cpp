@@ -164,6 +164,9 @@ class SimulationImpl {
   // then includes the cohesion; the torque is −R·arms).
   BulkVector<double> sums;
   bool sums_started = false;  // the drift has started this step's records
+  // Per sphere the row a contact's lanes read (kernels::kMotionStride: v, 1/R, R·ω, m), kept
+  // by the kick.
+  BulkVector<double> motion;
   BulkVector<std::uint32_t> id;
   Vec3List x_ref;
   BulkVector<ContactEntry> contacts;
@@ -319,6 +322,7 @@ class SimulationImpl {
     ++rebuilds;
     build_incidence();
     pack_positions();
+    pack_motion();
   }
 
   // What one contact gives its two spheres. Pair forces are computed independently (in
@@ -466,16 +470,12 @@ class SimulationImpl {
   // lose their history. Then only the touching ones are loaded. Returns the lane count.
   std::size_t load_contacts(const StateView& s, std::int64_t k0, std::int64_t k1, kernels::ContactBatch& b,
                             Lanes& lanes, PairForce* cleared) const {
-    const double *V = s.V, *W = s.W, *R = s.R, *IR = s.IR, *M = s.M;
     ContactEntry* C = s.C;
     if (cleared)
       for (std::int64_t k = k0; k < k1; ++k) clear(cleared[k]);
     kernels::TouchSources touch{packed_xr.data(), C, static_cast<std::size_t>(s.nc)};
     touch.prefetch = s.prefetch;
-    touch.tangential = tangential;
-    touch.V = V;
-    touch.W = W;
-    touch.IR = IR;
+    touch.motion = motion.data();
     touch.S = cleared ? nullptr : s.S;
     lanes.count = kernels::touch_contacts(touch, static_cast<std::size_t>(k0), static_cast<std::size_t>(k1), b,
                                           lanes.entry, lanes.miss, lanes.misses);
@@ -483,7 +483,7 @@ class SimulationImpl {
     // While the spheres fall most batches touch nowhere: no call then (it costs ~8 % of an
     // early-fall step otherwise).
     if (lanes.count > 0) {
-      const kernels::LaneSources src{V, W, R, IR, M, C};
+      const kernels::LaneSources src{motion.data(), C};
       kernels::load_contact_lanes(src, lanes.entry, lanes.count, tangential, cc.constant_restitution, b);
     }
     return lanes.count;
@@ -550,8 +550,11 @@ class SimulationImpl {
     p.mu_r = cc.mu_r;
     p.tangential = tangential;
     p.rolling = rolling;
-    const kernels::KickState k{sums.data(), v.data()->data(), w.data()->data(),
-                               cohesive ? cohesion_sum.data() : nullptr, r.data(), inv_m.data(), inv_i.data()};
+    kernels::KickState k{sums.data(), v.data()->data(), w.data()->data(),
+                         cohesive ? cohesion_sum.data() : nullptr, r.data(), inv_m.data(), inv_i.data()};
+    k.motion = motion.data();
+    k.inv_r = inv_r.data();
+    k.mass = m.data();
     return kernels::kick(p, k, static_cast<std::size_t>(begin), static_cast<std::size_t>(end));
   }
 
@@ -628,6 +631,16 @@ class SimulationImpl {
     touching = static_cast<std::size_t>(touching_pairs);
     wall_touching = static_cast<std::size_t>(touching_walls);
     return finite;
+  }
+
+  // The motion rows from v and ω, where these are set other than by the kick (start,
+  // rebuild's reordering, restore).
+  void pack_motion() {
+    const std::size_t n = x.size();
+    motion.resize(kernels::kMotionStride * n);
+    for (std::size_t i = 0; i < n; ++i)
+      kernels::write_motion_row(motion.data() + kernels::kMotionStride * i, v[i].data(), inv_r[i], r[i], w[i].data(),
+                                m[i]);
   }
 
   // Positions and radii packed as x y z R rows for the touch test and the cohesion kernel:
@@ -1026,6 +1039,7 @@ Simulation Simulation::from_checkpoint(const Scene& scene, const std::string& pa
   s.setup_masses();
   s.build_incidence();
   s.pack_positions();
+  s.pack_motion();
   return Simulation(std::move(impl));
 }
 
