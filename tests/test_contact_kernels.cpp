@@ -954,7 +954,8 @@ TEST(TouchKernel, EveryPathKeepsTheTouchingEntriesInOrderWithTheirLanes) {
   int touching = 0, apart = 0, at_contact = 0;
   for (int trial = 0; trial < 120; ++trial) {
     const std::size_t pairs = 1 + (trial * 37) % kernels::kBatch;
-    // Sphere 2q + 1 at the origin, sphere 2q displaced from it: xi − xj is the displacement exactly.
+    // Sphere 2q displaced from sphere 2q + 1; for the cases at contact j sits at the origin, so
+    // that xi − xj is the displacement exactly, elsewhere anywhere in the box.
     std::vector<double> XR(8 * pairs), motion(kernels::kMotionStride * 2 * pairs, 0.0),
         S(kernels::kSumsStride * 2 * pairs, 0.0);
     std::vector<kernels::ContactEntry> C(pairs);
@@ -972,8 +973,8 @@ TEST(TouchKernel, EveryPathKeepsTheTouchingEntriesInOrderWithTheirLanes) {
       double* a = XR.data() + 8 * q;
       double* b = a + 4;
       for (int c = 0; c < 3; ++c) {
-        a[c] = d[c];
-        b[c] = 0.0;
+        b[c] = kind < 2 ? 0.0 : 1e-4 * unit(rng);
+        a[c] = b[c] + d[c];
       }
       a[3] = ri;
       b[3] = rj;
@@ -1087,6 +1088,84 @@ TEST(LaneLoads, EveryPathFillsTheLanesFromTheMotionRowsAsFromTheSpheresArrays) {
         }
       }
     }
+  }
+}
+
+// ---------------------------------------------------------------------------------------
+// The contact scatter
+
+// Lanes of ±0, subnormal, ordinary and huge values, entries grouped by owner with owners
+// carried across batches, each (rolling, tangential) variant: the records and histories
+// are those of adding each lane straight into both spheres' sums in lane order.
+TEST(ContactScatter, RecordsAreTheLaneByLaneSumsToTheBit) {
+  std::mt19937_64 rng(79);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  const double kinds[] = {0.0, -0.0, 4.9e-324, -2.2e-308, 1e-9, 1e300, -1e300};
+  auto value = [&] { return rng() % 3 == 0 ? kinds[rng() % 7] : 1e-9 * u(rng); };
+  constexpr std::size_t kS = kernels::kSumsStride;
+  const std::size_t n = 150;
+  for (int flags = 0; flags < 4; ++flags) {
+    const bool rolling = (flags & 1) != 0, tangential = (flags & 2) != 0;
+    // Entries grouped by owner, in owner order, with partners anywhere.
+    std::vector<kernels::ContactEntry> C;
+    for (std::uint32_t i = 0; i < n; ++i)
+      for (std::size_t k = rng() % 6; k > 0; --k) {
+        kernels::ContactEntry e{};
+        e.history = Vec3::Zero();
+        e.sqrt_rbar = 0.0;
+        e.i = i;
+        e.j = static_cast<std::uint32_t>((i + 1 + rng() % (n - 1)) % n);
+        C.push_back(e);
+      }
+    std::vector<double> start(kS * n);
+    for (double& x : start) x = value();
+    std::vector<double> got(start), want(start);
+    std::vector<kernels::ContactEntry> got_c(C), want_c(C);
+    kernels::OwnerSums owner;
+    owner.take(got.data(), C[0].i);
+    for (std::size_t k0 = 0; k0 < C.size(); k0 += kernels::kBatch) {
+      const std::size_t avail = std::min(kernels::kBatch, C.size() - k0);
+      const std::size_t count = avail - std::min(avail - 1, (k0 / kernels::kBatch) % 3);  // some entries miss
+      auto b = std::make_unique<kernels::ContactBatch>();
+      std::vector<std::uint32_t> lane_entry;
+      for (std::size_t q = 0; q < count; ++q) {
+        lane_entry.push_back(static_cast<std::uint32_t>(k0 + q));
+        b->fx[q] = value(), b->fy[q] = value(), b->fz[q] = value(), b->fn[q] = std::fabs(value());
+        b->ax[q] = value(), b->ay[q] = value(), b->az[q] = value();
+        b->hx[q] = value(), b->hy[q] = value(), b->hz[q] = value();
+        b->overlap_ratio[q] = std::fabs(1e-3 * u(rng));
+      }
+      double want_worst = 0;
+      for (std::size_t q = 0; q < count; ++q) {
+        kernels::ContactEntry& e = want_c[lane_entry[q]];
+        double* ri = want.data() + kS * e.i;
+        double* rj = want.data() + kS * e.j;
+        const double f[3] = {b->fx[q], b->fy[q], b->fz[q]}, a[3] = {b->ax[q], b->ay[q], b->az[q]};
+        for (int c = 0; c < 3; ++c) {
+          ri[kernels::kSumFx + c] += f[c];
+          rj[kernels::kSumFx + c] -= f[c];
+          if (tangential) {
+            ri[kernels::kSumAx + c] += a[c];
+            rj[kernels::kSumAx + c] += a[c];
+          }
+        }
+        if (rolling) {
+          ri[kernels::kSumFn] += b->fn[q];
+          rj[kernels::kSumFn] += b->fn[q];
+        }
+        if (tangential) e.history = Vec3(b->hx[q], b->hy[q], b->hz[q]);
+        want_worst = std::max(want_worst, b->overlap_ratio[q]);
+      }
+      const double worst = kernels::scatter_contact_lanes(*b, lane_entry.data(), count, got_c.data(), got.data(), owner,
+                                                          rolling, tangential);
+      EXPECT_EQ(worst, want_worst) << "flags " << flags << ", batch at " << k0;
+    }
+    owner.put(got.data());
+    for (std::size_t k = 0; k < kS * n; ++k)
+      EXPECT_EQ(bits_of(got[k]), bits_of(want[k])) << "flags " << flags << ", sphere " << k / kS << " slot " << k % kS;
+    for (std::size_t k = 0; k < C.size(); ++k)
+      for (int c = 0; c < 3; ++c)
+        EXPECT_EQ(bits_of(got_c[k].history[c]), bits_of(want_c[k].history[c])) << "flags " << flags << ", entry " << k;
   }
 }
 

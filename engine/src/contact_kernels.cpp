@@ -678,8 +678,9 @@ namespace {
 // Four doubles as one value: a record's half, one vector operation on every instruction set.
 typedef double Half __attribute__((vector_size(32)));
 
-// Always inlined, internal: no call passes a Half, so the AVX calling-convention note
-// (-Wpsabi) does not apply.
+// Always inlined, internal: no call passes a Half by value across an ABI boundary, so the
+// AVX calling-convention note (-Wpsabi) on the return does not apply; stores take it by
+// reference.
 #pragma GCC diagnostic push
 #pragma GCC diagnostic ignored "-Wpsabi"
 [[gnu::always_inline]] inline Half load_half(const double* p) {
@@ -687,13 +688,14 @@ typedef double Half __attribute__((vector_size(32)));
   __builtin_memcpy(&h, p, sizeof h);
   return h;
 }
-[[gnu::always_inline]] inline void store_half(double* p, Half h) { __builtin_memcpy(p, &h, sizeof h); }
+[[gnu::always_inline]] inline void store_half(double* p, const Half& h) { __builtin_memcpy(p, &h, sizeof h); }
 
 template <bool Rolling, bool Tangential>
 [[gnu::always_inline]] inline double scatter_lanes(const ContactBatch& b, const std::uint32_t* lane_entry,
                                                    std::size_t count, ContactEntry* C, double* S, OwnerSums& o) {
   static_assert(kSumFx == 0 && kSumFn == 3 && kSumAx == 4 && kSumsStride == 8, "the halves assume this record");
-  // j gets −F and +|F_n|: a + (−b) is a − b to the bit.
+  // j gets −F and +|F_n|: a + (−b) is a − b to the bit. A slot a lane does not add to gets
+  // −0, which leaves every value as it is (+0 + −0 is +0).
   const Half to_partner = {-1.0, -1.0, -1.0, 1.0};
   Half own_lo = load_half(o.lo), own_hi = load_half(o.hi);
   std::size_t owner = o.owner;
@@ -709,11 +711,11 @@ template <bool Rolling, bool Tangential>
       own_hi = load_half(S + kSumsStride * i + 4);
     }
     double* rj = S + kSumsStride * e.j;
-    const Half lo = {b.fx[q], b.fy[q], b.fz[q], Rolling ? b.fn[q] : 0.0};
+    const Half lo = {b.fx[q], b.fy[q], b.fz[q], Rolling ? b.fn[q] : -0.0};
     own_lo += lo;
     store_half(rj, load_half(rj) + lo * to_partner);
     if constexpr (Tangential) {
-      const Half hi = {b.ax[q], b.ay[q], b.az[q], 0.0};
+      const Half hi = {b.ax[q], b.ay[q], b.az[q], -0.0};
       own_hi += hi;
       store_half(rj + 4, load_half(rj + 4) + hi);
       double* h = e.history.data();

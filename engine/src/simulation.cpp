@@ -340,7 +340,7 @@ class SimulationImpl {
   // Per sphere, the contact entries it takes part in, in entry order: (entry << 1) | (sphere is j).
   BulkVector<std::uint32_t> contact_start, contact_of, wall_start;
   BulkVector<double> cohesion_sum;  // per sphere, the LJ force summed over its pairs: x y z 0
-  BulkVector<double> packed_xr;     // per sphere x y z R, for the cohesion kernel
+  BulkVector<double> packed_xr;     // per sphere x y z R (the drift writes it): touch test, cohesion
 
   // Only the gathering (several-thread) path needs the per-entry records and incidences.
   void build_incidence() {
@@ -561,9 +561,9 @@ class SimulationImpl {
   // Forces at t_n. Every sphere's sums run over the same terms in the same order on either
   // path, so the results do not depend on the thread count: gravity, then its contact
   // entries in entry order, then its wall entries, then its cohesion sum (the scatter's
-  // order, contact_kernels.hpp), added in the kick. The kick over h follows (`kick`: f and
-  // t are kept for the synchronised velocities). Returns false on a non-finite velocity or
-  // spin.
+  // order, contact_kernels.hpp), added in the kick. The kick over h follows (`kick`: the
+  // records keep the force and the arms for the synchronised velocities). Returns false on
+  // a non-finite velocity or spin.
   bool compute_forces_and_kick(bool advance, double h) {
     return thread_count() > 1 ? compute_forces_gathered(advance, h) : compute_forces_scattered(advance, h);
   }

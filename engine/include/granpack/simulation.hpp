@@ -99,7 +99,8 @@ class Simulation {
   Simulation& operator=(Simulation&&) noexcept;
 
   // Throws SimulationError on a blow-up; the state is then that of the failed step (its
-  // velocities may already be kicked), for diagnosis only.
+  // positions may already be drifted, its velocities kicked, and on one thread its force
+  // sums restarted for the next step), for diagnosis only.
   void step(std::int64_t n = 1);
 
   double time() const;
