@@ -956,11 +956,7 @@ DriftCheck drift_spheres(const DriftParams& p, std::size_t begin, std::size_t en
   double* XR = also.XR;
   DriftCheck out;
   for (std::size_t i = begin; i < end; ++i) {
-    if (also.S) {
-      double* rec = also.S + kSumsStride * i;
-      for (int c = 0; c < 3; ++c) rec[kSumFx + c] = also.M[i] * p.gravity[c];
-      for (std::size_t c = 3; c < kSumsStride; ++c) rec[c] = 0.0;
-    }
+    if (also.S) start_sums_record(also.S + kSumsStride * i, also.M[i], p.gravity);
     double d2 = 0;
     for (int c = 0; c < 3; ++c) {
       const double x = X[3 * i + c] + p.dt * V[3 * i + c];

@@ -139,6 +139,11 @@ void cohesion_terms(const CohesionParams& law, const double* xr, std::uint32_t i
 // sums are one cache line (force x y z, Σ|F_n|, the summed arms n̂×F_t x y z, unused).
 inline constexpr std::size_t kSumsStride = 8;
 enum SumsField : std::size_t { kSumFx = 0, kSumFn = 3, kSumAx = 4 };
+// A record as each step starts it: the weight m·g, then zeros.
+inline void start_sums_record(double* rec, double m, const double* gravity) {
+  for (int c = 0; c < 3; ++c) rec[kSumFx + c] = m * gravity[c];
+  for (std::size_t c = 3; c < kSumsStride; ++c) rec[c] = 0.0;
+}
 
 // The kick of spheres [begin, end) once their sums are in (leapfrog, over h): per sphere the
 // record of S (kSumsStride doubles; when `cohesion`, x y z 0 rows, is given its sum is added

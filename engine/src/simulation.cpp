@@ -578,17 +578,8 @@ class SimulationImpl {
     constexpr std::size_t kS = kernels::kSumsStride, kF = kernels::kSumFx, kN = kernels::kSumFn, kA = kernels::kSumAx;
     double* S = s.S;
     // Each record starts at the weight and zeros (the drift's job, when one ran just before).
-    if (!sums_started) {
-      const double gx = scene.gravity.x(), gy = scene.gravity.y(), gz = scene.gravity.z();
-      const double* Mass = m.data();
-      for (std::int64_t i = 0; i < s.n; ++i) {
-        double* rec = S + kS * i;
-        rec[kF] = Mass[i] * gx;
-        rec[kF + 1] = Mass[i] * gy;
-        rec[kF + 2] = Mass[i] * gz;
-        for (std::size_t c = 3; c < kS; ++c) rec[c] = 0.0;
-      }
-    }
+    if (!sums_started)
+      for (std::int64_t i = 0; i < s.n; ++i) kernels::start_sums_record(S + kS * i, m[i], scene.gravity.data());
     sums_started = false;
     double worst = 0;
     std::int64_t touching_pairs = 0, touching_walls = 0;
@@ -625,7 +616,7 @@ class SimulationImpl {
       }
       touching_walls += static_cast<std::int64_t>(count);
     }
-    if (cohesive) scatter_cohesion(s);
+    if (cohesive) scatter_cohesion();
     const bool finite = kick(0, s.n, h);
     max_overlap = worst;
     touching = static_cast<std::size_t>(touching_pairs);
@@ -661,7 +652,7 @@ class SimulationImpl {
   }
 
   // LJ sums per sphere over the half list (kernels::scatter_cohesion), from the packed rows.
-  void scatter_cohesion(const StateView&) {
+  void scatter_cohesion() {
     const std::size_t n = x.size();
     cohesion_sum.assign(4 * n, 0.0);
     kernels::scatter_cohesion(cohesion_params(), packed_xr.data(), cohesion.start.data(), cohesion.partner.data(), n,
@@ -690,7 +681,7 @@ class SimulationImpl {
       Lanes lanes;
       if (cohesive) {
 #pragma omp single nowait
-        scatter_cohesion(s);
+        scatter_cohesion();
       }
 #pragma omp for schedule(dynamic, 16) reduction(max : worst) reduction(+ : touching_pairs) nowait
       for (std::int64_t k0 = 0; k0 < s.nc; k0 += batch) {
