@@ -81,7 +81,8 @@ if(GRANPACK_BUILD_TESTS)
   # (sse2), for tests/: their bit-for-bit tests then also run, on a CPU with AVX-512, the code
   # that CPUs without it run. Defined here, where the kernel file's compile options apply.
   foreach(variant avx2 sse2)
-    add_library(granpack_kernels_${variant} STATIC ${CMAKE_CURRENT_SOURCE_DIR}/engine/src/contact_kernels.cpp)
+    add_library(granpack_kernels_${variant} STATIC ${CMAKE_CURRENT_SOURCE_DIR}/engine/src/contact_kernels.cpp
+                ${CMAKE_CURRENT_SOURCE_DIR}/engine/src/bulk_memory.cpp)
     target_include_directories(granpack_kernels_${variant} PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/engine/include)
     target_link_libraries(granpack_kernels_${variant} PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX)
   endforeach()

@@ -1267,18 +1267,23 @@ TEST(KickKernel, EveryPathGivesTheSphereBySphereKickBitForBit) {
           IM[k] = spheres[k].inv_m;
           II[k] = spheres[k].inv_i;
         }
-        std::vector<double> IRad(total), Mass(total), motion(kernels::kMotionStride * total, -1.0);
+        std::vector<double> IRad(total), Mass(total);
         for (std::size_t k = 0; k < total; ++k) {
           IRad[k] = 1.0 / spheres[k].r;
           Mass[k] = 1.0 / spheres[k].inv_m;
         }
+        // The motion rows on cache lines (as the engine's arrays), so that the streaming
+        // stores are taken where asked for; odd sizes stream them.
+        const bool stream = n % 2 == 1;
+        BulkVector<double> motion(kernels::kMotionStride * total, -1.0);
         kernels::KickState st{S.data(), V.data(), W.data(), cohesive ? C.data() : nullptr,
                               R.data(), IM.data(), II.data()};
         st.motion = motion.data();
         st.inv_r = IRad.data();
         st.mass = Mass.data();
+        st.stream = stream;
         EXPECT_TRUE(kernels::kick(p, st, begin, total, isa));
-        const char* path = isa == kernels::Isa::best ? "best" : "portable";
+        const char* path = isa == kernels::Isa::best ? (stream ? "best, streamed" : "best") : "portable";
         for (std::size_t k = begin; k < total; ++k) {
           const double* rec = S.data() + kS * k;
           for (int c = 0; c < 3; ++c) {
@@ -1458,12 +1463,15 @@ TEST(DriftKernel, EveryPathMovesTheSpheresAndFlagsRebuildsAndEscapesAsTheVec3For
     escapes += want_outside;
     quiet += !want_rebuild && !want_outside;
     for (kernels::Isa isa : {kernels::Isa::best, kernels::Isa::portable}) {
-      std::vector<double> got(X), rows(4 * total, -1.0), sums(kernels::kSumsStride * total, -1.0);
+      // Rows and records on cache lines (as the engine's arrays); every other packed trial
+      // streams them (taken where the range starts on a line: even `begin`).
+      std::vector<double> got(X);
+      BulkVector<double> rows(4 * total, -1.0), sums(kernels::kSumsStride * total, -1.0);
       const bool packed = trial % 2 == 1;
       kernels::DriftOutputs also;
-      if (packed) also = {R.data(), rows.data(), M.data(), sums.data()};
+      if (packed) also = {R.data(), rows.data(), M.data(), sums.data(), trial % 4 == 3};
       const kernels::DriftCheck c = kernels::drift(p, begin, total, got.data(), V.data(), XR.data(), also, isa);
-      const char* path = isa == kernels::Isa::best ? "best" : "portable";
+      const char* path = isa == kernels::Isa::best ? (also.stream ? "best, streamed" : "best") : "portable";
       EXPECT_EQ(c.past_half_skin, want_rebuild) << path << ", trial " << trial;
       EXPECT_EQ(c.outside, want_outside) << path << ", trial " << trial;
       for (std::size_t k = 0; k < 3 * total; ++k)

@@ -812,6 +812,15 @@ template <bool Cohesive, bool Tangential, bool Rolling>
 }
 
 #ifdef GRANPACK_HAVE_AVX2_PATH
+// A whole 64-byte line, past the caches when `stream` (p then 64-byte aligned).
+__attribute__((target("avx512f"), always_inline)) inline void store_line(double* p, __m512d v, bool stream) {
+  if (stream)
+    _mm512_stream_pd(p, v);
+  else
+    _mm512_storeu_pd(p, v);
+}
+inline bool line_aligned(const void* p) { return reinterpret_cast<std::uintptr_t>(p) % 64 == 0; }
+
 // Eight spheres' x y z triples as they lie in memory (three registers, sphere k's component c
 // at element 3k + c) taken apart into x, y and z lanes.
 __attribute__((target("avx512f"), always_inline)) inline void triples_to_lanes(const __m512d* t, __m512d* lanes) {
@@ -866,6 +875,7 @@ __attribute__((target("avx512f"))) bool kick_avx512(const KickParams& p, const K
   const __m512i fn_of_rows = _mm512_setr_epi64(3, 7, 11, 15, 0, 0, 0, 0);
   static_assert(kSumsStride == 8 && kSumFx == 0 && kSumFn == 3 && kSumAx == 4, "the shuffles assume this record");
   __mmask8 all_finite = 0xFF;
+  const bool stream = s.stream && s.motion && line_aligned(s.motion + kMotionStride * begin);
   std::size_t i = begin;
   for (; i + 8 <= end; i += 8) {
     double* S = s.S + kSumsStride * i;
@@ -940,11 +950,12 @@ __attribute__((target("avx512f"))) bool kick_avx512(const KickParams& p, const K
       triples_to_rows(rw, _mm512_loadu_pd(s.mass + i), rw_rows);
       double* M = s.motion + kMotionStride * i;
       for (int q = 0; q < 4; ++q) {
-        _mm512_storeu_pd(M + kMotionStride * (2 * q), _mm512_shuffle_f64x2(v_rows[q], rw_rows[q], 0x44));
-        _mm512_storeu_pd(M + kMotionStride * (2 * q + 1), _mm512_shuffle_f64x2(v_rows[q], rw_rows[q], 0xEE));
+        store_line(M + kMotionStride * (2 * q), _mm512_shuffle_f64x2(v_rows[q], rw_rows[q], 0x44), stream);
+        store_line(M + kMotionStride * (2 * q + 1), _mm512_shuffle_f64x2(v_rows[q], rw_rows[q], 0xEE), stream);
       }
     }
   }
+  if (stream) _mm_sfence();
   const bool rest = kick_spheres<Cohesive, Tangential, Rolling>(p, s, i, end);
   return all_finite == 0xFF && rest;
 }
@@ -986,6 +997,8 @@ __attribute__((target("avx512f"))) DriftCheck drift_avx512(const DriftParams& p,
   const __m512d upper[3] = {_mm512_setr_pd(lx, ly, lz, lx, ly, lz, lx, ly), _mm512_setr_pd(lz, lx, ly, lz, lx, ly, lz, lx),
                             _mm512_setr_pd(ly, lz, lx, ly, lz, lx, ly, lz)};
   __mmask8 inside = 0xFF, past = 0;
+  const bool stream = also.stream && (!also.S || line_aligned(also.S + kSumsStride * begin)) &&
+                      (!XR || line_aligned(XR + 4 * begin));
   std::size_t i = begin;
   for (; i + 8 <= end; i += 8) {
     __m512d d[3], x[3];
@@ -999,14 +1012,15 @@ __attribute__((target("avx512f"))) DriftCheck drift_avx512(const DriftParams& p,
     if (also.S) {  // m·g x y z, then zeros: m·(+0) is +0 (m > 0, as in the separate pass)
       const __m512d mass = _mm512_loadu_pd(also.M + i);
       for (int k = 0; k < 8; ++k)
-        _mm512_storeu_pd(also.S + kSumsStride * (i + static_cast<std::size_t>(k)),
-                         _mm512_mask_mul_pd(_mm512_setzero_pd(), 0x07,
-                                            _mm512_permutexvar_pd(_mm512_set1_epi64(k), mass), weight_per_mass));
+        store_line(also.S + kSumsStride * (i + static_cast<std::size_t>(k)),
+                   _mm512_mask_mul_pd(_mm512_setzero_pd(), 0x07, _mm512_permutexvar_pd(_mm512_set1_epi64(k), mass),
+                                      weight_per_mass),
+                   stream);
     }
     if (XR) {
       __m512d rows[4];
       triples_to_rows(x, _mm512_loadu_pd(R + i), rows);
-      for (int q = 0; q < 4; ++q) _mm512_storeu_pd(XR + 4 * i + 8 * static_cast<std::size_t>(q), rows[q]);
+      for (int q = 0; q < 4; ++q) store_line(XR + 4 * i + 8 * static_cast<std::size_t>(q), rows[q], stream);
     }
     __m512d dc[3];
     triples_to_lanes(d, dc);
@@ -1014,6 +1028,7 @@ __attribute__((target("avx512f"))) DriftCheck drift_avx512(const DriftParams& p,
         _mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(dc[0], dc[0]), _mm512_mul_pd(dc[1], dc[1])), _mm512_mul_pd(dc[2], dc[2]));
     past |= _mm512_cmp_pd_mask(d2, half_skin2, _CMP_GT_OQ);
   }
+  if (stream) _mm_sfence();
   DriftCheck out = drift_spheres(p, i, end, X, V, X_ref, also);
   out.past_half_skin = out.past_half_skin | (past != 0);
   out.outside = out.outside | (inside != 0xFF);

@@ -163,6 +163,9 @@ struct KickState {
   // When given, each sphere's motion row is written from the new v and ω (with 1/R, m).
   double* motion = nullptr;
   const double *inv_r = nullptr, *mass = nullptr;
+  // Write the motion rows past the caches (non-temporal): for states far larger than them,
+  // where a plain store first reads each line it overwrites.
+  bool stream = false;
 };
 
 bool kick(const KickParams& p, const KickState& s, std::size_t begin, std::size_t end, Isa isa = Isa::best);
@@ -184,6 +187,7 @@ struct DriftOutputs {
   double* XR = nullptr;
   const double* M = nullptr;
   double* S = nullptr;
+  bool stream = false;  // XR and S written past the caches, as KickState::stream
 };
 struct DriftCheck {
   bool past_half_skin = false;

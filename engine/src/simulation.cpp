@@ -7,6 +7,9 @@
 #include <limits>
 #include <sstream>
 #include <unordered_map>
+#if defined(__linux__)
+#include <unistd.h>
+#endif
 
 #include "granpack/contact_law.hpp"
 #include "granpack/errors.hpp"
@@ -29,6 +32,17 @@ struct WallEntry {
   std::uint32_t wall;  // 0: x=0, 1: x=lx, 2: y=0, 3: y=ly, 4: z=0, 5: z=lz
   Vec3 history;
 };
+
+// The last-level cache's size as the C library reports it (glibc reads it off the CPU);
+// 32 MB where it reports none.
+std::size_t last_level_cache_bytes() {
+  long bytes = 0;
+#if defined(_SC_LEVEL3_CACHE_SIZE) && defined(_SC_LEVEL2_CACHE_SIZE)
+  bytes = sysconf(_SC_LEVEL3_CACHE_SIZE);
+  if (bytes <= 0) bytes = sysconf(_SC_LEVEL2_CACHE_SIZE);
+#endif
+  return bytes > 0 ? static_cast<std::size_t>(bytes) : std::size_t{32} << 20;
+}
 
 double sphere_mass(double density, double r) { return density * (4.0 / 3.0) * kPi * r * r * r; }
 
@@ -447,6 +461,22 @@ class SimulationImpl {
   // (the distance is the touch kernel's, contact_kernels.cpp)
   static constexpr std::int64_t kPrefetchFrom = 50000;  // spheres
 
+  // Whether the arrays a step passes over outgrow the last-level cache: then the rows and
+  // records that the drift and the kick write whole (packed rows, started sums, motion rows)
+  // go past the caches, and a store no longer first reads the line it overwrites. Where the
+  // state fits, the next pass finds those lines in the cache and streaming them out costs
+  // (on a 480 MB L3: 8 % off the step at 1e6 spheres, ~750 MB; 1.2× dearer at 1e5 and 2×
+  // on 5000 spheres; bench/RESULTS.md).
+  bool state_outgrows_cache() const {
+    constexpr std::size_t kPerSphere = 4 * sizeof(Vec3) + 5 * sizeof(double) + sizeof(std::uint32_t) +
+                                       (kernels::kSumsStride + kernels::kMotionStride + 4) * sizeof(double);
+    const std::size_t bytes = x.size() * kPerSphere + contacts.size() * sizeof(ContactEntry) +
+                              walls.size() * sizeof(WallEntry) + cohesion.partner.size() * sizeof(std::uint32_t) +
+                              cohesion_sum.size() * sizeof(double);
+    static const std::size_t cache = last_level_cache_bytes();
+    return bytes > cache;
+  }
+
   // Raw pointers for the force loops: the compiler cannot prove that stores through them
   // leave the vectors' own pointers alone, and would reload those for every entry.
   struct StateView {
@@ -555,6 +585,7 @@ class SimulationImpl {
     k.motion = motion.data();
     k.inv_r = inv_r.data();
     k.mass = m.data();
+    k.stream = state_outgrows_cache();
     return kernels::kick(p, k, static_cast<std::size_t>(begin), static_cast<std::size_t>(end));
   }
 
@@ -763,6 +794,7 @@ class SimulationImpl {
     kernels::DriftOutputs also;
     also.R = r.data();
     also.XR = packed_xr.data();
+    also.stream = state_outgrows_cache();
     if (threads == 1) {
       also.M = m.data();
       also.S = sums.data();
