@@ -483,40 +483,57 @@ __attribute__((target("avx512f"))) void fill_lanes_avx512(const LaneSources& s, 
                 "the gathers read an entry as five doubles: i j, history x y z, sqrt_rbar");
   const double* MR = s.motion;
   const double* words = reinterpret_cast<const double*>(s.C);
+  // Lanes 2k, 2k+1 of the first source and of the second, alternating by pairs.
+  const __m512i even_pairs = _mm512_setr_epi64(0, 1, 8, 9, 4, 5, 12, 13);
+  const __m512i odd_pairs = _mm512_setr_epi64(2, 3, 10, 11, 6, 7, 14, 15);
+  // Elements 7 of two unpacked pairs of registers (o0 o1 from the first, o2 o3 from the second).
+  const __m512i last_of_pairs = _mm512_setr_epi64(6, 7, 14, 15, 6, 7, 14, 15);
   std::size_t q = 0;
   for (; q + 8 <= count; q += 8) {
-    __m512d row[8];
-    alignas(64) double mass_i[8], mass_j[8];
+    __m512d row[8], o[8];
     for (int e = 0; e < 8; ++e) {
       const ContactEntry& c = s.C[entry[q + static_cast<std::size_t>(e)]];
-      const double* A = MR + kMotionStride * c.i;
-      const double* O = MR + kMotionStride * c.j;
-      const __m512d a = _mm512_loadu_pd(A), o = _mm512_loadu_pd(O);
-      row[e] = _mm512_mask_max_pd(_mm512_mask_add_pd(_mm512_sub_pd(a, o), 0x70, a, o), 0x08, a, o);
-      if constexpr (Restitution) {
-        mass_i[e] = A[kMotionMass];
-        mass_j[e] = O[kMotionMass];
-      }
+      const __m512d a = _mm512_loadu_pd(MR + kMotionStride * c.i);
+      o[e] = _mm512_loadu_pd(MR + kMotionStride * c.j);
+      row[e] = _mm512_mask_max_pd(_mm512_mask_add_pd(_mm512_sub_pd(a, o[e]), 0x70, a, o[e]), 0x08, a, o[e]);
+      if constexpr (Restitution) row[e] = _mm512_mask_mov_pd(row[e], 0x80, a);  // m_i in the last column
     }
     transpose8x8(row);
     _mm512_storeu_pd(b.vx + q, row[0]);
     _mm512_storeu_pd(b.vy + q, row[1]);
     _mm512_storeu_pd(b.vz + q, row[2]);
     _mm512_storeu_pd(b.inv_r_min + q, row[3]);
-    const __m512i k = _mm512_cvtepu32_epi64(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(entry + q)));
-    const __m512i at = _mm512_add_epi64(k, _mm512_slli_epi64(k, 2));  // 5 doubles an entry
-    _mm512_storeu_pd(b.sqrt_rbar + q, _mm512_i64gather_pd(_mm512_add_epi64(at, _mm512_set1_epi64(4)), words, 8));
     if constexpr (Restitution) {
-      const __m512d mi = _mm512_load_pd(mass_i), mj = _mm512_load_pd(mass_j);
+      // m_j: the last element of the eight partner rows, by unpacking pairs of rows.
+      __m512d hi[4];
+      for (int e = 0; e < 4; ++e) hi[e] = _mm512_unpackhi_pd(o[2 * e], o[2 * e + 1]);
+      const __m512d mj = _mm512_shuffle_f64x2(_mm512_permutex2var_pd(hi[0], last_of_pairs, hi[1]),
+                                              _mm512_permutex2var_pd(hi[2], last_of_pairs, hi[3]), 0x44);
+      const __m512d mi = row[7];
       _mm512_storeu_pd(b.mbar + q, _mm512_div_pd(_mm512_mul_pd(mi, mj), _mm512_add_pd(mi, mj)));
     }
     if constexpr (Tangential) {
       _mm512_storeu_pd(b.wx + q, row[4]);
       _mm512_storeu_pd(b.wy + q, row[5]);
       _mm512_storeu_pd(b.wz + q, row[6]);
-      _mm512_storeu_pd(b.hx + q, _mm512_i64gather_pd(_mm512_add_epi64(at, _mm512_set1_epi64(1)), words, 8));
-      _mm512_storeu_pd(b.hy + q, _mm512_i64gather_pd(_mm512_add_epi64(at, _mm512_set1_epi64(2)), words, 8));
-      _mm512_storeu_pd(b.hz + q, _mm512_i64gather_pd(_mm512_add_epi64(at, _mm512_set1_epi64(3)), words, 8));
+      // History x y z and √R̄ of each entry, one 32-byte load, transposed as the cohesion
+      // scatter's rows: z_e holds entries e and e + 4.
+      __m256d tail[8];
+      for (int e = 0; e < 8; ++e) tail[e] = _mm256_loadu_pd(words + 5 * std::size_t{entry[q + static_cast<std::size_t>(e)]} + 1);
+      __m512d z[4];
+      for (int e = 0; e < 4; ++e) z[e] = _mm512_insertf64x4(_mm512_castpd256_pd512(tail[e]), tail[e + 4], 1);
+      const __m512d t0 = _mm512_unpacklo_pd(z[0], z[1]);  // hx0 hx1 hz0 hz1 | hx4 hx5 hz4 hz5
+      const __m512d t1 = _mm512_unpackhi_pd(z[0], z[1]);  // hy0 hy1 s0 s1 | hy4 hy5 s4 s5
+      const __m512d t2 = _mm512_unpacklo_pd(z[2], z[3]);
+      const __m512d t3 = _mm512_unpackhi_pd(z[2], z[3]);
+      _mm512_storeu_pd(b.hx + q, _mm512_permutex2var_pd(t0, even_pairs, t2));
+      _mm512_storeu_pd(b.hy + q, _mm512_permutex2var_pd(t1, even_pairs, t3));
+      _mm512_storeu_pd(b.hz + q, _mm512_permutex2var_pd(t0, odd_pairs, t2));
+      _mm512_storeu_pd(b.sqrt_rbar + q, _mm512_permutex2var_pd(t1, odd_pairs, t3));
+    } else {
+      const __m512i k = _mm512_cvtepu32_epi64(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(entry + q)));
+      const __m512i at = _mm512_add_epi64(k, _mm512_slli_epi64(k, 2));  // 5 doubles an entry
+      _mm512_storeu_pd(b.sqrt_rbar + q, _mm512_i64gather_pd(_mm512_add_epi64(at, _mm512_set1_epi64(4)), words, 8));
     }
   }
   fill_contact_lanes_from<Tangential, Restitution>(s, entry, q, count, b);
