@@ -10,7 +10,10 @@
 
 namespace granpack::kernels {
 
-inline constexpr std::size_t kBatch = 64;
+// Contact entries a batch (at most that many lanes). About half of them touch, and the lanes'
+// last, partial vector runs the plain epilogue: 128 entries measured 4–6 % faster per step
+// than 64, 256 no faster (bench/RESULTS.md).
+inline constexpr std::size_t kBatch = 128;
 
 // One lane per touching contact, sphere–sphere or sphere–wall. A wall is a sphere of
 // infinite radius and mass: d = gap · n̂_wall, Rj = 0, ωj = 0, M̄ = mi, √R̄ = √Ri.
