@@ -34,7 +34,10 @@ struct WallEntry {
 };
 
 // The last-level cache's size as the C library reports it (glibc reads it off the CPU);
-// 32 MB where it reports none.
+// 32 MB where it reports none. On the virtual machines measured glibc reports 10–15× the L3
+// that lscpu shows (480 MB on an Intel one, 320 MB for a 32 MiB AMD one); it is kept because
+// the threshold it gives is the measured one: streaming at 1e5 spheres (~70 MB) cost 1.2× on
+// the first and changed nothing on the second (bench/RESULTS.md).
 std::size_t last_level_cache_bytes() {
   long bytes = 0;
 #if defined(_SC_LEVEL3_CACHE_SIZE) && defined(_SC_LEVEL2_CACHE_SIZE)
@@ -465,8 +468,8 @@ class SimulationImpl {
   // records that the drift and the kick write whole (packed rows, started sums, motion rows)
   // go past the caches, and a store no longer first reads the line it overwrites. Where the
   // state fits, the next pass finds those lines in the cache and streaming them out costs
-  // (on a 480 MB L3: 8 % off the step at 1e6 spheres, ~750 MB; 1.2× dearer at 1e5 and 2×
-  // on 5000 spheres; bench/RESULTS.md).
+  // (on the Intel machine, 480 MB reported: 8 % off the step at 1e6 spheres, ~750 MB; 1.2×
+  // dearer at 1e5 and 2× on 5000 spheres; bench/RESULTS.md).
   bool state_outgrows_cache() const {
     constexpr std::size_t kPerSphere = 4 * sizeof(Vec3) + 5 * sizeof(double) + sizeof(std::uint32_t) +
                                        (kernels::kSumsStride + kernels::kMotionStride + 4) * sizeof(double);
