@@ -321,7 +321,7 @@ TEST_P(ContactKernelBitwise, MatchesScalarLawBitForBit) {
   law.history_dt = c.history_dt;
   law.tangential = c.tangential;
   Coverage cov;
-  // 1 lane: a tail only; 7: shorter than any vector body; 64 = kBatch: full vectors; 13 and
+  // 1 lane: a tail only; 7: shorter than any vector body; kBatch (128): full vectors; 13 and
   // 37: bodies with tails.
   std::uint64_t seed = 1;
   for (std::size_t count : {std::size_t{1}, std::size_t{7}, std::size_t{13}, std::size_t{37}, kBatch})
@@ -1273,7 +1273,8 @@ TEST(KickKernel, EveryPathGivesTheSphereBySphereKickBitForBit) {
           Mass[k] = 1.0 / spheres[k].inv_m;
         }
         // The motion rows on cache lines (as the engine's arrays), so that the streaming
-        // stores are taken where asked for; odd sizes stream them.
+        // stores are taken where asked for; odd sizes ask for them (of those, the sizes
+        // with a vector pass, 9 and 23, take them; 1 and 7 are tails only).
         const bool stream = n % 2 == 1;
         BulkVector<double> motion(kernels::kMotionStride * total, -1.0);
         kernels::KickState st{S.data(), V.data(), W.data(), cohesive ? C.data() : nullptr,

@@ -277,3 +277,47 @@ TEST(RunScene, CheckpointOfAnotherFormatOrNoneIsRefusedByName) {
   EXPECT_NE(message_of(path).find("not a granpack checkpoint"), std::string::npos) << message_of(path);
   std::filesystem::remove(path);
 }
+
+TEST(RunScene, StreamedStoresGiveTheSameBits) {
+  // Non-temporal stores change where the rows and records the drift and the kick write go,
+  // not what they hold: forced on, a run must be bitwise the run with them off, on one
+  // thread and on two. 18×18×16 spheres of 1 µm on a lattice squeezed by 0.5 % of a
+  // diameter, with random velocities and spins, so that every sphere touches its neighbours
+  // from the first step and the lane loads read the rows the kick wrote; 5184 spheres,
+  // more than one thread's block of the drift and the kick, so both threads stream.
+  Scene scene = small_scene();
+  scene.box = Box{38e-6, 38e-6, 34e-6};
+  scene.cohesion.epsilon = 5e-18;
+  Packing lattice;
+  std::uint64_t state = 12345;
+  auto uniform = [&state] {  // [-1, 1), the same sequence on every platform
+    state = state * 6364136223846793005ULL + 1442695040888963407ULL;
+    return static_cast<double>(state >> 11) / 4503599627370496.0 - 1.0;
+  };
+  const double r = 1e-6, spacing = 1.99e-6;
+  for (int i = 0; i < 18; ++i)
+    for (int j = 0; j < 18; ++j)
+      for (int k = 0; k < 16; ++k) {
+        lattice.position.emplace_back(r + i * spacing, r + j * spacing, r + k * spacing);
+        lattice.radius.push_back(r);
+        lattice.velocity.emplace_back(1e-3 * uniform(), 1e-3 * uniform(), 1e-3 * uniform());
+        lattice.spin.emplace_back(1e3 * uniform(), 1e3 * uniform(), 1e3 * uniform());
+      }
+  for (int threads : {1, 2}) {
+    SCOPED_TRACE("threads " + std::to_string(threads));
+    scene.threads = threads;
+    scene.streaming_stores = Scene::StreamingStores::never;
+    Simulation plain(scene, lattice);
+    scene.streaming_stores = Scene::StreamingStores::always;
+    Simulation streamed(scene, lattice);
+    plain.step(60);
+    streamed.step(60);
+    ASSERT_GT(plain.contact_count(), 10000u);  // the lanes ran on most neighbour pairs
+    const Packing a = plain.state(), b = streamed.state();
+    for (std::size_t i = 0; i < a.size(); ++i) {
+      ASSERT_EQ(a.position[i], b.position[i]) << i;
+      ASSERT_EQ(a.velocity[i], b.velocity[i]) << i;
+      ASSERT_EQ(a.spin[i], b.spin[i]) << i;
+    }
+  }
+}

@@ -471,8 +471,9 @@ __attribute__((target("avx512f"), always_inline)) inline void transpose8x8(__m51
 
 // fill_contact_lanes eight lanes a pass: each entry's two motion rows loaded whole, combined
 // elementwise (vi − vj, max of 1/R, Ri ωi + Rj ωj) into one row, the eight rows transposed
-// into lanes; √R̄ and the histories gathered from the entries, M̄ in lanes. Same operations
-// per element as fill_contact_lanes_from, which takes the rest.
+// into lanes; with the tangential law the histories and √R̄ from 32-byte loads of the entries
+// and a transpose (without it √R̄ gathered), the masses from the motion rows' slot 7. Same
+// operations per element as fill_contact_lanes_from, which takes the rest.
 template <bool Tangential, bool Restitution>
 __attribute__((target("avx512f"))) void fill_lanes_avx512(const LaneSources& s, const std::uint32_t* entry,
                                                          std::size_t count, ContactBatch& b) {
@@ -480,7 +481,7 @@ __attribute__((target("avx512f"))) void fill_lanes_avx512(const LaneSources& s, 
                 "the masks assume this row");
   static_assert(sizeof(ContactEntry) == 5 * sizeof(double) && offsetof(ContactEntry, history) == 8 &&
                     offsetof(ContactEntry, sqrt_rbar) == 32,
-                "the gathers read an entry as five doubles: i j, history x y z, sqrt_rbar");
+                "the loads read an entry as five doubles: i j, history x y z, sqrt_rbar");
   const double* MR = s.motion;
   const double* words = reinterpret_cast<const double*>(s.C);
   // Lanes 2k, 2k+1 of the first source and of the second, alternating by pairs.

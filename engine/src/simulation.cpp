@@ -33,12 +33,22 @@ struct WallEntry {
   Vec3 history;
 };
 
-// The last-level cache's size as the C library reports it (glibc reads it off the CPU);
-// 32 MB where it reports none. On the virtual machines measured glibc reports 10–15× the L3
-// that lscpu shows (480 MB on an Intel one, 320 MB for a 32 MiB AMD one); it is kept because
-// the threshold it gives is the measured one: streaming at 1e5 spheres (~70 MB) cost 1.2× on
-// the first and changed nothing on the second (bench/RESULTS.md).
+// The last-level cache's size: the largest cache the kernel lists for CPU 0 (sysfs, what
+// lscpu shows), else what the C library reports, else 32 MB. sysfs comes first because on
+// the virtual machines measured glibc's sysconf reports 10–15× the L3 (320 MB for a 32 MiB
+// one, 480 MB on another).
 std::size_t last_level_cache_bytes() {
+  std::size_t best = 0;
+  for (int index = 0; index < 8; ++index) {
+    std::ifstream in("/sys/devices/system/cpu/cpu0/cache/index" + std::to_string(index) + "/size");
+    std::size_t value = 0;
+    char unit = 0;
+    if (!(in >> value)) continue;
+    in >> unit;
+    const std::size_t scale = unit == 'K' ? std::size_t{1} << 10 : unit == 'M' ? std::size_t{1} << 20 : 1;
+    best = std::max(best, value * scale);
+  }
+  if (best > 0) return best;
   long bytes = 0;
 #if defined(_SC_LEVEL3_CACHE_SIZE) && defined(_SC_LEVEL2_CACHE_SIZE)
   bytes = sysconf(_SC_LEVEL3_CACHE_SIZE);
@@ -467,17 +477,21 @@ class SimulationImpl {
   // Whether the arrays a step passes over outgrow the last-level cache: then the rows and
   // records that the drift and the kick write whole (packed rows, started sums, motion rows)
   // go past the caches, and a store no longer first reads the line it overwrites. Where the
-  // state fits, the next pass finds those lines in the cache and streaming them out costs
-  // (on the Intel machine, 480 MB reported: 8 % off the step at 1e6 spheres, ~750 MB; 1.2×
-  // dearer at 1e5 and 2× on 5000 spheres; bench/RESULTS.md).
+  // state fits, the next pass finds those lines in the cache and streaming them out costs.
+  // Measured (bench/RESULTS.md): on an Intel machine 8 % off the step at 1e6 spheres
+  // (~750 MB), 1.2× dearer at 1e5 (~70 MB) and 2× on 5000 spheres; on an AMD one with a
+  // 32 MiB L3 10 % off at 1e6, ~5 % at 2.9e5 (~200 MB), nothing either way at 1e5. Hence
+  // four times the cache.
   bool state_outgrows_cache() const {
+    if (scene.streaming_stores != Scene::StreamingStores::automatic)
+      return scene.streaming_stores == Scene::StreamingStores::always;
     constexpr std::size_t kPerSphere = 4 * sizeof(Vec3) + 5 * sizeof(double) + sizeof(std::uint32_t) +
                                        (kernels::kSumsStride + kernels::kMotionStride + 4) * sizeof(double);
     const std::size_t bytes = x.size() * kPerSphere + contacts.size() * sizeof(ContactEntry) +
                               walls.size() * sizeof(WallEntry) + cohesion.partner.size() * sizeof(std::uint32_t) +
                               cohesion_sum.size() * sizeof(double);
     static const std::size_t cache = last_level_cache_bytes();
-    return bytes > cache;
+    return bytes > 4 * cache;
   }
 
   // Raw pointers for the force loops: the compiler cannot prove that stores through them
