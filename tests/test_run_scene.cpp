@@ -285,6 +285,11 @@ TEST(RunScene, StreamedStoresGiveTheSameBits) {
   // diameter, with random velocities and spins, so that every sphere touches its neighbours
   // from the first step and the lane loads read the rows the kick wrote; 5184 spheres,
   // more than one thread's block of the drift and the kick, so both threads stream.
+#if defined(__x86_64__) && defined(__GNUC__)
+  if (!__builtin_cpu_supports("avx512f")) GTEST_SKIP() << "only the AVX-512 drift and kick stream; this CPU has none";
+#else
+  GTEST_SKIP() << "only the x86-64 AVX-512 drift and kick stream";
+#endif
   Scene scene = small_scene();
   scene.box = Box{38e-6, 38e-6, 34e-6};
   scene.cohesion.epsilon = 5e-18;

@@ -472,8 +472,9 @@ __attribute__((target("avx512f"), always_inline)) inline void transpose8x8(__m51
 // fill_contact_lanes eight lanes a pass: each entry's two motion rows loaded whole, combined
 // elementwise (vi − vj, max of 1/R, Ri ωi + Rj ωj) into one row, the eight rows transposed
 // into lanes; with the tangential law the histories and √R̄ from 32-byte loads of the entries
-// and a transpose (without it √R̄ gathered), the masses from the motion rows' slot 7. Same
-// operations per element as fill_contact_lanes_from, which takes the rest.
+// and a transpose (without it √R̄ gathered); for the restitution law, which needs M̄, the
+// masses from the motion rows' slot 7. Same operations per element as
+// fill_contact_lanes_from, which takes the rest.
 template <bool Tangential, bool Restitution>
 __attribute__((target("avx512f"))) void fill_lanes_avx512(const LaneSources& s, const std::uint32_t* entry,
                                                          std::size_t count, ContactBatch& b) {

@@ -6,6 +6,7 @@
 #include <fstream>
 #include <limits>
 #include <sstream>
+#include <string>
 #include <unordered_map>
 #if defined(__linux__)
 #include <unistd.h>
@@ -33,14 +34,17 @@ struct WallEntry {
   Vec3 history;
 };
 
-// The last-level cache's size: the largest cache the kernel lists for CPU 0 (sysfs, what
-// lscpu shows), else what the C library reports, else 32 MB. sysfs comes first because on
-// the virtual machines measured glibc's sysconf reports 10–15× the L3 (320 MB for a 32 MiB
-// one, 480 MB on another).
+// The last-level cache's size: one instance of the largest level-3 (or higher) cache the
+// kernel lists for CPU 0 (sysfs; lscpu -C's ONE-SIZE), else what the C library reports (its
+// L3, else its L2), else 32 MiB. sysfs comes first because on the virtual machines measured
+// glibc's sysconf reports 10–15× the L3 (320 MB for a 32 MiB one, 480 MB on another).
 std::size_t last_level_cache_bytes() {
   std::size_t best = 0;
   for (int index = 0; index < 8; ++index) {
-    std::ifstream in("/sys/devices/system/cpu/cpu0/cache/index" + std::to_string(index) + "/size");
+    const std::string dir = "/sys/devices/system/cpu/cpu0/cache/index" + std::to_string(index);
+    int level = 0;
+    if (!(std::ifstream(dir + "/level") >> level) || level < 3) continue;
+    std::ifstream in(dir + "/size");
     std::size_t value = 0;
     char unit = 0;
     if (!(in >> value)) continue;

@@ -125,7 +125,8 @@ struct Scene {
   StreamingStores streaming_stores = StreamingStores::automatic;
   std::uint64_t seed = 1;
   Outputs outputs;
-  // Field by field; a scene equals parse_scene(to_json(scene)).
+  // Field by field; a scene equals parse_scene(to_json(scene)) where the two fields not in
+  // JSON (skip_unused_terms, streaming_stores) have their defaults.
   bool operator==(const Scene&) const = default;
 };
 
