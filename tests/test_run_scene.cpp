@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <random>
 #include <unistd.h>
 
 #include "granpack/errors.hpp"
@@ -294,11 +295,9 @@ TEST(RunScene, StreamedStoresGiveTheSameBits) {
   scene.box = Box{38e-6, 38e-6, 34e-6};
   scene.cohesion.epsilon = 5e-18;
   Packing lattice;
-  std::uint64_t state = 12345;
-  auto uniform = [&state] {  // [-1, 1), the same sequence on every platform
-    state = state * 6364136223846793005ULL + 1442695040888963407ULL;
-    return static_cast<double>(state >> 11) / 4503599627370496.0 - 1.0;
-  };
+  std::mt19937_64 rng(12345);
+  std::uniform_real_distribution<double> unit(-1.0, 1.0);
+  auto uniform = [&] { return unit(rng); };
   const double r = 1e-6, spacing = 1.99e-6;
   for (int i = 0; i < 18; ++i)
     for (int j = 0; j < 18; ++j)
