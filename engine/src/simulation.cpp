@@ -271,6 +271,9 @@ class SimulationImpl {
     return (static_cast<std::uint64_t>(a) << 32) | b;
   }
 
+  // Negation is exact, so an entry that keeps its orientation gets its history back bit for bit.
+  Vec3 seen_from_lower_id(const ContactEntry& e) const { return id[e.i] < id[e.j] ? e.history : Vec3(-e.history); }
+
   template <class Array>
   static void permute(Array& a, const std::vector<std::uint32_t>& order) {
     Array out(a.size());
@@ -286,11 +289,14 @@ class SimulationImpl {
   }
 
   void rebuild() {
-    // Histories survive the rebuild keyed by the spheres' permanent ids.
+    // Histories survive the rebuild keyed by the spheres' permanent ids, each as seen from
+    // the pair's lower id: an entry's history is i's displacement relative to j, and a pair
+    // of equal spheres is listed by its lower index, which the renumbering below can give
+    // to the other sphere (the entry then turns around, and its history with it).
     std::unordered_map<std::uint64_t, Vec3> kept;
     if (tangential) {
       for (const ContactEntry& e : contacts)
-        if (e.history.squaredNorm() > 0) kept.emplace(pair_key(id[e.i], id[e.j]), e.history);
+        if (e.history.squaredNorm() > 0) kept.emplace(pair_key(id[e.i], id[e.j]), seen_from_lower_id(e));
       for (const WallEntry& e : walls)
         if (e.history.squaredNorm() > 0) kept.emplace((static_cast<std::uint64_t>(e.wall + 1) << 40) | id[e.i], e.history);
     }
@@ -342,7 +348,7 @@ class SimulationImpl {
     if (!kept.empty()) {
       for (ContactEntry& e : contacts) {
         const auto it = kept.find(pair_key(id[e.i], id[e.j]));
-        if (it != kept.end()) e.history = it->second;
+        if (it != kept.end()) e.history = id[e.i] < id[e.j] ? it->second : Vec3(-it->second);
       }
       for (WallEntry& e : walls) {
         const auto it = kept.find((static_cast<std::uint64_t>(e.wall + 1) << 40) | id[e.i]);
