@@ -358,6 +358,7 @@ class SimulationImpl {
     x_ref = x;
     ++rebuilds;
     build_incidence();
+    stream_stores = state_outgrows_cache();
     pack_positions();
     pack_motion();
   }
@@ -492,17 +493,23 @@ class SimulationImpl {
   // (~750 MB), 1.2× dearer at 1e5 (~70 MB) and 2× on 5000 spheres; on an AMD one with a
   // 32 MiB L3 10 % off at 1e6, ~5 % at 2.9e5 (~200 MB), nothing either way at 1e5. Hence
   // four times the cache.
+  // Set where the lists are (re)built: the sizes change only there.
   bool state_outgrows_cache() const {
     if (scene.streaming_stores != Scene::StreamingStores::automatic)
       return scene.streaming_stores == Scene::StreamingStores::always;
     constexpr std::size_t kPerSphere = 4 * sizeof(Vec3) + 5 * sizeof(double) + sizeof(std::uint32_t) +
                                        (kernels::kSumsStride + kernels::kMotionStride + 4) * sizeof(double);
+    const std::size_t cohesion_sums = cohesive ? 4 * x.size() * sizeof(double) : 0;
+    // The per-entry records and incidences only several threads build.
+    const std::size_t gathering = (pair_force.size() + wall_force.size()) * sizeof(PairForce) +
+                                  (contact_start.size() + contact_of.size() + wall_start.size()) * sizeof(std::uint32_t);
     const std::size_t bytes = x.size() * kPerSphere + contacts.size() * sizeof(ContactEntry) +
                               walls.size() * sizeof(WallEntry) + cohesion.partner.size() * sizeof(std::uint32_t) +
-                              cohesion_sum.size() * sizeof(double);
+                              cohesion_sums + gathering;
     static const std::size_t cache = last_level_cache_bytes();
     return bytes > 4 * cache;
   }
+  bool stream_stores = false;  // state_outgrows_cache() as of the last list build
 
   // Raw pointers for the force loops: the compiler cannot prove that stores through them
   // leave the vectors' own pointers alone, and would reload those for every entry.
@@ -612,7 +619,7 @@ class SimulationImpl {
     k.motion = motion.data();
     k.inv_r = inv_r.data();
     k.mass = m.data();
-    k.stream = state_outgrows_cache();
+    k.stream = stream_stores;
     return kernels::kick(p, k, static_cast<std::size_t>(begin), static_cast<std::size_t>(end));
   }
 
@@ -821,7 +828,7 @@ class SimulationImpl {
     kernels::DriftOutputs also;
     also.R = r.data();
     also.XR = packed_xr.data();
-    also.stream = state_outgrows_cache();
+    also.stream = stream_stores;
     if (threads == 1) {
       also.M = m.data();
       also.S = sums.data();
@@ -1088,6 +1095,7 @@ Simulation Simulation::from_checkpoint(const Scene& scene, const std::string& pa
   s.check_restored(path);
   s.setup_masses();
   s.build_incidence();
+  s.stream_stores = s.state_outgrows_cache();
   s.pack_positions();
   s.pack_motion();
   return Simulation(std::move(impl));
