@@ -742,6 +742,40 @@ TEST(Reproducibility, OneCallOfManyStepsEqualsManyCallsOfOne) {
   }
 }
 
+// On one thread the force pass kicks and drifts each block of spheres once no entry left
+// names it; the entries whose spheres lie more than 8192 apart in index go first. A squeezed
+// lattice of 32×32×24 spheres of 0.99–1 µm (24 576, most touching their neighbours, random
+// velocities and spins, cohesion on) has such pairs across the cell order's seams, listed
+// by the larger sphere, which is as often the later one as the earlier: one step(40) on one
+// thread must give the bits of forty step(1) calls (kick and drift in passes of their own)
+// and of step(40) on two threads (the per-entry records gathered in entry order). A kick
+// that ran before a far entry added its term fails both.
+TEST(Reproducibility, KicksBehindTheForceFrontMatchSeparatePassesAndTwoThreads) {
+  const Box box{66e-6, 66e-6, 50e-6};
+  Packing lattice;
+  std::mt19937_64 rng(2024);
+  std::uniform_real_distribution<double> unit(-1.0, 1.0);
+  const double r = 1e-6, spacing = 1.985e-6;
+  for (int i = 0; i < 32; ++i)
+    for (int j = 0; j < 32; ++j)
+      for (int k = 0; k < 24; ++k) {
+        lattice.position.emplace_back(r + i * spacing, r + j * spacing, r + k * spacing);
+        lattice.radius.push_back(r * (0.995 + 0.005 * unit(rng)));
+        lattice.velocity.emplace_back(1e-3 * unit(rng), 1e-3 * unit(rng), 1e-3 * unit(rng));
+        lattice.spin.emplace_back(1e3 * unit(rng), 1e3 * unit(rng), 1e3 * unit(rng));
+      }
+  Scene scene = make_scene(box, Material{}, kGravity, lattice.size(), 5e-18);
+  Simulation fused(scene, lattice), separate(scene, lattice);
+  fused.step(40);
+  for (int k = 0; k < 40; ++k) separate.step(1);
+  scene.threads = 2;
+  Simulation gathered(scene, lattice);
+  gathered.step(40);
+  ASSERT_GT(fused.contact_count(), 40000u);  // the lattice stayed squeezed
+  EXPECT_EQ(state_bit_mismatches(fused, separate), 0) << "vectors that differ in some bit";
+  EXPECT_EQ(state_bit_mismatches(fused, gathered), 0) << "vectors that differ in some bit";
+}
+
 // Two equal spheres side by side along x, sliding past each other along y (gravity off,
 // μ = 1). A pair of equal spheres is listed by its lower index, and a rebuild renumbers the
 // spheres by cell (cells of 10.5 µm here): sphere 0 starts 4 nm above the cell boundary at

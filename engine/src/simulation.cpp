@@ -335,6 +335,7 @@ class SimulationImpl {
         for (std::uint32_t k = scratch.start[i]; k < scratch.start[i + 1]; ++k)
           contacts.push_back({i, scratch.partner[k], Vec3::Zero(), 0.0});
     }
+    far_entries = put_far_entries_first();
     walls.clear();
     const double len[3] = {scene.box.lx, scene.box.ly, scene.box.lz};
     for (std::uint32_t i = 0; i < x.size(); ++i) {
@@ -362,6 +363,29 @@ class SimulationImpl {
     pack_positions();
     pack_motion();
   }
+
+  // The one-thread force pass kicks (and, when another step follows, drifts) each block of
+  // spheres as soon as no entry left touches it, while its sums, motion rows and packed rows
+  // are still in the caches, instead of in passes of their own over the whole state. Owners
+  // run in order, so once the entries of owners below o are done, a sphere p is complete if
+  // every entry naming it has an owner below o: entries whose two spheres lie fewer than
+  // kKickLag apart in index are done for every p ≤ o − kKickLag. The rest (far apart across
+  // the cell order's seams: ~1 % of a 1e6-sphere bed's) go first in the list. Below kKickLag
+  // spheres no entry is far, and the list keeps the order it was built in.
+  static constexpr std::int64_t kKickLag = 8192;  // spheres
+  static constexpr std::int64_t kKickBlock = 512;  // spheres, a multiple of 8 (the kernels' lines)
+  std::size_t far_entries = 0;
+  static bool far_apart(const ContactEntry& e) {
+    const std::int64_t d = static_cast<std::int64_t>(e.i) - static_cast<std::int64_t>(e.j);
+    return d >= kKickLag || d <= -kKickLag;
+  }
+  std::size_t put_far_entries_first() {
+    if (static_cast<std::int64_t>(x.size()) <= kKickLag) return 0;
+    const auto near = std::stable_partition(contacts.begin(), contacts.end(), far_apart);
+    return static_cast<std::size_t>(near - contacts.begin());
+  }
+  bool drifted_ahead = false;     // the last step drifted this step's positions
+  kernels::DriftCheck ahead;      // what that drift found
 
   // What one contact gives its two spheres. Pair forces are computed independently (in
   // parallel) and then gathered per sphere in a fixed order, so the sums do not depend on
@@ -629,14 +653,16 @@ class SimulationImpl {
   // order, contact_kernels.hpp), added in the kick. The kick over h follows (`kick`: the
   // records keep the force and the arms for the synchronised velocities). Returns false on
   // a non-finite velocity or spin.
-  bool compute_forces_and_kick(bool advance, double h) {
-    return thread_count() > 1 ? compute_forces_gathered(advance, h) : compute_forces_scattered(advance, h);
+  // With `drift_next` (one thread only) the pass also drifts every sphere once it is kicked:
+  // the next step's drift, whose findings it keeps in `ahead`.
+  bool compute_forces_and_kick(bool advance, double h, const kernels::DriftParams* drift_next = nullptr) {
+    return thread_count() > 1 ? compute_forces_gathered(advance, h) : compute_forces_scattered(advance, h, drift_next);
   }
 
   // One thread: each contact's result goes straight onto its two spheres (Newton's third
   // law), and each cohesion pair is evaluated once. Pairs come grouped by their owner i, so
   // the owner's sums are kept in registers while its block runs.
-  bool compute_forces_scattered(bool advance, double h) {
+  bool compute_forces_scattered(bool advance, double h, const kernels::DriftParams* drift_next) {
     const StateView s = view();
     const kernels::ContactLawParams law = contact_law_params(advance);
     const std::int64_t batch = static_cast<std::int64_t>(kernels::kBatch);
@@ -646,43 +672,81 @@ class SimulationImpl {
     if (!sums_started)
       for (std::int64_t i = 0; i < s.n; ++i) kernels::start_sums_record(S + kS * i, m[i], scene.gravity.data());
     sums_started = false;
+    // First, as the kicks below add its sums.
+    if (cohesive) scatter_cohesion();
     double worst = 0;
     std::int64_t touching_pairs = 0, touching_walls = 0;
     kernels::ContactBatch b;
     Lanes lanes;
+    bool finite = true;
+    kernels::DriftCheck drifted;
+    const kernels::DriftOutputs also = drift_outputs(true);
+    std::int64_t kicked = 0, next_wall = 0;
+    // Spheres [kicked, end): their wall entries (in sphere order), the kick, the drift.
+    auto finish = [&](std::int64_t end) {
+      std::int64_t walls_end = next_wall;
+      while (walls_end < s.nw && static_cast<std::int64_t>(s.WE[walls_end].i) < end) ++walls_end;
+      for (std::int64_t k0 = next_wall; k0 < walls_end; k0 += batch) {
+        const std::size_t count = load_walls(s, k0, std::min(walls_end, k0 + batch), b, lanes, nullptr);
+        kernels::evaluate_contacts(law, b, count);
+        for (std::size_t q = 0; q < count; ++q) {
+          WallEntry& e = s.WE[lanes.entry[q]];
+          double* ri = S + kS * e.i;
+          ri[kF] += b.fx[q];
+          ri[kF + 1] += b.fy[q];
+          ri[kF + 2] += b.fz[q];
+          if (rolling) ri[kN] += b.fn[q];
+          if (tangential) {
+            ri[kA] += b.ax[q];
+            ri[kA + 1] += b.ay[q];
+            ri[kA + 2] += b.az[q];
+            keep_history(b, q, e.history);
+          }
+          worst = std::max(worst, b.overlap_ratio[q]);
+        }
+        touching_walls += static_cast<std::int64_t>(count);
+      }
+      next_wall = walls_end;
+      const bool ok = kick(kicked, end, h);
+      finite = finite && ok;
+      if (drift_next) {
+        const kernels::DriftCheck c =
+            kernels::drift(*drift_next, static_cast<std::size_t>(kicked), static_cast<std::size_t>(end),
+                           x.data()->data(), v.data()->data(), x_ref.data()->data(), also);
+        drifted.past_half_skin = drifted.past_half_skin || c.past_half_skin;
+        drifted.outside = drifted.outside || c.outside;
+      }
+      kicked = end;
+    };
     // Entries come grouped by owner i: the owner's sums stay in registers while its block
     // runs (same order of additions as sums in memory: no other entry touches them meanwhile).
     kernels::OwnerSums owner;
     if (s.nc > 0) owner.take(S, s.C[0].i);
+    const std::int64_t far = static_cast<std::int64_t>(far_entries);
     for (std::int64_t k0 = 0; k0 < s.nc; k0 += batch) {
-      const std::size_t count = load_contacts(s, k0, std::min(s.nc, k0 + batch), b, lanes, nullptr);
+      const std::int64_t k1 = std::min(s.nc, k0 + batch);
+      const std::size_t count = load_contacts(s, k0, k1, b, lanes, nullptr);
       kernels::evaluate_contacts(law, b, count);
       worst = std::max(worst, kernels::scatter_contact_lanes(b, lanes.entry, count, s.C, S, owner, rolling, tangential));
       touching_pairs += static_cast<std::int64_t>(count);
+      if (k1 < s.nc && k1 >= far) {
+        const std::int64_t next_owner = s.C[k1].i;
+        const std::int64_t ready = (next_owner - kKickLag) / kKickBlock * kKickBlock;
+        if (ready - kicked >= kKickBlock) {
+          // The owner in registers may be one of the finished spheres (an owner whose last
+          // entry ended the batch): its sums go to memory first, and the next owner's come in.
+          owner.put(S);
+          owner.take(S, static_cast<std::size_t>(next_owner));
+          finish(ready);
+        }
+      }
     }
     if (s.nc > 0) owner.put(S);
-    for (std::int64_t k0 = 0; k0 < s.nw; k0 += batch) {
-      const std::size_t count = load_walls(s, k0, std::min(s.nw, k0 + batch), b, lanes, nullptr);
-      kernels::evaluate_contacts(law, b, count);
-      for (std::size_t q = 0; q < count; ++q) {
-        WallEntry& e = s.WE[lanes.entry[q]];
-        double* ri = S + kS * e.i;
-        ri[kF] += b.fx[q];
-        ri[kF + 1] += b.fy[q];
-        ri[kF + 2] += b.fz[q];
-        if (rolling) ri[kN] += b.fn[q];
-        if (tangential) {
-          ri[kA] += b.ax[q];
-          ri[kA + 1] += b.ay[q];
-          ri[kA + 2] += b.az[q];
-          keep_history(b, q, e.history);
-        }
-        worst = std::max(worst, b.overlap_ratio[q]);
-      }
-      touching_walls += static_cast<std::int64_t>(count);
+    finish(s.n);
+    if (drift_next) {
+      ahead = drifted;
+      drifted_ahead = true;
     }
-    if (cohesive) scatter_cohesion();
-    const bool finite = kick(0, s.n, h);
     max_overlap = worst;
     touching = static_cast<std::size_t>(touching_pairs);
     wall_touching = static_cast<std::size_t>(touching_walls);
@@ -811,40 +875,57 @@ class SimulationImpl {
     }
   }
 
-  void step_once() {
-    const std::int64_t n = static_cast<std::int64_t>(x.size());
+  kernels::DriftParams drift_params() const {
     kernels::DriftParams drift;
     drift.dt = dt;
     drift.half_skin2 = 0.25 * scene.skin * scene.skin;
     drift.box[0] = scene.box.lx;
     drift.box[1] = scene.box.ly;
     drift.box[2] = scene.box.lz;
-    const int threads = thread_count();
-    double* X = x.data()->data();
-    const double* V = v.data()->data();
-    const double* XR = x_ref.data()->data();
-    // The drift also writes the packed x y z R rows the touch test and the cohesion read,
-    // and on one thread starts the sums records (several threads gather whole records).
+    for (int c = 0; c < 3; ++c) drift.gravity[c] = scene.gravity[c];
+    return drift;
+  }
+  // The drift also writes the packed x y z R rows the touch test and the cohesion read, and
+  // on one thread starts the sums records (several threads gather whole records).
+  kernels::DriftOutputs drift_outputs(bool start_sums) {
     kernels::DriftOutputs also;
     also.R = r.data();
     also.XR = packed_xr.data();
     also.stream = stream_stores;
-    if (threads == 1) {
+    if (start_sums) {
       also.M = m.data();
       also.S = sums.data();
-      for (int c = 0; c < 3; ++c) drift.gravity[c] = scene.gravity[c];
     }
-    bool need_rebuild = false, outside = false;
-    constexpr std::int64_t kBlock = 4096;
+    return also;
+  }
+
+  // One step; `another_follows` lets one thread drift for the next step in this step's pass.
+  void step_once(bool another_follows) {
+    const std::int64_t n = static_cast<std::int64_t>(x.size());
+    const kernels::DriftParams drift = drift_params();
+    const int threads = thread_count();
+    kernels::DriftCheck found = ahead;
+    if (drifted_ahead) {
+      drifted_ahead = false;
+    } else {
+      double* X = x.data()->data();
+      const double* V = v.data()->data();
+      const double* XR = x_ref.data()->data();
+      const kernels::DriftOutputs also = drift_outputs(threads == 1);
+      bool need_rebuild = false, outside = false;
+      constexpr std::int64_t kBlock = 4096;
 #pragma omp parallel for num_threads(threads) if (threads > 1) schedule(static) \
     reduction(|| : need_rebuild, outside)
-    for (std::int64_t b0 = 0; b0 < n; b0 += kBlock) {
-      const kernels::DriftCheck c = kernels::drift(drift, static_cast<std::size_t>(b0),
-                                                   static_cast<std::size_t>(std::min(n, b0 + kBlock)), X, V, XR, also);
-      need_rebuild = need_rebuild || c.past_half_skin;
-      outside = outside || c.outside;
+      for (std::int64_t b0 = 0; b0 < n; b0 += kBlock) {
+        const kernels::DriftCheck c = kernels::drift(
+            drift, static_cast<std::size_t>(b0), static_cast<std::size_t>(std::min(n, b0 + kBlock)), X, V, XR, also);
+        need_rebuild = need_rebuild || c.past_half_skin;
+        outside = outside || c.outside;
+      }
+      found.past_half_skin = need_rebuild;
+      found.outside = outside;
     }
-    if (outside) {
+    if (found.outside) {
       // The lowest index of a sphere outside the box (or non-finite): the kernel's test, so
       // the loop stops at one.
       std::int64_t escaped = 0;
@@ -853,9 +934,9 @@ class SimulationImpl {
                             " s): sphere " + std::to_string(id[escaped]) +
                             (x[escaped].allFinite() ? " left the box" : " has a non-finite position"));
     }
-    sums_started = also.S != nullptr;
-    if (need_rebuild) rebuild();
-    const bool finite = compute_forces_and_kick(true, dt);
+    sums_started = threads == 1;
+    if (found.past_half_skin) rebuild();
+    const bool finite = compute_forces_and_kick(true, dt, another_follows && threads == 1 ? &drift : nullptr);
     check_forces();
     ++steps;
     if (!finite) throw SimulationError("blow-up at step " + std::to_string(steps) + ": a non-finite velocity or spin");
@@ -916,7 +997,7 @@ Simulation::Simulation(Simulation&&) noexcept = default;
 Simulation& Simulation::operator=(Simulation&&) noexcept = default;
 
 void Simulation::step(std::int64_t n) {
-  for (std::int64_t k = 0; k < n; ++k) impl_->step_once();
+  for (std::int64_t k = 0; k < n; ++k) impl_->step_once(k + 1 < n);
 }
 
 double Simulation::time() const { return static_cast<double>(impl_->steps) * impl_->dt; }
@@ -1093,6 +1174,7 @@ Simulation Simulation::from_checkpoint(const Scene& scene, const std::string& pa
   rd.vec(s.cohesion.partner);
   rd.vec(s.walls);
   s.check_restored(path);
+  s.far_entries = s.put_far_entries_first();  // a no-op for a checkpoint this engine wrote
   s.setup_masses();
   s.build_incidence();
   s.stream_stores = s.state_outgrows_cache();
