@@ -370,7 +370,7 @@ class SimulationImpl {
   // run in order, so once the entries of owners below o are done, a sphere p is complete if
   // every entry naming it has an owner below o: entries whose two spheres lie fewer than
   // kKickLag apart in index are done for every p ≤ o − kKickLag. The rest (far apart across
-  // the cell order's seams: ~1 % of a 1e6-sphere bed's) go first in the list. Below kKickLag
+  // the cell order's seams: ~3 % of a 1e6-sphere bed's) go first in the list. Below kKickLag
   // spheres no entry is far, and the list keeps the order it was built in.
   static constexpr std::int64_t kKickLag = 8192;  // spheres
   static constexpr std::int64_t kKickBlock = 512;  // spheres, a multiple of 8 (the kernels' lines)
