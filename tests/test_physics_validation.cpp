@@ -742,14 +742,70 @@ TEST(Reproducibility, OneCallOfManyStepsEqualsManyCallsOfOne) {
   }
 }
 
+// Histories survive a rebuild keyed by permanent ids, a pair's and a wall contact's in their
+// own keys: sphere X (pressed on the x = 0 wall by gravity along −x, sliding along y) and
+// sphere A (resting on X, sliding faster) have ids 257 and 256 in one run, where a key of
+// the wall 0 contact of sphere 257 built as (wall + 1)·2^40 + id would equal the pair's
+// 256·2^32 + 257, and ids 1 and 0 in the other; 256 spheres resting on the wall far from
+// them fill the other ids. The cell order depends on positions only, so the two runs must
+// give the same bits for X's force at every step, across list rebuilds (a 20 nm skin).
+TEST(HardCases, WallAndPairHistoriesKeepApartWhateverTheIds) {
+  Material m = elastic_material(1e6);
+  m.friction = 1.0;
+  const double R = 5e-6;
+  const Box box{60e-6, 400e-6, 400e-6};
+  const Vec3 g{-9.81, 0.0, 0.0};
+  Vec3List filler_x;
+  for (int a = 0; a < 16; ++a)
+    for (int b = 0; b < 16; ++b) filler_x.emplace_back(R, 10e-6 + 20e-6 * a, 10e-6 + 20e-6 * b);
+  // Both contacts at about their static Hertz overlaps (δ = (F/k)^{2/3}: X carries 2 weights).
+  const double weight = sphere_mass(R) * 9.81, k_wall = hertz_stiffness(m, R), k_pair = hertz_stiffness(m, R / 2);
+  const double on_wall = std::pow(2 * weight / k_wall, 2.0 / 3.0), on_x = std::pow(weight / k_pair, 2.0 / 3.0);
+  const Vec3 x_pos(R - on_wall, 200e-6, 370e-6), a_pos(3 * R - on_wall - on_x, 200e-6, 370e-6);
+  const Vec3 x_vel(0, -0.002, 0), a_vel(0, 0.01, 0);
+  auto run = [&](bool pair_first, std::int64_t& rebuilds) {
+    Vec3List x, v;
+    std::vector<double> r;
+    if (pair_first) x = {a_pos, x_pos}, v = {a_vel, x_vel};
+    for (const Vec3& p : filler_x) x.push_back(p), v.push_back(Vec3::Zero());
+    if (!pair_first) x.push_back(a_pos), x.push_back(x_pos), v.push_back(a_vel), v.push_back(x_vel);
+    r.assign(x.size(), R);
+    const std::size_t sphere_x = pair_first ? 1 : 257;
+    Scene scene = make_scene(box, m, g, x.size());
+    scene.skin = 0.02e-6;
+    Simulation sim(scene, make_packing(x, r, v));
+    std::vector<Vec3> f;
+    for (int k = 0; k < 120; ++k) {
+      sim.step(1);
+      f.push_back(sim.force(sphere_x));
+    }
+    rebuilds = sim.neighbor_rebuilds();
+    return f;
+  };
+  std::int64_t rebuilds_high = 0, rebuilds_low = 0;
+  const std::vector<Vec3> high = run(false, rebuilds_high), low = run(true, rebuilds_low);
+  ASSERT_GE(rebuilds_high, 4) << "too few rebuilds: the test tests nothing";
+  ASSERT_EQ(rebuilds_high, rebuilds_low);
+  double largest = 0;
+  int differing = 0;
+  for (std::size_t k = 0; k < high.size(); ++k) {
+    largest = std::max(largest, std::abs(low[k].y()));
+    differing += high[k] == low[k] ? 0 : 1;
+  }
+  ASSERT_GT(largest, 0.0) << "no tangential force on X: the test tests nothing";
+  EXPECT_EQ(differing, 0) << "steps whose force on X differs between the two numberings (of " << high.size() << ")";
+}
+
 // On one thread the force pass kicks and drifts each block of spheres once no entry left
 // names it; the entries whose spheres lie more than 8192 apart in index go first. A squeezed
 // lattice of 32×32×24 spheres of 0.99–1 µm (24 576, most touching their neighbours, random
-// velocities and spins, cohesion on) has such pairs across the cell order's seams, listed
-// by the larger sphere, which is as often the later one as the earlier: one step(40) on one
-// thread must give the bits of forty step(1) calls (kick and drift in passes of their own)
-// and of step(40) on two threads (the per-entry records gathered in entry order). A kick
-// that ran before a far entry added its term fails both.
+// velocities and spins, cohesion on, a 10 nm skin so that the lists are rebuilt within the
+// run) has such pairs across the cell order's seams, listed by the larger sphere, which is
+// as often the later one as the earlier. One step(40) on one thread (here with the stores
+// streamed, which give the same bits) must give the bits of forty step(1) calls (each drift
+// in a pass of its own), of step(40) on two threads (the per-entry records gathered in entry
+// order, no kick inside the contact loop), and of 20 steps, a checkpoint and 20 more. A kick
+// that ran before a far entry added its term fails these.
 TEST(Reproducibility, KicksBehindTheForceFrontMatchSeparatePassesAndTwoThreads) {
   const Box box{66e-6, 66e-6, 50e-6};
   Packing lattice;
@@ -765,15 +821,27 @@ TEST(Reproducibility, KicksBehindTheForceFrontMatchSeparatePassesAndTwoThreads) 
         lattice.spin.emplace_back(1e3 * unit(rng), 1e3 * unit(rng), 1e3 * unit(rng));
       }
   Scene scene = make_scene(box, Material{}, kGravity, lattice.size(), 5e-18);
-  Simulation fused(scene, lattice), separate(scene, lattice);
+  scene.skin = 10e-9;
+  Scene streamed = scene;
+  streamed.streaming_stores = Scene::StreamingStores::always;
+  Simulation fused(streamed, lattice), separate(scene, lattice), first_half(scene, lattice);
   fused.step(40);
   for (int k = 0; k < 40; ++k) separate.step(1);
+  first_half.step(20);
+  const std::string path = (std::filesystem::temp_directory_path() /
+                            ("granpack_front_" + std::to_string(::getpid()) + ".checkpoint")).string();
+  first_half.write_checkpoint(path);
+  Simulation resumed = Simulation::from_checkpoint(scene, path);
+  std::filesystem::remove(path);
+  resumed.step(20);
   scene.threads = 2;
   Simulation gathered(scene, lattice);
   gathered.step(40);
   ASSERT_GT(fused.contact_count(), 40000u);  // the lattice stayed squeezed
+  ASSERT_GE(fused.neighbor_rebuilds(), 3) << "the run should cross list rebuilds (the first build counts)";
   EXPECT_EQ(state_bit_mismatches(fused, separate), 0) << "vectors that differ in some bit";
   EXPECT_EQ(state_bit_mismatches(fused, gathered), 0) << "vectors that differ in some bit";
+  EXPECT_EQ(state_bit_mismatches(fused, resumed), 0) << "vectors that differ in some bit";
 }
 
 // Two equal spheres side by side along x, sliding past each other along y (gravity off,

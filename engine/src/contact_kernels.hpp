@@ -93,9 +93,9 @@ struct TouchSources {
 std::size_t touch_contacts(const TouchSources& s, std::size_t k0, std::size_t k1, ContactBatch& b,
                            std::uint32_t* entry, std::uint32_t* miss, std::size_t& misses, Isa isa = Isa::best);
 
-// The sums of the sphere whose entries are being added (contact entries come grouped by
-// their owner i): held here between batches, written to its record when the owner changes
-// and by `put`. lo: force x y z, Σ|F_n|; hi: arms x y z, 0 (a record's two halves).
+// The sums of the sphere whose entries are being added (contact entries come in runs of one
+// owner i; an owner may have a run among the far entries and another later): held here
+// between batches, written to its record when the owner changes and by `put`. lo: force x y z, Σ|F_n|; hi: arms x y z, 0 (a record's two halves).
 struct OwnerSums {
   std::size_t owner = 0;
   double lo[4] = {0, 0, 0, 0}, hi[4] = {0, 0, 0, 0};

@@ -271,6 +271,10 @@ class SimulationImpl {
     return (static_cast<std::uint64_t>(a) << 32) | b;
   }
 
+  static std::uint64_t wall_key(std::uint32_t sphere, std::uint32_t wall) {
+    return (static_cast<std::uint64_t>(sphere) << 3) | wall;  // walls 0–5
+  }
+
   // Negation is exact, so an entry that keeps its orientation gets its history back bit for bit.
   Vec3 seen_from_lower_id(const ContactEntry& e) const { return id[e.i] < id[e.j] ? e.history : Vec3(-e.history); }
 
@@ -293,12 +297,13 @@ class SimulationImpl {
     // the pair's lower id: an entry's history is i's displacement relative to j, and a pair
     // of equal spheres is listed by its lower index, which the renumbering below can give
     // to the other sphere (the entry then turns around, and its history with it).
-    std::unordered_map<std::uint64_t, Vec3> kept;
+    // Wall contacts in a map of their own: no key of theirs can then be a pair's.
+    std::unordered_map<std::uint64_t, Vec3> kept, kept_walls;
     if (tangential) {
       for (const ContactEntry& e : contacts)
         if (e.history.squaredNorm() > 0) kept.emplace(pair_key(id[e.i], id[e.j]), seen_from_lower_id(e));
       for (const WallEntry& e : walls)
-        if (e.history.squaredNorm() > 0) kept.emplace((static_cast<std::uint64_t>(e.wall + 1) << 40) | id[e.i], e.history);
+        if (e.history.squaredNorm() > 0) kept_walls.emplace(wall_key(id[e.i], e.wall), e.history);
     }
     // Order the spheres by cell so that neighbours sit close in memory.
     const double r_min = *std::min_element(r.begin(), r.end());
@@ -346,16 +351,16 @@ class SimulationImpl {
       }
     }
     for (ContactEntry& e : contacts) e.sqrt_rbar = std::sqrt(r[e.i] * r[e.j] / (r[e.i] + r[e.j]));
-    if (!kept.empty()) {
+    if (!kept.empty())
       for (ContactEntry& e : contacts) {
         const auto it = kept.find(pair_key(id[e.i], id[e.j]));
         if (it != kept.end()) e.history = id[e.i] < id[e.j] ? it->second : Vec3(-it->second);
       }
+    if (!kept_walls.empty())
       for (WallEntry& e : walls) {
-        const auto it = kept.find((static_cast<std::uint64_t>(e.wall + 1) << 40) | id[e.i]);
-        if (it != kept.end()) e.history = it->second;
+        const auto it = kept_walls.find(wall_key(id[e.i], e.wall));
+        if (it != kept_walls.end()) e.history = it->second;
       }
-    }
     x_ref = x;
     ++rebuilds;
     build_incidence();
@@ -718,8 +723,9 @@ class SimulationImpl {
       }
       kicked = end;
     };
-    // Entries come grouped by owner i: the owner's sums stay in registers while its block
-    // runs (same order of additions as sums in memory: no other entry touches them meanwhile).
+    // Entries come in runs of one owner i (the far ones first, then the rest by owner): the
+    // owner's sums stay in registers while its run lasts (same order of additions as sums in
+    // memory: no other entry touches them meanwhile).
     kernels::OwnerSums owner;
     if (s.nc > 0) owner.take(S, s.C[0].i);
     const std::int64_t far = static_cast<std::int64_t>(far_entries);
@@ -955,6 +961,16 @@ class SimulationImpl {
       if (e.i >= n || e.j >= n) refuse("a contact names a sphere that does not exist (corrupt)");
     for (const WallEntry& e : walls)
       if (e.i >= n || e.wall > 5) refuse("a wall contact names a sphere or wall that does not exist (corrupt)");
+    // The one-thread pass kicks a sphere once the entries that name it are done
+    // (put_far_entries_first): the near entries by owner, the wall entries by sphere.
+    std::uint32_t last_owner = 0;
+    for (const ContactEntry& e : contacts) {
+      if (far_apart(e)) continue;
+      if (e.i < last_owner) refuse("its contact list is out of owner order (corrupt)");
+      last_owner = e.i;
+    }
+    if (!std::is_sorted(walls.begin(), walls.end(), [](const WallEntry& a, const WallEntry& b) { return a.i < b.i; }))
+      refuse("its wall contacts are out of sphere order (corrupt)");
     if (cohesive) {
       if (cohesion.start.size() != n + 1)
         refuse("it was written without a cohesion list (ε = 0), and this scene has cohesion; "

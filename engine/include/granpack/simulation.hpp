@@ -98,9 +98,10 @@ class Simulation {
   Simulation(Simulation&&) noexcept;
   Simulation& operator=(Simulation&&) noexcept;
 
-  // Throws SimulationError on a blow-up; the state is then that of the failed step (its
-  // positions may already be drifted, its velocities kicked, and on one thread its force
-  // sums restarted for the next step), for diagnosis only.
+  // Throws SimulationError on a blow-up; the state is then that of the failed step, for
+  // diagnosis only (not to be stepped on or checkpointed): its positions may already be
+  // drifted (on one thread within a call of several steps, for the step after it), its
+  // velocities kicked, and on one thread its force sums restarted for the next step.
   void step(std::int64_t n = 1);
 
   double time() const;
