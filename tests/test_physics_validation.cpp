@@ -11,6 +11,7 @@
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
 #include <random>
 #include <string>
 #include <vector>
@@ -740,6 +741,73 @@ TEST(Reproducibility, OneCallOfManyStepsEqualsManyCallsOfOne) {
       EXPECT_EQ(state_bit_mismatches(at_once, one_by_one), 0) << "vectors that differ in some bit";
     }
   }
+}
+
+// The one-thread force pass kicks a sphere once the entries naming it are done, which holds
+// only for contact entries in owner order (after the far ones) and wall entries in sphere
+// order. A checkpoint whose lists are out of those orders is refused as corrupt, naming
+// which: here a 216-sphere lattice's checkpoint with its first and last contact entries (or
+// wall entries) swapped, the file read as the engine writes it (native layout: the header,
+// then each array as a 64-bit length and its elements).
+TEST(Reproducibility, ACheckpointWithListsOutOfOrderIsRefused) {
+  const Box box{14e-6, 14e-6, 14e-6};
+  Packing lattice;
+  for (int i = 0; i < 6; ++i)
+    for (int j = 0; j < 6; ++j)
+      for (int k = 0; k < 6; ++k) {
+        lattice.position.emplace_back(1e-6 + i * 1.99e-6, 1e-6 + j * 1.99e-6, 1e-6 + k * 1.99e-6);
+        lattice.radius.push_back(1e-6);
+      }
+  const Scene scene = make_scene(box, Material{}, kGravity, lattice.size());
+  Simulation sim(scene, lattice);
+  sim.step(5);
+  const std::string path = (std::filesystem::temp_directory_path() /
+                            ("granpack_order_" + std::to_string(::getpid()) + ".checkpoint")).string();
+  sim.write_checkpoint(path);
+  std::ifstream in(path, std::ios::binary);
+  const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  in.close();
+  auto u64_at = [&](std::size_t at) {
+    std::uint64_t v;
+    std::memcpy(&v, bytes.data() + at, sizeof v);
+    return v;
+  };
+  // The header: magic, step, rebuilds, dt, six limits, the limiting term's name.
+  std::size_t at = 8 + 8 + 8 + 8 + 6 * 8;
+  at += 8 + u64_at(at);
+  // x v w sums r id x_ref, then contacts (i j, history, √R̄), cohesion start and partner, walls.
+  const std::size_t element[] = {24, 24, 24, 8, 8, 4, 24, 40, 4, 4, 32};
+  std::size_t start[11], count[11];
+  for (int a = 0; a < 11; ++a) {
+    count[a] = u64_at(at);
+    start[a] = at + 8;
+    at = start[a] + count[a] * element[a];
+  }
+  ASSERT_EQ(at, bytes.size()) << "the file is not laid out as this test reads it";
+  ASSERT_EQ(count[0], lattice.size());
+  for (const auto& [list, why] : {std::pair{7, "owner order"}, std::pair{10, "sphere order"}}) {
+    SCOPED_TRACE(why);
+    ASSERT_GE(count[list], 2u);
+    const std::size_t first = start[list], last = start[list] + (count[list] - 1) * element[list];
+    std::uint32_t sphere_first, sphere_last;  // the owner, or the wall contact's sphere
+    std::memcpy(&sphere_first, bytes.data() + first, 4);
+    std::memcpy(&sphere_last, bytes.data() + last, 4);
+    ASSERT_LT(sphere_first, sphere_last);
+    std::string swapped = bytes;
+    swapped.replace(first, element[list], bytes, last, element[list]);
+    swapped.replace(last, element[list], bytes, first, element[list]);
+    const std::string bad = path + ".swapped";
+    std::ofstream(bad, std::ios::binary) << swapped;
+    try {
+      Simulation::from_checkpoint(scene, bad);
+      ADD_FAILURE() << "a checkpoint with its list out of " << why << " was resumed";
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find(why), std::string::npos) << e.what();
+    }
+    std::filesystem::remove(bad);
+  }
+  EXPECT_EQ(Simulation::from_checkpoint(scene, path).step_count(), 5);  // the file as written
+  std::filesystem::remove(path);
 }
 
 // Histories survive a rebuild keyed by permanent ids, a pair's and a wall contact's in their
