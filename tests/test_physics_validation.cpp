@@ -815,8 +815,9 @@ TEST(Reproducibility, ACheckpointWithListsOutOfOrderIsRefused) {
 // sphere A (resting on X, sliding faster) have ids 257 and 256 in one run, where a key of
 // the wall 0 contact of sphere 257 built as (wall + 1)·2^40 + id would equal the pair's
 // 256·2^32 + 257, and ids 1 and 0 in the other; 256 spheres resting on the wall far from
-// them fill the other ids. The cell order depends on positions only, so the two runs must
-// give the same bits for X's force at every step, across list rebuilds (a 20 nm skin).
+// them fill the other ids. The cell order depends on positions only here (no two spheres
+// share a cell), so the two runs must give the same bits for X's force at every step,
+// across list rebuilds (a 20 nm skin).
 TEST(HardCases, WallAndPairHistoriesKeepApartWhateverTheIds) {
   Material m = elastic_material(1e6);
   m.friction = 1.0;
@@ -865,7 +866,7 @@ TEST(HardCases, WallAndPairHistoriesKeepApartWhateverTheIds) {
 }
 
 // On one thread the force pass kicks and drifts each block of spheres once no entry left
-// names it; the entries whose spheres lie more than 8192 apart in index go first. A squeezed
+// names it; the entries whose spheres lie 8192 or more apart in index go first. A squeezed
 // lattice of 32×32×24 spheres of 0.99–1 µm (24 576, most touching their neighbours, random
 // velocities and spins, cohesion on, a 10 nm skin so that the lists are rebuilt within the
 // run) has such pairs across the cell order's seams, listed by the larger sphere, which is
@@ -907,6 +908,7 @@ TEST(Reproducibility, KicksBehindTheForceFrontMatchSeparatePassesAndTwoThreads) 
   gathered.step(40);
   ASSERT_GT(fused.contact_count(), 40000u);  // the lattice stayed squeezed
   ASSERT_GE(fused.neighbor_rebuilds(), 3) << "the run should cross list rebuilds (the first build counts)";
+  ASSERT_GT(resumed.neighbor_rebuilds(), first_half.neighbor_rebuilds()) << "no rebuild after the checkpoint";
   EXPECT_EQ(state_bit_mismatches(fused, separate), 0) << "vectors that differ in some bit";
   EXPECT_EQ(state_bit_mismatches(fused, gathered), 0) << "vectors that differ in some bit";
   EXPECT_EQ(state_bit_mismatches(fused, resumed), 0) << "vectors that differ in some bit";

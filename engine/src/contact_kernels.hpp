@@ -95,7 +95,8 @@ std::size_t touch_contacts(const TouchSources& s, std::size_t k0, std::size_t k1
 
 // The sums of the sphere whose entries are being added (contact entries come in runs of one
 // owner i; an owner may have a run among the far entries and another later): held here
-// between batches, written to its record when the owner changes and by `put`. lo: force x y z, Σ|F_n|; hi: arms x y z, 0 (a record's two halves).
+// between batches, written to its record when the owner changes and by `put`. lo: force
+// x y z, Σ|F_n|; hi: arms x y z, 0 (a record's two halves).
 struct OwnerSums {
   std::size_t owner = 0;
   double lo[4] = {0, 0, 0, 0}, hi[4] = {0, 0, 0, 0};
