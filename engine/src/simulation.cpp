@@ -275,8 +275,10 @@ class SimulationImpl {
     return (static_cast<std::uint64_t>(sphere) << 3) | wall;  // walls 0–5
   }
 
-  // Negation is exact, so an entry that keeps its orientation gets its history back bit for bit.
-  Vec3 seen_from_lower_id(const ContactEntry& e) const { return id[e.i] < id[e.j] ? e.history : Vec3(-e.history); }
+  // A history h of entry e (i's displacement relative to j) as seen from the pair's lower id,
+  // and back: the map is its own inverse. Negation is exact, so an entry that keeps its
+  // orientation gets its history back bit for bit.
+  Vec3 seen_from_lower_id(const ContactEntry& e, const Vec3& h) const { return id[e.i] < id[e.j] ? h : Vec3(-h); }
 
   template <class Array>
   static void permute(Array& a, const std::vector<std::uint32_t>& order) {
@@ -301,7 +303,7 @@ class SimulationImpl {
     std::unordered_map<std::uint64_t, Vec3> kept, kept_walls;
     if (tangential) {
       for (const ContactEntry& e : contacts)
-        if (e.history.squaredNorm() > 0) kept.emplace(pair_key(id[e.i], id[e.j]), seen_from_lower_id(e));
+        if (e.history.squaredNorm() > 0) kept.emplace(pair_key(id[e.i], id[e.j]), seen_from_lower_id(e, e.history));
       for (const WallEntry& e : walls)
         if (e.history.squaredNorm() > 0) kept_walls.emplace(wall_key(id[e.i], e.wall), e.history);
     }
@@ -354,7 +356,7 @@ class SimulationImpl {
     if (!kept.empty())
       for (ContactEntry& e : contacts) {
         const auto it = kept.find(pair_key(id[e.i], id[e.j]));
-        if (it != kept.end()) e.history = id[e.i] < id[e.j] ? it->second : Vec3(-it->second);
+        if (it != kept.end()) e.history = seen_from_lower_id(e, it->second);
       }
     if (!kept_walls.empty())
       for (WallEntry& e : walls) {
