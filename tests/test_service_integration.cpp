@@ -296,7 +296,10 @@ TEST(ServiceIntegration, RemoteWorkerKilledMidRunHasItsRunLeasedAgain) {
       [&] {
         const json status = server.api().get("/v1/sweeps/" + std::to_string(id));
         for (const auto& r : status["running"]) {
-          if (r["worker"] == "victim-0" && r["progress"].get<double>() > 0.05) {
+          // Well before its end: the ε = 0 runs take ~0.1 s, about the progress interval, and
+          // one first seen near its end could finish before the kill lands.
+          const double progress = r["progress"].get<double>();
+          if (r["worker"] == "victim-0" && progress > 0.05 && progress < 0.5) {
             orphan = r["id"];
             return true;
           }
