@@ -565,20 +565,27 @@ void load_contact_lanes(const LaneSources& s, const std::uint32_t* entry, std::s
 
 namespace {
 
-// Entry k's partner data, asked for ahead of the passes that read it (no hardware
-// prefetcher follows an index).
+// Entry k's spheres' data, asked for ahead of the passes that read it: the partner's (no
+// hardware prefetcher follows an index) and the owner's (owners rise with gaps, which the
+// hardware's stream detection follows less well). Into the level-2 cache, not level 1
+// (locality 2, prefetcht1): asking for four to six lines an entry into level 1 filled its
+// miss buffers and evicted the batch's lanes; on the 1e5 and 1e6 beds the step was ~1.2×
+// cheaper for it (bench/RESULTS.md, "against N").
+inline constexpr int kPrefetchLocality = 2;
 [[gnu::always_inline]] inline void prefetch_entry(const TouchSources& s, std::size_t k) {
   const ContactEntry& ahead = s.C[k];
   const std::size_t i = ahead.i, j = ahead.j;
-  __builtin_prefetch(s.XR + 4 * j);
-  __builtin_prefetch(s.motion + kMotionStride * j);
+  __builtin_prefetch(s.XR + 4 * j, 0, kPrefetchLocality);
+  __builtin_prefetch(s.motion + kMotionStride * j, 0, kPrefetchLocality);
+  __builtin_prefetch(s.XR + 4 * i, 0, kPrefetchLocality);
+  __builtin_prefetch(s.motion + kMotionStride * i, 0, kPrefetchLocality);
   if (s.S) {  // the one-thread path adds into both spheres' sums next
-    __builtin_prefetch(s.S + kSumsStride * j, 1);
-    __builtin_prefetch(s.S + kSumsStride * i, 1);
+    __builtin_prefetch(s.S + kSumsStride * j, 1, kPrefetchLocality);
+    __builtin_prefetch(s.S + kSumsStride * i, 1, kPrefetchLocality);
   }
 }
 
-constexpr std::size_t kPrefetchDistance = 16;  // contact entries
+constexpr std::size_t kPrefetchDistance = 32;  // contact entries
 
 // Entries [k0, k1) one at a time, branch-free (about half touch, in no predictable order):
 // each entry's lane is written whether or not it is kept, a store being cheaper than a

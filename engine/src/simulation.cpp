@@ -731,12 +731,20 @@ class SimulationImpl {
     kernels::OwnerSums owner;
     if (s.nc > 0) owner.take(S, s.C[0].i);
     const std::int64_t far = static_cast<std::int64_t>(far_entries);
+    std::int64_t asked = 0;  // spheres [kicked, asked) are prefetched for their kick
     for (std::int64_t k0 = 0; k0 < s.nc; k0 += batch) {
       const std::int64_t k1 = std::min(s.nc, k0 + batch);
       const std::size_t count = load_contacts(s, k0, k1, b, lanes, nullptr);
       kernels::evaluate_contacts(law, b, count);
       worst = std::max(worst, kernels::scatter_contact_lanes(b, lanes.entry, count, s.C, S, owner, rolling, tangential));
       touching_pairs += static_cast<std::int64_t>(count);
+      if (s.prefetch && k1 >= far) {
+        // A batch of entries advances the front ~40 spheres; 48 keeps the prefetch ahead of
+        // the kicks, 1024 bounds what it holds in the cache.
+        const std::int64_t a = std::max(asked, kicked);
+        asked = std::min({s.n, a + 48, kicked + 1024});
+        if (asked > a) prefetch_for_kick(a, asked);
+      }
       if (k1 < s.nc && k1 >= far) {
         const std::int64_t next_owner = s.C[k1].i;
         const std::int64_t ready = (next_owner - kKickLag) / kKickBlock * kKickBlock;
@@ -759,6 +767,30 @@ class SimulationImpl {
     touching = static_cast<std::size_t>(touching_pairs);
     wall_touching = static_cast<std::size_t>(touching_walls);
     return finite;
+  }
+
+  // What the kick and the drift of spheres [a, e) read, asked for into the level-2 cache
+  // while the force pass runs ahead of them: they read each array in bursts of a block, a
+  // step apart, so the lines come from memory and the hardware prefetcher meets each burst
+  // anew. On the 1e5-sphere bed the step was ~1.1× cheaper for it (bench/RESULTS.md).
+  void prefetch_for_kick(std::int64_t a, std::int64_t e) const {
+    auto ask = [a, e](const void* base, std::size_t bytes_per_sphere) {
+      const auto* p = static_cast<const char*>(base);
+      // From the line holding sphere a's first byte to the one holding sphere e − 1's last.
+      const std::size_t first = bytes_per_sphere * static_cast<std::size_t>(a), end = bytes_per_sphere * static_cast<std::size_t>(e);
+      const std::size_t skew = reinterpret_cast<std::uintptr_t>(p + first) % 64;
+      for (std::size_t at = first - skew; at < end; at += 64) {
+        __builtin_prefetch(p + at, 1, 2);
+        asm volatile("" : : "r"(p + at));  // GCC 12 drops a loop that only prefetches (measured)
+      }
+    };
+    ask(v.data(), sizeof(Vec3));
+    ask(w.data(), sizeof(Vec3));
+    ask(x.data(), sizeof(Vec3));
+    ask(x_ref.data(), sizeof(Vec3));
+    for (const auto* per_sphere : {&r, &inv_m, &inv_i, &inv_r, &m}) ask(per_sphere->data(), sizeof(double));
+    ask(sums.data(), sizeof(double) * kernels::kSumsStride);
+    if (cohesive) ask(cohesion_sum.data(), 4 * sizeof(double));
   }
 
   // The motion rows from v and ω, where these are set other than by the kick (start,
