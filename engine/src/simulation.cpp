@@ -367,6 +367,7 @@ class SimulationImpl {
     ++rebuilds;
     build_incidence();
     stream_stores = state_outgrows_cache();
+    prefetch_ahead = state_wants_prefetch();
     pack_positions();
     pack_motion();
   }
@@ -511,10 +512,6 @@ class SimulationImpl {
     return worst;
   }
 
-  // Software prefetch of partners' data, only where the state outgrows the caches (on a
-  // 2000-sphere bed it costs ~10 %, at 1e5–1e6 spheres it saves 6–8 %).
-  // (the distance is the touch kernel's, contact_kernels.cpp)
-  static constexpr std::int64_t kPrefetchFrom = 50000;  // spheres
 
   // Whether the arrays a step passes over outgrow the last-level cache: then the rows and
   // records that the drift and the kick write whole (packed rows, started sums, motion rows)
@@ -528,6 +525,25 @@ class SimulationImpl {
   bool state_outgrows_cache() const {
     if (scene.streaming_stores != Scene::StreamingStores::automatic)
       return scene.streaming_stores == Scene::StreamingStores::always;
+    return state_bytes() > 4 * last_level_cache();
+  }
+  bool stream_stores = false;  // state_outgrows_cache() as of the last list build
+
+  // Software prefetch (partners' and owners' rows ahead of the touch test, the kick's arrays
+  // ahead of the kick; the cohesion scatter's partners) where the arrays a step passes over
+  // outgrow a quarter of the last-level cache. Measured on the AMD machine (32 MiB L3,
+  // bench/RESULTS.md): 5–8 % dearer at 1000 and 9000 spheres (~0.5 and ~4 MB counted),
+  // ~1.3× cheaper at 25 000 (~11 MB, where the step without it cost as much as at 1e5),
+  // ~1.3× at 1e5 and 1e6. Set with stream_stores. (Prefetch distances: contact_kernels.cpp.)
+  bool prefetch_ahead = false;
+  bool state_wants_prefetch() const { return state_bytes() > last_level_cache() / 4; }
+
+  static std::size_t last_level_cache() {
+    static const std::size_t cache = last_level_cache_bytes();
+    return cache;
+  }
+  // The bytes of the arrays a step passes over, counted from their sizes.
+  std::size_t state_bytes() const {
     constexpr std::size_t kPerSphere = 4 * sizeof(Vec3) + 5 * sizeof(double) + sizeof(std::uint32_t) +
                                        (kernels::kSumsStride + kernels::kMotionStride + 4) * sizeof(double);
     const std::size_t cohesion_sums = cohesive ? 4 * x.size() * sizeof(double) : 0;
@@ -537,10 +553,8 @@ class SimulationImpl {
     const std::size_t bytes = x.size() * kPerSphere + contacts.size() * sizeof(ContactEntry) +
                               walls.size() * sizeof(WallEntry) + cohesion.partner.size() * sizeof(std::uint32_t) +
                               cohesion_sums + gathering;
-    static const std::size_t cache = last_level_cache_bytes();
-    return bytes > 4 * cache;
+    return bytes;
   }
-  bool stream_stores = false;  // state_outgrows_cache() as of the last list build
 
   // Raw pointers for the force loops: the compiler cannot prove that stores through them
   // leave the vectors' own pointers alone, and would reload those for every entry.
@@ -556,7 +570,7 @@ class SimulationImpl {
     return {x.data()->data(), v.data()->data(), w.data()->data(), r.data(), inv_r.data(), m.data(),
             sums.data(), contacts.data(), walls.data(), static_cast<std::int64_t>(x.size()),
             static_cast<std::int64_t>(contacts.size()), static_cast<std::int64_t>(walls.size()),
-            static_cast<std::int64_t>(x.size()) >= kPrefetchFrom};
+            prefetch_ahead};
   }
 
   // Contact entries [k0, k1) into the batch's lanes. First which entries touch, branch-free
@@ -632,7 +646,7 @@ class SimulationImpl {
     lj.epsilon = scene.cohesion.epsilon;
     lj.cutoff_factor = cutoff_factor;
     lj.force_shifted = scene.cohesion.force_shifted;
-    lj.prefetch = static_cast<std::int64_t>(x.size()) >= kPrefetchFrom;
+    lj.prefetch = prefetch_ahead;
     return lj;
   }
 
@@ -1228,6 +1242,7 @@ Simulation Simulation::from_checkpoint(const Scene& scene, const std::string& pa
   s.setup_masses();
   s.build_incidence();
   s.stream_stores = s.state_outgrows_cache();
+  s.prefetch_ahead = s.state_wants_prefetch();
   s.pack_positions();
   s.pack_motion();
   return Simulation(std::move(impl));
