@@ -569,8 +569,8 @@ namespace {
 // hardware prefetcher follows an index) and the owner's (owners rise with gaps, which the
 // hardware's stream detection follows less well). Into the level-2 cache, not level 1
 // (locality 2, prefetcht1): asking for four to six lines an entry into level 1 filled its
-// miss buffers and evicted the batch's lanes; on the 1e5 and 1e6 beds the step was ~1.2×
-// cheaper for it (bench/RESULTS.md, "against N").
+// miss buffers and evicted the batch's lanes; the 1e5 bed's step was ~1.2× cheaper for it
+// (bench/RESULTS.md, "against N").
 inline constexpr int kPrefetchLocality = 2;
 [[gnu::always_inline]] inline void prefetch_entry(const TouchSources& s, std::size_t k) {
   const ContactEntry& ahead = s.C[k];
