@@ -512,7 +512,6 @@ class SimulationImpl {
     return worst;
   }
 
-
   // Whether the arrays a step passes over outgrow the last-level cache: then the rows and
   // records that the drift and the kick write whole (packed rows, started sums, motion rows)
   // go past the caches, and a store no longer first reads the line it overwrites. Where the
