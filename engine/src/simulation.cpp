@@ -366,8 +366,7 @@ class SimulationImpl {
     x_ref = x;
     ++rebuilds;
     build_incidence();
-    stream_stores = state_outgrows_cache();
-    prefetch_ahead = state_wants_prefetch();
+    choose_memory_paths();
     pack_positions();
     pack_motion();
   }
@@ -512,30 +511,30 @@ class SimulationImpl {
     return worst;
   }
 
-  // Whether the arrays a step passes over outgrow the last-level cache: then the rows and
+  // How a step meets memory, from the bytes of the arrays it passes over (set where the
+  // lists are (re)built: the sizes change only there).
+  // Streaming stores, where those outgrow four times the last-level cache: the rows and
   // records that the drift and the kick write whole (packed rows, started sums, motion rows)
   // go past the caches, and a store no longer first reads the line it overwrites. Where the
   // state fits, the next pass finds those lines in the cache and streaming them out costs.
   // Measured (bench/RESULTS.md): on an Intel machine 8 % off the step at 1e6 spheres
   // (~750 MB), 1.2× dearer at 1e5 (~70 MB) and 2× on 5000 spheres; on an AMD one with a
-  // 32 MiB L3 10 % off at 1e6, ~5 % at 2.9e5 (~200 MB), nothing either way at 1e5. Hence
-  // four times the cache.
-  // Set where the lists are (re)built: the sizes change only there.
-  bool state_outgrows_cache() const {
-    if (scene.streaming_stores != Scene::StreamingStores::automatic)
-      return scene.streaming_stores == Scene::StreamingStores::always;
-    return state_bytes() > 4 * last_level_cache();
-  }
-  bool stream_stores = false;  // state_outgrows_cache() as of the last list build
-
+  // 32 MiB L3 10 % off at 1e6, ~5 % at 2.9e5 (~200 MB), nothing either way at 1e5; from one
+  // L3 instead of four, nothing at 1e5 either.
   // Software prefetch (partners' and owners' rows ahead of the touch test, the kick's arrays
-  // ahead of the kick; the cohesion scatter's partners) where the arrays a step passes over
-  // outgrow a quarter of the last-level cache. Measured on the AMD machine (32 MiB L3,
-  // bench/RESULTS.md): 5–8 % dearer at 1000 and 9000 spheres (~0.5 and ~4 MB counted),
-  // ~1.3× cheaper at 25 000 (~11 MB, where the step without it cost as much as at 1e5),
-  // ~1.3× at 1e5 and 1e6. Set with stream_stores. (Prefetch distances: contact_kernels.cpp.)
+  // ahead of the kick; the cohesion scatter's partners), where they outgrow a quarter of it.
+  // Measured on the AMD machine: 5–8 % dearer at 1000 and 9000 spheres (~0.5 and ~4 MB
+  // counted), ~1.3× cheaper at 25 000 (~11 MB, where the step without it cost as much as at
+  // 1e5), ~1.3× at 1e5 and 1e6. (Prefetch distances: contact_kernels.cpp.)
+  void choose_memory_paths() {
+    const std::size_t bytes = state_bytes(), cache = last_level_cache();
+    stream_stores = scene.streaming_stores == Scene::StreamingStores::automatic
+                        ? bytes > 4 * cache
+                        : scene.streaming_stores == Scene::StreamingStores::always;
+    prefetch_ahead = bytes > cache / 4;
+  }
+  bool stream_stores = false;
   bool prefetch_ahead = false;
-  bool state_wants_prefetch() const { return state_bytes() > last_level_cache() / 4; }
 
   static std::size_t last_level_cache() {
     static const std::size_t cache = last_level_cache_bytes();
@@ -1240,8 +1239,7 @@ Simulation Simulation::from_checkpoint(const Scene& scene, const std::string& pa
   s.far_entries = s.put_far_entries_first();  // a no-op for a checkpoint this engine wrote
   s.setup_masses();
   s.build_incidence();
-  s.stream_stores = s.state_outgrows_cache();
-  s.prefetch_ahead = s.state_wants_prefetch();
+  s.choose_memory_paths();
   s.pack_positions();
   s.pack_motion();
   return Simulation(std::move(impl));
