@@ -61,6 +61,12 @@ TEST(RunScene, SmallBedFallsAndPacks) {
   const nlohmann::json j = to_json(r);
   EXPECT_EQ(j["packing_fraction"]["final"].get<double>(), r.phi_final);
   EXPECT_TRUE(j["cost"].contains("us_per_particle_step"));
+  // The time loop and the analysis after it are two parts of the run's wall time.
+  EXPECT_GT(r.analysis_seconds, 0.0);
+  const double loop_seconds = 1e-6 * r.us_per_particle_step * static_cast<double>(r.steps) * 300.0;
+  EXPECT_GT(loop_seconds, 0.0);
+  EXPECT_LE(loop_seconds + r.analysis_seconds, r.wall_seconds);
+  EXPECT_EQ(j["cost"]["analysis_seconds"].get<double>(), r.analysis_seconds);
   // At least the first build; a short run of falling spheres rebuilds far less than every step.
   EXPECT_GE(j["cost"]["neighbor_rebuilds"].get<long>(), 1);
   EXPECT_LT(j["cost"]["neighbor_rebuilds"].get<long>(), j["cost"]["steps"].get<long>());

@@ -194,6 +194,9 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
     report(false);
   }
 
+  // The time loop ends here: what follows is the end-of-run analysis, a cost per run rather
+  // than per step (as LAMMPS's "Loop time" leaves out its statistics after the run).
+  const auto stepping_end = clock::now();
   const Packing final_state = sim.state();
   const Observation last = observe(scene, final_state, mass, sim.time(), true);
   if (result.series.empty() || result.series.back().time != last.sample.time) result.series.push_back(last.sample);
@@ -220,8 +223,10 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
   result.steps = sim.step_count();
   result.neighbor_rebuilds = sim.neighbor_rebuilds();
   result.final_packing = final_state;
-  result.wall_seconds = std::chrono::duration<double>(clock::now() - wall_start).count();
-  const double stepping = std::chrono::duration<double>(clock::now() - stepping_start).count();
+  const auto end = clock::now();
+  result.wall_seconds = std::chrono::duration<double>(end - wall_start).count();
+  result.analysis_seconds = std::chrono::duration<double>(end - stepping_end).count();
+  const double stepping = std::chrono::duration<double>(stepping_end - stepping_start).count();
   const double particle_steps = static_cast<double>(result.steps - first_step) * static_cast<double>(n);
   result.us_per_particle_step = particle_steps > 0 ? 1e6 * stepping / particle_steps : 0;
   report(true);
@@ -261,6 +266,7 @@ nlohmann::json to_json(const RunResult& r, bool include_series) {
   j["cost"] = {{"steps", r.steps},
                {"neighbor_rebuilds", r.neighbor_rebuilds},
                {"wall_seconds", r.wall_seconds},
+               {"analysis_seconds", r.analysis_seconds},
                {"us_per_particle_step", r.us_per_particle_step}};
   if (include_series) {
     nlohmann::json s = nlohmann::json::array();

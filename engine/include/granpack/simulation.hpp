@@ -70,7 +70,10 @@ struct RunResult {
   bool settled = false;
   std::int64_t steps = 0;
   std::int64_t neighbor_rebuilds = 0;  // neighbour-list builds since step 0, as `steps` counts
-  double wall_seconds = 0;
+  double wall_seconds = 0;      // the whole run: set-up, time loop and the analysis after it
+  double analysis_seconds = 0;  // the end-of-run observables (final φ, z by tolerance, RDF)
+  // The time loop (steps, neighbour-list builds, the samples taken during the run) over
+  // particles × steps; the end-of-run analysis is not in it.
   double us_per_particle_step = 0;
   RadiusStats radii;            // placed spheres
   std::vector<SeriesSample> series;
