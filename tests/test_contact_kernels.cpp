@@ -1497,5 +1497,61 @@ TEST(DriftKernel, EveryPathMovesTheSpheresAndFlagsRebuildsAndEscapesAsTheVec3For
   EXPECT_GT(quiet, 30);
 }
 
+TEST(DriftKernel, ABudgetSkipsTheReferencePositionsOnlyWhereItsBoundRulesOutARebuild) {
+  // The reference positions are put a metre off, so that the full test always finds a sphere
+  // past half the skin: a drift that reports none did not read them. `moved` must bound every
+  // sphere's displacement, and the positions are those of the full drift either way.
+  std::mt19937_64 rng(67);
+  std::uniform_real_distribution<double> unit(0.0, 1.0), u(-1.0, 1.0);
+  kernels::DriftParams p;
+  p.dt = 4.5e-9;
+  p.half_skin2 = 0.25 * 0.5e-6 * 0.5e-6;
+  p.box[0] = 80e-6;
+  p.box[1] = 70e-6;
+  p.box[2] = 100e-6;
+  int skipped = 0;
+  for (int trial = 0; trial < 200; ++trial) {
+    const std::size_t n = 1 + trial % 37, begin = trial % 3, total = begin + n;
+    std::vector<double> X(3 * total), V(3 * total), far(3 * total);
+    const double speed = trial % 2 ? 1e-2 : 3.0;  // settled beds move by ulps, falling ones by more
+    for (std::size_t k = 0; k < 3 * total; ++k) {
+      X[k] = p.box[k % 3] * (0.01 + 0.98 * unit(rng));
+      V[k] = speed * u(rng);
+      far[k] = X[k] + 1.0;
+    }
+    if (trial % 10 == 7) V[3 * (begin + trial % n) + 1] = std::numeric_limits<double>::quiet_NaN();
+    for (kernels::Isa isa : {kernels::Isa::best, kernels::Isa::portable}) {
+      std::vector<double> want(X);
+      p.budget = -1;
+      const kernels::DriftCheck full = kernels::drift(p, begin, total, want.data(), V.data(), far.data(), {}, isa);
+      EXPECT_TRUE(full.past_half_skin || trial % 10 == 7);
+      EXPECT_EQ(full.moved, std::numeric_limits<double>::infinity());  // no budget: no bound computed
+      p.budget = 1.0;  // any bound fits
+      std::vector<double> got(X);
+      const kernels::DriftCheck c = kernels::drift(p, begin, total, got.data(), V.data(), far.data(), {}, isa);
+      for (std::size_t k = 0; k < 3 * total; ++k) ASSERT_EQ(bits_of(got[k]), bits_of(want[k])) << "trial " << trial;
+      if (trial % 10 == 7) {  // a NaN velocity: no bound, the full test
+        EXPECT_EQ(c.moved, std::numeric_limits<double>::infinity()) << "trial " << trial;
+        continue;
+      }
+      double largest = 0;
+      for (std::size_t k = begin; k < total; ++k)
+        largest = std::max(largest, std::hypot(got[3 * k] - X[3 * k], got[3 * k + 1] - X[3 * k + 1],
+                                               got[3 * k + 2] - X[3 * k + 2]));
+      EXPECT_GE(c.moved, largest) << "trial " << trial;
+      EXPECT_LE(c.moved, 2.0 * largest + 1e-18) << "trial " << trial;  // √3 at most, the margins aside
+      EXPECT_FALSE(c.past_half_skin) << "trial " << trial;
+      // A budget just short of the bound takes the full test.
+      p.budget = std::nextafter(c.moved, 0.0);
+      got = X;
+      const kernels::DriftCheck short_of = kernels::drift(p, begin, total, got.data(), V.data(), far.data(), {}, isa);
+      EXPECT_TRUE(short_of.past_half_skin) << "trial " << trial;
+      EXPECT_EQ(short_of.moved, c.moved) << "trial " << trial;
+      ++skipped;
+    }
+  }
+  EXPECT_GT(skipped, 300);
+}
+
 }  // namespace
 }  // namespace granpack
