@@ -241,9 +241,6 @@ TEST(RunScene, EachShortcutGivesTheFullModelsResult) {
     scene.skip_unused_terms = false;
     const RunResult full = run_scene(scene, 21);
     ASSERT_EQ(fast.steps, full.steps);
-    // The drift's displacement bound (a shortcut too) rebuilds the lists at the same steps.
-    EXPECT_EQ(fast.neighbor_rebuilds, full.neighbor_rebuilds);
-    EXPECT_GT(fast.neighbor_rebuilds, 2);
     EXPECT_GT(fast.phi_final, fast.phi_initial + 0.02);  // the bed is forming: contacts acted
     EXPECT_EQ(fast.phi_final, full.phi_final);
     for (std::size_t i = 0; i < fast.final_packing.size(); ++i) {

@@ -987,23 +987,8 @@ __attribute__((target("avx512f"))) bool kick_avx512(const KickParams& p, const K
 }
 #endif
 
-// The largest |a[k]| for k in [from, to); NaN where one is not finite.
-double largest_abs(const double* a, std::size_t from, std::size_t to) {
-  double largest = 0;
-  bool finite = true;
-  for (std::size_t k = from; k < to; ++k) {
-    const double m = std::abs(a[k]);
-    largest = std::max(largest, m);
-    finite = finite & (m <= std::numeric_limits<double>::max());
-  }
-  return finite ? largest : std::numeric_limits<double>::quiet_NaN();
-}
-
-// Whether the drift must read X_ref: `moved` (drift_bound) not within the budget.
-bool full_skin_test(const DriftParams& p, double moved) { return !(p.budget >= 0 && moved <= p.budget); }
-
 DriftCheck drift_spheres(const DriftParams& p, std::size_t begin, std::size_t end, double* X, const double* V,
-                         const double* X_ref, const DriftOutputs& also, bool full_test) {
+                         const double* X_ref, const DriftOutputs& also) {
   const double* R = also.R;
   double* XR = also.XR;
   DriftCheck out;
@@ -1014,10 +999,8 @@ DriftCheck drift_spheres(const DriftParams& p, std::size_t begin, std::size_t en
       const double x = X[3 * i + c] + p.dt * V[3 * i + c];
       X[3 * i + c] = x;
       if (XR) XR[4 * i + c] = x;
-      if (full_test) {
-        const double d = x - X_ref[3 * i + c];
-        d2 = c == 0 ? d * d : d2 + d * d;
-      }
+      const double d = x - X_ref[3 * i + c];
+      d2 = c == 0 ? d * d : d2 + d * d;
     }
     if (XR) XR[4 * i + 3] = R[i];
     out.past_half_skin = out.past_half_skin | (d2 > p.half_skin2);
@@ -1028,22 +1011,6 @@ DriftCheck drift_spheres(const DriftParams& p, std::size_t begin, std::size_t en
 
 #ifdef GRANPACK_HAVE_AVX2_PATH
 // drift_spheres, eight spheres a pass on the triples in place.
-__attribute__((target("avx512f"))) double largest_abs_avx512(const double* a, std::size_t from, std::size_t to) {
-  __m512d largest = _mm512_setzero_pd();
-  __mmask8 finite = 0xFF;
-  const __m512d top = _mm512_set1_pd(std::numeric_limits<double>::max());
-  std::size_t k = from;
-  for (; k + 8 <= to; k += 8) {
-    const __m512d m = _mm512_abs_pd(_mm512_loadu_pd(a + k));
-    finite &= _mm512_cmp_pd_mask(m, top, _CMP_LE_OQ);
-    largest = _mm512_max_pd(largest, m);
-  }
-  const double rest = largest_abs(a, k, to);
-  if (finite != 0xFF || std::isnan(rest)) return std::numeric_limits<double>::quiet_NaN();
-  return std::max(_mm512_reduce_max_pd(largest), rest);
-}
-
-template <bool FullTest>
 __attribute__((target("avx512f"))) DriftCheck drift_avx512(const DriftParams& p, std::size_t begin, std::size_t end,
                                                           double* X, const double* V, const double* X_ref,
                                                           const DriftOutputs& also) {
@@ -1065,7 +1032,7 @@ __attribute__((target("avx512f"))) DriftCheck drift_avx512(const DriftParams& p,
       const std::size_t at = 3 * i + 8 * static_cast<std::size_t>(c);
       x[c] = _mm512_add_pd(_mm512_loadu_pd(X + at), _mm512_mul_pd(dt, _mm512_loadu_pd(V + at)));
       _mm512_storeu_pd(X + at, x[c]);
-      if constexpr (FullTest) d[c] = _mm512_sub_pd(x[c], _mm512_loadu_pd(X_ref + at));
+      d[c] = _mm512_sub_pd(x[c], _mm512_loadu_pd(X_ref + at));
       inside &= _mm512_cmp_pd_mask(x[c], zero, _CMP_GE_OQ) & _mm512_cmp_pd_mask(x[c], upper[c], _CMP_LE_OQ);
     }
     if (also.S) {  // m·g x y z, then zeros: m·(+0) is +0 (m > 0, as in the separate pass)
@@ -1081,16 +1048,14 @@ __attribute__((target("avx512f"))) DriftCheck drift_avx512(const DriftParams& p,
       triples_to_rows(x, _mm512_loadu_pd(R + i), rows);
       for (int q = 0; q < 4; ++q) store_line(XR + 4 * i + 8 * static_cast<std::size_t>(q), rows[q], stream);
     }
-    if constexpr (FullTest) {
-      __m512d dc[3];
-      triples_to_lanes(d, dc);
-      const __m512d d2 = _mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(dc[0], dc[0]), _mm512_mul_pd(dc[1], dc[1])),
-                                       _mm512_mul_pd(dc[2], dc[2]));
-      past |= _mm512_cmp_pd_mask(d2, half_skin2, _CMP_GT_OQ);
-    }
+    __m512d dc[3];
+    triples_to_lanes(d, dc);
+    const __m512d d2 =
+        _mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(dc[0], dc[0]), _mm512_mul_pd(dc[1], dc[1])), _mm512_mul_pd(dc[2], dc[2]));
+    past |= _mm512_cmp_pd_mask(d2, half_skin2, _CMP_GT_OQ);
   }
   if (stream) _mm_sfence();
-  DriftCheck out = drift_spheres(p, i, end, X, V, X_ref, also, FullTest);
+  DriftCheck out = drift_spheres(p, i, end, X, V, X_ref, also);
   out.past_half_skin = out.past_half_skin | (past != 0);
   out.outside = out.outside | (inside != 0xFF);
   return out;
@@ -1119,33 +1084,10 @@ DriftCheck drift(const DriftParams& p, std::size_t begin, std::size_t end, doubl
                  const double* X_ref, const DriftOutputs& also, Isa isa) {
 #ifdef GRANPACK_HAVE_AVX2_PATH
   static const bool avx512 = __builtin_cpu_supports("avx512f");
-  const bool vector = avx512 && isa == Isa::best;
-#else
+  if (avx512 && isa == Isa::best) return drift_avx512(p, begin, end, X, V, X_ref, also);
+#endif
   (void)isa;
-  constexpr bool vector = false;
-#endif
-  // Without a budget nothing is saved by the bound: it is not computed.
-  double moved = std::numeric_limits<double>::infinity();
-  if (p.budget >= 0) {
-#ifdef GRANPACK_HAVE_AVX2_PATH
-    const double largest = vector ? largest_abs_avx512(V, 3 * begin, 3 * end) : largest_abs(V, 3 * begin, 3 * end);
-#else
-    const double largest = largest_abs(V, 3 * begin, 3 * end);
-#endif
-    moved = drift_bound(p, largest);
-    if (std::isnan(moved)) moved = std::numeric_limits<double>::infinity();
-  }
-  const bool full = full_skin_test(p, moved);
-  DriftCheck out;
-#ifdef GRANPACK_HAVE_AVX2_PATH
-  if (vector)
-    out = full ? drift_avx512<true>(p, begin, end, X, V, X_ref, also)
-               : drift_avx512<false>(p, begin, end, X, V, X_ref, also);
-  else
-#endif
-    out = drift_spheres(p, begin, end, X, V, X_ref, also, full);
-  out.moved = moved;
-  return out;
+  return drift_spheres(p, begin, end, X, V, X_ref, also);
 }
 
 bool kick(const KickParams& p, const KickState& s, std::size_t begin, std::size_t end, Isa isa) {

@@ -3,7 +3,6 @@
 // several contacts per instruction (SSE2 everywhere; AVX2 / AVX-512 where the CPU has them,
 // chosen at run time). The arithmetic is contact_law.hpp's, lane by lane; with
 // floating-point contraction off, every instruction set gives the same bits.
-#include <algorithm>
 #include <cstddef>
 #include <cstdint>
 
@@ -181,17 +180,11 @@ bool kick(const KickParams& p, const KickState& s, std::size_t begin, std::size_
 // each sphere's new x y z and its radius from R as a row of XR (4 doubles), and its sums
 // record in S started for the next forces at its weight M·gravity and zeros (the same
 // products as a separate pass; one pass over the spheres fewer).
-// `budget` ≥ 0 is how far every sphere may still move from X_ref without reaching half the
-// skin, by a bound the caller keeps: where this drift moves no sphere by more than that
-// (|dt·v| ≤ √3·dt·max|v component|, with margins for the rounding), X_ref is not read and
-// past_half_skin is false, as the full test would find; DriftCheck::moved returns the bound
-// either way. A negative budget (or a non-finite velocity) always takes the full test.
 struct DriftParams {
   double dt = 0;
   double half_skin2 = 0;
   double box[3] = {0, 0, 0};
   double gravity[3] = {0, 0, 0};  // only with `also.S`
-  double budget = -1;
 };
 struct DriftOutputs {
   const double* R = nullptr;
@@ -203,14 +196,7 @@ struct DriftOutputs {
 struct DriftCheck {
   bool past_half_skin = false;
   bool outside = false;
-  double moved = 0;  // a bound on how far this drift moved any sphere (+∞ without a budget)
 };
-// That bound, from the largest |component| of the spheres' velocities: the rounding of
-// x + dt·v adds at most an ulp of the box's largest side.
-inline double drift_bound(const DriftParams& p, double largest_velocity_component) {
-  const double side = std::max({p.box[0], p.box[1], p.box[2]});
-  return 1.7320508075688774 * (1.0 + 1e-6) * p.dt * largest_velocity_component + 0x1p-50 * side;
-}
 DriftCheck drift(const DriftParams& p, std::size_t begin, std::size_t end, double* X, const double* V,
                  const double* X_ref, const DriftOutputs& also = {}, Isa isa = Isa::best);
 

@@ -364,7 +364,6 @@ class SimulationImpl {
         if (it != kept_walls.end()) e.history = it->second;
       }
     x_ref = x;
-    moved_since_build = 0;
     ++rebuilds;
     build_incidence();
     choose_memory_paths();
@@ -391,16 +390,6 @@ class SimulationImpl {
     if (static_cast<std::int64_t>(x.size()) <= kKickLag) return 0;
     const auto near = std::stable_partition(contacts.begin(), contacts.end(), far_apart);
     return static_cast<std::size_t>(near - contacts.begin());
-  }
-  // A bound on how far any sphere has moved since the lists were built (the drifts' bounds
-  // summed), within which the drift need not read the reference positions to know that no
-  // sphere moved past half the skin: 24 bytes a sphere a step fewer to read where the spheres
-  // barely move. +∞ where unknown (a restored state), until the next build.
-  double moved_since_build = std::numeric_limits<double>::infinity();
-  double last_drift_moved = std::numeric_limits<double>::infinity();  // that bound, the last drift's
-  double drift_budget() const {
-    if (!scene.skip_unused_terms) return -1;
-    return 0.5 * scene.skin * (1.0 - 1e-6) - moved_since_build;
   }
   bool drifted_ahead = false;     // the last step drifted this step's positions
   kernels::DriftCheck ahead;      // what that drift found
@@ -491,8 +480,8 @@ class SimulationImpl {
       for (std::size_t q = 0; q < lanes.misses; ++q) forget_history(entries[lanes.miss[q]].history);
   }
   // A history that is all zero bits already is left alone: most entries that miss held none,
-  // and a line of entries no store touches stays clean, so it is not written back to memory
-  // (about a third of the list's lines in a settled bed). The bits are those of setZero().
+  // and a line of entries no store touches stays clean, so it is not written back to memory.
+  // The bits are those of setZero().
   static void forget_history(Vec3& history) {
     std::uint64_t bits[3];
     std::memcpy(bits, history.data(), sizeof bits);
@@ -753,7 +742,6 @@ class SimulationImpl {
                            x.data()->data(), v.data()->data(), x_ref.data()->data(), also);
         drifted.past_half_skin = drifted.past_half_skin || c.past_half_skin;
         drifted.outside = drifted.outside || c.outside;
-        drifted.moved = std::max(drifted.moved, c.moved);
       }
       kicked = end;
     };
@@ -764,9 +752,6 @@ class SimulationImpl {
     if (s.nc > 0) owner.take(S, s.C[0].i);
     const std::int64_t far = static_cast<std::int64_t>(far_entries);
     std::int64_t asked = 0;  // spheres [kicked, asked) are prefetched for their kick
-    // The drift reads the reference positions where its bound leaves the budget: expected
-    // where the last drift's bound was more than half of it (speeds change little a step).
-    const bool ask_reference = drift_next && !(drift_next->budget >= 2.0 * last_drift_moved);
     for (std::int64_t k0 = 0; k0 < s.nc; k0 += batch) {
       const std::int64_t k1 = std::min(s.nc, k0 + batch);
       const std::size_t count = load_contacts(s, k0, k1, b, lanes, nullptr);
@@ -778,7 +763,7 @@ class SimulationImpl {
         // the kicks, 1024 bounds what it holds in the cache.
         const std::int64_t a = std::max(asked, kicked);
         asked = std::min({s.n, a + 48, kicked + 1024});
-        if (asked > a) prefetch_for_kick(a, asked, drift_next != nullptr, ask_reference);
+        if (asked > a) prefetch_for_kick(a, asked);
       }
       if (k1 < s.nc && k1 >= far) {
         const std::int64_t next_owner = s.C[k1].i;
@@ -808,9 +793,7 @@ class SimulationImpl {
   // while the force pass runs ahead of them: they read each array in bursts of a block, a
   // step apart, so the lines come from memory and the hardware prefetcher meets each burst
   // anew. On the 1e5-sphere bed the step was ~1.1× cheaper for it (bench/RESULTS.md).
-  // The positions only where the drift follows (`drifts`), the reference positions only where
-  // it is expected to read them (`reference`).
-  void prefetch_for_kick(std::int64_t a, std::int64_t e, bool drifts, bool reference) const {
+  void prefetch_for_kick(std::int64_t a, std::int64_t e) const {
     auto ask = [a, e](const void* base, std::size_t bytes_per_sphere) {
       const auto* p = static_cast<const char*>(base);
       // From the line holding sphere a's first byte to the one holding sphere e − 1's last.
@@ -823,8 +806,8 @@ class SimulationImpl {
     };
     ask(v.data(), sizeof(Vec3));
     ask(w.data(), sizeof(Vec3));
-    if (drifts) ask(x.data(), sizeof(Vec3));
-    if (drifts && reference) ask(x_ref.data(), sizeof(Vec3));
+    ask(x.data(), sizeof(Vec3));
+    ask(x_ref.data(), sizeof(Vec3));
     for (const auto* per_sphere : {&r, &inv_m, &inv_i, &inv_r, &m}) ask(per_sphere->data(), sizeof(double));
     ask(sums.data(), sizeof(double) * kernels::kSumsStride);
     if (cohesive) ask(cohesion_sum.data(), 4 * sizeof(double));
@@ -960,7 +943,6 @@ class SimulationImpl {
     drift.box[1] = scene.box.ly;
     drift.box[2] = scene.box.lz;
     for (int c = 0; c < 3; ++c) drift.gravity[c] = scene.gravity[c];
-    drift.budget = drift_budget();
     return drift;
   }
   // The drift also writes the packed x y z R rows the touch test and the cohesion read, and
@@ -991,20 +973,17 @@ class SimulationImpl {
       const double* XR = x_ref.data()->data();
       const kernels::DriftOutputs also = drift_outputs(threads == 1);
       bool need_rebuild = false, outside = false;
-      double moved = 0;
       constexpr std::int64_t kBlock = 4096;
 #pragma omp parallel for num_threads(threads) if (threads > 1) schedule(static) \
-    reduction(|| : need_rebuild, outside) reduction(max : moved)
+    reduction(|| : need_rebuild, outside)
       for (std::int64_t b0 = 0; b0 < n; b0 += kBlock) {
         const kernels::DriftCheck c = kernels::drift(
             drift, static_cast<std::size_t>(b0), static_cast<std::size_t>(std::min(n, b0 + kBlock)), X, V, XR, also);
         need_rebuild = need_rebuild || c.past_half_skin;
         outside = outside || c.outside;
-        moved = std::max(moved, c.moved);
       }
       found.past_half_skin = need_rebuild;
       found.outside = outside;
-      found.moved = moved;
     }
     if (found.outside) {
       // The lowest index of a sphere outside the box (or non-finite): the kernel's test, so
@@ -1016,14 +995,8 @@ class SimulationImpl {
                             (x[escaped].allFinite() ? " left the box" : " has a non-finite position"));
     }
     sums_started = threads == 1;
-    last_drift_moved = found.moved;
-    if (found.past_half_skin)
-      rebuild();
-    else
-      moved_since_build += found.moved;
-    kernels::DriftParams next = drift;  // the next step's: its budget counts this step's drift
-    next.budget = drift_budget();
-    const bool finite = compute_forces_and_kick(true, dt, another_follows && threads == 1 ? &next : nullptr);
+    if (found.past_half_skin) rebuild();
+    const bool finite = compute_forces_and_kick(true, dt, another_follows && threads == 1 ? &drift : nullptr);
     check_forces();
     ++steps;
     if (!finite) throw SimulationError("blow-up at step " + std::to_string(steps) + ": a non-finite velocity or spin");
@@ -1266,7 +1239,6 @@ Simulation Simulation::from_checkpoint(const Scene& scene, const std::string& pa
   rd.vec(s.r);
   rd.vec(s.id);
   rd.vec(s.x_ref);
-  s.moved_since_build = std::numeric_limits<double>::infinity();  // not in the file: the full test until a build
   rd.vec(s.contacts);
   rd.vec(s.cohesion.start);
   rd.vec(s.cohesion.partner);
