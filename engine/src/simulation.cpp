@@ -477,15 +477,7 @@ class SimulationImpl {
   template <class Entry>
   void forget_misses(const Lanes& lanes, Entry* entries) const {
     if (tangential)
-      for (std::size_t q = 0; q < lanes.misses; ++q) forget_history(entries[lanes.miss[q]].history);
-  }
-  // A history that is all zero bits already is left alone: most entries that miss held none,
-  // and a line of entries no store touches stays clean, so it is not written back to memory.
-  // The bits are those of setZero().
-  static void forget_history(Vec3& history) {
-    std::uint64_t bits[3];
-    std::memcpy(bits, history.data(), sizeof bits);
-    if ((bits[0] | bits[1] | bits[2]) != 0) history.setZero();
+      for (std::size_t q = 0; q < lanes.misses; ++q) entries[lanes.miss[q]].history.setZero();
   }
 
   // Lane q's advanced tangential history back into its entry.
