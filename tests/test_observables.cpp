@@ -446,6 +446,39 @@ TEST(Coordination, RattlersAreExcludedFromTheSecondMean) {
   EXPECT_DOUBLE_EQ(z.mean_without_rattlers, 2.0);
 }
 
+TEST(Coordination, SeveralTolerancesInOneSearchGiveEachCallsResult) {
+  // A random polydisperse cloud (overlaps, wall contacts and rattlers all occur), tolerances
+  // unsorted and one negative: every field of each result as its own call's, exactly.
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  Vec3List x;
+  std::vector<double> r;
+  for (int k = 0; k < 3000; ++k) {
+    r.push_back(0.3 + 1.2 * unit(rng));
+    x.emplace_back(20 * unit(rng), 20 * unit(rng), 12 * unit(rng));
+  }
+  InnerBox inner;
+  inner.lo = Vec3(2, 2, 0);
+  inner.hi = Vec3(18, 18, 9);
+  const Box box{20, 20, 12};
+  const std::vector<double> tolerances = {0.05, 0.0, -0.1, 0.3, 1e-3};
+  const std::vector<Coordination> all = coordination_numbers(x, r, box, inner, tolerances);
+  ASSERT_EQ(all.size(), tolerances.size());
+  for (std::size_t k = 0; k < tolerances.size(); ++k) {
+    const Coordination one = coordination_number(x, r, box, inner, tolerances[k]);
+    EXPECT_GT(one.particles, 1000);
+    EXPECT_EQ(all[k].particles, one.particles) << tolerances[k];
+    EXPECT_EQ(all[k].rattlers, one.rattlers) << tolerances[k];
+    EXPECT_EQ(all[k].mean, one.mean) << tolerances[k];
+    EXPECT_EQ(all[k].mean_without_rattlers, one.mean_without_rattlers) << tolerances[k];
+    EXPECT_EQ(all[k].wall_contacts_per_particle, one.wall_contacts_per_particle) << tolerances[k];
+  }
+  // The counts grow with the tolerance (so the tolerances were told apart).
+  EXPECT_LT(all[2].mean, all[1].mean);
+  EXPECT_LT(all[1].mean, all[0].mean);
+  EXPECT_LT(all[0].mean, all[3].mean);
+}
+
 TEST(Coordination, ToleranceWidensTheContactCriterion) {
   // Spacing 1, radii 0.5/1.05: gaps close at τ = 0.05; second neighbours (√2) need
   // τ ≥ 1.05√2 − 1 = 0.485, third (√3) 0.819.

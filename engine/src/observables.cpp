@@ -300,47 +300,68 @@ double packing_fraction(const Vec3List& x, const std::vector<double>& r, const I
   return inside / volume;
 }
 
-Coordination coordination_number(const Vec3List& x, const std::vector<double>& r, const Box& box,
-                                 const InnerBox& inner, double tolerance) {
+std::vector<Coordination> coordination_numbers(const Vec3List& x, const std::vector<double>& r, const Box& box,
+                                               const InnerBox& inner, const std::vector<double>& tolerances) {
   require_same_size(x.size(), r.size(), "coordination_number");
-  if (!(tolerance > -1.0)) throw std::invalid_argument("coordination_number: tolerance must be > -1");
-  Coordination out;
-  if (x.empty() || inner.empty()) return out;
-  const double scale = 1.0 + tolerance;
+  for (double tolerance : tolerances)
+    if (!(tolerance > -1.0)) throw std::invalid_argument("coordination_number: tolerance must be > -1");
+  const std::size_t nt = tolerances.size();
+  std::vector<Coordination> out(nt);
+  if (x.empty() || inner.empty() || nt == 0) return out;
+  std::vector<double> scale(nt);
+  for (std::size_t k = 0; k < nt; ++k) scale[k] = 1.0 + tolerances[k];
+  // One search serves every tolerance: the widest reach finds every pair any of them counts,
+  // and each pair is tested against each reach as a search of its own would test it.
+  const double widest = *std::max_element(scale.begin(), scale.end());
   const double r_max = *std::max_element(r.begin(), r.end());
   // Half-width cells: the search cube around a small sphere then spans fewer points.
-  const CellGrid grid(x, scale * r_max);
+  const CellGrid grid(x, widest * r_max);
   const std::vector<double> rs = grid.sorted(r);
 
-  std::int64_t contacts = 0, contacts_non_rattlers = 0, wall_contacts = 0;
+  std::vector<std::int64_t> contacts(nt, 0), contacts_non_rattlers(nt, 0), wall_contacts(nt, 0);
+  std::vector<int> zi(nt);
   for (std::size_t p = 0; p < grid.size(); ++p) {  // in cell order, for locality
     const Vec3& xi = grid.position(p);
     if (!inner.contains(xi)) continue;
     const double ri = rs[p];
-    int zi = 0;
-    grid.for_each_near(xi, scale * (ri + r_max), [&](std::size_t q) {
-      const double reach = scale * (ri + rs[q]);
-      if (q != p && (grid.position(q) - xi).squaredNorm() <= reach * reach) ++zi;
+    std::fill(zi.begin(), zi.end(), 0);
+    grid.for_each_near(xi, widest * (ri + r_max), [&](std::size_t q) {
+      if (q == p) return;
+      const double d2 = (grid.position(q) - xi).squaredNorm();
+      for (std::size_t k = 0; k < nt; ++k) {
+        const double reach = scale[k] * (ri + rs[q]);
+        if (d2 <= reach * reach) ++zi[k];
+      }
     });
-    const double wall_reach = scale * ri;
     const std::array<double, 6> wall_distance{xi.x(), box.lx - xi.x(), xi.y(),
                                               box.ly - xi.y(), xi.z(), box.lz - xi.z()};
-    for (double d : wall_distance)
-      if (d <= wall_reach) ++wall_contacts;
-    ++out.particles;
-    contacts += zi;
-    if (zi < 2)
-      ++out.rattlers;
-    else
-      contacts_non_rattlers += zi;
+    for (std::size_t k = 0; k < nt; ++k) {
+      const double wall_reach = scale[k] * ri;
+      for (double d : wall_distance)
+        if (d <= wall_reach) ++wall_contacts[k];
+      ++out[k].particles;
+      contacts[k] += zi[k];
+      if (zi[k] < 2)
+        ++out[k].rattlers;
+      else
+        contacts_non_rattlers[k] += zi[k];
+    }
   }
-  if (out.particles > 0) {
-    out.mean = static_cast<double>(contacts) / out.particles;
-    out.wall_contacts_per_particle = static_cast<double>(wall_contacts) / out.particles;
+  for (std::size_t k = 0; k < nt; ++k) {
+    Coordination& c = out[k];
+    if (c.particles > 0) {
+      c.mean = static_cast<double>(contacts[k]) / c.particles;
+      c.wall_contacts_per_particle = static_cast<double>(wall_contacts[k]) / c.particles;
+    }
+    const int non_rattlers = c.particles - c.rattlers;
+    if (non_rattlers > 0) c.mean_without_rattlers = static_cast<double>(contacts_non_rattlers[k]) / non_rattlers;
   }
-  const int non_rattlers = out.particles - out.rattlers;
-  if (non_rattlers > 0) out.mean_without_rattlers = static_cast<double>(contacts_non_rattlers) / non_rattlers;
   return out;
+}
+
+Coordination coordination_number(const Vec3List& x, const std::vector<double>& r, const Box& box,
+                                 const InnerBox& inner, double tolerance) {
+  return coordination_numbers(x, r, box, inner, {tolerance}).front();
 }
 
 KineticEnergy kinetic_energy_per_particle(const Vec3List& v, const Vec3List& w,

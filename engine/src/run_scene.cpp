@@ -198,17 +198,20 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
   // than per step (as LAMMPS's "Loop time" leaves out its statistics after the run).
   const auto stepping_end = clock::now();
   const Packing final_state = sim.state();
-  const Observation last = observe(scene, final_state, mass, sim.time(), true);
+  // z at the scene's tolerance and three wider ones, from one neighbour search; the first is
+  // the final sample's z.
+  Observation last = observe(scene, final_state, mass, sim.time(), false);
+  std::vector<double> tolerances;
+  for (double tau : {0.0, 1e-3, 1e-2, 5e-2}) tolerances.push_back(scene.contact_tolerance + tau);
+  const std::vector<Coordination> by_tolerance =
+      coordination_numbers(final_state.position, final_state.radius, scene.box, last.inner, tolerances);
+  last.sample.coordination_number = by_tolerance.front().mean;
   if (result.series.empty() || result.series.back().time != last.sample.time) result.series.push_back(last.sample);
   else result.series.back() = last.sample;
   result.phi_final = last.sample.packing_fraction;
   result.z_final = last.sample.coordination_number;
-  for (double tau : {0.0, 1e-3, 1e-2, 5e-2}) {
-    const Coordination c = coordination_number(final_state.position, final_state.radius, scene.box, last.inner,
-                                               scene.contact_tolerance + tau);
-    if (tau == 0.0) result.z_final_without_rattlers = c.mean_without_rattlers;
-    result.z_by_tolerance.emplace_back(scene.contact_tolerance + tau, c.mean);
-  }
+  result.z_final_without_rattlers = by_tolerance.front().mean_without_rattlers;
+  for (std::size_t k = 0; k < tolerances.size(); ++k) result.z_by_tolerance.emplace_back(tolerances[k], by_tolerance[k].mean);
   result.ke_final_translational = last.sample.ke_translational;
   result.ke_final_rotational = last.sample.ke_rotational;
   if (scene.outputs.rdf) {

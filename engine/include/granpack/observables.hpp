@@ -67,6 +67,9 @@ struct Coordination {
 };
 Coordination coordination_number(const Vec3List& x, const std::vector<double>& r, const Box& box,
                                  const InnerBox& inner, double tolerance);
+// The same for several tolerances in one neighbour search (each result as its own call's).
+std::vector<Coordination> coordination_numbers(const Vec3List& x, const std::vector<double>& r, const Box& box,
+                                               const InnerBox& inner, const std::vector<double>& tolerances);
 
 // Kinetic energy per particle [J]: Σ ½ m v² / N and Σ ½ I ω² / N with I = (2/5) m R²
 // (solid spheres), over all N particles. An empty `w` means no spin (rotational = 0).
