@@ -29,6 +29,12 @@ namespace granpack::kernels {
 
 namespace {
 
+// Software prefetches go into the level-2 cache, not level 1 (locality 2, prefetcht1):
+// asking for four to six lines a contact entry into level 1 filled its miss buffers and
+// evicted the batch's lanes; the 1e5 bed's step was ~1.2× cheaper for it, and the cohesive
+// 25 000-sphere bed's ~1.03× for the cohesion scatter's (bench/RESULTS.md, "against N").
+inline constexpr int kPrefetchLocality = 2;
+
 template <bool Tangential, bool Restitution>
 [[gnu::always_inline]] inline void contact_lane(const ContactLawParams& law, ContactBatch& b, std::size_t q) {
   const ContactConstants& cc = law.cc;
@@ -358,8 +364,8 @@ __attribute__((target("avx512f"))) void scatter_cohesion_avx512(const CohesionPa
       if (law.prefetch && k + kPrefetchAhead + kLanes <= total)
         for (std::uint32_t e = 0; e < kLanes; ++e) {
           const std::size_t ahead = partner[k + kPrefetchAhead + e];
-          __builtin_prefetch(xr + 4 * ahead);
-          __builtin_prefetch(sum4 + 4 * ahead, 1);
+          __builtin_prefetch(xr + 4 * ahead, 0, kPrefetchLocality);
+          __builtin_prefetch(sum4 + 4 * ahead, 1, kPrefetchLocality);
         }
       __m256d row[8];
       for (int e = 0; e < 8; ++e) row[e] = _mm256_loadu_pd(xr + 4 * std::size_t{j[e]});
@@ -567,11 +573,7 @@ namespace {
 
 // Entry k's spheres' data, asked for ahead of the passes that read it: the partner's (no
 // hardware prefetcher follows an index) and the owner's (owners rise with gaps, which the
-// hardware's stream detection follows less well). Into the level-2 cache, not level 1
-// (locality 2, prefetcht1): asking for four to six lines an entry into level 1 filled its
-// miss buffers and evicted the batch's lanes; the 1e5 bed's step was ~1.2× cheaper for it
-// (bench/RESULTS.md, "against N").
-inline constexpr int kPrefetchLocality = 2;
+// hardware's stream detection follows less well), into the level-2 cache (kPrefetchLocality).
 [[gnu::always_inline]] inline void prefetch_entry(const TouchSources& s, std::size_t k) {
   const ContactEntry& ahead = s.C[k];
   const std::size_t i = ahead.i, j = ahead.j;
