@@ -63,7 +63,8 @@ TEST(RunScene, SmallBedFallsAndPacks) {
   EXPECT_TRUE(j["cost"].contains("us_per_particle_step"));
   // The time loop and the analysis after it are two parts of the run's wall time.
   EXPECT_GT(r.analysis_seconds, 0.0);
-  const double loop_seconds = 1e-6 * r.us_per_particle_step * static_cast<double>(r.steps) * 300.0;
+  const double loop_seconds =
+      1e-6 * r.us_per_particle_step * static_cast<double>(r.steps) * static_cast<double>(r.final_packing.size());
   EXPECT_GT(loop_seconds, 0.0);
   EXPECT_LE(loop_seconds + r.analysis_seconds, r.wall_seconds);
   EXPECT_EQ(j["cost"]["analysis_seconds"].get<double>(), r.analysis_seconds);

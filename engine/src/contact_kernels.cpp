@@ -29,12 +29,6 @@ namespace granpack::kernels {
 
 namespace {
 
-// Software prefetches go into the level-2 cache, not level 1 (locality 2, prefetcht1):
-// asking for four to six lines a contact entry into level 1 filled its miss buffers and
-// evicted the batch's lanes; the 1e5 bed's step was ~1.2× cheaper for it, and the cohesive
-// 25 000-sphere bed's ~1.03× for the cohesion scatter's (bench/RESULTS.md, "against N").
-inline constexpr int kPrefetchLocality = 2;
-
 template <bool Tangential, bool Restitution>
 [[gnu::always_inline]] inline void contact_lane(const ContactLawParams& law, ContactBatch& b, std::size_t q) {
   const ContactConstants& cc = law.cc;

@@ -42,6 +42,13 @@ struct ContactEntry {
   double sqrt_rbar;  // √(RiRj/(Ri+Rj)), fixed for the pair: saves a division and a sqrt per step
 };
 
+// Software prefetches (the kernels' and the force pass's ahead of the kick) go into the
+// level-2 cache, not level 1 (locality 2, prefetcht1): asking for four to six lines a contact
+// entry into level 1 filled its miss buffers and evicted the batch's lanes; the 1e5 bed's
+// step was ~1.2× cheaper for it, and the cohesive 25 000-sphere bed's ~1.03× for the
+// cohesion scatter's (bench/RESULTS.md, "against N").
+inline constexpr int kPrefetchLocality = 2;
+
 // Which path a kernel takes (for tests): `best` is the best the CPU runs. The touch test, the
 // lane loads, the kick and the drift have an AVX-512 path and a plain one (`avx2` takes the
 // plain one there); the cohesion scatter has all three.

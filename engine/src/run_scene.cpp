@@ -211,7 +211,8 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
   result.phi_final = last.sample.packing_fraction;
   result.z_final = last.sample.coordination_number;
   result.z_final_without_rattlers = by_tolerance.front().mean_without_rattlers;
-  for (std::size_t k = 0; k < tolerances.size(); ++k) result.z_by_tolerance.emplace_back(tolerances[k], by_tolerance[k].mean);
+  for (std::size_t k = 0; k < tolerances.size(); ++k)
+    result.z_by_tolerance.emplace_back(tolerances[k], by_tolerance[k].mean);
   result.ke_final_translational = last.sample.ke_translational;
   result.ke_final_rotational = last.sample.ke_rotational;
   if (scene.outputs.rdf) {

@@ -789,10 +789,11 @@ class SimulationImpl {
     auto ask = [a, e](const void* base, std::size_t bytes_per_sphere) {
       const auto* p = static_cast<const char*>(base);
       // From the line holding sphere a's first byte to the one holding sphere e − 1's last.
-      const std::size_t first = bytes_per_sphere * static_cast<std::size_t>(a), end = bytes_per_sphere * static_cast<std::size_t>(e);
+      const std::size_t first = bytes_per_sphere * static_cast<std::size_t>(a);
+      const std::size_t end = bytes_per_sphere * static_cast<std::size_t>(e);
       const std::size_t skew = reinterpret_cast<std::uintptr_t>(p + first) % 64;
       for (std::size_t at = first - skew; at < end; at += 64) {
-        __builtin_prefetch(p + at, 1, 2);
+        __builtin_prefetch(p + at, 1, kernels::kPrefetchLocality);
         asm volatile("" : : "r"(p + at));  // GCC 12 drops a loop that only prefetches (measured)
       }
     };
