@@ -1019,8 +1019,7 @@ __attribute__((target("avx512f"))) DriftCheck drift_avx512(const DriftParams& p,
   const __m512d upper[3] = {_mm512_setr_pd(lx, ly, lz, lx, ly, lz, lx, ly), _mm512_setr_pd(lz, lx, ly, lz, lx, ly, lz, lx),
                             _mm512_setr_pd(ly, lz, lx, ly, lz, lx, ly, lz)};
   __mmask8 inside = 0xFF, past = 0;
-  const bool stream = also.stream && (!also.S || line_aligned(also.S + kSumsStride * begin)) &&
-                      (!XR || line_aligned(XR + 4 * begin));
+  const bool stream = also.stream && XR && line_aligned(XR + 4 * begin);
   std::size_t i = begin;
   for (; i + 8 <= end; i += 8) {
     __m512d d[3], x[3];
@@ -1033,11 +1032,12 @@ __attribute__((target("avx512f"))) DriftCheck drift_avx512(const DriftParams& p,
     }
     if (also.S) {  // m·g x y z, then zeros: m·(+0) is +0 (m > 0, as in the separate pass)
       const __m512d mass = _mm512_loadu_pd(also.M + i);
+      // Plain stores, also where the rows stream: the kick has just read these records, and
+      // streaming a line out of the cache it sits in cost ~5 % of the 1e6 step.
       for (int k = 0; k < 8; ++k)
-        store_line(also.S + kSumsStride * (i + static_cast<std::size_t>(k)),
-                   _mm512_mask_mul_pd(_mm512_setzero_pd(), 0x07, _mm512_permutexvar_pd(_mm512_set1_epi64(k), mass),
-                                      weight_per_mass),
-                   stream);
+        _mm512_storeu_pd(also.S + kSumsStride * (i + static_cast<std::size_t>(k)),
+                         _mm512_mask_mul_pd(_mm512_setzero_pd(), 0x07,
+                                            _mm512_permutexvar_pd(_mm512_set1_epi64(k), mass), weight_per_mass));
     }
     if (XR) {
       __m512d rows[4];

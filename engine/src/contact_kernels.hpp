@@ -198,7 +198,7 @@ struct DriftOutputs {
   double* XR = nullptr;
   const double* M = nullptr;
   double* S = nullptr;
-  bool stream = false;  // XR and S written past the caches, as KickState::stream
+  bool stream = false;  // XR written past the caches, as KickState::stream (S never: just read)
 };
 struct DriftCheck {
   bool past_half_skin = false;

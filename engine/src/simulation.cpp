@@ -513,10 +513,12 @@ class SimulationImpl {
 
   // How a step meets memory, from the bytes of the arrays it passes over (set where the
   // lists are (re)built: the sizes change only there).
-  // Streaming stores, where those outgrow four times the last-level cache: the rows and
-  // records that the drift and the kick write whole (packed rows, started sums, motion rows)
-  // go past the caches, and a store no longer first reads the line it overwrites. Where the
-  // state fits, the next pass finds those lines in the cache and streaming them out costs.
+  // Streaming stores, where those outgrow four times the last-level cache: the rows that the
+  // drift and the kick write whole (packed rows, motion rows) go past the caches, and a store
+  // no longer first reads the line it overwrites. Where the state fits, the next pass finds
+  // those lines in the cache and streaming them out costs. The started sums records never
+  // stream: the kick has just read them, and streaming lines out of the cache that holds
+  // them made the 1e6 step ~5 % dearer.
   // Measured (bench/RESULTS.md): on an Intel machine 8 % off the step at 1e6 spheres
   // (~750 MB), 1.2× dearer at 1e5 (~70 MB) and 2× on 5000 spheres; on an AMD one with a
   // 32 MiB L3 10 % off at 1e6, ~5 % at 2.9e5 (~200 MB), nothing either way at 1e5; from one
