@@ -513,16 +513,17 @@ class SimulationImpl {
 
   // How a step meets memory, from the bytes of the arrays it passes over (set where the
   // lists are (re)built: the sizes change only there).
-  // Streaming stores, where those outgrow four times the last-level cache: the rows that the
+  // Streaming stores, where those outgrow the last-level cache: the rows that the
   // drift and the kick write whole (packed rows, motion rows) go past the caches, and a store
   // no longer first reads the line it overwrites. Where the state fits, the next pass finds
   // those lines in the cache and streaming them out costs. The started sums records never
   // stream: the kick has just read them, and streaming lines out of the cache that holds
   // them made the 1e6 step ~5 % dearer.
-  // Measured (bench/RESULTS.md): on an Intel machine 8 % off the step at 1e6 spheres
-  // (~750 MB), 1.2× dearer at 1e5 (~70 MB) and 2× on 5000 spheres; on an AMD one with a
-  // 32 MiB L3 10 % off at 1e6, ~5 % at 2.9e5 (~200 MB), nothing either way at 1e5; from one
-  // L3 instead of four, nothing at 1e5 either.
+  // Measured (bench/RESULTS.md), with the records streamed as well: on an Intel machine 8 %
+  // off the step at 1e6 spheres, 1.2× dearer at 1e5 and 2× on 5000 spheres; on an AMD one
+  // with a 32 MiB L3 10 % off at 1e6, ~5 % at 2.9e5, nothing either way at 1e5 (~45 MB
+  // counted). Without the records, on the AMD one: 1.5–4 % off at 1e5 and 81 000 spheres
+  // (~35 MB), hence the threshold at the cache's size instead of four times it.
   // Software prefetch (partners' and owners' rows ahead of the touch test, the kick's arrays
   // ahead of the kick; the cohesion scatter's partners), where they outgrow a quarter of it.
   // Measured on the AMD machine: 5–8 % dearer at 1000 and 9000 spheres (~0.5 and ~4 MB
@@ -531,7 +532,7 @@ class SimulationImpl {
   void choose_memory_paths() {
     const std::size_t bytes = state_bytes(), cache = last_level_cache();
     stream_stores = scene.streaming_stores == Scene::StreamingStores::automatic
-                        ? bytes > 4 * cache
+                        ? bytes > cache
                         : scene.streaming_stores == Scene::StreamingStores::always;
     prefetch_ahead = bytes > cache / 4;
   }

@@ -118,8 +118,8 @@ struct Scene {
   // integration, μr = 0 the rolling term, ε = 0 the cohesion list. Off only to check that
   // each shortcut gives the same result as the full model (tests, benchmarks); not in JSON.
   bool skip_unused_terms = true;
-  // Non-temporal stores for the rows and records the drift and the kick write whole:
-  // automatic (where the step's arrays outgrow four times the last-level cache), or forced
+  // Non-temporal stores for the rows the drift and the kick write whole: automatic (where
+  // the step's arrays outgrow the last-level cache), or forced
   // either way to check that both give the same bits (tests, benchmarks); not in JSON.
   enum class StreamingStores { automatic, always, never };
   StreamingStores streaming_stores = StreamingStores::automatic;
