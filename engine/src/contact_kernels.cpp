@@ -1033,7 +1033,7 @@ __attribute__((target("avx512f"))) DriftCheck drift_avx512(const DriftParams& p,
     if (also.S) {  // m·g x y z, then zeros: m·(+0) is +0 (m > 0, as in the separate pass)
       const __m512d mass = _mm512_loadu_pd(also.M + i);
       // Plain stores, also where the rows stream: the kick has just read these records, and
-      // streaming a line out of the cache it sits in cost ~5 % of the 1e6 step.
+      // streaming a line out of the cache it sits in cost ~6 % of the 1e6 step.
       for (int k = 0; k < 8; ++k)
         _mm512_storeu_pd(also.S + kSumsStride * (i + static_cast<std::size_t>(k)),
                          _mm512_mask_mul_pd(_mm512_setzero_pd(), 0x07,

@@ -518,11 +518,11 @@ class SimulationImpl {
   // no longer first reads the line it overwrites. Where the state fits, the next pass finds
   // those lines in the cache and streaming them out costs. The started sums records never
   // stream: the kick has just read them, and streaming lines out of the cache that holds
-  // them made the 1e6 step ~5 % dearer.
+  // them made the 1e6 step ~6 % dearer.
   // Measured (bench/RESULTS.md), with the records streamed as well: on an Intel machine 8 %
   // off the step at 1e6 spheres, 1.2× dearer at 1e5 and 2× on 5000 spheres; on an AMD one
   // with a 32 MiB L3 10 % off at 1e6, ~5 % at 2.9e5, nothing either way at 1e5 (~45 MB
-  // counted). Without the records, on the AMD one: 1.5–4 % off at 1e5 and 81 000 spheres
+  // counted). Without the records, on the AMD one: ~2 % off at 1e5 and 81 000 spheres
   // (~35 MB), hence the threshold at the cache's size instead of four times it.
   // Software prefetch (partners' and owners' rows ahead of the touch test, the kick's arrays
   // ahead of the kick; the cohesion scatter's partners), where they outgrow a quarter of it.
