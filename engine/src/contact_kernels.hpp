@@ -174,7 +174,7 @@ struct KickState {
   // When given, each sphere's motion row is written from the new v and ω (with 1/R, m).
   double* motion = nullptr;
   const double *inv_r = nullptr, *mass = nullptr;
-  // Write the motion rows past the caches (non-temporal): for states far larger than them,
+  // Write the motion rows past the caches (non-temporal): for states larger than them,
   // where a plain store first reads each line it overwrites.
   bool stream = false;
 };
