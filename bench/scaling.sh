@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Per-step cost and memory against N on settled beds.
 #
-#   bench/scaling.sh [TILES...]        (default tiles: 1 3 10 32 → N ≈ 1e3, 9e3, 1e5, 1e6)
+#   bench/scaling.sh [TILES...]        (default tiles: 1 3 5 7 10 32 → N ≈ 1e3, 9e3, 2.5e4, 4.9e4, 1e5, 1e6;
+#                                       5 and 7 are where the state about fills a 32 MiB L3)
 #
 # One bed of N_BASE spheres (default 1000, `paper-fast`, Gaussian 1–7 µm, the paper's box
 # cross-section scaled to N_BASE so that the bed is as deep as the paper's) is settled once;
@@ -27,7 +28,7 @@ PARTICLE_STEPS=${PARTICLE_STEPS:-400000000}
 WORK=${WORK:-$(mktemp -d -t scaling.XXXXXX)}
 SCENE_EXTRA=${SCENE_EXTRA:-'{}'}
 TILES=("$@")
-[[ ${#TILES[@]} -gt 0 ]] || TILES=(1 3 10 32)
+[[ ${#TILES[@]} -gt 0 ]] || TILES=(1 3 5 7 10 32)
 mkdir -p "$WORK"
 
 side_um=$(python3 -c "import math; print(80 * math.sqrt($N_BASE / 5000))")
