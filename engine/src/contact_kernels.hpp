@@ -198,7 +198,7 @@ struct DriftOutputs {
   double* XR = nullptr;
   const double* M = nullptr;
   double* S = nullptr;
-  bool stream = false;  // XR written past the caches, as KickState::stream (S never: just read)
+  bool stream = false;  // XR written past the caches, as KickState::stream; S never (drift_avx512)
 };
 struct DriftCheck {
   bool past_half_skin = false;
