@@ -342,6 +342,7 @@ class SimulationImpl {
         for (std::uint32_t k = scratch.start[i]; k < scratch.start[i + 1]; ++k)
           contacts.push_back({i, scratch.partner[k], Vec3::Zero(), 0.0});
     }
+    own_by_higher_index();
     far_entries = put_far_entries_first();
     walls.clear();
     const double len[3] = {scene.box.lx, scene.box.ly, scene.box.lz};
@@ -378,10 +379,35 @@ class SimulationImpl {
   // every entry naming it has an owner below o: entries whose two spheres lie fewer than
   // kKickLag apart in index are done for every p ≤ o − kKickLag. The rest (far apart across
   // the cell order's seams: ~3 % of a 1e6-sphere bed's) go first in the list. Below kKickLag
-  // spheres no entry is far, and the list keeps the order it was built in.
+  // spheres no entry is far, and the list keeps the order own_by_higher_index gives it.
   static constexpr std::int64_t kKickLag = 8192;  // spheres
   static constexpr std::int64_t kKickBlock = 512;  // spheres, a multiple of 8 (the kernels' lines)
   std::size_t far_entries = 0;
+  // Every contact entry owned by its pair's higher index (i > j), the entries by owner, an
+  // owner's partners in index order. A partner then lies below its owner: its rows were read
+  // a little earlier in the pass (as an owner's or another partner's) and are still in the
+  // caches, and each sphere's rows are first read as an owner's, in index order, which the
+  // hardware prefetcher follows. Owned by the larger sphere (the half list's order), a sphere
+  // was first read as the partner of whichever larger neighbour came first: the 1e5 and 1e6
+  // beds' steps were ~1.05× dearer (bench/RESULTS.md). Histories are still zero here.
+  void own_by_higher_index() {
+    const std::size_t n = x.size();
+    std::vector<std::uint32_t> end(n + 1, 0);
+    for (ContactEntry& e : contacts) {
+      if (e.i < e.j) std::swap(e.i, e.j);
+      ++end[e.i + 1];
+    }
+    for (std::size_t i = 0; i < n; ++i) end[i + 1] += end[i];
+    BulkVector<ContactEntry> owned(contacts.size());
+    for (const ContactEntry& e : contacts) owned[end[e.i]++] = e;  // end[i]: the end of owner i's run
+    auto run = owned.begin();
+    for (std::size_t i = 0; i < n; ++i) {
+      const auto run_end = owned.begin() + end[i];
+      std::sort(run, run_end, [](const ContactEntry& a, const ContactEntry& b) { return a.j < b.j; });
+      run = run_end;
+    }
+    contacts.swap(owned);
+  }
   static bool far_apart(const ContactEntry& e) {
     const std::int64_t d = static_cast<std::int64_t>(e.i) - static_cast<std::int64_t>(e.j);
     return d >= kKickLag || d <= -kKickLag;
