@@ -131,8 +131,9 @@ TEST(ServiceStore, ConcurrentClaimsHandOutEachRunOnce) {
   std::vector<std::int64_t> claimed;
   std::vector<std::thread> threads;
   for (int t = 0; t < 6; ++t) {
-    threads.emplace_back([&, t] {
-      while (auto c = store.claim("w" + std::to_string(t), "h", 1.0, 100.0)) {
+    // Not "w" + std::to_string(t): GCC 12 warns on that, a -Wrestrict false positive in its inlined string code.
+    threads.emplace_back([&, worker = std::string("w").append(std::to_string(t))] {
+      while (auto c = store.claim(worker, "h", 1.0, 100.0)) {
         std::lock_guard lock(m);
         claimed.push_back(c->run_id);
       }
