@@ -389,7 +389,7 @@ class SimulationImpl {
   // caches, and each sphere's rows are first read as an owner's, in index order, which the
   // hardware prefetcher follows. Owned by the larger sphere (the half list's order), a sphere
   // was first read as the partner of whichever larger neighbour came first: the 1e5 and 1e6
-  // beds' steps were ~1.05× dearer (bench/RESULTS.md). Histories are still zero here.
+  // beds' steps were 1.03–1.09× dearer (bench/RESULTS.md). Histories are still zero here.
   void own_by_higher_index() {
     const std::size_t n = x.size();
     std::vector<std::uint32_t> end(n + 1, 0);
