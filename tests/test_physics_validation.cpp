@@ -869,8 +869,8 @@ TEST(HardCases, WallAndPairHistoriesKeepApartWhateverTheIds) {
 // names it; the entries whose spheres lie 8192 or more apart in index go first. A squeezed
 // lattice of 32×32×24 spheres of 0.99–1 µm (24 576, most touching their neighbours, random
 // velocities and spins, cohesion on, a 10 nm skin so that the lists are rebuilt within the
-// run) has such pairs across the cell order's seams, listed by the larger sphere, which is
-// as often the later one as the earlier. One step(40) on one thread (here with the stores
+// run) has such pairs across the cell order's seams, each entry owned by its pair's later
+// sphere. One step(40) on one thread (here with the stores
 // streamed, which give the same bits) must give the bits of forty step(1) calls (each drift
 // in a pass of its own), of step(40) on two threads (the per-entry records gathered in entry
 // order, no kick inside the contact loop), and of 20 steps, a checkpoint and 20 more. A kick
@@ -915,24 +915,25 @@ TEST(Reproducibility, KicksBehindTheForceFrontMatchSeparatePassesAndTwoThreads) 
 }
 
 // Two equal spheres side by side along x, sliding past each other along y (gravity off,
-// μ = 1). A pair of equal spheres is listed by its lower index, and a rebuild renumbers the
+// μ = 1). A contact entry is owned by its pair's higher index, and a rebuild renumbers the
 // spheres by cell (cells of 10.5 µm here): sphere 0 starts 4 nm above the cell boundary at
 // y = 21 µm and sphere 1 4 nm below it, and by the first rebuild (a 20 nm skin: after five
 // steps) each has crossed it, which puts the other's cell first and turns the pair's entry
-// around. The tangential displacement must turn with it. Reference: the same run with sphere
-// 0's radius 1e-9 larger, which lists the pair by sphere 0 throughout. Tolerance: 1e-5 of the
-// largest tangential force (the radius change moves the forces by ~1e-6 relative; a
-// displacement kept with the wrong sign is off by ~10 % of it for a step).
+// around. The tangential displacement must turn with it. Reference: the same pair moved down
+// to the middle of the cells (y = 15.75 µm), where no rebuild changes the spheres' order, so
+// that its entry keeps one orientation throughout. Tolerance: 1e-8 of the largest tangential
+// force (the shift changes only the positions' rounding; a displacement kept with the wrong
+// sign is off by ~10 % of it for a step).
 TEST(HardCases, EqualSpheresKeepTheirSpringThroughARenumberingRebuild) {
   Material m = elastic_material(1e6);
   m.friction = 1.0;
   const double R = 5e-6, v_normal = 0.001, v_slide = 0.01;
   const Box box{42e-6, 42e-6, 42e-6};
-  auto run = [&](double r0, bool& renumbered) {
+  auto run = [&](double y, bool& renumbered) {
     Scene scene = make_scene(box, m, kNoGravity, 2);
     scene.skin = 0.02e-6;
-    Simulation sim(scene, make_packing({Vec3(5e-6, 21.004e-6, 20e-6), Vec3(5e-6 + 2 * R - 1e-12, 20.996e-6, 20e-6)},
-                                       {r0, R}, {Vec3(v_normal, -v_slide, 0), Vec3(-v_normal, v_slide, 0)}));
+    Simulation sim(scene, make_packing({Vec3(5e-6, y + 0.004e-6, 20e-6), Vec3(5e-6 + 2 * R - 1e-12, y - 0.004e-6, 20e-6)},
+                                       {R, R}, {Vec3(v_normal, -v_slide, 0), Vec3(-v_normal, v_slide, 0)}));
     const bool first_in_slot_0 = sim.positions()[0].x() < 10e-6;
     std::vector<double> ft;
     std::int64_t rebuilds_in_contact = 0;
@@ -946,21 +947,23 @@ TEST(HardCases, EqualSpheresKeepTheirSpringThroughARenumberingRebuild) {
     return std::make_pair(ft, rebuilds_in_contact);
   };
   bool renumbered = false, reference_renumbered = false;
-  const auto [equal, equal_rebuilds] = run(R, renumbered);
-  const auto [reference, reference_rebuilds] = run(R * (1 + 1e-9), reference_renumbered);
+  const auto [turned, turned_rebuilds] = run(21e-6, renumbered);
+  const auto [reference, reference_rebuilds] = run(15.75e-6, reference_renumbered);
   ASSERT_TRUE(renumbered) << "the rebuilds kept the spheres' order: the test tests nothing";
-  ASSERT_GE(equal_rebuilds, 2);
-  ASSERT_EQ(equal.size(), reference.size());
+  ASSERT_FALSE(reference_renumbered) << "the reference's entry turned around too: it checks nothing";
+  ASSERT_GE(turned_rebuilds, 2);
+  ASSERT_GE(reference_rebuilds, 2) << "the reference should carry its spring through rebuilds as well";
+  ASSERT_EQ(turned.size(), reference.size());
   double largest = 0, worst = 0;
-  for (std::size_t k = 0; k < equal.size(); ++k) {
+  for (std::size_t k = 0; k < turned.size(); ++k) {
     largest = std::max(largest, std::abs(reference[k]));
-    worst = std::max(worst, std::abs(equal[k] - reference[k]));
+    worst = std::max(worst, std::abs(turned[k] - reference[k]));
   }
   ASSERT_GT(largest, 0.0);
   std::printf("[measured] sliding equal pair: %zu steps in contact, %lld rebuilds, largest |F_t| %.3e N, "
               "largest difference %.3e N\n",
-              equal.size(), static_cast<long long>(equal_rebuilds), largest, worst);
-  EXPECT_LT(worst, 1e-5 * largest);
+              turned.size(), static_cast<long long>(turned_rebuilds), largest, worst);
+  EXPECT_LT(worst, 1e-8 * largest);
 }
 
 TEST(Reproducibility, ACheckpointWithoutCohesionIsRefusedByASceneWithCohesion) {

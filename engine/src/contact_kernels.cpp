@@ -566,8 +566,9 @@ void load_contact_lanes(const LaneSources& s, const std::uint32_t* entry, std::s
 namespace {
 
 // Entry k's spheres' data, asked for ahead of the passes that read it: the partner's (no
-// hardware prefetcher follows an index) and the owner's (owners rise with gaps, which the
-// hardware's stream detection follows less well), into the level-2 cache (kPrefetchLocality).
+// hardware prefetcher follows an index) and the owner's (owners rise in index order, but
+// without it the 1e5 and 1e6 steps were dearer: bench/RESULTS.md), into the level-2 cache
+// (kPrefetchLocality).
 [[gnu::always_inline]] inline void prefetch_entry(const TouchSources& s, std::size_t k) {
   const ContactEntry& ahead = s.C[k];
   const std::size_t i = ahead.i, j = ahead.j;

@@ -296,9 +296,10 @@ class SimulationImpl {
 
   void rebuild() {
     // Histories survive the rebuild keyed by the spheres' permanent ids, each as seen from
-    // the pair's lower id: an entry's history is i's displacement relative to j, and a pair
-    // of equal spheres is listed by its lower index, which the renumbering below can give
-    // to the other sphere (the entry then turns around, and its history with it).
+    // the pair's lower id: an entry's history is i's displacement relative to j, and an
+    // entry is owned by its pair's higher index (own_by_higher_index), which the renumbering
+    // below can give to the other sphere of any pair (the entry then turns around, and its
+    // history with it).
     // Wall contacts in a map of their own: no key of theirs can then be a pair's.
     std::unordered_map<std::uint64_t, Vec3> kept, kept_walls;
     if (tangential) {
