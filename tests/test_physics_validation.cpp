@@ -870,11 +870,11 @@ TEST(HardCases, WallAndPairHistoriesKeepApartWhateverTheIds) {
 // lattice of 32×32×24 spheres of 0.99–1 µm (24 576, most touching their neighbours, random
 // velocities and spins, cohesion on, a 10 nm skin so that the lists are rebuilt within the
 // run) has such pairs across the cell order's seams, each entry owned by its pair's later
-// sphere. One step(40) on one thread (here with the stores
-// streamed, which give the same bits) must give the bits of forty step(1) calls (each drift
-// in a pass of its own), of step(40) on two threads (the per-entry records gathered in entry
-// order, no kick inside the contact loop), and of 20 steps, a checkpoint and 20 more. A kick
-// that ran before a far entry added its term fails these.
+// sphere. One step(40) on one thread (here with the stores streamed, which give the same
+// bits) must give the bits of forty step(1) calls (each drift in a pass of its own), of
+// step(40) on two threads (the per-entry records gathered in entry order, no kick inside the
+// contact loop), and of 20 steps, a checkpoint and 20 more. A kick that ran before a far
+// entry added its term fails these.
 TEST(Reproducibility, KicksBehindTheForceFrontMatchSeparatePassesAndTwoThreads) {
   const Box box{66e-6, 66e-6, 50e-6};
   Packing lattice;
