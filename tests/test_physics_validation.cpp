@@ -667,9 +667,10 @@ TEST(Reproducibility, RestartFromCheckpointIsBitwiseIdentical) {
   EXPECT_EQ(bitwise_mismatches(wa, wb), 0);
 }
 
-// One thread scatters each contact onto both spheres, several gather per sphere; a run that
-// changes its thread count at a checkpoint must still end with the same bits as one that
-// stays on one thread: positions, velocities, spins and forces, signed zeros included.
+// One thread scatters each contact onto both spheres; two scatter in two halves without
+// cohesion and gather per sphere with it. A run that changes its thread count at a
+// checkpoint must still end with the same bits as one that stays on one thread: positions,
+// velocities, spins and forces, signed zeros included.
 TEST(Reproducibility, ThreadCountMayChangeAtACheckpoint) {
   struct Case {
     const char* name;
@@ -872,9 +873,11 @@ TEST(HardCases, WallAndPairHistoriesKeepApartWhateverTheIds) {
 // run) has such pairs across the cell order's seams, each entry owned by its pair's later
 // sphere. One step(40) on one thread (here with the stores streamed, which give the same
 // bits) must give the bits of forty step(1) calls (each drift in a pass of its own), of
-// step(40) on two threads (the per-entry records gathered in entry order, no kick inside the
-// contact loop), and of 20 steps, a checkpoint and 20 more. A kick that ran before a far
-// entry added its term fails these.
+// step(40) on two threads, and of 20 steps, a checkpoint and 20 more. Two threads with
+// cohesion gather per-entry records in entry order, with no kick inside the contact loop;
+// without cohesion they split the one-thread pass at a sphere H (compute_forces_split),
+// the terms of thread 1's entries on spheres below H held back and added after thread 0's.
+// A kick that ran before a far entry or a held term added its own fails these.
 TEST(Reproducibility, KicksBehindTheForceFrontMatchSeparatePassesAndTwoThreads) {
   const Box box{66e-6, 66e-6, 50e-6};
   Packing lattice;
@@ -889,7 +892,9 @@ TEST(Reproducibility, KicksBehindTheForceFrontMatchSeparatePassesAndTwoThreads) 
         lattice.velocity.emplace_back(1e-3 * unit(rng), 1e-3 * unit(rng), 1e-3 * unit(rng));
         lattice.spin.emplace_back(1e3 * unit(rng), 1e3 * unit(rng), 1e3 * unit(rng));
       }
-  Scene scene = make_scene(box, Material{}, kGravity, lattice.size(), 5e-18);
+  for (double eps : {5e-18, 0.0}) {
+  SCOPED_TRACE("epsilon " + std::to_string(eps));
+  Scene scene = make_scene(box, Material{}, kGravity, lattice.size(), eps);
   scene.skin = 10e-9;
   Scene streamed = scene;
   streamed.streaming_stores = Scene::StreamingStores::always;
@@ -904,14 +909,15 @@ TEST(Reproducibility, KicksBehindTheForceFrontMatchSeparatePassesAndTwoThreads) 
   std::filesystem::remove(path);
   resumed.step(20);
   scene.threads = 2;
-  Simulation gathered(scene, lattice);
-  gathered.step(40);
+  Simulation two_threads(scene, lattice);
+  two_threads.step(40);
   ASSERT_GT(fused.contact_count(), 40000u);  // the lattice stayed squeezed
   ASSERT_GE(fused.neighbor_rebuilds(), 3) << "the run should cross list rebuilds (the first build counts)";
   ASSERT_GT(resumed.neighbor_rebuilds(), first_half.neighbor_rebuilds()) << "no rebuild after the checkpoint";
   EXPECT_EQ(state_bit_mismatches(fused, separate), 0) << "vectors that differ in some bit";
-  EXPECT_EQ(state_bit_mismatches(fused, gathered), 0) << "vectors that differ in some bit";
+  EXPECT_EQ(state_bit_mismatches(fused, two_threads), 0) << "vectors that differ in some bit";
   EXPECT_EQ(state_bit_mismatches(fused, resumed), 0) << "vectors that differ in some bit";
+  }
 }
 
 // Two equal spheres side by side along x, sliding past each other along y (gravity off,

@@ -194,8 +194,9 @@ INSTANTIATE_TEST_SUITE_P(RunScene, ResumedRun, ::testing::Values(0.0, 5e-18));
 TEST(RunScene, ResultsDoNotDependOnTheThreadCount) {
   // Pair forces are computed independently and gathered per sphere in a fixed order, so the
   // sums are the same whatever the number of threads.
-  // One thread scatters each pair's result onto both spheres, several gather per sphere:
-  // both must add the same terms in the same order, with and without the cohesion list.
+  // One thread scatters each pair's result onto both spheres; two split that pass in halves
+  // without cohesion and gather per sphere with it: all must add the same terms in the same
+  // order.
   for (double eps : {0.0, 5e-18}) {
     SCOPED_TRACE(eps);
     // A dense, shallow box so that contacts form within a short run.

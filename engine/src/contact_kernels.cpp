@@ -713,9 +713,10 @@ typedef double Half __attribute__((vector_size(32)));
 }
 [[gnu::always_inline]] inline void store_half(double* p, const Half& h) { __builtin_memcpy(p, &h, sizeof h); }
 
-template <bool Rolling, bool Tangential>
+template <bool Rolling, bool Tangential, bool Holding>
 [[gnu::always_inline]] inline double scatter_lanes(const ContactBatch& b, const std::uint32_t* lane_entry,
-                                                   std::size_t count, ContactEntry* C, double* S, OwnerSums& o) {
+                                                   std::size_t count, ContactEntry* C, double* S, OwnerSums& o,
+                                                   HeldPartnerTerms* held) {
   static_assert(kSumFx == 0 && kSumFn == 3 && kSumAx == 4 && kSumsStride == 8, "the halves assume this record");
   // j gets −F and +|F_n|: a + (−b) is a − b to the bit. A slot a lane does not add to gets
   // −0, which leaves every value as it is (+0 + −0 is +0).
@@ -733,14 +734,22 @@ template <bool Rolling, bool Tangential>
       own_lo = load_half(S + kSumsStride * i);
       own_hi = load_half(S + kSumsStride * i + 4);
     }
-    double* rj = S + kSumsStride * e.j;
     const Half lo = {b.fx[q], b.fy[q], b.fz[q], Rolling ? b.fn[q] : -0.0};
     own_lo += lo;
-    store_half(rj, load_half(rj) + lo * to_partner);
+    const Half hi = {b.ax[q], b.ay[q], b.az[q], -0.0};
+    if (Holding && e.j < held->below) {
+      double* t = held->add + kSumsStride * held->count;
+      held->partner[held->count++] = e.j;
+      store_half(t, lo * to_partner);
+      const Half none = {-0.0, -0.0, -0.0, -0.0};
+      store_half(t + 4, Tangential ? hi : none);
+    } else {
+      double* rj = S + kSumsStride * e.j;
+      store_half(rj, load_half(rj) + lo * to_partner);
+      if constexpr (Tangential) store_half(rj + 4, load_half(rj + 4) + hi);
+    }
     if constexpr (Tangential) {
-      const Half hi = {b.ax[q], b.ay[q], b.az[q], -0.0};
       own_hi += hi;
-      store_half(rj + 4, load_half(rj + 4) + hi);
       double* h = e.history.data();
       h[0] = b.hx[q];
       h[1] = b.hy[q];
@@ -759,13 +768,30 @@ template <bool Rolling, bool Tangential>
 
 GRANPACK_VECTOR_CLONES
 double scatter_contact_lanes(const ContactBatch& b, const std::uint32_t* lane_entry, std::size_t count,
-                             ContactEntry* C, double* S, OwnerSums& owner, bool rolling, bool tangential) {
-  if (rolling) {
-    return tangential ? scatter_lanes<true, true>(b, lane_entry, count, C, S, owner)
-                      : scatter_lanes<true, false>(b, lane_entry, count, C, S, owner);
+                             ContactEntry* C, double* S, OwnerSums& owner, bool rolling, bool tangential,
+                             HeldPartnerTerms* held) {
+  if (held) {
+    if (rolling) {
+      return tangential ? scatter_lanes<true, true, true>(b, lane_entry, count, C, S, owner, held)
+                        : scatter_lanes<true, false, true>(b, lane_entry, count, C, S, owner, held);
+    }
+    return tangential ? scatter_lanes<false, true, true>(b, lane_entry, count, C, S, owner, held)
+                      : scatter_lanes<false, false, true>(b, lane_entry, count, C, S, owner, held);
   }
-  return tangential ? scatter_lanes<false, true>(b, lane_entry, count, C, S, owner)
-                    : scatter_lanes<false, false>(b, lane_entry, count, C, S, owner);
+  if (rolling) {
+    return tangential ? scatter_lanes<true, true, false>(b, lane_entry, count, C, S, owner, nullptr)
+                      : scatter_lanes<true, false, false>(b, lane_entry, count, C, S, owner, nullptr);
+  }
+  return tangential ? scatter_lanes<false, true, false>(b, lane_entry, count, C, S, owner, nullptr)
+                    : scatter_lanes<false, false, false>(b, lane_entry, count, C, S, owner, nullptr);
+}
+
+void add_held(const HeldPartnerTerms& held, double* S) {
+  for (std::size_t k = 0; k < held.count; ++k) {
+    double* rj = S + kSumsStride * held.partner[k];
+    const double* t = held.add + kSumsStride * k;
+    for (std::size_t c = 0; c < kSumsStride; ++c) rj[c] = rj[c] + t[c];
+  }
 }
 
 namespace {

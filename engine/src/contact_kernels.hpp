@@ -116,8 +116,22 @@ struct OwnerSums {
 // lane_entry[q]: i gets the force, j minus it; both the arms and, with `rolling`, |F_n|),
 // in lane order, and with `tangential` writes each lane's history back into its entry.
 // Returns the largest overlap ratio of the lanes (0 when none).
+// With `held`, a lane whose partner j lies below held->below leaves j's record alone: what it
+// would add there (a whole record's worth, as the scatter computes it) goes to the next
+// record of held->add, and j to held->partner, so that the pass owning j can add it later
+// in the same order (`add_held`). held->add must have room for every such lane.
+struct HeldPartnerTerms {
+  std::size_t below = 0;
+  double* add = nullptr;           // kSumsStride doubles a term
+  std::uint32_t* partner = nullptr;
+  std::size_t count = 0;
+};
 double scatter_contact_lanes(const ContactBatch& b, const std::uint32_t* lane_entry, std::size_t count,
-                             ContactEntry* C, double* S, OwnerSums& owner, bool rolling, bool tangential);
+                             ContactEntry* C, double* S, OwnerSums& owner, bool rolling, bool tangential,
+                             HeldPartnerTerms* held = nullptr);
+// Adds held terms [0, held.count) to their partners' records of S, in order (the partner's
+// record + term: the scatter's own addition, to the bit).
+void add_held(const HeldPartnerTerms& held, double* S);
 
 struct ContactLawParams {
   ContactConstants cc;

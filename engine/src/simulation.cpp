@@ -1,14 +1,17 @@
 #include "granpack/simulation.hpp"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstring>
 #include <fstream>
 #include <limits>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <unordered_map>
 #if defined(__linux__)
+#include <omp.h>
 #include <unistd.h>
 #endif
 
@@ -440,7 +443,7 @@ class SimulationImpl {
 
   // Only the gathering (several-thread) path needs the per-entry records and incidences.
   void build_incidence() {
-    if (thread_count() == 1) return;
+    if (scattering()) return;
     const std::size_t n = x.size();
     contact_start.assign(n + 1, 0);
     for (const ContactEntry& e : contacts) {
@@ -462,6 +465,9 @@ class SimulationImpl {
   }
 
   int thread_count() const { return std::max(1, scene.threads); }
+  // Whether the forces go straight onto both spheres' sums (one thread, or two without
+  // cohesion: compute_forces_split) rather than through per-entry records and a gather.
+  bool scattering() const { return thread_count() == 1 || !cohesive; }
 
   // Distance from a sphere's centre to the wall of a wall entry.
   // Selects, no branch: a sphere's entries name walls in no predictable order.
@@ -702,41 +708,55 @@ class SimulationImpl {
   // order, contact_kernels.hpp), added in the kick. The kick over h follows (`kick`: the
   // records keep the force and the arms for the synchronised velocities). Returns false on
   // a non-finite velocity or spin.
-  // With `drift_next` (one thread only) the pass also drifts every sphere once it is kicked:
-  // the next step's drift, whose findings it keeps in `ahead`.
+  // With `drift_next` (the scattering paths only) the pass also drifts every sphere once it
+  // is kicked: the next step's drift, whose findings it keeps in `ahead`.
   bool compute_forces_and_kick(bool advance, double h, const kernels::DriftParams* drift_next = nullptr) {
-    return thread_count() > 1 ? compute_forces_gathered(advance, h) : compute_forces_scattered(advance, h, drift_next);
+    if (!scattering()) return compute_forces_gathered(advance, h);
+    return thread_count() > 1 ? compute_forces_split(advance, h, drift_next)
+                              : compute_forces_scattered(advance, h, drift_next);
   }
 
-  // One thread: each contact's result goes straight onto its two spheres (Newton's third
-  // law), and each cohesion pair is evaluated once. Pairs come grouped by their owner i, so
-  // the owner's sums are kept in registers while its block runs.
-  bool compute_forces_scattered(bool advance, double h, const kernels::DriftParams* drift_next) {
-    const StateView s = view();
-    const kernels::ContactLawParams law = contact_law_params(advance);
-    const std::int64_t batch = static_cast<std::int64_t>(kernels::kBatch);
-    constexpr std::size_t kS = kernels::kSumsStride, kF = kernels::kSumFx, kN = kernels::kSumFn, kA = kernels::kSumAx;
-    double* S = s.S;
-    // Each record starts at the weight and zeros (the drift's job, when one ran just before).
-    if (!sums_started)
-      for (std::int64_t i = 0; i < s.n; ++i) kernels::start_sums_record(S + kS * i, m[i], scene.gravity.data());
-    sums_started = false;
-    // First, as the kicks below add its sums.
-    if (cohesive) scatter_cohesion();
-    double worst = 0;
-    std::int64_t touching_pairs = 0, touching_walls = 0;
+  // A pass of the scattering path over a run of the contact entries: each contact's result
+  // goes straight onto its two spheres (Newton's third law). Entries come in runs of one
+  // owner i (the far ones first, then the rest by owner): the owner's sums stay in registers
+  // while its run lasts (same order of additions as sums in memory: no other entry touches
+  // them meanwhile). Spheres [kicked, end) are finished (their wall entries, in sphere
+  // order, the kick and, with `drift_next`, the next step's drift) once no entry left names
+  // them.
+  struct ScatterPass {
+    SimulationImpl& sim;
+    const StateView& s;
+    const kernels::ContactLawParams& law;
+    double h;
+    const kernels::DriftParams* drift_next;
+    kernels::DriftOutputs also;
+    std::int64_t k0, k_end;           // entries [k0, k_end) left
+    std::int64_t kicked, next_wall;   // spheres below `kicked` are finished; their walls below `next_wall`
+    kernels::HeldPartnerTerms* held = nullptr;
     kernels::ContactBatch b;
     Lanes lanes;
+    kernels::OwnerSums owner;
+    bool owner_taken = false;
+    std::int64_t asked = 0;  // spheres [kicked, asked) are prefetched for their kick
     bool finite = true;
     kernels::DriftCheck drifted;
-    const kernels::DriftOutputs also = drift_outputs(true);
-    std::int64_t kicked = 0, next_wall = 0;
-    // Spheres [kicked, end): their wall entries (in sphere order), the kick, the drift.
-    auto finish = [&](std::int64_t end) {
+    double worst = 0;
+    std::int64_t touching_pairs = 0, touching_walls = 0;
+
+    ScatterPass(SimulationImpl& sim_, const StateView& s_, const kernels::ContactLawParams& law_, double h_,
+                const kernels::DriftParams* drift_next_, const kernels::DriftOutputs& also_, std::int64_t k0_,
+                std::int64_t k_end_, std::int64_t kicked_, std::int64_t next_wall_)
+        : sim(sim_), s(s_), law(law_), h(h_), drift_next(drift_next_), also(also_), k0(k0_), k_end(k_end_),
+          kicked(kicked_), next_wall(next_wall_) {}
+
+    void finish(std::int64_t end) {
+      constexpr std::size_t kS = kernels::kSumsStride, kF = kernels::kSumFx, kN = kernels::kSumFn, kA = kernels::kSumAx;
+      const std::int64_t batch = static_cast<std::int64_t>(kernels::kBatch);
+      double* S = s.S;
       std::int64_t walls_end = next_wall;
       while (walls_end < s.nw && static_cast<std::int64_t>(s.WE[walls_end].i) < end) ++walls_end;
-      for (std::int64_t k0 = next_wall; k0 < walls_end; k0 += batch) {
-        const std::size_t count = load_walls(s, k0, std::min(walls_end, k0 + batch), b, lanes, nullptr);
+      for (std::int64_t w0 = next_wall; w0 < walls_end; w0 += batch) {
+        const std::size_t count = sim.load_walls(s, w0, std::min(walls_end, w0 + batch), b, lanes, nullptr);
         kernels::evaluate_contacts(law, b, count);
         for (std::size_t q = 0; q < count; ++q) {
           WallEntry& e = s.WE[lanes.entry[q]];
@@ -744,8 +764,8 @@ class SimulationImpl {
           ri[kF] += b.fx[q];
           ri[kF + 1] += b.fy[q];
           ri[kF + 2] += b.fz[q];
-          if (rolling) ri[kN] += b.fn[q];
-          if (tangential) {
+          if (sim.rolling) ri[kN] += b.fn[q];
+          if (sim.tangential) {
             ri[kA] += b.ax[q];
             ri[kA + 1] += b.ay[q];
             ri[kA + 2] += b.az[q];
@@ -756,60 +776,175 @@ class SimulationImpl {
         touching_walls += static_cast<std::int64_t>(count);
       }
       next_wall = walls_end;
-      const bool ok = kick(kicked, end, h);
+      const bool ok = sim.kick(kicked, end, h);
       finite = finite && ok;
       if (drift_next) {
         const kernels::DriftCheck c =
             kernels::drift(*drift_next, static_cast<std::size_t>(kicked), static_cast<std::size_t>(end),
-                           x.data()->data(), v.data()->data(), x_ref.data()->data(), also);
+                           sim.x.data()->data(), sim.v.data()->data(), sim.x_ref.data()->data(), also);
         drifted.past_half_skin = drifted.past_half_skin || c.past_half_skin;
         drifted.outside = drifted.outside || c.outside;
       }
       kicked = end;
-    };
-    // Entries come in runs of one owner i (the far ones first, then the rest by owner): the
-    // owner's sums stay in registers while its run lasts (same order of additions as sums in
-    // memory: no other entry touches them meanwhile).
-    kernels::OwnerSums owner;
-    if (s.nc > 0) owner.take(S, s.C[0].i);
-    const std::int64_t far = static_cast<std::int64_t>(far_entries);
-    std::int64_t asked = 0;  // spheres [kicked, asked) are prefetched for their kick
-    for (std::int64_t k0 = 0; k0 < s.nc; k0 += batch) {
-      const std::int64_t k1 = std::min(s.nc, k0 + batch);
-      const std::size_t count = load_contacts(s, k0, k1, b, lanes, nullptr);
-      kernels::evaluate_contacts(law, b, count);
-      worst = std::max(worst, kernels::scatter_contact_lanes(b, lanes.entry, count, s.C, S, owner, rolling, tangential));
-      touching_pairs += static_cast<std::int64_t>(count);
-      if (s.prefetch && k1 >= far) {
-        // A batch of entries advances the front ~40 spheres; 48 keeps the prefetch ahead of
-        // the kicks, 1024 bounds what it holds in the cache.
-        const std::int64_t a = std::max(asked, kicked);
-        asked = std::min({s.n, a + 48, kicked + 1024});
-        if (asked > a) prefetch_for_kick(a, asked);
-      }
-      if (k1 < s.nc && k1 >= far) {
-        const std::int64_t next_owner = s.C[k1].i;
-        const std::int64_t ready = (next_owner - kKickLag) / kKickBlock * kKickBlock;
-        if (ready - kicked >= kKickBlock) {
-          // The owner in registers may be one of the finished spheres (an owner whose last
-          // entry ended the batch): its sums go to memory first, and the next owner's come in.
-          owner.put(S);
-          owner.take(S, static_cast<std::size_t>(next_owner));
-          finish(ready);
+    }
+
+    // The entries up to `stop` (or all that are left), finishing each block of spheres once
+    // no entry left names it, never past `finish_below`.
+    void run(std::int64_t stop, std::int64_t far, std::int64_t finish_below) {
+      const std::int64_t batch = static_cast<std::int64_t>(kernels::kBatch);
+      double* S = s.S;
+      stop = std::min(stop, k_end);
+      while (k0 < stop) {
+        const std::int64_t k1 = std::min(stop, k0 + batch);
+        if (!owner_taken) {
+          owner.take(S, s.C[k0].i);
+          owner_taken = true;
+        }
+        const std::size_t count = sim.load_contacts(s, k0, k1, b, lanes, nullptr);
+        kernels::evaluate_contacts(law, b, count);
+        worst = std::max(worst, kernels::scatter_contact_lanes(b, lanes.entry, count, s.C, S, owner, sim.rolling,
+                                                               sim.tangential, held));
+        touching_pairs += static_cast<std::int64_t>(count);
+        k0 = k1;
+        if (s.prefetch && k1 >= far) {
+          // A batch of entries advances the front ~40 spheres; 48 keeps the prefetch ahead of
+          // the kicks, 1024 bounds what it holds in the cache.
+          const std::int64_t a = std::max(asked, kicked);
+          asked = std::min({finish_below, a + 48, kicked + 1024});
+          if (asked > a) sim.prefetch_for_kick(a, asked);
+        }
+        if (k1 < k_end && k1 >= far) {
+          const std::int64_t next_owner = s.C[k1].i;
+          const std::int64_t ready = std::min(finish_below, (next_owner - kKickLag) / kKickBlock * kKickBlock);
+          if (ready - kicked >= kKickBlock) {
+            // The owner in registers may be one of the finished spheres (an owner whose last
+            // entry ended the batch): its sums go to memory first; the next batch takes the
+            // next owner's.
+            owner.put(S);
+            owner_taken = false;
+            finish(ready);
+          }
         }
       }
     }
-    if (s.nc > 0) owner.put(S);
-    finish(s.n);
+    void put_owner() {
+      if (owner_taken) owner.put(s.S);
+      owner_taken = false;
+    }
+    void merge(const ScatterPass& o) {
+      finite = finite && o.finite;
+      drifted.past_half_skin = drifted.past_half_skin || o.drifted.past_half_skin;
+      drifted.outside = drifted.outside || o.drifted.outside;
+      worst = std::max(worst, o.worst);
+      touching_pairs += o.touching_pairs;
+      touching_walls += o.touching_walls;
+    }
+  };
+
+  // Each record starts at the weight and zeros (the drift's job, when one ran just before).
+  void start_sums() {
+    if (!sums_started)
+      for (std::size_t i = 0; i < x.size(); ++i)
+        kernels::start_sums_record(sums.data() + kernels::kSumsStride * i, m[i], scene.gravity.data());
+    sums_started = false;
+  }
+  bool finish_forces(const ScatterPass& pass, const kernels::DriftParams* drift_next) {
     if (drift_next) {
-      ahead = drifted;
+      ahead = pass.drifted;
       drifted_ahead = true;
     }
-    max_overlap = worst;
-    touching = static_cast<std::size_t>(touching_pairs);
-    wall_touching = static_cast<std::size_t>(touching_walls);
-    return finite;
+    max_overlap = pass.worst;
+    touching = static_cast<std::size_t>(pass.touching_pairs);
+    wall_touching = static_cast<std::size_t>(pass.touching_walls);
+    return pass.finite;
   }
+
+  // One thread: one pass over the entries, each cohesion pair evaluated once beforehand.
+  bool compute_forces_scattered(bool advance, double h, const kernels::DriftParams* drift_next) {
+    const StateView s = view();
+    const kernels::ContactLawParams law = contact_law_params(advance);
+    start_sums();
+    // First, as the kicks below add its sums.
+    if (cohesive) scatter_cohesion();
+    ScatterPass pass{*this, s, law, h, drift_next, drift_outputs(true), 0, s.nc, 0, 0};
+    pass.run(s.nc, static_cast<std::int64_t>(far_entries), s.n);
+    pass.put_owner();
+    pass.finish(s.n);
+    return finish_forces(pass, drift_next);
+  }
+
+  // Two threads without cohesion: the one-thread pass in two halves, with the one-thread
+  // order of terms in every sum, so the same bits. The far entries go first, on one thread.
+  // Then thread 0 takes the owners below H and thread 1 the rest. An entry of thread 1's
+  // whose partner lies below H (an owner within the kick's lag above H: its partner lies
+  // within the lag below) adds its owner's side as usual and holds its partner's side.
+  // Thread 0 adds those held terms once its own entries are done, in entry order (the terms
+  // that come last in those spheres' sums on one thread), and only then finishes the
+  // spheres in [H − lag, H), which thread 1's held entries read.
+  bool compute_forces_split(bool advance, double h, const kernels::DriftParams* drift_next) {
+    const StateView s = view();
+    const kernels::ContactLawParams law = contact_law_params(advance);
+    start_sums();
+    const std::int64_t far = static_cast<std::int64_t>(far_entries);
+    const kernels::DriftOutputs also = drift_outputs(true);
+    ScatterPass first{*this, s, law, h, drift_next, also, 0, s.nc, 0, 0};
+    first.run(far, far, 0);
+    first.put_owner();
+    // H: the block boundary nearest the owner of the middle near entry.
+    const std::int64_t middle = far + (s.nc - far) / 2;
+    const std::int64_t split =
+        s.nc > far ? std::min(s.n, (static_cast<std::int64_t>(s.C[middle].i) + kKickBlock / 2) / kKickBlock * kKickBlock)
+                   : s.n;
+    auto first_owner_at_least = [&](std::int64_t o) {
+      return std::partition_point(s.C + far, s.C + s.nc, [o](const ContactEntry& e) { return e.i < o; }) - s.C;
+    };
+    const std::int64_t k_split = first_owner_at_least(split);
+    const std::int64_t k_held_end = first_owner_at_least(split + kKickLag);
+    const std::int64_t wall_split =
+        std::partition_point(s.WE, s.WE + s.nw, [split](const WallEntry& e) { return e.i < split; }) - s.WE;
+    held_terms.resize(kernels::kSumsStride * static_cast<std::size_t>(k_held_end - k_split));
+    held_partner.resize(static_cast<std::size_t>(k_held_end - k_split));
+    kernels::HeldPartnerTerms held{static_cast<std::size_t>(split), held_terms.data(), held_partner.data(), 0};
+    ScatterPass low{*this, s, law, h, drift_next, also, far, k_split, 0, 0};
+    ScatterPass high{*this, s, law, h, drift_next, also, k_split, s.nc, split, wall_split};
+    high.held = &held;
+    std::atomic<bool> held_done{false};
+    auto held_part = [&] {
+      high.run(k_held_end, far, s.n);
+      held_done.store(true, std::memory_order_release);
+      high.held = nullptr;
+    };
+    auto high_rest = [&] {
+      high.run(s.nc, far, s.n);
+      high.put_owner();
+      high.finish(s.n);
+    };
+    auto low_part = [&] {
+      low.run(k_split, far, split);
+      low.put_owner();
+      while (!held_done.load(std::memory_order_acquire)) std::this_thread::yield();
+      kernels::add_held(held, s.S);
+      low.finish(split);
+    };
+#pragma omp parallel num_threads(2)
+    {
+      if (omp_get_num_threads() < 2) {  // no second thread to be had (nested region, limits)
+        held_part();
+        low_part();
+        high_rest();
+      } else if (omp_get_thread_num() == 1) {
+        held_part();
+        high_rest();
+      } else if (omp_get_thread_num() == 0) {
+        low_part();
+      }
+    }
+    first.merge(low);
+    first.merge(high);
+    return finish_forces(first, drift_next);
+  }
+  BulkVector<double> held_terms;
+  BulkVector<std::uint32_t> held_partner;
 
   // What the kick and the drift of spheres [a, e) read, asked for into the level-2 cache
   // while the force pass runs ahead of them: they read each array in bursts of a block, a
@@ -994,7 +1129,7 @@ class SimulationImpl {
       double* X = x.data()->data();
       const double* V = v.data()->data();
       const double* XR = x_ref.data()->data();
-      const kernels::DriftOutputs also = drift_outputs(threads == 1);
+      const kernels::DriftOutputs also = drift_outputs(scattering());
       bool need_rebuild = false, outside = false;
       constexpr std::int64_t kBlock = 4096;
 #pragma omp parallel for num_threads(threads) if (threads > 1) schedule(static) \
@@ -1017,9 +1152,9 @@ class SimulationImpl {
                             " s): sphere " + std::to_string(id[escaped]) +
                             (x[escaped].allFinite() ? " left the box" : " has a non-finite position"));
     }
-    sums_started = threads == 1;
+    sums_started = scattering();
     if (found.past_half_skin) rebuild();
-    const bool finite = compute_forces_and_kick(true, dt, another_follows && threads == 1 ? &drift : nullptr);
+    const bool finite = compute_forces_and_kick(true, dt, another_follows && scattering() ? &drift : nullptr);
     check_forces();
     ++steps;
     if (!finite) throw SimulationError("blow-up at step " + std::to_string(steps) + ": a non-finite velocity or spin");
