@@ -668,9 +668,10 @@ TEST(Reproducibility, RestartFromCheckpointIsBitwiseIdentical) {
 }
 
 // One thread scatters each contact onto both spheres; two scatter in two halves without
-// cohesion and gather per sphere with it. A run that changes its thread count at a
-// checkpoint must still end with the same bits as one that stays on one thread: positions,
-// velocities, spins and forces, signed zeros included.
+// cohesion (at 27 spheres the lower half is empty: TwoThreadsWithoutCohesionGiveTheBitsOfOne
+// splits a larger bed) and gather per sphere with it. A run that changes its thread count at
+// a checkpoint must still end with the same bits as one that stays on one thread:
+// positions, velocities, spins and forces, signed zeros included.
 TEST(Reproducibility, ThreadCountMayChangeAtACheckpoint) {
   struct Case {
     const char* name;
@@ -744,6 +745,34 @@ TEST(Reproducibility, OneCallOfManyStepsEqualsManyCallsOfOne) {
   }
 }
 
+// A checkpoint file as the engine writes it (native layout): the header (magic, step,
+// rebuilds, dt, six limits, the limiting term's name), then each array as a 64-bit length
+// and its elements: x v w sums r id x_ref, the contacts (i j, history, √R̄), the cohesion
+// list's start and partner, the walls. Where each array's elements start, how many there
+// are, and where the last one ends.
+constexpr std::size_t kCheckpointElement[11] = {24, 24, 24, 8, 8, 4, 24, 40, 4, 4, 32};
+constexpr int kCheckpointContacts = 7, kCheckpointWalls = 10;
+struct CheckpointArrays {
+  std::size_t start[11], count[11], end;
+};
+CheckpointArrays checkpoint_arrays(const std::string& bytes) {
+  auto u64_at = [&](std::size_t at) {
+    std::uint64_t v = 0;
+    if (at + sizeof v <= bytes.size()) std::memcpy(&v, bytes.data() + at, sizeof v);
+    return v;
+  };
+  CheckpointArrays a{};
+  std::size_t at = 8 + 8 + 8 + 8 + 6 * 8;
+  at += 8 + u64_at(at);
+  for (int k = 0; k < 11; ++k) {
+    a.count[k] = u64_at(at);
+    a.start[k] = at + 8;
+    at = a.start[k] + a.count[k] * kCheckpointElement[k];
+  }
+  a.end = at;
+  return a;
+}
+
 // The one-thread force pass kicks a sphere once the entries naming it are done, which holds
 // only for contact entries in owner order (after the far ones) and wall entries in sphere
 // order. A checkpoint whose lists are out of those orders is refused as corrupt, naming
@@ -768,25 +797,12 @@ TEST(Reproducibility, ACheckpointWithListsOutOfOrderIsRefused) {
   std::ifstream in(path, std::ios::binary);
   const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   in.close();
-  auto u64_at = [&](std::size_t at) {
-    std::uint64_t v;
-    std::memcpy(&v, bytes.data() + at, sizeof v);
-    return v;
-  };
-  // The header: magic, step, rebuilds, dt, six limits, the limiting term's name.
-  std::size_t at = 8 + 8 + 8 + 8 + 6 * 8;
-  at += 8 + u64_at(at);
-  // x v w sums r id x_ref, then contacts (i j, history, √R̄), cohesion start and partner, walls.
-  const std::size_t element[] = {24, 24, 24, 8, 8, 4, 24, 40, 4, 4, 32};
-  std::size_t start[11], count[11];
-  for (int a = 0; a < 11; ++a) {
-    count[a] = u64_at(at);
-    start[a] = at + 8;
-    at = start[a] + count[a] * element[a];
-  }
-  ASSERT_EQ(at, bytes.size()) << "the file is not laid out as this test reads it";
+  const CheckpointArrays arrays = checkpoint_arrays(bytes);
+  ASSERT_EQ(arrays.end, bytes.size()) << "the file is not laid out as this test reads it";
+  const std::size_t *start = arrays.start, *count = arrays.count, *element = kCheckpointElement;
   ASSERT_EQ(count[0], lattice.size());
-  for (const auto& [list, why] : {std::pair{7, "owner order"}, std::pair{10, "sphere order"}}) {
+  for (const auto& [list, why] :
+       {std::pair{kCheckpointContacts, "owner order"}, std::pair{kCheckpointWalls, "sphere order"}}) {
     SCOPED_TRACE(why);
     ASSERT_GE(count[list], 2u);
     const std::size_t first = start[list], last = start[list] + (count[list] - 1) * element[list];
@@ -809,6 +825,113 @@ TEST(Reproducibility, ACheckpointWithListsOutOfOrderIsRefused) {
   }
   EXPECT_EQ(Simulation::from_checkpoint(scene, path).step_count(), 5);  // the file as written
   std::filesystem::remove(path);
+}
+
+// Checkpoints of the same format written before each entry was owned by its pair's higher
+// index list a pair of equal spheres by its lower index. The two-thread split without
+// cohesion needs every partner below its owner (else its halves would write each other's
+// sums), so a restore turns such entries around, histories negated, and sorts the list as a
+// rebuild does. Here a 2048-sphere squeezed lattice's checkpoint, sliding contacts and all,
+// is rewritten so that every entry is owned by its lower index (history negated, sorted by
+// that owner): resumed on two threads, it must give the bits of the checkpoint as written,
+// resumed on one. Without the turn, the order of terms differs on any thread count and two
+// threads race.
+// nx × ny × nz spheres of 1 µm (with `jitter`, 0.99–1 µm), 1.985 µm apart, so that all
+// neighbours overlap, with random velocities (±1 mm/s) and spins (±1000 /s) from `seed`.
+Packing squeezed_lattice(int nx, int ny, int nz, bool jitter, std::uint64_t seed) {
+  Packing lattice;
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> unit(-1.0, 1.0);
+  const double r = 1e-6, spacing = 1.985e-6;
+  for (int i = 0; i < nx; ++i)
+    for (int j = 0; j < ny; ++j)
+      for (int k = 0; k < nz; ++k) {
+        lattice.position.emplace_back(r + i * spacing, r + j * spacing, r + k * spacing);
+        lattice.radius.push_back(jitter ? r * (0.995 + 0.005 * unit(rng)) : r);
+        lattice.velocity.emplace_back(1e-3 * unit(rng), 1e-3 * unit(rng), 1e-3 * unit(rng));
+        lattice.spin.emplace_back(1e3 * unit(rng), 1e3 * unit(rng), 1e3 * unit(rng));
+      }
+  return lattice;
+}
+// The 2048-sphere one, in a box that fits it.
+Packing squeezed_lattice_2048(Box& box) {
+  box = Box{34e-6, 34e-6, 18e-6};
+  return squeezed_lattice(16, 16, 8, false, 11);
+}
+
+// Two threads without cohesion split the one-thread pass at a sphere H near the middle
+// (here ~1024) and hold back thread 1's terms on spheres below H: the bits of one thread,
+// with the tangential law and the rolling resistance each on or off (the scatter's held
+// lanes differ by both).
+TEST(Reproducibility, TwoThreadsWithoutCohesionGiveTheBitsOfOne) {
+  struct Case {
+    double mu, mu_r;
+  };
+  for (const Case c : {Case{0.5, 0.002}, Case{0.5, 0.0}, Case{0.0, 0.002}, Case{0.0, 0.0}}) {
+    SCOPED_TRACE("mu " + std::to_string(c.mu) + ", mu_r " + std::to_string(c.mu_r));
+    Box box;
+    const Packing lattice = squeezed_lattice_2048(box);
+    Material m;
+    m.friction = c.mu;
+    m.rolling_friction = c.mu_r;
+    Scene scene = make_scene(box, m, kGravity, lattice.size(), 0.0);
+    Simulation one(scene, lattice);
+    scene.threads = 2;
+    Simulation two(scene, lattice);
+    one.step(40);
+    two.step(40);
+    ASSERT_GT(one.contact_count(), 2 * lattice.size()) << "the lattice should be squeezed";
+    EXPECT_EQ(state_bit_mismatches(two, one), 0) << "vectors that differ in some bit";
+  }
+}
+
+TEST(Reproducibility, ACheckpointWithEntriesOwnedByTheLowerIndexResumesBitForBit) {
+  Box box;
+  const Packing lattice = squeezed_lattice_2048(box);
+  Material m;
+  m.friction = 0.5;
+  m.rolling_friction = 0.002;
+  Scene scene = make_scene(box, m, kGravity, lattice.size(), 0.0);
+  Simulation sim(scene, lattice);
+  sim.step(20);
+  ASSERT_GT(sim.contact_count(), 2 * lattice.size()) << "the lattice should be squeezed";
+  const std::string path = (std::filesystem::temp_directory_path() /
+                            ("granpack_lower_" + std::to_string(::getpid()) + ".checkpoint")).string();
+  sim.write_checkpoint(path);
+  std::ifstream in(path, std::ios::binary);
+  std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  in.close();
+  const CheckpointArrays arrays = checkpoint_arrays(bytes);
+  ASSERT_EQ(arrays.end, bytes.size()) << "the file is not laid out as this test reads it";
+  const std::size_t entries = arrays.count[kCheckpointContacts], first = arrays.start[kCheckpointContacts];
+  struct Entry {
+    std::uint32_t i, j;
+    double h[3], sqrt_rbar;
+  };
+  static_assert(sizeof(Entry) == 40, "the entries as the engine writes them");
+  std::vector<Entry> list(entries);
+  std::memcpy(list.data(), bytes.data() + first, entries * sizeof(Entry));
+  std::size_t sliding = 0;
+  for (Entry& e : list) {
+    ASSERT_GT(e.i, e.j) << "this engine owns an entry by its higher index";
+    std::swap(e.i, e.j);
+    for (double& c : e.h) c = -c;
+    sliding += e.h[0] != 0.0 ? 1 : 0;
+  }
+  ASSERT_GT(sliding, lattice.size()) << "too few tangential springs for the turn to matter";
+  std::sort(list.begin(), list.end(), [](const Entry& a, const Entry& b) { return a.i != b.i ? a.i < b.i : a.j < b.j; });
+  std::memcpy(bytes.data() + first, list.data(), entries * sizeof(Entry));
+  const std::string lower = path + ".lower";
+  std::ofstream(lower, std::ios::binary) << bytes;
+  Simulation as_written = Simulation::from_checkpoint(scene, path);
+  Scene two = scene;
+  two.threads = 2;
+  Simulation turned = Simulation::from_checkpoint(two, lower);
+  std::filesystem::remove(path);
+  std::filesystem::remove(lower);
+  as_written.step(20);
+  turned.step(20);
+  EXPECT_EQ(state_bit_mismatches(turned, as_written), 0) << "vectors that differ in some bit";
 }
 
 // Histories survive a rebuild keyed by permanent ids, a pair's and a wall contact's in their
@@ -869,9 +992,9 @@ TEST(HardCases, WallAndPairHistoriesKeepApartWhateverTheIds) {
 // On one thread the force pass kicks and drifts each block of spheres once no entry left
 // names it; the entries whose spheres lie 8192 or more apart in index go first. A squeezed
 // lattice of 32×32×24 spheres of 0.99–1 µm (24 576, most touching their neighbours, random
-// velocities and spins, cohesion on, a 10 nm skin so that the lists are rebuilt within the
-// run) has such pairs across the cell order's seams, each entry owned by its pair's later
-// sphere. One step(40) on one thread (here with the stores streamed, which give the same
+// velocities and spins, with and without cohesion, a 10 nm skin so that the lists are
+// rebuilt within the run) has such pairs across the cell order's seams, each entry owned by
+// its pair's later sphere. One step(40) on one thread (here with the stores streamed, which give the same
 // bits) must give the bits of forty step(1) calls (each drift in a pass of its own), of
 // step(40) on two threads, and of 20 steps, a checkpoint and 20 more. Two threads with
 // cohesion gather per-entry records in entry order, with no kick inside the contact loop;
@@ -880,43 +1003,32 @@ TEST(HardCases, WallAndPairHistoriesKeepApartWhateverTheIds) {
 // A kick that ran before a far entry or a held term added its own fails these.
 TEST(Reproducibility, KicksBehindTheForceFrontMatchSeparatePassesAndTwoThreads) {
   const Box box{66e-6, 66e-6, 50e-6};
-  Packing lattice;
-  std::mt19937_64 rng(2024);
-  std::uniform_real_distribution<double> unit(-1.0, 1.0);
-  const double r = 1e-6, spacing = 1.985e-6;
-  for (int i = 0; i < 32; ++i)
-    for (int j = 0; j < 32; ++j)
-      for (int k = 0; k < 24; ++k) {
-        lattice.position.emplace_back(r + i * spacing, r + j * spacing, r + k * spacing);
-        lattice.radius.push_back(r * (0.995 + 0.005 * unit(rng)));
-        lattice.velocity.emplace_back(1e-3 * unit(rng), 1e-3 * unit(rng), 1e-3 * unit(rng));
-        lattice.spin.emplace_back(1e3 * unit(rng), 1e3 * unit(rng), 1e3 * unit(rng));
-      }
+  const Packing lattice = squeezed_lattice(32, 32, 24, true, 2024);
   for (double eps : {5e-18, 0.0}) {
-  SCOPED_TRACE("epsilon " + std::to_string(eps));
-  Scene scene = make_scene(box, Material{}, kGravity, lattice.size(), eps);
-  scene.skin = 10e-9;
-  Scene streamed = scene;
-  streamed.streaming_stores = Scene::StreamingStores::always;
-  Simulation fused(streamed, lattice), separate(scene, lattice), first_half(scene, lattice);
-  fused.step(40);
-  for (int k = 0; k < 40; ++k) separate.step(1);
-  first_half.step(20);
-  const std::string path = (std::filesystem::temp_directory_path() /
-                            ("granpack_front_" + std::to_string(::getpid()) + ".checkpoint")).string();
-  first_half.write_checkpoint(path);
-  Simulation resumed = Simulation::from_checkpoint(scene, path);
-  std::filesystem::remove(path);
-  resumed.step(20);
-  scene.threads = 2;
-  Simulation two_threads(scene, lattice);
-  two_threads.step(40);
-  ASSERT_GT(fused.contact_count(), 40000u);  // the lattice stayed squeezed
-  ASSERT_GE(fused.neighbor_rebuilds(), 3) << "the run should cross list rebuilds (the first build counts)";
-  ASSERT_GT(resumed.neighbor_rebuilds(), first_half.neighbor_rebuilds()) << "no rebuild after the checkpoint";
-  EXPECT_EQ(state_bit_mismatches(fused, separate), 0) << "vectors that differ in some bit";
-  EXPECT_EQ(state_bit_mismatches(fused, two_threads), 0) << "vectors that differ in some bit";
-  EXPECT_EQ(state_bit_mismatches(fused, resumed), 0) << "vectors that differ in some bit";
+    SCOPED_TRACE("epsilon " + std::to_string(eps));
+    Scene scene = make_scene(box, Material{}, kGravity, lattice.size(), eps);
+    scene.skin = 10e-9;
+    Scene streamed = scene;
+    streamed.streaming_stores = Scene::StreamingStores::always;
+    Simulation fused(streamed, lattice), separate(scene, lattice), first_half(scene, lattice);
+    fused.step(40);
+    for (int k = 0; k < 40; ++k) separate.step(1);
+    first_half.step(20);
+    const std::string path = (std::filesystem::temp_directory_path() /
+                              ("granpack_front_" + std::to_string(::getpid()) + ".checkpoint")).string();
+    first_half.write_checkpoint(path);
+    Simulation resumed = Simulation::from_checkpoint(scene, path);
+    std::filesystem::remove(path);
+    resumed.step(20);
+    scene.threads = 2;
+    Simulation two_threads(scene, lattice);
+    two_threads.step(40);
+    ASSERT_GT(fused.contact_count(), 40000u);  // the lattice stayed squeezed
+    ASSERT_GE(fused.neighbor_rebuilds(), 3) << "the run should cross list rebuilds (the first build counts)";
+    ASSERT_GT(resumed.neighbor_rebuilds(), first_half.neighbor_rebuilds()) << "no rebuild after the checkpoint";
+    EXPECT_EQ(state_bit_mismatches(fused, separate), 0) << "vectors that differ in some bit";
+    EXPECT_EQ(state_bit_mismatches(fused, two_threads), 0) << "vectors that differ in some bit";
+    EXPECT_EQ(state_bit_mismatches(fused, resumed), 0) << "vectors that differ in some bit";
   }
 }
 

@@ -736,13 +736,12 @@ template <bool Rolling, bool Tangential, bool Holding>
     }
     const Half lo = {b.fx[q], b.fy[q], b.fz[q], Rolling ? b.fn[q] : -0.0};
     own_lo += lo;
-    const Half hi = {b.ax[q], b.ay[q], b.az[q], -0.0};
+    const Half hi = Tangential ? Half{b.ax[q], b.ay[q], b.az[q], -0.0} : Half{-0.0, -0.0, -0.0, -0.0};
     if (Holding && e.j < held->below) {
       double* t = held->add + kSumsStride * held->count;
       held->partner[held->count++] = e.j;
       store_half(t, lo * to_partner);
-      const Half none = {-0.0, -0.0, -0.0, -0.0};
-      store_half(t + 4, Tangential ? hi : none);
+      store_half(t + 4, hi);  // −0 without the tangential law: add_held leaves the arms alone
     } else {
       double* rj = S + kSumsStride * e.j;
       store_half(rj, load_half(rj) + lo * to_partner);

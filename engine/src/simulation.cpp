@@ -10,8 +10,8 @@
 #include <string>
 #include <thread>
 #include <unordered_map>
-#if defined(__linux__)
 #include <omp.h>
+#if defined(__linux__)
 #include <unistd.h>
 #endif
 
@@ -393,7 +393,8 @@ class SimulationImpl {
   // caches, and each sphere's rows are first read as an owner's, in index order, which the
   // hardware prefetcher follows. Owned by the larger sphere (the half list's order), a sphere
   // was first read as the partner of whichever larger neighbour came first: the 1e5 and 1e6
-  // beds' steps were 1.03–1.09× dearer (bench/RESULTS.md). Histories are still zero here.
+  // beds' steps were 1.03–1.09× dearer (bench/RESULTS.md). At a rebuild the histories are
+  // still zero here; a restore turns the entries (and histories) around before.
   void own_by_higher_index() {
     const std::size_t n = x.size();
     std::vector<std::uint32_t> end(n + 1, 0);
@@ -411,6 +412,21 @@ class SimulationImpl {
       run = run_end;
     }
     contacts.swap(owned);
+  }
+  // Checkpoints of the same format written before entries were owned by the higher index
+  // (8683d4a) list each pair by its larger sphere. The two-thread split needs every entry's
+  // partner below its owner (compute_forces_split), so such entries are turned around, their
+  // history with them (i's displacement relative to j: negated, exactly), and the list is
+  // sorted as a rebuild sorts it. A checkpoint this engine wrote is left as it is.
+  void own_restored_by_higher_index() {
+    bool turned = false;
+    for (ContactEntry& e : contacts)
+      if (e.i < e.j) {
+        std::swap(e.i, e.j);
+        e.history = -e.history;
+        turned = true;
+      }
+    if (turned) own_by_higher_index();
   }
   static bool far_apart(const ContactEntry& e) {
     const std::int64_t d = static_cast<std::int64_t>(e.i) - static_cast<std::int64_t>(e.j);
@@ -581,7 +597,7 @@ class SimulationImpl {
     constexpr std::size_t kPerSphere = 4 * sizeof(Vec3) + 5 * sizeof(double) + sizeof(std::uint32_t) +
                                        (kernels::kSumsStride + kernels::kMotionStride + 4) * sizeof(double);
     const std::size_t cohesion_sums = cohesive ? 4 * x.size() * sizeof(double) : 0;
-    // The per-entry records and incidences only several threads build.
+    // The per-entry records and incidences only the gathering path builds.
     const std::size_t gathering = (pair_force.size() + wall_force.size()) * sizeof(PairForce) +
                                   (contact_start.size() + contact_of.size() + wall_start.size()) * sizeof(std::uint32_t);
     const std::size_t bytes = x.size() * kPerSphere + contacts.size() * sizeof(ContactEntry) +
@@ -1104,7 +1120,7 @@ class SimulationImpl {
     return drift;
   }
   // The drift also writes the packed x y z R rows the touch test and the cohesion read, and
-  // on one thread starts the sums records (several threads gather whole records).
+  // on the scattering paths starts the sums records (the gathering path writes whole records).
   kernels::DriftOutputs drift_outputs(bool start_sums) {
     kernels::DriftOutputs also;
     also.R = r.data();
@@ -1117,7 +1133,8 @@ class SimulationImpl {
     return also;
   }
 
-  // One step; `another_follows` lets one thread drift for the next step in this step's pass.
+  // One step; `another_follows` lets the scattering paths drift for the next step in this
+  // step's pass.
   void step_once(bool another_follows) {
     const std::int64_t n = static_cast<std::int64_t>(x.size());
     const kernels::DriftParams drift = drift_params();
@@ -1173,8 +1190,9 @@ class SimulationImpl {
       if (e.i >= n || e.j >= n) refuse("a contact names a sphere that does not exist (corrupt)");
     for (const WallEntry& e : walls)
       if (e.i >= n || e.wall > 5) refuse("a wall contact names a sphere or wall that does not exist (corrupt)");
-    // The one-thread pass kicks a sphere once the entries that name it are done
-    // (put_far_entries_first): the near entries by owner, the wall entries by sphere.
+    // The scattering passes kick a sphere once the entries that name it are done
+    // (put_far_entries_first): the near entries by owner, the wall entries by sphere. (An
+    // entry owned by its lower index is turned around after this check.)
     std::uint32_t last_owner = 0;
     for (const ContactEntry& e : contacts) {
       if (far_apart(e)) continue;
@@ -1402,6 +1420,7 @@ Simulation Simulation::from_checkpoint(const Scene& scene, const std::string& pa
   rd.vec(s.cohesion.partner);
   rd.vec(s.walls);
   s.check_restored(path);
+  s.own_restored_by_higher_index();
   s.far_entries = s.put_far_entries_first();  // a no-op for a checkpoint this engine wrote
   s.setup_masses();
   s.build_incidence();
