@@ -798,15 +798,15 @@ class SimulationImpl {
         const kernels::DriftCheck c =
             kernels::drift(*drift_next, static_cast<std::size_t>(kicked), static_cast<std::size_t>(end),
                            sim.x.data()->data(), sim.v.data()->data(), sim.x_ref.data()->data(), also);
-        drifted.past_half_skin = drifted.past_half_skin || c.past_half_skin;
-        drifted.outside = drifted.outside || c.outside;
+        note(c);
       }
       kicked = end;
     }
 
     // The entries up to `stop` (or all that are left), finishing each block of spheres once
     // no entry left names it, never past `finish_below`.
-    void run(std::int64_t stop, std::int64_t far, std::int64_t finish_below) {
+    void run(std::int64_t stop, std::int64_t finish_below) {
+      const std::int64_t far = static_cast<std::int64_t>(sim.far_entries);
       const std::int64_t batch = static_cast<std::int64_t>(kernels::kBatch);
       double* S = s.S;
       stop = std::min(stop, k_end);
@@ -847,10 +847,13 @@ class SimulationImpl {
       if (owner_taken) owner.put(s.S);
       owner_taken = false;
     }
+    void note(const kernels::DriftCheck& c) {
+      drifted.past_half_skin = drifted.past_half_skin || c.past_half_skin;
+      drifted.outside = drifted.outside || c.outside;
+    }
     void merge(const ScatterPass& o) {
       finite = finite && o.finite;
-      drifted.past_half_skin = drifted.past_half_skin || o.drifted.past_half_skin;
-      drifted.outside = drifted.outside || o.drifted.outside;
+      note(o.drifted);
       worst = std::max(worst, o.worst);
       touching_pairs += o.touching_pairs;
       touching_walls += o.touching_walls;
@@ -883,7 +886,7 @@ class SimulationImpl {
     // First, as the kicks below add its sums.
     if (cohesive) scatter_cohesion();
     ScatterPass pass{*this, s, law, h, drift_next, drift_outputs(true), 0, s.nc, 0, 0};
-    pass.run(s.nc, static_cast<std::int64_t>(far_entries), s.n);
+    pass.run(s.nc, s.n);
     pass.put_owner();
     pass.finish(s.n);
     return finish_forces(pass, drift_next);
@@ -904,7 +907,7 @@ class SimulationImpl {
     const std::int64_t far = static_cast<std::int64_t>(far_entries);
     const kernels::DriftOutputs also = drift_outputs(true);
     ScatterPass first{*this, s, law, h, drift_next, also, 0, s.nc, 0, 0};
-    first.run(far, far, 0);
+    first.run(far, 0);
     first.put_owner();
     // H: the block boundary nearest the owner of the middle near entry.
     const std::int64_t middle = far + (s.nc - far) / 2;
@@ -926,17 +929,17 @@ class SimulationImpl {
     high.held = &held;
     std::atomic<bool> held_done{false};
     auto held_part = [&] {
-      high.run(k_held_end, far, s.n);
+      high.run(k_held_end, s.n);
       held_done.store(true, std::memory_order_release);
       high.held = nullptr;
     };
     auto high_rest = [&] {
-      high.run(s.nc, far, s.n);
+      high.run(s.nc, s.n);
       high.put_owner();
       high.finish(s.n);
     };
     auto low_part = [&] {
-      low.run(k_split, far, split);
+      low.run(k_split, split);
       low.put_owner();
       while (!held_done.load(std::memory_order_acquire)) std::this_thread::yield();
       kernels::add_held(held, s.S);
