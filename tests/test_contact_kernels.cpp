@@ -681,13 +681,59 @@ void PrintTo(const CohesionLaw& c, std::ostream* os) {
   *os << "cutoff_factor = " << c.cutoff_factor << ", force_shifted = " << c.force_shifted;
 }
 
-class CohesionKernel : public ::testing::TestWithParam<CohesionLaw> {};
+class CohesionKernel : public ::testing::TestWithParam<CohesionLaw> {
+ protected:
+  // ε = 5 aJ, as in the demo sweep, with the case's cutoff and force shift.
+  static kernels::CohesionParams param_law() {
+    kernels::CohesionParams law;
+    law.epsilon = 5e-18;
+    law.cutoff_factor = GetParam().cutoff_factor;
+    law.force_shifted = GetParam().force_shifted;
+    return law;
+  }
+};
+
+// 400 spheres in a 60 µm cube, each owner listing the smaller spheres within 1.1 rc (the
+// engine's rule: partners of lower and of higher index; some beyond rc, some overlapping),
+// in index order (as the engine's lists) or shuffled. One big sphere in the middle lists more
+// than a 256-partner chunk of the plain path; owners of every partner count mod 8 occur (the
+// AVX-512 groups).
+enum class PartnerOrder { by_index, shuffled };
+void half_list_case(double cutoff_factor, PartnerOrder order, CohesionCase& c, std::vector<std::uint32_t>& start) {
+  std::mt19937_64 rng(41);
+  std::uniform_real_distribution<double> radius(1e-6, 7e-6), coord(0.0, 60e-6);
+  const std::uint32_t n = 400;
+  for (std::uint32_t k = 0; k < n; ++k) {
+    c.r.push_back(radius(rng));
+    for (int d = 0; d < 3; ++d) c.xyz.push_back(coord(rng));
+  }
+  c.r[0] = 9e-6;
+  for (int d = 0; d < 3; ++d) c.xyz[d] = 30e-6;
+  start.assign(1, 0);
+  std::set<std::uint32_t> counts_mod8;
+  for (std::uint32_t i = 0; i < n; ++i) {
+    std::vector<std::uint32_t> mine;
+    for (std::uint32_t j = 0; j < n; ++j) {
+      if (!(c.r[j] < c.r[i] || (c.r[j] == c.r[i] && j < i))) continue;
+      const Vec3 d(c.xyz[3 * i] - c.xyz[3 * j], c.xyz[3 * i + 1] - c.xyz[3 * j + 1], c.xyz[3 * i + 2] - c.xyz[3 * j + 2]);
+      if (d.norm() < 1.1 * cutoff_factor * (c.r[i] + c.r[j])) mine.push_back(j);
+    }
+    if (order == PartnerOrder::shuffled) std::shuffle(mine.begin(), mine.end(), rng);
+    counts_mod8.insert(static_cast<std::uint32_t>(mine.size() % 8));
+    c.nbr.insert(c.nbr.end(), mine.begin(), mine.end());
+    start.push_back(static_cast<std::uint32_t>(c.nbr.size()));
+  }
+  ASSERT_EQ(counts_mod8.size(), 8u) << "owners of every partner count mod 8 (the AVX-512 groups)";
+  ASSERT_GT(start[1] - start[0], 256u) << "an owner with more partners than the plain path's chunk";
+}
+
+const char* isa_name(kernels::Isa isa) {
+  return isa == kernels::Isa::best ? "best" : (isa == kernels::Isa::avx2 ? "avx2" : "portable");
+}
+
 
 TEST_P(CohesionKernel, MatchesSerialSumOfPairForces) {
-  kernels::CohesionParams law;
-  law.epsilon = 5e-18;  // 5 aJ, as in the demo sweep
-  law.cutoff_factor = GetParam().cutoff_factor;
-  law.force_shifted = GetParam().force_shifted;
+  kernels::CohesionParams law = param_law();
   int active_total = 0;
   // 0: no work; 1, 5: tail only; 8: one full lane row; 9: a row and a tail; 77: several rows;
   // 300: more than one 256-partner chunk.
@@ -720,10 +766,7 @@ TEST_P(CohesionKernel, MatchesSerialSumOfPairForces) {
 TEST_P(CohesionKernel, PairTermsAreThePerSphereTermsAndTheirNegatives) {
   // The one-thread path evaluates each half-list pair once and gives the partner the negative;
   // the several-thread path sums each sphere's own terms. Both must see the same bits.
-  kernels::CohesionParams law;
-  law.epsilon = 5e-18;
-  law.cutoff_factor = GetParam().cutoff_factor;
-  law.force_shifted = GetParam().force_shifted;
+  kernels::CohesionParams law = param_law();
   int active = 0;
   for (std::uint64_t seed = 1; seed <= 5; ++seed) {
     const CohesionCase c = make_cohesion_case(300, law.cutoff_factor, PartnerPlacement::mixed, 7000 + seed);
@@ -751,10 +794,7 @@ TEST_P(CohesionKernel, PairTermsAreThePerSphereTermsAndTheirNegatives) {
 }
 
 TEST_P(CohesionKernel, PartnersInsideContactOrBeyondTheCutoffContributeNothing) {
-  kernels::CohesionParams law;
-  law.epsilon = 5e-18;
-  law.cutoff_factor = GetParam().cutoff_factor;
-  law.force_shifted = GetParam().force_shifted;
+  kernels::CohesionParams law = param_law();
   for (std::uint32_t partners : {1u, 9u, 300u}) {
     const CohesionCase c = make_cohesion_case(partners, law.cutoff_factor, PartnerPlacement::all_outside, partners);
     const Vec3 got = run_cohesion(law, c);
@@ -776,10 +816,7 @@ TEST_P(CohesionKernel, PartnersInsideContactOrBeyondTheCutoffContributeNothing) 
 }
 
 TEST_P(CohesionKernel, SinglePartnerAttractsWithEq10) {
-  kernels::CohesionParams law;
-  law.epsilon = 5e-18;
-  law.cutoff_factor = GetParam().cutoff_factor;
-  law.force_shifted = GetParam().force_shifted;
+  kernels::CohesionParams law = param_law();
   CohesionCase c;
   c.r = {2e-6, 3e-6};
   const double sum_r = 5e-6, dist = 1.3 * sum_r;
@@ -808,39 +845,11 @@ TEST_P(CohesionKernel, SinglePartnerAttractsWithEq10) {
 // with owners of every partner count mod 8 (the vector paths take partners in groups of
 // eight).
 TEST_P(CohesionKernel, ScatterOverAHalfListMatchesTheSerialReference) {
-  kernels::CohesionParams law;
-  law.epsilon = 5e-18;
-  law.cutoff_factor = GetParam().cutoff_factor;
-  law.force_shifted = GetParam().force_shifted;
-  std::mt19937_64 rng(41);
-  std::uniform_real_distribution<double> radius(1e-6, 7e-6), coord(0.0, 60e-6);
+  kernels::CohesionParams law = param_law();
   CohesionCase c;
-  const std::uint32_t n = 400;
-  for (std::uint32_t k = 0; k < n; ++k) {
-    c.r.push_back(radius(rng));
-    for (int d = 0; d < 3; ++d) c.xyz.push_back(coord(rng));
-  }
-  // One big sphere in the middle that lists more than a 256-partner chunk of the plain path.
-  c.r[0] = 9e-6;
-  for (int d = 0; d < 3; ++d) c.xyz[d] = 30e-6;
-  // Owner i lists the smaller spheres within 1.1 rc (the engine's rule: partners of lower
-  // and of higher index; some beyond rc, some overlapping), shuffled.
-  std::vector<std::uint32_t> start{0};
-  std::set<std::uint32_t> counts_mod8;
-  for (std::uint32_t i = 0; i < n; ++i) {
-    std::vector<std::uint32_t> mine;
-    for (std::uint32_t j = 0; j < n; ++j) {
-      if (!(c.r[j] < c.r[i] || (c.r[j] == c.r[i] && j < i))) continue;
-      const Vec3 d(c.xyz[3 * i] - c.xyz[3 * j], c.xyz[3 * i + 1] - c.xyz[3 * j + 1], c.xyz[3 * i + 2] - c.xyz[3 * j + 2]);
-      if (d.norm() < 1.1 * law.cutoff_factor * (c.r[i] + c.r[j])) mine.push_back(j);
-    }
-    std::shuffle(mine.begin(), mine.end(), rng);
-    counts_mod8.insert(static_cast<std::uint32_t>(mine.size() % 8));
-    c.nbr.insert(c.nbr.end(), mine.begin(), mine.end());
-    start.push_back(static_cast<std::uint32_t>(c.nbr.size()));
-  }
-  ASSERT_EQ(counts_mod8.size(), 8u) << "owners of every partner count mod 8 (the AVX-512 groups)";
-  ASSERT_GT(start[1] - start[0], 256u) << "an owner with more partners than the plain path's chunk";
+  std::vector<std::uint32_t> start;
+  half_list_case(law.cutoff_factor, PartnerOrder::shuffled, c, start);
+  const std::uint32_t n = static_cast<std::uint32_t>(c.r.size());
   // Isa::best and Isa::avx2 fall back to the plain path where the CPU lacks the instructions:
   // say which paths this run really compared.
   std::printf("[measured] paths compared on this CPU: AVX-512 %s, AVX2 %s, plain yes\n",
@@ -876,8 +885,51 @@ TEST_P(CohesionKernel, ScatterOverAHalfListMatchesTheSerialReference) {
     kernels::scatter_cohesion(law, xr.data(), start.data(), c.nbr.data(), n, got.data(), isa);
     int bad = 0;
     for (std::size_t k = 0; k < got.size(); ++k) bad += bits_of(got[k]) != bits_of(want[k]) ? 1 : 0;
-    EXPECT_EQ(bad, 0) << (isa == kernels::Isa::best ? "best" : (isa == kernels::Isa::avx2 ? "avx2" : "portable"))
-                      << " path: components off the reference";
+    EXPECT_EQ(bad, 0) << isa_name(isa) << " path: components off the reference";
+  }
+}
+
+// Two threads' shares of the scatter (spheres [0, H) and [H, n)): each writes only the sums
+// of its spheres, and those get the whole scatter's bits, on every path and for splits at
+// the ends, through the big owner's list and elsewhere. Rows outside a share must keep what
+// they held (another thread's sums), here a marker value.
+TEST_P(CohesionKernel, SharesOfTheScatterGiveTheWholeScattersBits) {
+  kernels::CohesionParams law = param_law();
+  CohesionCase c;
+  std::vector<std::uint32_t> start;
+  half_list_case(law.cutoff_factor, PartnerOrder::by_index, c, start);
+  const std::size_t n = c.r.size();
+  const std::vector<double> xr = c.packed();
+  constexpr double kMarker = 12345.0;
+  for (kernels::Isa isa : {kernels::Isa::best, kernels::Isa::avx2, kernels::Isa::portable}) {
+    std::vector<double> whole(4 * n, 0.0);
+    kernels::scatter_cohesion(law, xr.data(), start.data(), c.nbr.data(), n, whole.data(), isa);
+    std::size_t crossing = 0;
+    for (std::size_t split : {std::size_t{0}, std::size_t{1}, std::size_t{137}, n / 2, n - 1, n}) {
+      std::vector<double> joined(4 * n, 0.0);
+      for (const auto& [lo, hi] : {std::pair{std::size_t{0}, split}, std::pair{split, n}}) {
+        std::vector<double> part(4 * n, kMarker);
+        std::fill(part.begin() + 4 * lo, part.begin() + 4 * hi, 0.0);
+        std::vector<kernels::OwnerRun> runs;
+        kernels::runs_into_share(start.data(), c.nbr.data(), n, lo, hi, runs);
+        kernels::scatter_cohesion_share(law, xr.data(), start.data(), c.nbr.data(), n, lo, hi, runs.data(),
+                                        runs.size(), part.data(), isa);
+        int touched = 0;
+        for (std::size_t k = 0; k < 4 * n; ++k) {
+          const bool inside = k >= 4 * lo && k < 4 * hi;
+          if (inside) joined[k] = part[k];
+          else touched += bits_of(part[k]) != bits_of(kMarker) ? 1 : 0;
+        }
+        EXPECT_EQ(touched, 0) << isa_name(isa) << " path, share [" << lo << ", " << hi
+                              << "): components written outside it";
+      }
+      int bad = 0;
+      for (std::size_t k = 0; k < 4 * n; ++k) bad += bits_of(joined[k]) != bits_of(whole[k]) ? 1 : 0;
+      EXPECT_EQ(bad, 0) << isa_name(isa) << " path, split at " << split << ": components off the whole scatter";
+      for (std::size_t i = 0; i < n; ++i)
+        for (std::uint32_t k = start[i]; k < start[i + 1]; ++k) crossing += (i < split) != (c.nbr[k] < split) ? 1 : 0;
+    }
+    EXPECT_GT(crossing, 1000u) << "pairs across the splits";
   }
 }
 

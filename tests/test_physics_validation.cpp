@@ -667,9 +667,9 @@ TEST(Reproducibility, RestartFromCheckpointIsBitwiseIdentical) {
   EXPECT_EQ(bitwise_mismatches(wa, wb), 0);
 }
 
-// One thread scatters each contact onto both spheres; two scatter in two halves without
-// cohesion (at 27 spheres the lower half is empty: TwoThreadsWithoutCohesionGiveTheBitsOfOne
-// splits a larger bed) and gather per sphere with it. A run that changes its thread count at
+// One thread scatters each contact onto both spheres; two scatter in two halves (at 27
+// spheres the lower half is empty: TwoThreadsGiveTheBitsOfOne splits a larger bed). A run
+// that changes its thread count at
 // a checkpoint must still end with the same bits as one that stays on one thread:
 // positions, velocities, spins and forces, signed zeros included.
 TEST(Reproducibility, ThreadCountMayChangeAtACheckpoint) {
@@ -751,7 +751,7 @@ TEST(Reproducibility, OneCallOfManyStepsEqualsManyCallsOfOne) {
 // list's start and partner, the walls. Where each array's elements start, how many there
 // are, and where the last one ends.
 constexpr std::size_t kCheckpointElement[11] = {24, 24, 24, 8, 8, 4, 24, 40, 4, 4, 32};
-constexpr int kCheckpointContacts = 7, kCheckpointWalls = 10;
+constexpr int kCheckpointContacts = 7, kCheckpointCohesionPartners = 9, kCheckpointWalls = 10;
 struct CheckpointArrays {
   std::size_t start[11], count[11], end;
 };
@@ -775,10 +775,12 @@ CheckpointArrays checkpoint_arrays(const std::string& bytes) {
 
 // The one-thread force pass kicks a sphere once the entries naming it are done, which holds
 // only for contact entries in owner order (after the far ones) and wall entries in sphere
-// order. A checkpoint whose lists are out of those orders is refused as corrupt, naming
-// which: here a 216-sphere lattice's checkpoint with its first and last contact entries (or
-// wall entries) swapped, the file read as the engine writes it (native layout: the header,
-// then each array as a 64-bit length and its elements).
+// order; two threads' cohesion shares need each owner's partners in index order. A
+// checkpoint whose lists are out of those orders is refused as corrupt, naming which: here a
+// 216-sphere lattice's checkpoint (with cohesion) with the first and last elements of its
+// contact entries, wall entries or cohesion partners swapped, the file read as the engine
+// writes it (native layout: the header, then each array as a 64-bit length and its
+// elements).
 TEST(Reproducibility, ACheckpointWithListsOutOfOrderIsRefused) {
   const Box box{14e-6, 14e-6, 14e-6};
   Packing lattice;
@@ -788,7 +790,7 @@ TEST(Reproducibility, ACheckpointWithListsOutOfOrderIsRefused) {
         lattice.position.emplace_back(1e-6 + i * 1.99e-6, 1e-6 + j * 1.99e-6, 1e-6 + k * 1.99e-6);
         lattice.radius.push_back(1e-6);
       }
-  const Scene scene = make_scene(box, Material{}, kGravity, lattice.size());
+  const Scene scene = make_scene(box, Material{}, kGravity, lattice.size(), 5e-18);
   Simulation sim(scene, lattice);
   sim.step(5);
   const std::string path = (std::filesystem::temp_directory_path() /
@@ -802,11 +804,12 @@ TEST(Reproducibility, ACheckpointWithListsOutOfOrderIsRefused) {
   const std::size_t *start = arrays.start, *count = arrays.count, *element = kCheckpointElement;
   ASSERT_EQ(count[0], lattice.size());
   for (const auto& [list, why] :
-       {std::pair{kCheckpointContacts, "owner order"}, std::pair{kCheckpointWalls, "sphere order"}}) {
+       {std::pair{kCheckpointContacts, "owner order"}, std::pair{kCheckpointWalls, "sphere order"},
+        std::pair{kCheckpointCohesionPartners, "index order"}}) {
     SCOPED_TRACE(why);
     ASSERT_GE(count[list], 2u);
     const std::size_t first = start[list], last = start[list] + (count[list] - 1) * element[list];
-    std::uint32_t sphere_first, sphere_last;  // the owner, or the wall contact's sphere
+    std::uint32_t sphere_first, sphere_last;  // the owner, the wall contact's sphere, or the partner
     std::memcpy(&sphere_first, bytes.data() + first, 4);
     std::memcpy(&sphere_last, bytes.data() + last, 4);
     ASSERT_LT(sphere_first, sphere_last);
@@ -859,22 +862,26 @@ Packing squeezed_lattice_2048(Box& box) {
   return squeezed_lattice(16, 16, 8, false, 11);
 }
 
-// Two threads without cohesion split the one-thread pass at a sphere H near the middle
-// (here ~1024) and hold back thread 1's terms on spheres below H: the bits of one thread,
-// with the tangential law and the rolling resistance each on or off (the scatter's held
-// lanes differ by both).
-TEST(Reproducibility, TwoThreadsWithoutCohesionGiveTheBitsOfOne) {
+// Two threads split the one-thread pass at a sphere H near the middle (here ~1024) and hold
+// back thread 1's terms on spheres below H: the bits of one thread, with the tangential law
+// and the rolling resistance each on or off (the scatter's held lanes differ by both), and
+// with cohesion, whose scatter each thread runs for its share of the spheres (equal radii:
+// each pair owned by its lower index, so owners on both sides of the shares' boundary list
+// partners on the other).
+TEST(Reproducibility, TwoThreadsGiveTheBitsOfOne) {
   struct Case {
-    double mu, mu_r;
+    double mu, mu_r, eps;
   };
-  for (const Case c : {Case{0.5, 0.002}, Case{0.5, 0.0}, Case{0.0, 0.002}, Case{0.0, 0.0}}) {
-    SCOPED_TRACE("mu " + std::to_string(c.mu) + ", mu_r " + std::to_string(c.mu_r));
+  for (const Case c : {Case{0.5, 0.002, 0.0}, Case{0.5, 0.0, 0.0}, Case{0.0, 0.002, 0.0}, Case{0.0, 0.0, 0.0},
+                       Case{0.5, 0.002, 5e-18}, Case{0.0, 0.0, 5e-18}}) {
+    SCOPED_TRACE("mu " + std::to_string(c.mu) + ", mu_r " + std::to_string(c.mu_r) + ", eps " +
+                 std::to_string(c.eps * 1e18) + " aJ");
     Box box;
     const Packing lattice = squeezed_lattice_2048(box);
     Material m;
     m.friction = c.mu;
     m.rolling_friction = c.mu_r;
-    Scene scene = make_scene(box, m, kGravity, lattice.size(), 0.0);
+    Scene scene = make_scene(box, m, kGravity, lattice.size(), c.eps);
     Simulation one(scene, lattice);
     scene.threads = 2;
     Simulation two(scene, lattice);
@@ -996,11 +1003,11 @@ TEST(HardCases, WallAndPairHistoriesKeepApartWhateverTheIds) {
 // rebuilt within the run) has such pairs across the cell order's seams, each entry owned by
 // its pair's later sphere. One step(40) on one thread (here with the stores streamed, which give the same
 // bits) must give the bits of forty step(1) calls (each drift in a pass of its own), of
-// step(40) on two threads, and of 20 steps, a checkpoint and 20 more. Two threads with
-// cohesion gather per-entry records in entry order, with no kick inside the contact loop;
-// without cohesion they split the one-thread pass at a sphere H (compute_forces_split),
-// the terms of thread 1's entries on spheres below H held back and added after thread 0's.
-// A kick that ran before a far entry or a held term added its own fails these.
+// step(40) on two threads, and of 20 steps, a checkpoint and 20 more. Two threads split the
+// one-thread pass at a sphere H (compute_forces_split), the terms of thread 1's entries on
+// spheres below H held back and added after thread 0's; with cohesion each first scatters
+// the LJ sums of its share of the spheres. A kick that ran before a far entry or a held term
+// added its own, or a share that missed the terms from the other's owners, fails these.
 TEST(Reproducibility, KicksBehindTheForceFrontMatchSeparatePassesAndTwoThreads) {
   const Box box{66e-6, 66e-6, 50e-6};
   const Packing lattice = squeezed_lattice(32, 32, 24, true, 2024);

@@ -192,11 +192,10 @@ TEST_P(ResumedRun, EndsBitwiseIdentical) {
 INSTANTIATE_TEST_SUITE_P(RunScene, ResumedRun, ::testing::Values(0.0, 5e-18));
 
 TEST(RunScene, ResultsDoNotDependOnTheThreadCount) {
-  // Pair forces are computed independently and gathered per sphere in a fixed order, so the
-  // sums are the same whatever the number of threads.
   // One thread scatters each pair's result onto both spheres; two split that pass in halves
-  // without cohesion (with one half empty at this size: test_physics_validation splits a
-  // larger bed) and gather per sphere with it: all must add the same terms in the same order.
+  // (with one half empty at this size: test_physics_validation splits larger beds), each
+  // thread first scattering the cohesion of its share of the spheres: all must add the same
+  // terms in the same order.
   for (double eps : {0.0, 5e-18}) {
     SCOPED_TRACE(eps);
     // A dense, shallow box so that contacts form within a short run.

@@ -170,23 +170,75 @@ constexpr std::uint32_t kLanes = 8;
 
 inline double lane_total(const double* a) { return ((a[0] + a[4]) + (a[2] + a[6])) + ((a[1] + a[5]) + (a[3] + a[7])); }
 
-template <bool Shifted>
+// The sums a scatter writes: those of spheres [lo, hi) (a thread's share; all of them on one
+// thread). The owners outside the share add only their runs of partners inside it
+// (OwnerRun, by owner; those below lo come before the share's own owners, those from hi on
+// after, as in the owner order of the whole scatter). A term bound for a sphere outside the
+// share goes to a scratch row instead (the owner's own terms still take it).
+struct SumShare {
+  std::uint32_t lo = 0, hi = 0;
+  const OwnerRun *runs = nullptr, *runs_end = nullptr;
+  bool holds(std::uint32_t j) const { return j - lo < hi - lo; }
+#if defined(__x86_64__) && defined(__GNUC__)
+  // Whether the share holds all of p[0, 4) (p[0, 8)): the vector paths' test for a group
+  // that needs no redirected terms (most), the unsigned compare as a signed one shifted.
+  __attribute__((target("avx2"), always_inline)) bool holds_all4(const std::uint32_t* p) const {
+    const __m128i bias = _mm_set1_epi32(INT32_MIN);
+    const __m128i off = _mm_xor_si128(_mm_sub_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p)),
+                                                    _mm_set1_epi32(static_cast<int>(lo))),
+                                      bias);
+    const __m128i span = _mm_xor_si128(_mm_set1_epi32(static_cast<int>(hi - lo)), bias);
+    return _mm_movemask_ps(_mm_castsi128_ps(_mm_cmpgt_epi32(span, off))) == 0xF;
+  }
+  __attribute__((target("avx2"), always_inline)) bool holds_all8(const std::uint32_t* p) const {
+    const __m256i bias = _mm256_set1_epi32(INT32_MIN);
+    const __m256i off = _mm256_xor_si256(
+        _mm256_sub_epi32(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(p)), _mm256_set1_epi32(static_cast<int>(lo))),
+        bias);
+    const __m256i span = _mm256_xor_si256(_mm256_set1_epi32(static_cast<int>(hi - lo)), bias);
+    return _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpgt_epi32(span, off))) == 0xFF;
+  }
+#endif
+  // Owner i's partners to take, [first, end): its list if i is in the share, else its run
+  // (the next of `runs`, which advances past it), or none.
+  bool owner_run(std::uint32_t i, const std::uint32_t* start, const OwnerRun*& run, std::uint32_t& first,
+                 std::uint32_t& end) const {
+    if (holds(i)) {
+      first = start[i];
+      end = start[i + 1];
+      return true;
+    }
+    first = end = 0;
+    if (run != runs_end && run->owner == i) {
+      first = run->begin;
+      end = run->end;
+      ++run;
+    }
+    return false;
+  }
+};
+
+template <bool Shifted, bool Shared>
 void scatter_cohesion_portable(const CohesionParams& law, const double* xr, const std::uint32_t* start,
-                               const std::uint32_t* partner, std::size_t n, double* sum4) {
+                               const std::uint32_t* partner, std::size_t n, SumShare share, double* sum4) {
   constexpr std::uint32_t kChunk = 256;
   static_assert(kChunk % kLanes == 0, "a chunk holds whole lane groups");
   alignas(64) double gx[kChunk], gy[kChunk], gz[kChunk];
   std::uint32_t padded[kChunk];
+  double scratch[4] = {0, 0, 0, 0};
+  const OwnerRun* run = share.runs;
   for (std::size_t i = 0; i < n; ++i) {
     const std::uint32_t own = static_cast<std::uint32_t>(i);
+    std::uint32_t b = start[i], e = start[i + 1];
+    const bool owned = !Shared || share.owner_run(own, start, run, b, e);
     double ax[kLanes] = {}, ay[kLanes] = {}, az[kLanes] = {};
-    for (std::uint32_t k0 = start[i]; k0 < start[i + 1]; k0 += kChunk) {
-      const std::uint32_t count = std::min(kChunk, start[i + 1] - k0);
+    for (std::uint32_t k0 = b; k0 < e; k0 += kChunk) {
+      const std::uint32_t count = std::min(kChunk, e - k0);
       const std::uint32_t lanes = (count + kLanes - 1) / kLanes * kLanes;
       for (std::uint32_t q = 0; q < lanes; ++q) padded[q] = q < count ? partner[k0 + q] : own;
       cohesion_terms_on<Shifted>(law, xr, own, padded, lanes, gx, gy, gz);
       for (std::uint32_t q = 0; q < lanes; ++q) {
-        double* sj = sum4 + 4 * std::size_t{padded[q]};
+        double* sj = !Shared || share.holds(padded[q]) ? sum4 + 4 * std::size_t{padded[q]} : scratch;
         ax[q % kLanes] += gx[q];
         ay[q % kLanes] += gy[q];
         az[q % kLanes] += gz[q];
@@ -195,6 +247,7 @@ void scatter_cohesion_portable(const CohesionParams& law, const double* xr, cons
         sj[2] -= gz[q];
       }
     }
+    if (!owned) continue;
     sum4[4 * i] = sum4[4 * i] + lane_total(ax);
     sum4[4 * i + 1] = sum4[4 * i + 1] + lane_total(ay);
     sum4[4 * i + 2] = sum4[4 * i + 2] + lane_total(az);
@@ -234,21 +287,25 @@ __attribute__((target("avx2"), always_inline)) inline void add_lane_totals(doubl
 // sum is one load, subtract and store (the plain path spends ~20 scalar loads and stores a
 // pair). Lane arithmetic is cohesion_f_over_r's, operation for operation (no FMA: the
 // target is AVX2 alone).
-template <bool Shifted>
+template <bool Shifted, bool Shared>
 __attribute__((target("avx2"))) void scatter_cohesion_avx2(const CohesionParams& law, const double* xr,
                                                            const std::uint32_t* start, const std::uint32_t* partner,
-                                                           std::size_t n, double* sum4) {
+                                                           std::size_t n, SumShare share, double* sum4) {
   const __m256d cutoff = _mm256_set1_pd(law.cutoff_factor);
   const __m256d sigma_factor = _mm256_set1_pd(lj_sigma_factor());
   const __m256d eps24 = _mm256_set1_pd(24.0 * law.epsilon);
   const __m256d one = _mm256_set1_pd(1.0), two = _mm256_set1_pd(2.0), zero = _mm256_setzero_pd();
+  // One scratch row a lane (SumShare): terms for other shares make no chain through one row.
+  alignas(32) double scratch[4][4] = {};
+  const OwnerRun* run = share.runs;
   for (std::size_t i = 0; i < n; ++i) {
     const std::uint32_t own = static_cast<std::uint32_t>(i);
+    std::uint32_t first = start[i], end = start[i + 1];
+    const bool owned = !Shared || share.owner_run(own, start, run, first, end);
     const __m256d xi = _mm256_set1_pd(xr[4 * i]), yi = _mm256_set1_pd(xr[4 * i + 1]),
                   zi = _mm256_set1_pd(xr[4 * i + 2]), ri = _mm256_set1_pd(xr[4 * i + 3]);
     __m256d ax[2] = {zero, zero}, ay[2] = {zero, zero}, az[2] = {zero, zero};
-    const std::uint32_t end = start[i + 1];
-    for (std::uint32_t k0 = start[i]; k0 < end; k0 += kLanes)
+    for (std::uint32_t k0 = first; k0 < end; k0 += kLanes)
       for (std::uint32_t h = 0; h < 2; ++h) {
         // A short last group is filled up with the owner itself: its lanes see r = 0,
         // outside the range, add +0 to the lane sums and take −(+0) from the owner's slot.
@@ -257,10 +314,14 @@ __attribute__((target("avx2"))) void scatter_cohesion_avx2(const CohesionParams&
         const std::uint32_t j1 = k + 1 < end ? partner[k + 1] : own;
         const std::uint32_t j2 = k + 2 < end ? partner[k + 2] : own;
         const std::uint32_t j3 = k + 3 < end ? partner[k + 3] : own;
-        double* s0 = sum4 + 4 * std::size_t{j0};
-        double* s1 = sum4 + 4 * std::size_t{j1};
-        double* s2 = sum4 + 4 * std::size_t{j2};
-        double* s3 = sum4 + 4 * std::size_t{j3};
+        const bool all_in = !Shared || (k + 4 <= end && share.holds_all4(partner + k));
+        auto row_of = [&](std::uint32_t j, int lane) {
+          return all_in || share.holds(j) ? sum4 + 4 * std::size_t{j} : scratch[lane];
+        };
+        double* s0 = row_of(j0, 0);
+        double* s1 = row_of(j1, 1);
+        double* s2 = row_of(j2, 2);
+        double* s3 = row_of(j3, 3);
         const __m256d a0 = _mm256_loadu_pd(xr + 4 * std::size_t{j0});
         const __m256d a1 = _mm256_loadu_pd(xr + 4 * std::size_t{j1});
         const __m256d a2 = _mm256_loadu_pd(xr + 4 * std::size_t{j2});
@@ -309,7 +370,7 @@ __attribute__((target("avx2"))) void scatter_cohesion_avx2(const CohesionParams&
         _mm256_storeu_pd(s2, _mm256_sub_pd(_mm256_loadu_pd(s2), _mm256_permute2f128_pd(u0, u2, 0x31)));
         _mm256_storeu_pd(s3, _mm256_sub_pd(_mm256_loadu_pd(s3), _mm256_permute2f128_pd(u1, u3, 0x31)));
       }
-    add_lane_totals(sum4 + 4 * i, ax[0], ax[1], ay[0], ay[1], az[0], az[1]);
+    if (owned) add_lane_totals(sum4 + 4 * i, ax[0], ax[1], ay[0], ay[1], az[0], az[1]);
   }
 }
 
@@ -327,11 +388,11 @@ __attribute__((target("avx512f"), always_inline)) inline __m512d lj_force_avx512
   return _mm512_mul_pd(_mm512_mul_pd(_mm512_div_pd(eps24, sigma), s7), _mm512_sub_pd(_mm512_mul_pd(two, s6), one));
 }
 
-template <bool Shifted>
+template <bool Shifted, bool Shared>
 __attribute__((target("avx512f"))) void scatter_cohesion_avx512(const CohesionParams& law, const double* xr,
                                                                const std::uint32_t* start,
                                                                const std::uint32_t* partner, std::size_t n,
-                                                               double* sum4) {
+                                                               SumShare share, double* sum4) {
   const __m512d cutoff = _mm512_set1_pd(law.cutoff_factor);
   const __m512d sigma_factor = _mm512_set1_pd(lj_sigma_factor());
   const __m512d eps24 = _mm512_set1_pd(24.0 * law.epsilon);
@@ -345,13 +406,18 @@ __attribute__((target("avx512f"))) void scatter_cohesion_avx512(const CohesionPa
       _mm512_setr_epi64(2, 2, 2, 2, 6, 6, 6, 6), _mm512_setr_epi64(3, 3, 3, 3, 7, 7, 7, 7)};
   constexpr std::uint32_t kPrefetchAhead = 32;  // list entries, across owners
   const std::uint32_t total = start[n];
+  // One scratch row a lane and group parity (SumShare): no chain through one row.
+  alignas(64) double scratch[2][kLanes][4] = {};
+  const OwnerRun* run = share.runs;
   for (std::size_t i = 0; i < n; ++i) {
+    std::uint32_t first = start[i], end = start[i + 1];
+    const bool owned = !Shared || share.owner_run(static_cast<std::uint32_t>(i), start, run, first, end);
+    if (!owned && first == end) continue;
     const __m512d xi = _mm512_set1_pd(xr[4 * i]), yi = _mm512_set1_pd(xr[4 * i + 1]),
                   zi = _mm512_set1_pd(xr[4 * i + 2]), ri = _mm512_set1_pd(xr[4 * i + 3]);
     const __m512d xi_rows = _mm512_broadcast_f64x4(_mm256_loadu_pd(xr + 4 * i));  // x y z R, twice
     __m512d ax = zero, ay = zero, az = zero;
-    const std::uint32_t end = start[i + 1];
-    for (std::uint32_t k = start[i]; k < end; k += kLanes) {
+    for (std::uint32_t k = first; k < end; k += kLanes) {
       // A short last group is filled up with the owner itself, as in the AVX2 path.
       std::uint32_t j[kLanes];
       for (std::uint32_t e = 0; e < kLanes; ++e) j[e] = k + e < end ? partner[k + e] : static_cast<std::uint32_t>(i);
@@ -361,6 +427,12 @@ __attribute__((target("avx512f"))) void scatter_cohesion_avx512(const CohesionPa
           __builtin_prefetch(xr + 4 * ahead, 0, kPrefetchLocality);
           __builtin_prefetch(sum4 + 4 * ahead, 1, kPrefetchLocality);
         }
+      double* dst[kLanes];
+      if (!Shared || (k + kLanes <= end && share.holds_all8(partner + k)))
+        for (std::uint32_t e = 0; e < kLanes; ++e) dst[e] = sum4 + 4 * std::size_t{j[e]};
+      else
+        for (std::uint32_t e = 0; e < kLanes; ++e)
+          dst[e] = share.holds(j[e]) ? sum4 + 4 * std::size_t{j[e]} : scratch[(k / kLanes) & 1][e];
       __m256d row[8];
       for (int e = 0; e < 8; ++e) row[e] = _mm256_loadu_pd(xr + 4 * std::size_t{j[e]});
       // z_e = rows e and e+4: x_e y_e z_e R_e x_{e+4} ...
@@ -407,15 +479,16 @@ __attribute__((target("avx512f"))) void scatter_cohesion_avx512(const CohesionPa
         // the same product as the lanes' f_over_r · dx.
         const __m512d fe = _mm512_permutexvar_pd(lane_over_rows[e], f_over_r);
         const __m512d ge = _mm512_maskz_mul_pd(0x77, fe, _mm512_sub_pd(xi_rows, pair_rows[e]));
-        double* lo = sum4 + 4 * std::size_t{j[e]};
-        double* hi = sum4 + 4 * std::size_t{j[e + 4]};
+        double* lo = dst[e];
+        double* hi = dst[e + 4];
         const __m512d sums = _mm512_insertf64x4(_mm512_castpd256_pd512(_mm256_loadu_pd(lo)), _mm256_loadu_pd(hi), 1);
         const __m512d left = _mm512_sub_pd(sums, ge);
         _mm256_storeu_pd(lo, _mm512_castpd512_pd256(left));
         _mm256_storeu_pd(hi, _mm512_extractf64x4_pd(left, 1));
       }
     }
-    add_lane_totals(sum4 + 4 * i, _mm512_castpd512_pd256(ax), _mm512_extractf64x4_pd(ax, 1), _mm512_castpd512_pd256(ay),
+    if (owned)
+      add_lane_totals(sum4 + 4 * i, _mm512_castpd512_pd256(ax), _mm512_extractf64x4_pd(ax, 1), _mm512_castpd512_pd256(ay),
                     _mm512_extractf64x4_pd(ay, 1), _mm512_castpd512_pd256(az), _mm512_extractf64x4_pd(az, 1));
   }
 }
@@ -1128,30 +1201,68 @@ void cohesion_terms(const CohesionParams& law, const double* xr, std::uint32_t i
   else cohesion_terms_on<false>(law, xr, i, partner, count, gx, gy, gz);
 }
 
-GRANPACK_VECTOR_CLONES
-static void scatter_cohesion_plain(const CohesionParams& law, const double* xr, const std::uint32_t* start,
-                                   const std::uint32_t* partner, std::size_t n, double* sum4) {
-  if (law.force_shifted) scatter_cohesion_portable<true>(law, xr, start, partner, n, sum4);
-  else scatter_cohesion_portable<false>(law, xr, start, partner, n, sum4);
+template <bool Shared>
+GRANPACK_VECTOR_CLONES static void scatter_cohesion_plain(const CohesionParams& law, const double* xr,
+                                                          const std::uint32_t* start, const std::uint32_t* partner,
+                                                          std::size_t n, SumShare share, double* sum4) {
+  if (law.force_shifted) scatter_cohesion_portable<true, Shared>(law, xr, start, partner, n, share, sum4);
+  else scatter_cohesion_portable<false, Shared>(law, xr, start, partner, n, share, sum4);
 }
 
-void scatter_cohesion(const CohesionParams& law, const double* xr, const std::uint32_t* start,
-                      const std::uint32_t* partner, std::size_t n, double* sum4, Isa isa) {
+template <bool Shared>
+static void scatter_cohesion_on(const CohesionParams& law, const double* xr, const std::uint32_t* start,
+                                const std::uint32_t* partner, std::size_t n, SumShare share, double* sum4,
+                                Isa isa) {
 #ifdef GRANPACK_HAVE_AVX2_PATH
   static const bool avx512 = __builtin_cpu_supports("avx512f");
   static const bool avx2 = __builtin_cpu_supports("avx2");
   if (avx512 && isa == Isa::best) {
-    if (law.force_shifted) scatter_cohesion_avx512<true>(law, xr, start, partner, n, sum4);
-    else scatter_cohesion_avx512<false>(law, xr, start, partner, n, sum4);
+    if (law.force_shifted) scatter_cohesion_avx512<true, Shared>(law, xr, start, partner, n, share, sum4);
+    else scatter_cohesion_avx512<false, Shared>(law, xr, start, partner, n, share, sum4);
     return;
   }
   if (avx2 && (isa == Isa::best || isa == Isa::avx2)) {
-    if (law.force_shifted) scatter_cohesion_avx2<true>(law, xr, start, partner, n, sum4);
-    else scatter_cohesion_avx2<false>(law, xr, start, partner, n, sum4);
+    if (law.force_shifted) scatter_cohesion_avx2<true, Shared>(law, xr, start, partner, n, share, sum4);
+    else scatter_cohesion_avx2<false, Shared>(law, xr, start, partner, n, share, sum4);
     return;
   }
 #endif
-  scatter_cohesion_plain(law, xr, start, partner, n, sum4);
+  scatter_cohesion_plain<Shared>(law, xr, start, partner, n, share, sum4);
+}
+
+void scatter_cohesion(const CohesionParams& law, const double* xr, const std::uint32_t* start,
+                      const std::uint32_t* partner, std::size_t n, double* sum4, Isa isa) {
+  SumShare all;
+  all.hi = static_cast<std::uint32_t>(n);
+  scatter_cohesion_on<false>(law, xr, start, partner, n, all, sum4, isa);
+}
+
+void runs_into_share(const std::uint32_t* start, const std::uint32_t* partner, std::size_t n, std::size_t lo,
+                     std::size_t hi, std::vector<OwnerRun>& runs) {
+  runs.clear();
+  for (std::size_t i = 0; i < n; ++i) {
+    if (i == lo) i = hi;  // the share's own owners take their whole lists
+    if (i >= n) break;
+    const std::uint32_t* b = partner + start[i];
+    const std::uint32_t* e = partner + start[i + 1];
+    if (b == e || *b >= hi || e[-1] < lo) continue;  // most owners: none there
+    b = std::lower_bound(b, e, static_cast<std::uint32_t>(lo));
+    e = std::lower_bound(b, e, static_cast<std::uint32_t>(hi));
+    if (b != e)
+      runs.push_back({static_cast<std::uint32_t>(i), static_cast<std::uint32_t>(b - partner),
+                      static_cast<std::uint32_t>(e - partner)});
+  }
+}
+
+void scatter_cohesion_share(const CohesionParams& law, const double* xr, const std::uint32_t* start,
+                            const std::uint32_t* partner, std::size_t n, std::size_t lo, std::size_t hi,
+                            const OwnerRun* runs, std::size_t run_count, double* sum4, Isa isa) {
+  SumShare share;
+  share.lo = static_cast<std::uint32_t>(lo);
+  share.hi = static_cast<std::uint32_t>(hi);
+  share.runs = runs;
+  share.runs_end = runs + run_count;
+  scatter_cohesion_on<true>(law, xr, start, partner, n, share, sum4, isa);
 }
 
 }  // namespace granpack::kernels

@@ -5,6 +5,7 @@
 // floating-point contraction off, every instruction set gives the same bits.
 #include <cstddef>
 #include <cstdint>
+#include <vector>
 
 #include "granpack/contact_law.hpp"
 
@@ -227,6 +228,16 @@ inline bool inside_box(const double* x, const double* box) {
   return (x[0] >= 0.0) & (x[0] <= box[0]) & (x[1] >= 0.0) & (x[1] <= box[1]) & (x[2] >= 0.0) & (x[2] <= box[2]);
 }
 
+// Of an owner outside a share of the spheres [lo, hi), the partners in it: partner[begin, end).
+struct OwnerRun {
+  std::uint32_t owner, begin, end;
+};
+// The runs of the owners outside [lo, hi) that name partners inside it, by owner (each
+// owner's partners must be in index order, as an engine-built list's are). Read once a list
+// is built: a share that looked for them at every step would read every owner's list.
+void runs_into_share(const std::uint32_t* start, const std::uint32_t* partner, std::size_t n, std::size_t lo,
+                     std::size_t hi, std::vector<OwnerRun>& runs);
+
 // The LJ sums of spheres [0, n) over a half list by owner (owner i's partners are
 // partner[start[i] .. start[i+1])): each pair's term is computed once, added to its owner's
 // sum and subtracted from its partner's. Owners run in order; a partner's sum takes its
@@ -236,5 +247,14 @@ inline bool inside_box(const double* x, const double* box) {
 // partners must be distinct (a half list's are). sum4 starts at zero.
 void scatter_cohesion(const CohesionParams& law, const double* xr, const std::uint32_t* start,
                       const std::uint32_t* partner, std::size_t n, double* sum4, Isa isa = Isa::best);
+
+// One thread's share of that scatter: the same, but only the sums of spheres [lo, hi) are
+// written (zeroed beforehand by the caller), with the bits the whole scatter gives them.
+// Owners in the share take all their terms; owners outside it, only those on partners
+// inside it (`runs`, from runs_into_share), so a pair that crosses is evaluated by both
+// shares.
+void scatter_cohesion_share(const CohesionParams& law, const double* xr, const std::uint32_t* start,
+                            const std::uint32_t* partner, std::size_t n, std::size_t lo, std::size_t hi,
+                            const OwnerRun* runs, std::size_t run_count, double* sum4, Isa isa = Isa::best);
 
 }  // namespace granpack::kernels

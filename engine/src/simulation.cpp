@@ -370,7 +370,6 @@ class SimulationImpl {
       }
     x_ref = x;
     ++rebuilds;
-    build_incidence();
     choose_memory_paths();
     pack_positions();
     pack_motion();
@@ -440,50 +439,10 @@ class SimulationImpl {
   bool drifted_ahead = false;     // the last step drifted this step's positions
   kernels::DriftCheck ahead;      // what that drift found
 
-  // What one contact gives its two spheres. Pair forces are computed independently (in
-  // parallel) and then gathered per sphere in a fixed order, so the sums do not depend on
-  // the number of threads.
-  // Both spheres of a contact get the torque −R n̂×F_t and the rolling resistance μr R |F_n|
-  // with their own R, so one arm n̂×F_t and |F_n| serve both: 56 bytes an entry.
-  struct PairForce {
-    Vec3 force = Vec3::Zero();  // on i (j gets −force)
-    Vec3 arm = Vec3::Zero();    // n̂ × F_t
-    double fn = 0;              // |F_n|
-  };
-  BulkVector<PairForce> pair_force;   // per contact entry
-  BulkVector<PairForce> wall_force;   // per wall entry
-  // Per sphere, the contact entries it takes part in, in entry order: (entry << 1) | (sphere is j).
-  BulkVector<std::uint32_t> contact_start, contact_of, wall_start;
   BulkVector<double> cohesion_sum;  // per sphere, the LJ force summed over its pairs: x y z 0
   BulkVector<double> packed_xr;     // per sphere x y z R (the drift writes it): touch test, cohesion
 
-  // Only the gathering (several-thread) path needs the per-entry records and incidences.
-  void build_incidence() {
-    if (scattering()) return;
-    const std::size_t n = x.size();
-    contact_start.assign(n + 1, 0);
-    for (const ContactEntry& e : contacts) {
-      ++contact_start[e.i + 1];
-      ++contact_start[e.j + 1];
-    }
-    for (std::size_t i = 0; i < n; ++i) contact_start[i + 1] += contact_start[i];
-    contact_of.resize(contact_start[n]);
-    std::vector<std::uint32_t> fill(contact_start.begin(), contact_start.end() - 1);
-    for (std::size_t k = 0; k < contacts.size(); ++k) {
-      contact_of[fill[contacts[k].i]++] = static_cast<std::uint32_t>(k << 1);
-      contact_of[fill[contacts[k].j]++] = static_cast<std::uint32_t>((k << 1) | 1u);
-    }
-    wall_start.assign(n + 1, 0);  // wall entries are built in sphere order
-    for (const WallEntry& e : walls) ++wall_start[e.i + 1];
-    for (std::size_t i = 0; i < n; ++i) wall_start[i + 1] += wall_start[i];
-    pair_force.assign(contacts.size(), PairForce{});
-    wall_force.assign(walls.size(), PairForce{});
-  }
-
   int thread_count() const { return std::max(1, scene.threads); }
-  // Whether the forces go straight onto both spheres' sums (one thread, or two without
-  // cohesion: compute_forces_split) rather than through per-entry records and a gather.
-  bool scattering() const { return thread_count() == 1 || !cohesive; }
 
   // Distance from a sphere's centre to the wall of a wall entry.
   // Selects, no branch: a sphere's entries name walls in no predictable order.
@@ -502,12 +461,6 @@ class SimulationImpl {
     return law;
   }
 
-  static void clear(PairForce& pf) {
-    double* a = pf.force.data();
-    double* b = pf.arm.data();
-    a[0] = a[1] = a[2] = b[0] = b[1] = b[2] = pf.fn = 0.0;
-  }
-
   // Entry k takes the next lane, which is kept only if it touches; an entry that does not
   // touch goes on the miss list instead: it has no force and loses its tangential spring
   // (the pair separated).
@@ -516,8 +469,7 @@ class SimulationImpl {
     std::uint32_t miss[kernels::kBatch];
     std::size_t count = 0, misses = 0;
   };
-  static void admit(bool touch, PairForce* pf, std::uint32_t k, Lanes& lanes) {
-    if (pf) clear(*pf);
+  static void admit(bool touch, std::uint32_t k, Lanes& lanes) {
     lanes.entry[lanes.count] = k;
     lanes.miss[lanes.misses] = k;
     lanes.count += touch ? 1 : 0;
@@ -535,29 +487,6 @@ class SimulationImpl {
     h[0] = b.hx[q];
     h[1] = b.hy[q];
     h[2] = b.hz[q];
-  }
-
-  // Copies a batch's results to the per-entry force records and histories; returns the
-  // largest overlap ratio of the batch.
-  template <class Entry>
-  static double store_batch(const kernels::ContactBatch& b, const std::uint32_t* lane_entry, std::size_t count,
-                            Entry* entries, PairForce* forces, bool tangential) {
-    double worst = 0;
-    for (std::size_t q = 0; q < count; ++q) {
-      const std::uint32_t k = lane_entry[q];
-      double* f = forces[k].force.data();
-      double* a = forces[k].arm.data();
-      f[0] = b.fx[q];
-      f[1] = b.fy[q];
-      f[2] = b.fz[q];
-      a[0] = b.ax[q];
-      a[1] = b.ay[q];
-      a[2] = b.az[q];
-      forces[k].fn = b.fn[q];
-      if (tangential) keep_history(b, q, entries[k].history);
-      worst = std::max(worst, b.overlap_ratio[q]);
-    }
-    return worst;
   }
 
   // How a step meets memory, from the bytes of the arrays it passes over (set where the
@@ -597,12 +526,9 @@ class SimulationImpl {
     constexpr std::size_t kPerSphere = 4 * sizeof(Vec3) + 5 * sizeof(double) + sizeof(std::uint32_t) +
                                        (kernels::kSumsStride + kernels::kMotionStride + 4) * sizeof(double);
     const std::size_t cohesion_sums = cohesive ? 4 * x.size() * sizeof(double) : 0;
-    // The per-entry records and incidences only the gathering path builds.
-    const std::size_t gathering = (pair_force.size() + wall_force.size()) * sizeof(PairForce) +
-                                  (contact_start.size() + contact_of.size() + wall_start.size()) * sizeof(std::uint32_t);
     const std::size_t bytes = x.size() * kPerSphere + contacts.size() * sizeof(ContactEntry) +
                               walls.size() * sizeof(WallEntry) + cohesion.partner.size() * sizeof(std::uint32_t) +
-                              cohesion_sums + gathering;
+                              cohesion_sums;
     return bytes;
   }
 
@@ -625,17 +551,15 @@ class SimulationImpl {
 
   // Contact entries [k0, k1) into the batch's lanes. First which entries touch, branch-free
   // (about half do, in no predictable order, so a branch would mispredict about every other
-  // entry); entries that do not touch get no force (`cleared`, when given, is zeroed) and
-  // lose their history. Then only the touching ones are loaded. Returns the lane count.
+  // entry); entries that do not touch get no force and lose their history. Then only the
+  // touching ones are loaded. Returns the lane count.
   std::size_t load_contacts(const StateView& s, std::int64_t k0, std::int64_t k1, kernels::ContactBatch& b,
-                            Lanes& lanes, PairForce* cleared) const {
+                            Lanes& lanes) const {
     ContactEntry* C = s.C;
-    if (cleared)
-      for (std::int64_t k = k0; k < k1; ++k) clear(cleared[k]);
     kernels::TouchSources touch{packed_xr.data(), C, static_cast<std::size_t>(s.nc)};
     touch.prefetch = s.prefetch;
     touch.motion = motion.data();
-    touch.S = cleared ? nullptr : s.S;
+    touch.S = s.S;
     lanes.count = kernels::touch_contacts(touch, static_cast<std::size_t>(k0), static_cast<std::size_t>(k1), b,
                                           lanes.entry, lanes.miss, lanes.misses);
     forget_misses(lanes, C);
@@ -651,7 +575,7 @@ class SimulationImpl {
   // Wall entries [k0, k1) into the lanes, through the same law: a wall is a sphere of
   // infinite radius and mass. Two passes, as for the contacts.
   std::size_t load_walls(const StateView& s, std::int64_t k0, std::int64_t k1, kernels::ContactBatch& b,
-                         Lanes& lanes, PairForce* cleared) const {
+                         Lanes& lanes) const {
     const double *V = s.V, *W = s.W, *R = s.R, *IR = s.IR, *M = s.M;
     WallEntry* WE = s.WE;
     lanes.count = lanes.misses = 0;
@@ -667,7 +591,7 @@ class SimulationImpl {
       b.dy[q] = axis == 1 ? signed_gap : 0.0;
       b.dz[q] = axis == 2 ? signed_gap : 0.0;
       b.sum_r[q] = R[i];
-      admit(gap < R[i], cleared ? cleared + k : nullptr, static_cast<std::uint32_t>(k), lanes);
+      admit(gap < R[i], static_cast<std::uint32_t>(k), lanes);
     }
     forget_misses(lanes, WE);
     for (std::size_t q = 0; q < lanes.count; ++q) {
@@ -718,16 +642,15 @@ class SimulationImpl {
     return kernels::kick(p, k, static_cast<std::size_t>(begin), static_cast<std::size_t>(end));
   }
 
-  // Forces at t_n. Every sphere's sums run over the same terms in the same order on either
-  // path, so the results do not depend on the thread count: gravity, then its contact
-  // entries in entry order, then its wall entries, then its cohesion sum (the scatter's
-  // order, contact_kernels.hpp), added in the kick. The kick over h follows (`kick`: the
-  // records keep the force and the arms for the synchronised velocities). Returns false on
-  // a non-finite velocity or spin.
-  // With `drift_next` (the scattering paths only) the pass also drifts every sphere once it
-  // is kicked: the next step's drift, whose findings it keeps in `ahead`.
+  // Forces at t_n. Every sphere's sums run over the same terms in the same order on one
+  // thread and on two, so the results do not depend on the thread count: gravity, then its
+  // contact entries in entry order, then its wall entries, then its cohesion sum (the
+  // scatter's order, contact_kernels.hpp), added in the kick. The kick over h follows
+  // (`kick`: the records keep the force and the arms for the synchronised velocities).
+  // Returns false on a non-finite velocity or spin.
+  // With `drift_next` the pass also drifts every sphere once it is kicked: the next step's
+  // drift, whose findings it keeps in `ahead`.
   bool compute_forces_and_kick(bool advance, double h, const kernels::DriftParams* drift_next = nullptr) {
-    if (!scattering()) return compute_forces_gathered(advance, h);
     return thread_count() > 1 ? compute_forces_split(advance, h, drift_next)
                               : compute_forces_scattered(advance, h, drift_next);
   }
@@ -739,7 +662,9 @@ class SimulationImpl {
   // them meanwhile). Spheres [kicked, end) are finished (their wall entries, in sphere
   // order, the kick and, with `drift_next`, the next step's drift) once no entry left names
   // them.
-  struct ScatterPass {
+  // Cache-line aligned, as are the two threads' other shared words in compute_forces_split: each
+  // thread writes its pass's counters every batch, and lines shared by the two would bounce.
+  struct alignas(64) ScatterPass {
     SimulationImpl& sim;
     const StateView& s;
     const kernels::ContactLawParams& law;
@@ -772,7 +697,7 @@ class SimulationImpl {
       std::int64_t walls_end = next_wall;
       while (walls_end < s.nw && static_cast<std::int64_t>(s.WE[walls_end].i) < end) ++walls_end;
       for (std::int64_t w0 = next_wall; w0 < walls_end; w0 += batch) {
-        const std::size_t count = sim.load_walls(s, w0, std::min(walls_end, w0 + batch), b, lanes, nullptr);
+        const std::size_t count = sim.load_walls(s, w0, std::min(walls_end, w0 + batch), b, lanes);
         kernels::evaluate_contacts(law, b, count);
         for (std::size_t q = 0; q < count; ++q) {
           WallEntry& e = s.WE[lanes.entry[q]];
@@ -816,7 +741,7 @@ class SimulationImpl {
           owner.take(S, s.C[k0].i);
           owner_taken = true;
         }
-        const std::size_t count = sim.load_contacts(s, k0, k1, b, lanes, nullptr);
+        const std::size_t count = sim.load_contacts(s, k0, k1, b, lanes);
         kernels::evaluate_contacts(law, b, count);
         worst = std::max(worst, kernels::scatter_contact_lanes(b, lanes.entry, count, s.C, S, owner, sim.rolling,
                                                                sim.tangential, held));
@@ -885,15 +810,19 @@ class SimulationImpl {
     start_sums();
     // First, as the kicks below add its sums.
     if (cohesive) scatter_cohesion();
-    ScatterPass pass{*this, s, law, h, drift_next, drift_outputs(true), 0, s.nc, 0, 0};
+    ScatterPass pass{*this, s, law, h, drift_next, drift_outputs(), 0, s.nc, 0, 0};
     pass.run(s.nc, s.n);
     pass.put_owner();
     pass.finish(s.n);
     return finish_forces(pass, drift_next);
   }
 
-  // Two threads without cohesion: the one-thread pass in two halves, with the one-thread
-  // order of terms in every sum, so the same bits. The far entries go first, on one thread.
+  // Two threads: the one-thread pass in two halves, with the one-thread order of terms in
+  // every sum, so the same bits. With cohesion each thread first scatters the LJ sums of its
+  // share of the spheres (kernels::scatter_cohesion_share: the pairs across the shares'
+  // boundary are evaluated on both), the shares cut where the list's pairs are halved; both
+  // shares are done before either thread goes on, as the drifts below rewrite the packed
+  // rows the other share reads. The far entries go first, on one thread.
   // Then thread 0 takes the owners below H and thread 1 the rest. An entry of thread 1's
   // whose partner lies below H (an owner within the kick's lag above H: its partner lies
   // within the lag below) adds its owner's side as usual and holds its partner's side.
@@ -905,7 +834,7 @@ class SimulationImpl {
     const kernels::ContactLawParams law = contact_law_params(advance);
     start_sums();
     const std::int64_t far = static_cast<std::int64_t>(far_entries);
-    const kernels::DriftOutputs also = drift_outputs(true);
+    const kernels::DriftOutputs also = drift_outputs();
     ScatterPass first{*this, s, law, h, drift_next, also, 0, s.nc, 0, 0};
     first.run(far, 0);
     first.put_owner();
@@ -923,11 +852,24 @@ class SimulationImpl {
         std::partition_point(s.WE, s.WE + s.nw, [split](const WallEntry& e) { return e.i < split; }) - s.WE;
     held_terms.resize(kernels::kSumsStride * static_cast<std::size_t>(k_held_end - k_split));
     held_partner.resize(static_cast<std::size_t>(k_held_end - k_split));
-    kernels::HeldPartnerTerms held{static_cast<std::size_t>(split), held_terms.data(), held_partner.data(), 0};
+    alignas(64) kernels::HeldPartnerTerms held{static_cast<std::size_t>(split), held_terms.data(), held_partner.data(), 0};
+    if (cohesive) share_cohesion();
+    alignas(64) std::atomic<int> cohesion_shares_left{2};
+    auto cohesion_share = [&](int t) {
+      if (!cohesive) return;
+      const std::int64_t lo = t == 0 ? 0 : cohesion_split, hi = t == 0 ? cohesion_split : s.n;
+      std::fill(cohesion_sum.begin() + 4 * lo, cohesion_sum.begin() + 4 * hi, 0.0);
+      kernels::scatter_cohesion_share(cohesion_params(), packed_xr.data(), cohesion.start.data(),
+                                      cohesion.partner.data(), x.size(), static_cast<std::size_t>(lo),
+                                      static_cast<std::size_t>(hi), cohesion_runs[t].data(), cohesion_runs[t].size(),
+                                      cohesion_sum.data());
+      cohesion_shares_left.fetch_sub(1, std::memory_order_acq_rel);
+      while (cohesion_shares_left.load(std::memory_order_acquire) > 0) std::this_thread::yield();
+    };
     ScatterPass low{*this, s, law, h, drift_next, also, far, k_split, 0, 0};
     ScatterPass high{*this, s, law, h, drift_next, also, k_split, s.nc, split, wall_split};
     high.held = &held;
-    std::atomic<bool> held_done{false};
+    alignas(64) std::atomic<bool> held_done{false};
     auto held_part = [&] {
       high.run(k_held_end, s.n);
       held_done.store(true, std::memory_order_release);
@@ -948,13 +890,16 @@ class SimulationImpl {
 #pragma omp parallel num_threads(2)
     {
       if (omp_get_num_threads() < 2) {  // no second thread to be had (nested region, limits)
+        if (cohesive) scatter_cohesion();
         held_part();
         low_part();
         high_rest();
       } else if (omp_get_thread_num() == 1) {
+        cohesion_share(1);
         held_part();
         high_rest();
       } else if (omp_get_thread_num() == 0) {
+        cohesion_share(0);
         low_part();
       }
     }
@@ -964,6 +909,24 @@ class SimulationImpl {
   }
   BulkVector<double> held_terms;
   BulkVector<std::uint32_t> held_partner;
+
+  // The two threads' shares of the cohesion scatter: spheres [0, cohesion_split) and
+  // [cohesion_split, n), cut where the list's pairs are halved, and per share the runs of the
+  // other share's owners that name its spheres. Set for the list they were found for.
+  std::int64_t cohesion_split = 0;
+  std::vector<kernels::OwnerRun> cohesion_runs[2];
+  std::int64_t cohesion_shared_at = -1;  // `rebuilds` then
+  void share_cohesion() {
+    if (cohesion_shared_at == rebuilds) return;
+    const std::size_t n = x.size();
+    const std::uint32_t* start = cohesion.start.data();
+    cohesion_split = std::upper_bound(start, start + n, start[n] / 2) - start - 1;
+    const std::size_t split = static_cast<std::size_t>(cohesion_split);
+    kernels::runs_into_share(start, cohesion.partner.data(), n, 0, split, cohesion_runs[0]);
+    kernels::runs_into_share(start, cohesion.partner.data(), n, split, n, cohesion_runs[1]);
+    cohesion_sum.resize(4 * n);
+    cohesion_shared_at = rebuilds;
+  }
 
   // What the kick and the drift of spheres [a, e) read, asked for into the level-2 cache
   // while the force pass runs ahead of them: they read each array in bursts of a block, a
@@ -1025,85 +988,6 @@ class SimulationImpl {
                               cohesion_sum.data());
   }
 
-  // Several threads: contact and wall forces are computed independently (in parallel) into
-  // per-entry records, then each sphere gathers its entries in entry order. The cohesion
-  // sums come from the one-thread path's scatter over the half list, run by one thread
-  // while the others take the contact batches (dynamically, as they come free): evaluating
-  // each pair once on one thread beats evaluating it twice on all of them.
-  bool compute_forces_gathered(bool advance, double h) {
-    const StateView s = view();
-    const std::int64_t batch = static_cast<std::int64_t>(kernels::kBatch);
-    const int threads = thread_count();
-    const kernels::ContactLawParams law = contact_law_params(advance);
-    PairForce* PF = pair_force.data();
-    PairForce* WF = wall_force.data();
-    double worst = 0;
-    std::int64_t touching_pairs = 0, touching_walls = 0;
-    bool finite = true;
-
-#pragma omp parallel num_threads(threads)
-    {
-      kernels::ContactBatch b;
-      Lanes lanes;
-      if (cohesive) {
-#pragma omp single nowait
-        scatter_cohesion();
-      }
-#pragma omp for schedule(dynamic, 16) reduction(max : worst) reduction(+ : touching_pairs) nowait
-      for (std::int64_t k0 = 0; k0 < s.nc; k0 += batch) {
-        const std::size_t count = load_contacts(s, k0, std::min(s.nc, k0 + batch), b, lanes, PF);
-        kernels::evaluate_contacts(law, b, count);
-        worst = std::max(worst, store_batch(b, lanes.entry, count, s.C, PF, tangential));
-        touching_pairs += static_cast<std::int64_t>(count);
-      }
-#pragma omp for schedule(dynamic, 16) reduction(max : worst) reduction(+ : touching_walls) nowait
-      for (std::int64_t k0 = 0; k0 < s.nw; k0 += batch) {
-        const std::size_t count = load_walls(s, k0, std::min(s.nw, k0 + batch), b, lanes, WF);
-        kernels::evaluate_contacts(law, b, count);
-        worst = std::max(worst, store_batch(b, lanes.entry, count, s.WE, WF, tangential));
-        touching_walls += static_cast<std::int64_t>(count);
-      }
-#pragma omp barrier
-      // Each block of spheres gathers its sums, then is kicked while they are in cache (the
-      // cohesion sums are added in the kick, as on one thread).
-      constexpr std::int64_t kBlock = 512;
-#pragma omp for schedule(static) reduction(&& : finite)
-      for (std::int64_t b0 = 0; b0 < s.n; b0 += kBlock) {
-        const std::int64_t b1 = std::min(s.n, b0 + kBlock);
-        for (std::int64_t i = b0; i < b1; ++i) {
-          Vec3 fi = m[i] * scene.gravity;
-          Vec3 arms = Vec3::Zero();
-          double fn_total = 0;
-          if (s.prefetch && i + 4 < s.n)
-            for (std::uint32_t q = contact_start[i + 4]; q < contact_start[i + 5]; ++q)
-              __builtin_prefetch(PF + (contact_of[q] >> 1));
-          for (std::uint32_t q = contact_start[i]; q < contact_start[i + 1]; ++q) {
-            const PairForce& pf = PF[contact_of[q] >> 1];
-            const double sign = 1.0 - 2.0 * static_cast<double>(contact_of[q] & 1u);  // j gets −F
-            fi += sign * pf.force;
-            arms += pf.arm;
-            fn_total += pf.fn;
-          }
-          for (std::uint32_t q = wall_start[i]; q < wall_start[i + 1]; ++q) {
-            fi += WF[q].force;
-            arms += WF[q].arm;
-            fn_total += WF[q].fn;
-          }
-          double* rec = sums.data() + kernels::kSumsStride * i;
-          std::copy_n(fi.data(), 3, rec + kernels::kSumFx);
-          rec[kernels::kSumFn] = fn_total;
-          std::copy_n(arms.data(), 3, rec + kernels::kSumAx);
-        }
-        const bool ok = kick(b0, b1, h);
-        finite = finite && ok;
-      }
-    }
-    max_overlap = worst;
-    touching = static_cast<std::size_t>(touching_pairs);
-    wall_touching = static_cast<std::size_t>(touching_walls);
-    return finite;
-  }
-
   void check_forces() const {
     if (max_overlap > kMaxOverlapRatio) {
       throw SimulationError("blow-up at step " + std::to_string(steps) + " (t = " + fmt_g(steps * dt) +
@@ -1123,16 +1007,14 @@ class SimulationImpl {
     return drift;
   }
   // The drift also writes the packed x y z R rows the touch test and the cohesion read, and
-  // on the scattering paths starts the sums records (the gathering path writes whole records).
-  kernels::DriftOutputs drift_outputs(bool start_sums) {
+  // starts the sums records.
+  kernels::DriftOutputs drift_outputs() {
     kernels::DriftOutputs also;
     also.R = r.data();
     also.XR = packed_xr.data();
     also.stream = stream_stores;
-    if (start_sums) {
-      also.M = m.data();
-      also.S = sums.data();
-    }
+    also.M = m.data();
+    also.S = sums.data();
     return also;
   }
 
@@ -1149,7 +1031,7 @@ class SimulationImpl {
       double* X = x.data()->data();
       const double* V = v.data()->data();
       const double* XR = x_ref.data()->data();
-      const kernels::DriftOutputs also = drift_outputs(scattering());
+      const kernels::DriftOutputs also = drift_outputs();
       bool need_rebuild = false, outside = false;
       constexpr std::int64_t kBlock = 4096;
 #pragma omp parallel for num_threads(threads) if (threads > 1) schedule(static) \
@@ -1172,9 +1054,9 @@ class SimulationImpl {
                             " s): sphere " + std::to_string(id[escaped]) +
                             (x[escaped].allFinite() ? " left the box" : " has a non-finite position"));
     }
-    sums_started = scattering();
+    sums_started = true;
     if (found.past_half_skin) rebuild();
-    const bool finite = compute_forces_and_kick(true, dt, another_follows && scattering() ? &drift : nullptr);
+    const bool finite = compute_forces_and_kick(true, dt, another_follows ? &drift : nullptr);
     check_forces();
     ++steps;
     if (!finite) throw SimulationError("blow-up at step " + std::to_string(steps) + ": a non-finite velocity or spin");
@@ -1213,6 +1095,10 @@ class SimulationImpl {
         refuse("its cohesion list is corrupt");
       for (std::uint32_t j : cohesion.partner)
         if (j >= n) refuse("its cohesion list names a sphere that does not exist (corrupt)");
+      // Two threads' cohesion shares find an owner's partners in a share by bisection.
+      for (std::size_t i = 0; i < n; ++i)
+        for (std::uint32_t k = cohesion.start[i] + 1; k < cohesion.start[i + 1]; ++k)
+          if (cohesion.partner[k - 1] >= cohesion.partner[k]) refuse("its cohesion list is out of index order (corrupt)");
     }
   }
 
@@ -1426,7 +1312,6 @@ Simulation Simulation::from_checkpoint(const Scene& scene, const std::string& pa
   s.own_restored_by_higher_index();
   s.far_entries = s.put_far_entries_first();  // a no-op for a checkpoint this engine wrote
   s.setup_masses();
-  s.build_incidence();
   s.choose_memory_paths();
   s.pack_positions();
   s.pack_motion();
