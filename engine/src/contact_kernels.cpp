@@ -179,26 +179,6 @@ struct SumShare {
   std::uint32_t lo = 0, hi = 0;
   const OwnerRun *runs = nullptr, *runs_end = nullptr;
   bool holds(std::uint32_t j) const { return j - lo < hi - lo; }
-#if defined(__x86_64__) && defined(__GNUC__)
-  // Whether the share holds all of p[0, 4) (p[0, 8)): the vector paths' test for a group
-  // that needs no redirected terms (most), the unsigned compare as a signed one shifted.
-  __attribute__((target("avx2"), always_inline)) bool holds_all4(const std::uint32_t* p) const {
-    const __m128i bias = _mm_set1_epi32(INT32_MIN);
-    const __m128i off = _mm_xor_si128(_mm_sub_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p)),
-                                                    _mm_set1_epi32(static_cast<int>(lo))),
-                                      bias);
-    const __m128i span = _mm_xor_si128(_mm_set1_epi32(static_cast<int>(hi - lo)), bias);
-    return _mm_movemask_ps(_mm_castsi128_ps(_mm_cmpgt_epi32(span, off))) == 0xF;
-  }
-  __attribute__((target("avx2"), always_inline)) bool holds_all8(const std::uint32_t* p) const {
-    const __m256i bias = _mm256_set1_epi32(INT32_MIN);
-    const __m256i off = _mm256_xor_si256(
-        _mm256_sub_epi32(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(p)), _mm256_set1_epi32(static_cast<int>(lo))),
-        bias);
-    const __m256i span = _mm256_xor_si256(_mm256_set1_epi32(static_cast<int>(hi - lo)), bias);
-    return _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpgt_epi32(span, off))) == 0xFF;
-  }
-#endif
   // Owner i's partners to take, [first, end): its list if i is in the share, else its run
   // (the next of `runs`, which advances past it), or none.
   bool owner_run(std::uint32_t i, const std::uint32_t* start, const OwnerRun*& run, std::uint32_t& first,
@@ -314,9 +294,8 @@ __attribute__((target("avx2"))) void scatter_cohesion_avx2(const CohesionParams&
         const std::uint32_t j1 = k + 1 < end ? partner[k + 1] : own;
         const std::uint32_t j2 = k + 2 < end ? partner[k + 2] : own;
         const std::uint32_t j3 = k + 3 < end ? partner[k + 3] : own;
-        const bool all_in = !Shared || (k + 4 <= end && share.holds_all4(partner + k));
         auto row_of = [&](std::uint32_t j, int lane) {
-          return all_in || share.holds(j) ? sum4 + 4 * std::size_t{j} : scratch[lane];
+          return !Shared || share.holds(j) ? sum4 + 4 * std::size_t{j} : scratch[lane];
         };
         double* s0 = row_of(j0, 0);
         double* s1 = row_of(j1, 1);
@@ -428,11 +407,8 @@ __attribute__((target("avx512f"))) void scatter_cohesion_avx512(const CohesionPa
           __builtin_prefetch(sum4 + 4 * ahead, 1, kPrefetchLocality);
         }
       double* dst[kLanes];
-      if (!Shared || (k + kLanes <= end && share.holds_all8(partner + k)))
-        for (std::uint32_t e = 0; e < kLanes; ++e) dst[e] = sum4 + 4 * std::size_t{j[e]};
-      else
-        for (std::uint32_t e = 0; e < kLanes; ++e)
-          dst[e] = share.holds(j[e]) ? sum4 + 4 * std::size_t{j[e]} : scratch[(k / kLanes) & 1][e];
+      for (std::uint32_t e = 0; e < kLanes; ++e)
+        dst[e] = !Shared || share.holds(j[e]) ? sum4 + 4 * std::size_t{j[e]} : scratch[(k / kLanes) & 1][e];
       __m256d row[8];
       for (int e = 0; e < 8; ++e) row[e] = _mm256_loadu_pd(xr + 4 * std::size_t{j[e]});
       // z_e = rows e and e+4: x_e y_e z_e R_e x_{e+4} ...
