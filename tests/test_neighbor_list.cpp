@@ -67,6 +67,22 @@ TEST(HalfList, MatchesBruteForceForContactAndCohesionCutoffs) {
   }
 }
 
+// Two threads search half the owners each and join their lists: the one-thread list, start
+// offsets and partners alike, for an even and an odd count of spheres.
+TEST(HalfList, TwoThreadsBuildTheOneThreadList) {
+  const Box box{80e-6, 80e-6, 100e-6};
+  for (int n : {1500, 1501}) {
+    const Cloud c = random_cloud(n, box, 11);
+    CellGrid grid;
+    HalfList one, two;
+    build_half_list(c.x, c.r, box, 3.0, 0.5e-6, grid, one, 1);
+    build_half_list(c.x, c.r, box, 3.0, 0.5e-6, grid, two, 2);
+    ASSERT_GT(one.size(), 10u * c.x.size()) << "a list worth splitting";
+    EXPECT_TRUE(std::equal(one.start.begin(), one.start.end(), two.start.begin(), two.start.end())) << n;
+    EXPECT_TRUE(std::equal(one.partner.begin(), one.partner.end(), two.partner.begin(), two.partner.end())) << n;
+  }
+}
+
 TEST(HalfList, CellOrderIsAPermutation) {
   const Box box{40e-6, 40e-6, 40e-6};
   const Cloud c = random_cloud(500, box, 3);

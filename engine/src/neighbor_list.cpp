@@ -1,5 +1,7 @@
 #include "granpack/neighbor_list.hpp"
 
+#include <omp.h>
+
 #include <algorithm>
 #include <cmath>
 #include <numeric>
@@ -40,7 +42,7 @@ std::size_t CellGrid::cell_of(const Vec3& p) const {
 }
 
 void build_half_list(const Vec3List& x, std::span<const double> r, const Box& box, double factor, double skin,
-                     CellGrid& grid, HalfList& out) {
+                     CellGrid& grid, HalfList& out, int threads) {
   out.partner.clear();
   out.start.assign(x.size() + 1, 0);
   if (x.empty()) return;
@@ -48,23 +50,51 @@ void build_half_list(const Vec3List& x, std::span<const double> r, const Box& bo
   // Cells sized for the smallest pair's reach: small spheres (the many) scan ~27 cells,
   // large ones scan more cells but are few.
   grid.build(x, box, factor * 2.0 * r_min + skin, 4 * x.size() + 64);
-  for (std::uint32_t i = 0; i < x.size(); ++i) {
-    const double ri = r[i];
-    const double reach = factor * 2.0 * ri + skin;
-    const Vec3 lo = x[i].array() - reach, hi = x[i].array() + reach;
-    const Vec3 xi = x[i];
-    const std::size_t first = out.partner.size();
-    grid.for_each_in_range(lo, hi, [&](std::uint32_t j) {
-      const double rj = r[j];
-      if (rj > ri || (rj == ri && j <= i)) return;
-      const double cut = factor * (ri + rj) + skin;
-      if ((xi - x[j]).squaredNorm() < cut * cut) out.partner.push_back(j);
-    });
-    // Cell visiting order is not index order; sort so the list (and force sums) do not
-    // depend on the grid's shape.
-    std::sort(out.partner.begin() + static_cast<std::ptrdiff_t>(first), out.partner.end());
-    out.start[i + 1] = static_cast<std::uint32_t>(out.partner.size());
+  // Owners [begin, end) onto `partners`, owner i's end offset (from the first owner's start)
+  // into end_of[i + 1].
+  auto search = [&](std::uint32_t begin, std::uint32_t end, BulkVector<std::uint32_t>& partners,
+                    std::uint32_t* end_of) {
+    for (std::uint32_t i = begin; i < end; ++i) {
+      const double ri = r[i];
+      const double reach = factor * 2.0 * ri + skin;
+      const Vec3 lo = x[i].array() - reach, hi = x[i].array() + reach;
+      const Vec3 xi = x[i];
+      const std::size_t first = partners.size();
+      grid.for_each_in_range(lo, hi, [&](std::uint32_t j) {
+        const double rj = r[j];
+        if (rj > ri || (rj == ri && j <= i)) return;
+        const double cut = factor * (ri + rj) + skin;
+        if ((xi - x[j]).squaredNorm() < cut * cut) partners.push_back(j);
+      });
+      // Cell visiting order is not index order; sort so the list (and force sums) do not
+      // depend on the grid's shape.
+      std::sort(partners.begin() + static_cast<std::ptrdiff_t>(first), partners.end());
+      end_of[i + 1] = static_cast<std::uint32_t>(partners.size());
+    }
+  };
+  const std::uint32_t n = static_cast<std::uint32_t>(x.size());
+  if (threads < 2 || n < 2) {
+    search(0, n, out.partner, out.start.data());
+    return;
   }
+  // Two threads, the owners in halves; the second half's list is appended to the first's.
+  // The same list, whatever the thread count.
+  const std::uint32_t half = n / 2;
+  BulkVector<std::uint32_t> upper;
+#pragma omp parallel num_threads(2)
+  {
+    if (omp_get_num_threads() < 2) {
+      search(0, half, out.partner, out.start.data());
+      search(half, n, upper, out.start.data());
+    } else if (omp_get_thread_num() == 0) {
+      search(0, half, out.partner, out.start.data());
+    } else {
+      search(half, n, upper, out.start.data());
+    }
+  }
+  const std::uint32_t lower = out.start[half];
+  for (std::uint32_t i = half + 1; i <= n; ++i) out.start[i] += lower;
+  out.partner.insert(out.partner.end(), upper.begin(), upper.end());
 }
 
 namespace {

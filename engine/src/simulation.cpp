@@ -329,7 +329,7 @@ class SimulationImpl {
     contacts.clear();
     const std::uint32_t n = static_cast<std::uint32_t>(x.size());
     if (cohesive) {
-      build_half_list(x, r, scene.box, cutoff_factor, skin, grid, cohesion);
+      build_half_list(x, r, scene.box, cutoff_factor, skin, grid, cohesion, thread_count());
       // The list grows by doubling; at ~38 pairs per sphere the slack would be ~150 bytes a sphere.
       if (cohesion.partner.capacity() > cohesion.size() + cohesion.size() / 4) cohesion.partner.shrink_to_fit();
       // The contact list is the short end of the cohesion list.
@@ -340,7 +340,7 @@ class SimulationImpl {
           if ((x[i] - x[j]).squaredNorm() < cut * cut) contacts.push_back({i, j, Vec3::Zero(), 0.0});
         }
     } else {
-      build_half_list(x, r, scene.box, 1.0, skin, grid, scratch);
+      build_half_list(x, r, scene.box, 1.0, skin, grid, scratch, thread_count());
       contacts.reserve(scratch.size());
       for (std::uint32_t i = 0; i < n; ++i)
         for (std::uint32_t k = scratch.start[i]; k < scratch.start[i + 1]; ++k)

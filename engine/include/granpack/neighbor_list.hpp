@@ -59,9 +59,10 @@ class CellGrid {
 };
 
 // Half list of pairs with |xi − xj| < factor·(Ri + Rj) + skin, each pair once, owned by the
-// larger sphere (ties by index).
+// larger sphere (ties by index). With `threads` ≥ 2, two threads search half the owners
+// each; the list is the same.
 void build_half_list(const Vec3List& x, std::span<const double> r, const Box& box, double factor, double skin,
-                     CellGrid& grid, HalfList& out);
+                     CellGrid& grid, HalfList& out, int threads = 1);
 
 // A permutation that orders particles by cell, cells in Morton order (for memory locality of
 // the force loops).
