@@ -764,8 +764,8 @@ TEST_P(CohesionKernel, MatchesSerialSumOfPairForces) {
 }
 
 TEST_P(CohesionKernel, PairTermsAreThePerSphereTermsAndTheirNegatives) {
-  // The one-thread path evaluates each half-list pair once and gives the partner the negative;
-  // the several-thread path sums each sphere's own terms. Both must see the same bits.
+  // The scatter evaluates each half-list pair once and gives the partner the negative; a
+  // sphere's own terms, evaluated from its side, must be those negatives to the bit.
   kernels::CohesionParams law = param_law();
   int active = 0;
   for (std::uint64_t seed = 1; seed <= 5; ++seed) {
@@ -892,7 +892,8 @@ TEST_P(CohesionKernel, ScatterOverAHalfListMatchesTheSerialReference) {
 // Two threads' shares of the scatter (spheres [0, H) and [H, n)): each writes only the sums
 // of its spheres, and those get the whole scatter's bits, on every path and for splits at
 // the ends, through the big owner's list and elsewhere. Rows outside a share must keep what
-// they held (another thread's sums), here a marker value.
+// they held (another thread's sums), here a signalling NaN: any arithmetic on it, even
+// taking away +0, changes its bits.
 TEST_P(CohesionKernel, SharesOfTheScatterGiveTheWholeScattersBits) {
   kernels::CohesionParams law = param_law();
   CohesionCase c;
@@ -900,7 +901,7 @@ TEST_P(CohesionKernel, SharesOfTheScatterGiveTheWholeScattersBits) {
   half_list_case(law.cutoff_factor, PartnerOrder::by_index, c, start);
   const std::size_t n = c.r.size();
   const std::vector<double> xr = c.packed();
-  constexpr double kMarker = 12345.0;
+  const double kMarker = std::numeric_limits<double>::signaling_NaN();
   for (kernels::Isa isa : {kernels::Isa::best, kernels::Isa::avx2, kernels::Isa::portable}) {
     std::vector<double> whole(4 * n, 0.0);
     kernels::scatter_cohesion(law, xr.data(), start.data(), c.nbr.data(), n, whole.data(), isa);

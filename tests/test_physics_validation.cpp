@@ -780,7 +780,7 @@ CheckpointArrays checkpoint_arrays(const std::string& bytes) {
 // 216-sphere lattice's checkpoint (with cohesion) with the first and last elements of its
 // contact entries, wall entries or cohesion partners swapped, the file read as the engine
 // writes it (native layout: the header, then each array as a 64-bit length and its
-// elements).
+// elements). So is one whose header holds a negative step or rebuild count.
 TEST(Reproducibility, ACheckpointWithListsOutOfOrderIsRefused) {
   const Box box{14e-6, 14e-6, 14e-6};
   Packing lattice;
@@ -826,6 +826,21 @@ TEST(Reproducibility, ACheckpointWithListsOutOfOrderIsRefused) {
     }
     std::filesystem::remove(bad);
   }
+  // Negative counters in the header (after the 8-byte magic: the step, then the rebuild count).
+  for (const std::size_t at : {std::size_t{8}, std::size_t{16}}) {
+    std::string negative = bytes;
+    const std::int64_t minus_one = -1;
+    negative.replace(at, 8, reinterpret_cast<const char*>(&minus_one), 8);
+    const std::string bad = path + ".negative";
+    std::ofstream(bad, std::ios::binary) << negative;
+    try {
+      Simulation::from_checkpoint(scene, bad);
+      ADD_FAILURE() << "a checkpoint with a negative count at byte " << at << " was resumed";
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find("negative"), std::string::npos) << e.what();
+    }
+    std::filesystem::remove(bad);
+  }
   EXPECT_EQ(Simulation::from_checkpoint(scene, path).step_count(), 5);  // the file as written
   std::filesystem::remove(path);
 }
@@ -865,9 +880,10 @@ Packing squeezed_lattice_2048(Box& box) {
 // Two threads split the one-thread pass at a sphere H near the middle (here ~1024) and hold
 // back thread 1's terms on spheres below H: the bits of one thread, with the tangential law
 // and the rolling resistance each on or off (the scatter's held lanes differ by both), and
-// with cohesion, whose scatter each thread runs for its share of the spheres (equal radii:
-// each pair owned by its lower index, so owners on both sides of the shares' boundary list
-// partners on the other).
+// with cohesion, whose scatter each thread runs for its share of the spheres. The radii
+// differ a little (0.995–1 µm): a cohesion pair is listed by its larger sphere, so owners on
+// both sides of the shares' boundary list partners on the other. A 10 nm skin makes the run
+// rebuild its lists, and with them the shares' runs of partners.
 TEST(Reproducibility, TwoThreadsGiveTheBitsOfOne) {
   struct Case {
     double mu, mu_r, eps;
@@ -877,17 +893,20 @@ TEST(Reproducibility, TwoThreadsGiveTheBitsOfOne) {
     SCOPED_TRACE("mu " + std::to_string(c.mu) + ", mu_r " + std::to_string(c.mu_r) + ", eps " +
                  std::to_string(c.eps * 1e18) + " aJ");
     Box box;
-    const Packing lattice = squeezed_lattice_2048(box);
+    squeezed_lattice_2048(box);
+    const Packing lattice = squeezed_lattice(16, 16, 8, true, 11);
     Material m;
     m.friction = c.mu;
     m.rolling_friction = c.mu_r;
     Scene scene = make_scene(box, m, kGravity, lattice.size(), c.eps);
+    scene.skin = 10e-9;
     Simulation one(scene, lattice);
     scene.threads = 2;
     Simulation two(scene, lattice);
     one.step(40);
     two.step(40);
     ASSERT_GT(one.contact_count(), 2 * lattice.size()) << "the lattice should be squeezed";
+    ASSERT_GE(one.neighbor_rebuilds(), 3) << "the run should cross list rebuilds (the first build counts)";
     EXPECT_EQ(state_bit_mismatches(two, one), 0) << "vectors that differ in some bit";
   }
 }

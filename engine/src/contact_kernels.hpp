@@ -87,7 +87,7 @@ void load_contact_lanes(const LaneSources& s, const std::uint32_t* entry, std::s
 // What the touch test reads (XR: per sphere x y z R, 32-byte rows), and, where the step's
 // arrays outgrow a quarter of the last-level cache (`prefetch`), what it asks the caches for
 // ahead of the later passes: both spheres' rows and motion rows, the entries 4·32 ahead and,
-// on the scattering paths (`S` given), both spheres' sums records.
+// with `S` given (the engine always gives it), both spheres' sums records.
 struct TouchSources {
   const double* XR;
   const ContactEntry* C;

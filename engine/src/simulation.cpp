@@ -245,8 +245,8 @@ class SimulationImpl {
       cc.constant_restitution = true;
       cc.restitution_factor = restitution_damping_factor(mat.restitution);
     }
-    // −0 components would make a sphere's force −0 where a sum of zero terms is +0 (the
-    // one-thread path skips the zero terms of separated pairs that several threads add).
+    // −0 components become +0, so that a scene whose gravity was written with −0 gives the
+    // bits of one written with 0 (a sphere's sums start at its weight).
     scene.gravity += Vec3::Zero();
     const bool full = !scene.skip_unused_terms;
     tangential = full || mat.friction > 0;  // μ = 0: no history, no torque, no spin
@@ -370,6 +370,7 @@ class SimulationImpl {
       }
     x_ref = x;
     ++rebuilds;
+    cohesion_shared = false;
     choose_memory_paths();
     pack_positions();
     pack_motion();
@@ -915,9 +916,9 @@ class SimulationImpl {
   // other share's owners that name its spheres. Set for the list they were found for.
   std::int64_t cohesion_split = 0;
   std::vector<kernels::OwnerRun> cohesion_runs[2];
-  std::int64_t cohesion_shared_at = -1;  // `rebuilds` then
+  bool cohesion_shared = false;  // for the present list: cleared by each rebuild
   void share_cohesion() {
-    if (cohesion_shared_at == rebuilds) return;
+    if (cohesion_shared) return;
     const std::size_t n = x.size();
     const std::uint32_t* start = cohesion.start.data();
     cohesion_split = std::upper_bound(start, start + n, start[n] / 2) - start - 1;
@@ -925,7 +926,7 @@ class SimulationImpl {
     kernels::runs_into_share(start, cohesion.partner.data(), n, 0, split, cohesion_runs[0]);
     kernels::runs_into_share(start, cohesion.partner.data(), n, split, n, cohesion_runs[1]);
     cohesion_sum.resize(4 * n);
-    cohesion_shared_at = rebuilds;
+    cohesion_shared = true;
   }
 
   // What the kick and the drift of spheres [a, e) read, asked for into the level-2 cache
@@ -1018,7 +1019,7 @@ class SimulationImpl {
     return also;
   }
 
-  // One step; `another_follows` lets the scattering paths drift for the next step in this
+  // One step; `another_follows` lets the force pass drift for the next step in this
   // step's pass.
   void step_once(bool another_follows) {
     const std::int64_t n = static_cast<std::int64_t>(x.size());
@@ -1068,6 +1069,7 @@ class SimulationImpl {
     const std::size_t n = x.size();
     auto refuse = [&](const std::string& why) { throw InputError("checkpoint", path + ": " + why); };
     if (n == 0) refuse("holds no spheres");
+    if (steps < 0 || rebuilds < 0) refuse("negative step or rebuild count (corrupt)");
     for (std::size_t len : {v.size(), w.size(), sums.size() / kernels::kSumsStride, r.size(), id.size(), x_ref.size()})
       if (len != n) refuse("per-sphere arrays of different lengths (corrupt)");
     if (sums.size() % kernels::kSumsStride != 0) refuse("per-sphere arrays of different lengths (corrupt)");
