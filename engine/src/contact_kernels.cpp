@@ -404,9 +404,7 @@ __attribute__((target("avx512f"))) void scatter_cohesion_avx512(const CohesionPa
         for (std::uint32_t e = 0; e < kLanes; ++e) {
           const std::size_t ahead = partner[k + kPrefetchAhead + e];
           __builtin_prefetch(xr + 4 * ahead, 0, kPrefetchLocality);
-          // Not another share's rows: asked for to write, their lines would leave its core.
-          if (!Shared || share.holds(static_cast<std::uint32_t>(ahead)))
-            __builtin_prefetch(sum4 + 4 * ahead, 1, kPrefetchLocality);
+          __builtin_prefetch(sum4 + 4 * ahead, 1, kPrefetchLocality);
         }
       double* dst[kLanes];
       for (std::uint32_t e = 0; e < kLanes; ++e)
