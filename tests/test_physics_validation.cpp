@@ -883,7 +883,8 @@ Packing squeezed_lattice_2048(Box& box) {
 // with cohesion, whose scatter each thread runs for its share of the spheres. The radii
 // differ a little (0.995–1 µm): a cohesion pair is listed by its larger sphere, so owners on
 // both sides of the shares' boundary list partners on the other. A 10 nm skin makes the run
-// rebuild its lists, and with them the shares' runs of partners.
+// rebuild its lists, and with them the shares' runs of partners. Three threads give the same
+// bits too.
 TEST(Reproducibility, TwoThreadsGiveTheBitsOfOne) {
   struct Case {
     double mu, mu_r, eps;
@@ -903,11 +904,15 @@ TEST(Reproducibility, TwoThreadsGiveTheBitsOfOne) {
     Simulation one(scene, lattice);
     scene.threads = 2;
     Simulation two(scene, lattice);
+    scene.threads = 3;  // the force pass on two of them, the opening drift on three
+    Simulation three(scene, lattice);
     one.step(40);
     two.step(40);
+    three.step(40);
     ASSERT_GT(one.contact_count(), 2 * lattice.size()) << "the lattice should be squeezed";
     ASSERT_GE(one.neighbor_rebuilds(), 3) << "the run should cross list rebuilds (the first build counts)";
     EXPECT_EQ(state_bit_mismatches(two, one), 0) << "vectors that differ in some bit";
+    EXPECT_EQ(state_bit_mismatches(three, one), 0) << "vectors that differ in some bit (3 threads)";
   }
 }
 
