@@ -31,3 +31,11 @@ foreach(variant avx2 sse2)
   gtest_discover_tests(${name} TEST_PREFIX "${variant}:" DISCOVERY_TIMEOUT 60
     PROPERTIES TIMEOUT 900 ENVIRONMENT OMP_WAIT_POLICY=passive)
 endforeach()
+
+# The two-thread tests once more where OpenMP grants a single thread: the force pass then
+# runs both halves, and the cohesion's whole scatter, on it, in order (no wait for a thread
+# that is not there), with the same bits.
+add_test(NAME one_thread_granted:TwoThreadTests
+  COMMAND test_physics_validation --gtest_filter=Reproducibility.TwoThreadsGiveTheBitsOfOne:Reproducibility.ThreadCountMayChangeAtACheckpoint)
+set_tests_properties(one_thread_granted:TwoThreadTests PROPERTIES TIMEOUT 900
+  ENVIRONMENT "OMP_WAIT_POLICY=passive;OMP_THREAD_LIMIT=1")
