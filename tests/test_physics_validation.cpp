@@ -781,6 +781,19 @@ CheckpointArrays checkpoint_arrays(const std::string& bytes) {
 // contact entries, wall entries or cohesion partners swapped, the file read as the engine
 // writes it (native layout: the header, then each array as a 64-bit length and its
 // elements). So is one whose header holds a negative step or rebuild count.
+// Writes `bytes` as a checkpoint at `bad` and expects a restore to refuse it as input, with
+// `why` in the message.
+void expect_refused(const Scene& scene, const std::string& bad, const std::string& bytes, const std::string& why) {
+  std::ofstream(bad, std::ios::binary) << bytes;
+  try {
+    Simulation::from_checkpoint(scene, bad);
+    ADD_FAILURE() << "a corrupt checkpoint (" << why << ") was resumed";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find(why), std::string::npos) << e.what();
+  }
+  std::filesystem::remove(bad);
+}
+
 TEST(Reproducibility, ACheckpointWithListsOutOfOrderIsRefused) {
   const Box box{14e-6, 14e-6, 14e-6};
   Packing lattice;
@@ -816,30 +829,15 @@ TEST(Reproducibility, ACheckpointWithListsOutOfOrderIsRefused) {
     std::string swapped = bytes;
     swapped.replace(first, element[list], bytes, last, element[list]);
     swapped.replace(last, element[list], bytes, first, element[list]);
-    const std::string bad = path + ".swapped";
-    std::ofstream(bad, std::ios::binary) << swapped;
-    try {
-      Simulation::from_checkpoint(scene, bad);
-      ADD_FAILURE() << "a checkpoint with its list out of " << why << " was resumed";
-    } catch (const InputError& e) {
-      EXPECT_NE(std::string(e.what()).find(why), std::string::npos) << e.what();
-    }
-    std::filesystem::remove(bad);
+    expect_refused(scene, path + ".swapped", swapped, why);
   }
   // Negative counters in the header (after the 8-byte magic: the step, then the rebuild count).
   for (const std::size_t at : {std::size_t{8}, std::size_t{16}}) {
+    SCOPED_TRACE("a negative count at byte " + std::to_string(at));
     std::string negative = bytes;
     const std::int64_t minus_one = -1;
     negative.replace(at, 8, reinterpret_cast<const char*>(&minus_one), 8);
-    const std::string bad = path + ".negative";
-    std::ofstream(bad, std::ios::binary) << negative;
-    try {
-      Simulation::from_checkpoint(scene, bad);
-      ADD_FAILURE() << "a checkpoint with a negative count at byte " << at << " was resumed";
-    } catch (const InputError& e) {
-      EXPECT_NE(std::string(e.what()).find("negative"), std::string::npos) << e.what();
-    }
-    std::filesystem::remove(bad);
+    expect_refused(scene, path + ".negative", negative, "negative");
   }
   EXPECT_EQ(Simulation::from_checkpoint(scene, path).step_count(), 5);  // the file as written
   std::filesystem::remove(path);
