@@ -179,6 +179,16 @@ struct SumShare {
   std::uint32_t lo = 0, hi = 0;
   const OwnerRun *runs = nullptr, *runs_end = nullptr;
   bool holds(std::uint32_t j) const { return j - lo < hi - lo; }
+#if defined(__x86_64__) && defined(__GNUC__)
+  // Whether the share holds all of p[0, 8): the AVX-512 path's test for a group whose terms
+  // all stay in the share (most), one compare instead of eight.
+  __attribute__((target("avx512f"), always_inline)) bool holds_all8(const std::uint32_t* p) const {
+    const __m512i v = _mm512_castsi256_si512(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(p)));
+    const __mmask16 in = _mm512_cmp_epu32_mask(_mm512_sub_epi32(v, _mm512_set1_epi32(static_cast<int>(lo))),
+                                                _mm512_set1_epi32(static_cast<int>(hi - lo)), _MM_CMPINT_LT);
+    return (in & 0xFF) == 0xFF;
+  }
+#endif
   // Owner i's partners to take, [first, end): its list if i is in the share, else its run
   // (the next of `runs`, which advances past it), or none.
   bool owner_run(std::uint32_t i, const std::uint32_t* start, const OwnerRun*& run, std::uint32_t& first,
@@ -407,8 +417,11 @@ __attribute__((target("avx512f"))) void scatter_cohesion_avx512(const CohesionPa
           __builtin_prefetch(sum4 + 4 * ahead, 1, kPrefetchLocality);
         }
       double* dst[kLanes];
-      for (std::uint32_t e = 0; e < kLanes; ++e)
-        dst[e] = !Shared || share.holds(j[e]) ? sum4 + 4 * std::size_t{j[e]} : scratch[(k / kLanes) & 1][e];
+      if (!Shared || (k + kLanes <= end && share.holds_all8(partner + k)))
+        for (std::uint32_t e = 0; e < kLanes; ++e) dst[e] = sum4 + 4 * std::size_t{j[e]};
+      else
+        for (std::uint32_t e = 0; e < kLanes; ++e)
+          dst[e] = share.holds(j[e]) ? sum4 + 4 * std::size_t{j[e]} : scratch[(k / kLanes) & 1][e];
       __m256d row[8];
       for (int e = 0; e < 8; ++e) row[e] = _mm256_loadu_pd(xr + 4 * std::size_t{j[e]});
       // z_e = rows e and e+4: x_e y_e z_e R_e x_{e+4} ...
