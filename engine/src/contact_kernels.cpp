@@ -189,15 +189,10 @@ struct SumShare {
     return (in & 0xFF) == 0xFF;
   }
 #endif
-  // Owner i's partners to take, [first, end): its list if i is in the share, else its run
-  // (the next of `runs`, which advances past it), or none.
-  bool owner_run(std::uint32_t i, const std::uint32_t* start, const OwnerRun*& run, std::uint32_t& first,
-                 std::uint32_t& end) const {
-    if (holds(i)) {
-      first = start[i];
-      end = start[i + 1];
-      return true;
-    }
+  // Owner i's partners to take, [first, end): its whole list as given if i is in the share,
+  // else its run (the next of `runs`, which advances past it), or none.
+  bool owner_run(std::uint32_t i, const OwnerRun*& run, std::uint32_t& first, std::uint32_t& end) const {
+    if (holds(i)) return true;
     first = end = 0;
     if (run != runs_end && run->owner == i) {
       first = run->begin;
@@ -220,7 +215,7 @@ void scatter_cohesion_portable(const CohesionParams& law, const double* xr, cons
   for (std::size_t i = 0; i < n; ++i) {
     const std::uint32_t own = static_cast<std::uint32_t>(i);
     std::uint32_t b = start[i], e = start[i + 1];
-    const bool owned = !Shared || share.owner_run(own, start, run, b, e);
+    const bool owned = !Shared || share.owner_run(own, run, b, e);
     double ax[kLanes] = {}, ay[kLanes] = {}, az[kLanes] = {};
     for (std::uint32_t k0 = b; k0 < e; k0 += kChunk) {
       const std::uint32_t count = std::min(kChunk, e - k0);
@@ -291,7 +286,7 @@ __attribute__((target("avx2"))) void scatter_cohesion_avx2(const CohesionParams&
   for (std::size_t i = 0; i < n; ++i) {
     const std::uint32_t own = static_cast<std::uint32_t>(i);
     std::uint32_t first = start[i], end = start[i + 1];
-    const bool owned = !Shared || share.owner_run(own, start, run, first, end);
+    const bool owned = !Shared || share.owner_run(own, run, first, end);
     const __m256d xi = _mm256_set1_pd(xr[4 * i]), yi = _mm256_set1_pd(xr[4 * i + 1]),
                   zi = _mm256_set1_pd(xr[4 * i + 2]), ri = _mm256_set1_pd(xr[4 * i + 3]);
     __m256d ax[2] = {zero, zero}, ay[2] = {zero, zero}, az[2] = {zero, zero};
@@ -400,7 +395,7 @@ __attribute__((target("avx512f"))) void scatter_cohesion_avx512(const CohesionPa
   const OwnerRun* run = share.runs;
   for (std::size_t i = 0; i < n; ++i) {
     std::uint32_t first = start[i], end = start[i + 1];
-    const bool owned = !Shared || share.owner_run(static_cast<std::uint32_t>(i), start, run, first, end);
+    const bool owned = !Shared || share.owner_run(static_cast<std::uint32_t>(i), run, first, end);
     if (!owned && first == end) continue;
     const __m512d xi = _mm512_set1_pd(xr[4 * i]), yi = _mm512_set1_pd(xr[4 * i + 1]),
                   zi = _mm512_set1_pd(xr[4 * i + 2]), ri = _mm512_set1_pd(xr[4 * i + 3]);
