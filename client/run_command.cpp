@@ -170,6 +170,10 @@ int cmd_run(const Args& args) {
                                                               ? std::string("from file")
                                                               : std::to_string(scene.n),
                    scene.seed);
+    if (scene.threads > usable_cores())
+      spdlog::warn("the scene asks for {} threads and this process may run on {} CPUs: the threads will wait for "
+                   "each other's time slices at every step (the results are the same on fewer threads)",
+                   scene.threads, usable_cores());
     result = run_scene(scene, scene.seed, control);
     if (!o.quiet && tty) std::fprintf(stderr, "\n");
     write_run_outputs(staging, scene, result);

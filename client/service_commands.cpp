@@ -391,7 +391,7 @@ void write_port_file(const std::string& path, int port) {
   fs::rename(tmp, path);
 }
 
-int default_workers() { return static_cast<int>(std::max(1u, std::thread::hardware_concurrency())); }
+int default_workers() { return usable_cores(); }
 
 }  // namespace
 
@@ -447,6 +447,7 @@ int cmd_serve(const Args& args) {
   if (p.has("--port-file")) write_port_file(p.value("--port-file", ""), port);
   std::printf("granpack %s serving %s on %s with %d local worker%s\n", engine_version(), o.db_path.c_str(),
               app.url().c_str(), o.workers, o.workers == 1 ? "" : "s");
+  if (o.workers > 0) spdlog::info("a run gets up to {} of its scene's threads", app.threads_per_run());
   std::fflush(stdout);
   const int signal = wait_for_signal(signals);
   spdlog::info("signal {}: stopping (running runs go back to the queue)", signal);
@@ -506,7 +507,8 @@ int cmd_worker(const Args& args) {
   service::HttpQueue queue(url);
   service::WorkerPool pool(queue, service::engine_executor(), o);
   pool.start();
-  spdlog::info("worker {} with {} thread(s) on {}", o.name_prefix, o.workers, probe.url());
+  spdlog::info("worker {} with {} thread(s) on {}; a run gets up to {} of its scene's threads", o.name_prefix,
+               o.workers, probe.url(), pool.threads_per_run());
 
   std::atomic<bool> stop{false};
   std::thread signal_thread;

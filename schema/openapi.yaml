@@ -363,6 +363,9 @@ components:
         uptime_seconds: {type: number}
         workers: {type: integer}
         workers_busy: {type: integer}
+        threads_per_run:
+          type: integer
+          description: the most threads a local run gets, the cores over the workers (at least 1)
         lease_seconds: {type: number}
         queue: {$ref: "#/components/schemas/Counts"}
     SweepCreated:

@@ -35,6 +35,7 @@ int ServerApp::start() {
 
   api_ = std::make_unique<ApiServer>(*service_, options_.http, [this] {
     return nlohmann::json{{"workers", options_.workers}, {"workers_busy", pool_ ? pool_->busy() : 0},
+                          {"threads_per_run", pool_ ? pool_->threads_per_run() : 1},
                           {"lease_seconds", options_.lease_seconds}};
   });
   port_ = api_->bind();

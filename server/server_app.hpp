@@ -41,6 +41,7 @@ class ServerApp {
   Service& service() { return *service_; }
   Store& store() { return *store_; }
   const ServerOptions& options() const { return options_; }
+  int threads_per_run() const { return pool_ ? pool_->threads_per_run() : 1; }
 
  private:
   ServerOptions options_;

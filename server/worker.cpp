@@ -2,6 +2,7 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <spdlog/spdlog.h>
 
@@ -129,6 +130,8 @@ double steady_seconds() {
 
 WorkerPool::WorkerPool(QueueClient& queue, RunExecutor executor, WorkerPoolOptions options)
     : queue_(queue), executor_(std::move(executor)), options_(std::move(options)) {
+  const int cores = options_.cores > 0 ? options_.cores : usable_cores();
+  threads_per_run_ = std::max(1, cores / std::max(1, options_.workers));
   for (int k = 0; k < options_.workers; ++k) {
     auto slot = std::make_unique<Slot>();
     slot->name = options_.name_prefix + "-" + std::to_string(k);
@@ -229,7 +232,12 @@ void WorkerPool::execute(Slot& slot, const ClaimedRun& claimed) {
 
   std::optional<StoredResult> result;
   try {
-    const Scene scene = parse_scene(json::parse(claimed.scene_json));
+    Scene scene = parse_scene(json::parse(claimed.scene_json));
+    if (scene.threads > threads_per_run_) {
+      spdlog::info("{}: run {} asks for {} threads; runs {} ({} workers share the cores)", slot.name, claimed.run_id,
+                   scene.threads, threads_per_run_, options_.workers);
+      scene.threads = threads_per_run_;
+    }
     RunControl control;
     control.on_progress = [&slot](const Progress& p) {
       std::lock_guard lock(slot.mutex);

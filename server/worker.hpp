@@ -83,6 +83,11 @@ struct WorkerPoolOptions {
   std::string name_prefix = "worker";  // worker k is named name_prefix + "-" + k
   double heartbeat_interval = 2.0;     // [s] lease renewal and cancel check
   double idle_poll = 1.0;              // [s] between claims while the queue is empty
+  // The cores the workers share (0: granpack::usable_cores()). A run gets at most cores / workers of
+  // its scene's `threads` (at least one): more threads than cores make the run's threads
+  // wait for each other's time slices at every meeting, several per step. The thread count
+  // changes no result (bitwise; docs/engine.md, "Threads").
+  int cores = 0;
 };
 
 class WorkerPool {
@@ -97,6 +102,7 @@ class WorkerPool {
   void stop();
   void wake();  // runs may have become claimable
   int size() const { return static_cast<int>(slots_.size()); }
+  int threads_per_run() const { return threads_per_run_; }
   int busy() const;
   std::int64_t completed() const { return completed_.load(); }
   // Seconds since a worker last held a run (0 while any does).
@@ -119,6 +125,7 @@ class WorkerPool {
   QueueClient& queue_;
   RunExecutor executor_;
   WorkerPoolOptions options_;
+  int threads_per_run_ = 1;
   std::vector<std::unique_ptr<Slot>> slots_;
   std::thread heartbeat_thread_;
   std::atomic<bool> stopping_{false};

@@ -6,6 +6,8 @@
 
 #include <atomic>
 #include <cmath>
+#include <mutex>
+#include <vector>
 
 #include "granpack/errors.hpp"
 #include "service.hpp"
@@ -33,9 +35,9 @@ json sweep(int distributions, int epsilon_values, int realizations, int max_atte
 }
 
 struct Harness {
-  explicit Harness(RunExecutor executor, int workers = 2, double lease = 30.0, double heartbeat = 0.1)
+  explicit Harness(RunExecutor executor, int workers = 2, double lease = 30.0, double heartbeat = 0.1, int cores = 0)
       : dir("queue"), store(dir.file("q.db")), service(store, ServiceOptions{lease, {}, "."}), queue(service),
-        pool(queue, std::move(executor), WorkerPoolOptions{workers, "local-test", heartbeat, 0.05}) {
+        pool(queue, std::move(executor), WorkerPoolOptions{workers, "local-test", heartbeat, 0.05, cores}) {
     service.set_work_listener([this] { pool.wake(); });
   }
   ~Harness() {
@@ -269,6 +271,36 @@ TEST(ServiceQueue, SeriesDownsamplingKeepsTheEnds) {
   EXPECT_EQ(few["phi"][5], all["phi"][50]) << "evenly spaced: every 10th sample";
   EXPECT_EQ(h.service.run_rdf(run)["r_m"].size(), 150u);
   EXPECT_THROW(h.service.run_series(999, std::nullopt), NotFound);
+}
+
+// Workers × threads above the cores would make a run's threads wait for each other's time
+// slices at every meeting; the thread count changes no result, so the pool may lower it.
+TEST(ServiceQueue, RunsGetAtMostTheirShareOfTheCores) {
+  struct Case {
+    int workers, cores, asked, expected;
+  };
+  for (const Case c : {Case{2, 2, 2, 1}, Case{1, 2, 2, 2}, Case{1, 8, 3, 3}, Case{3, 8, 4, 2}, Case{4, 2, 1, 1}}) {
+    SCOPED_TRACE("workers " + std::to_string(c.workers) + ", cores " + std::to_string(c.cores) + ", threads " +
+                 std::to_string(c.asked));
+    std::mutex mutex;
+    std::vector<int> given;
+    Harness h(
+        [&](const Scene& s, std::uint64_t seed, const RunControl&) {
+          std::lock_guard lock(mutex);
+          given.push_back(s.threads);
+          return synthetic_result(s, seed);
+        },
+        c.workers, 30.0, 0.1, c.cores);
+    EXPECT_EQ(h.pool.threads_per_run(), std::max(1, c.cores / c.workers));
+    h.pool.start();
+    json spec = sweep(1, 1, 3);
+    spec["scene"]["threads"] = c.asked;
+    const std::int64_t id = h.service.submit(spec)["id"];
+    ASSERT_TRUE(wait_until([&] { return h.finished(id); }, 30.0));
+    EXPECT_EQ(h.status(id)["counts"]["done"], 3);
+    std::lock_guard lock(mutex);
+    EXPECT_EQ(given, std::vector<int>(3, c.expected));
+  }
 }
 
 }  // namespace
