@@ -285,6 +285,13 @@ void ApiServer::install_routes() {
 }
 
 int ApiServer::bind() {
+  // httplib's default sets SO_REUSEPORT, with which a second server binds the same port and
+  // the kernel splits the connections between the two. SO_REUSEADDR alone still lets a
+  // restarted server bind at once past the old connections' TIME_WAIT.
+  server_->set_socket_options([](socket_t sock) {
+    int yes = 1;
+    setsockopt(sock, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof yes);
+  });
   if (options_.port == 0) {
     port_ = server_->bind_to_any_port(options_.host);
     if (port_ < 0) throw std::runtime_error("cannot bind " + options_.host + " to any port");

@@ -1,7 +1,12 @@
 #include "server_app.hpp"
 
+#include <fcntl.h>
+#include <sys/file.h>
 #include <unistd.h>
 
+#include <cerrno>
+#include <cstring>
+#include <stdexcept>
 #include <spdlog/spdlog.h>
 
 namespace granpack::service {
@@ -14,6 +19,49 @@ constexpr const char* kLocalWorkerPrefix = "local-";
 
 }  // namespace
 
+// A file beside the database (SQLite's own are DB-wal, DB-shm, DB-journal), locked with
+// flock: the kernel drops the lock when the process ends, however it ends. Not the database
+// file itself: closing any descriptor of that file would drop SQLite's own fcntl locks, and
+// on NFS flock is emulated by fcntl locks.
+ServerApp::DatabaseLock::DatabaseLock(const std::string& db_path) {
+  const std::string path = db_path + "-lock";
+  fd_ = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (fd_ < 0) {
+    throw std::runtime_error("opening database " + db_path + ": its lock file " + path + ": " + std::strerror(errno));
+  }
+  if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
+    const int error = errno;
+    char holder[32] = {};
+    const ssize_t got = ::pread(fd_, holder, sizeof holder - 1, 0);
+    std::string pid = got > 0 ? std::string(holder, static_cast<std::size_t>(got)) : "";
+    while (!pid.empty() && (pid.back() == '\n' || pid.back() == ' ')) pid.pop_back();
+    ::close(fd_);
+    fd_ = -1;
+    if (error == EWOULDBLOCK) {
+      throw std::runtime_error("another granpack server" + (pid.empty() ? "" : " (process " + pid + ")") +
+                               " is using " + db_path + "; one server per database (lock " + path + ")");
+    }
+    throw std::runtime_error("cannot lock " + path + ": " + std::strerror(error));
+  }
+  const std::string pid = std::to_string(::getpid()) + "\n";
+  if (::ftruncate(fd_, 0) != 0 || ::pwrite(fd_, pid.data(), pid.size(), 0) < 0) {
+    spdlog::warn("cannot write the process id into {}: {}", path, std::strerror(errno));
+  }
+}
+
+ServerApp::DatabaseLock::~DatabaseLock() {
+  if (fd_ >= 0) ::close(fd_);
+}
+
+ServerApp::DatabaseLock& ServerApp::DatabaseLock::operator=(DatabaseLock&& other) noexcept {
+  if (this != &other) {
+    if (fd_ >= 0) ::close(fd_);
+    fd_ = other.fd_;
+    other.fd_ = -1;
+  }
+  return *this;
+}
+
 ServerApp::ServerApp(ServerOptions options) : options_(std::move(options)) {
   if (!options_.executor) options_.executor = engine_executor();
 }
@@ -21,6 +69,7 @@ ServerApp::ServerApp(ServerOptions options) : options_(std::move(options)) {
 ServerApp::~ServerApp() { stop(); }
 
 int ServerApp::start() {
+  db_lock_ = DatabaseLock(options_.db_path);
   store_ = std::make_unique<Store>(options_.db_path);
   ServiceOptions service_options;
   service_options.lease_seconds = options_.lease_seconds;

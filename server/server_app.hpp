@@ -45,6 +45,20 @@ class ServerApp {
 
  private:
   ServerOptions options_;
+  // Held from start() until the store is closed (declared before store_, so released after
+  // it): one server per database. A second one would take its live runs back from the first.
+  class DatabaseLock {
+   public:
+    DatabaseLock() = default;
+    explicit DatabaseLock(const std::string& db_path);  // throws when another process holds it
+    ~DatabaseLock();
+    DatabaseLock(DatabaseLock&& other) noexcept : fd_(other.fd_) { other.fd_ = -1; }
+    DatabaseLock& operator=(DatabaseLock&& other) noexcept;
+
+   private:
+    int fd_ = -1;
+  };
+  DatabaseLock db_lock_;
   std::unique_ptr<Store> store_;
   std::unique_ptr<Service> service_;
   std::unique_ptr<LocalQueue> queue_;

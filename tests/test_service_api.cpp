@@ -1,6 +1,7 @@
 // The /v1 HTTP API of an in-process server: routes against schema/openapi.yaml, error
 // documents (400 storing nothing, 404, 409, 413), and remote workers over HTTP.
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <fstream>
 #include <set>
@@ -45,7 +46,9 @@ struct Server {
     app->start();
     client = std::make_unique<ApiClient>(app->url(), 10.0);
   }
-  ~Server() { app->stop(); }
+  ~Server() {
+    if (app) app->stop();
+  }
   ApiResponse call(const std::string& method, const std::string& path, const std::optional<json>& body = std::nullopt) {
     return client->request(method, path, body);
   }
@@ -272,6 +275,42 @@ TEST(ServiceApi, CancelOverHttp) {
   EXPECT_EQ(answer["cancelled_runs"], 4);
   EXPECT_EQ(answer["state"], "cancelled");
   EXPECT_EQ(server.call("POST", "/v1/workers/claim", json{{"worker", "w"}}).status, 204);
+}
+
+// A second server on a port in use would share its connections with the first (the kernel
+// splits them under SO_REUSEPORT), and one on a database in use would take back the first
+// one's live runs as if their workers were gone.
+TEST(ServiceApi, ASecondServerOnTheSamePortOrDatabaseIsRefused) {
+  auto server = std::make_unique<Server>(0);
+  const std::string url = server->app->url();
+  const int port = std::stoi(url.substr(url.rfind(':') + 1));
+  const auto expect_refused = [](ServerOptions o, const std::string& says) {
+    ServerApp second(std::move(o));
+    try {
+      second.start();
+      ADD_FAILURE() << "a second server started";
+    } catch (const std::runtime_error& e) {
+      EXPECT_NE(std::string(e.what()).find(says), std::string::npos) << e.what();
+    }
+  };
+  ServerOptions same_port;
+  same_port.db_path = server->dir.file("other.db");
+  same_port.workers = 0;
+  same_port.http.port = port;
+  expect_refused(same_port, "cannot listen on 127.0.0.1:" + std::to_string(port));
+  ServerOptions same_db;
+  same_db.db_path = server->app->options().db_path;
+  same_db.workers = 0;
+  same_db.http.port = 0;
+  expect_refused(same_db, "another granpack server (process " + std::to_string(::getpid()) + ") is using");
+  EXPECT_EQ(server->client->get("/v1/health")["status"], "ok");
+
+  // Stopped and closed, the first one lets the next start on its database and its port.
+  server->app.reset();
+  same_db.http.port = port;
+  ServerApp next(same_db);
+  EXPECT_EQ(next.start(), port);
+  next.stop();
 }
 
 }  // namespace
