@@ -59,13 +59,17 @@ Packing reference_placement(const Box& box, int n, const SizeDistribution& dist,
 }
 
 TEST(Placement, CellGridReproducesBruteForceRuleDrawForDraw) {
-  // The paper's box, and a box smaller than two cells (2 r_max) in every direction.
+  // The paper's box, a box smaller than two cells (2 r_max) in every direction, and a box
+  // 3 km long (a side given in metres where µm were meant), which at 2 r_max a cell would
+  // need ~10^10 cells: its cells are widened to at most 8 a sphere.
   struct Case {
     Box box;
     int n;
     double r_min, r_max;
   };
-  const std::vector<Case> cases = {{Box{}, 1500, 1e-6, 7e-6}, {Box{10e-6, 12e-6, 9e-6}, 12, 1e-6, 2e-6}};
+  const std::vector<Case> cases = {{Box{}, 1500, 1e-6, 7e-6},
+                                   {Box{10e-6, 12e-6, 9e-6}, 12, 1e-6, 2e-6},
+                                   {Box{3000.0, 80e-6, 100e-6}, 40, 1e-6, 7e-6}};
   for (const Case& c : cases) {
     for (const std::string& name : kPaperNames) {
       SCOPED_TRACE(name + " n=" + std::to_string(c.n));

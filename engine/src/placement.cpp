@@ -18,14 +18,24 @@ struct PlacedSphere {
 };
 
 // Uniform cells at least 2·r_max wide: any sphere overlapping a candidate has its centre
-// closer than r + r_max ≤ 2·r_max, so it lies in the candidate's cell or a neighbour.
+// closer than r + r_max ≤ 2·r_max, so it lies in the candidate's cell or a neighbour. Wider
+// where the box would need more than 8 cells a sphere: a box side given as a bare number
+// (metres) where micrometres were meant asked for 10^8 cells and gigabytes for 40 spheres.
+// The cells only index the spheres: the overlap test, and so the packing, is the same.
 class CellGrid {
  public:
-  CellGrid(const Box& box, double r_max) {
+  CellGrid(const Box& box, double r_max, int n) {
     const std::array<double, 3> side{box.lx, box.ly, box.lz};
-    for (int d = 0; d < 3; ++d) {
-      count_[d] = std::max(1, static_cast<int>(std::floor(side[d] / (2.0 * r_max))));
-      width_[d] = side[d] / count_[d];
+    const double max_cells = 8.0 * n + 64.0;
+    for (double width = 2.0 * r_max;; width *= 1.25) {
+      double total = 1.0;
+      for (int d = 0; d < 3; ++d) total *= std::max(1.0, std::floor(side[d] / width));
+      if (total > max_cells) continue;
+      for (int d = 0; d < 3; ++d) {
+        count_[d] = static_cast<int>(std::max(1.0, std::floor(side[d] / width)));
+        width_[d] = side[d] / count_[d];
+      }
+      break;
     }
     cells_.resize(static_cast<std::size_t>(count_[0]) * count_[1] * count_[2]);
   }
@@ -87,7 +97,7 @@ PlacementResult place_spheres(const Box& box, int n, const SizeDistribution& dis
   if (n < 0) throw InputError("n", "must be >= 0, got " + std::to_string(n));
 
   const double r_max = dist.r_max();
-  CellGrid grid(box, r_max);
+  CellGrid grid(box, r_max, n);
   PlacementResult result;
   result.packing.position.reserve(static_cast<std::size_t>(n));
   result.packing.radius.reserve(static_cast<std::size_t>(n));
