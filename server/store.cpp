@@ -517,8 +517,13 @@ bool Store::release(std::int64_t run_id, const std::string& owner, double /*now*
 std::optional<int> Store::cancel_sweep(std::int64_t sweep_id, double now) {
   return with_db([&](Database& db) -> std::optional<int> {
     WriteTransaction transaction(db);
-    db.prepare("UPDATE sweeps SET cancelled = 1 WHERE id = ?1").bind(1, sweep_id).run();
-    if (db.changes() == 0) return std::nullopt;
+    if (!db.prepare("SELECT 1 FROM sweeps WHERE id = ?1").bind(1, sweep_id).step()) return std::nullopt;
+    // A finished sweep keeps its state: nothing of it is left to stop.
+    db.prepare(
+          "UPDATE sweeps SET cancelled = 1 WHERE id = ?1 AND EXISTS "
+          "(SELECT 1 FROM runs WHERE sweep_id = ?1 AND state IN ('queued', 'running'))")
+        .bind(1, sweep_id)
+        .run();
     db.prepare(
           "UPDATE runs SET state = 'cancelled', finished_at = ?2, lease_owner = NULL, lease_expires_at = NULL, "
           "  eta_seconds = NULL WHERE sweep_id = ?1 AND state IN ('queued', 'running')")

@@ -273,6 +273,19 @@ TEST(ServiceQueue, SeriesDownsamplingKeepsTheEnds) {
   EXPECT_THROW(h.service.run_series(999, std::nullopt), NotFound);
 }
 
+TEST(ServiceQueue, CancellingAFinishedSweepChangesNothing) {
+  Harness h([](const Scene& s, std::uint64_t seed, const RunControl&) { return synthetic_result(s, seed); });
+  h.pool.start();
+  const std::int64_t id = h.service.submit(sweep(1, 4, 2))["id"];
+  ASSERT_TRUE(wait_until([&] { return h.finished(id); }, 30.0));
+  const json answer = h.service.cancel(id);
+  EXPECT_EQ(answer["cancelled_runs"], 0);
+  EXPECT_EQ(answer["state"], "done");
+  EXPECT_EQ(h.status(id)["state"], "done");
+  EXPECT_EQ(h.status(id)["counts"]["done"], 8);
+  EXPECT_THROW(h.service.cancel(id + 1), NotFound);
+}
+
 // Workers × threads above the cores would make a run's threads wait for each other's time
 // slices at every meeting; the thread count changes no result, so the pool may lower it.
 TEST(ServiceQueue, RunsGetAtMostTheirShareOfTheCores) {
