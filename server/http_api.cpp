@@ -63,7 +63,7 @@ json body_of(const httplib::Request& req) {
   if (req.body.empty()) throw InputError("", "the request body is empty; a JSON object is expected");
   try {
     return json::parse(req.body);
-  } catch (const json::parse_error& e) {
+  } catch (const json::exception& e) {  // parse_error, and out_of_range for a number like 1e400
     throw InputError("", std::string("the body is not valid JSON: ") + e.what());
   }
 }
@@ -251,10 +251,30 @@ void ApiServer::install_routes() {
       server_->Get(pattern, it->second);
     } else {
       server_->Post(pattern, it->second);
+      bodiless_posts_.emplace_back(std::regex(pattern), it->second);
     }
     handlers.erase(it);
   }
   if (!handlers.empty()) throw std::logic_error("handler without a route: " + handlers.begin()->first);
+
+  // A request with neither Content-Length nor Transfer-Encoding has an empty body (RFC 9112
+  // §6.3), as `curl -X POST URL` sends it; httplib 0.11 answers such a POST with a bare 400
+  // before any route sees it. The pre-routing handler runs before that, so those POSTs are
+  // dispatched here, with the empty body.
+  server_->set_pre_routing_handler([this](const httplib::Request& req, httplib::Response& res) {
+    if (req.method != "POST" || req.has_header("Content-Length") || req.has_header("Transfer-Encoding")) {
+      return httplib::Server::HandlerResponse::Unhandled;
+    }
+    for (const auto& [pattern, handler] : bodiless_posts_) {
+      httplib::Request bodiless = req;
+      if (std::regex_match(bodiless.path, bodiless.matches, pattern)) {
+        handler(bodiless, res);
+        return httplib::Server::HandlerResponse::Handled;
+      }
+    }
+    send(res, 404, error_body("not found", "path", "no route " + req.method + " " + req.path));
+    return httplib::Server::HandlerResponse::Handled;
+  });
 
   // Statuses httplib sets itself (unknown route, body too large) get the API's error shape.
   const httplib::Server::HandlerWithResponse error_handler = [this](const httplib::Request& req,
@@ -267,7 +287,9 @@ void ApiServer::install_routes() {
     } else if (res.status == 404) {
       send(res, 404, error_body("not found", "path", "no route " + req.method + " " + req.path));
     } else {
-      send(res, res.status, error_body("HTTP " + std::to_string(res.status), "", ""));
+      send(res, res.status,
+           error_body("HTTP " + std::to_string(res.status), "",
+                      res.status == 400 ? "the request could not be read (its request line, headers or body)" : ""));
     }
     return httplib::Server::HandlerResponse::Handled;
   };

@@ -5,12 +5,16 @@
 #include <cstddef>
 #include <functional>
 #include <memory>
+#include <regex>
 #include <string>
+#include <utility>
 #include <vector>
 #include <nlohmann/json.hpp>
 
 namespace httplib {
 class Server;
+struct Request;
+struct Response;
 }
 
 namespace granpack::service {
@@ -52,6 +56,8 @@ class ApiServer {
   HttpOptions options_;
   std::function<nlohmann::json()> health_extra_;
   std::unique_ptr<httplib::Server> server_;
+  // The POST routes, for requests that come without a body length (install_routes).
+  std::vector<std::pair<std::regex, std::function<void(const httplib::Request&, httplib::Response&)>>> bodiless_posts_;
   int port_ = 0;
   double started_at_ = 0;
 };

@@ -1,6 +1,9 @@
 // The /v1 HTTP API of an in-process server: routes against schema/openapi.yaml, error
 // documents (400 storing nothing, 404, 409, 413), and remote workers over HTTP.
+#include <arpa/inet.h>
 #include <gtest/gtest.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
 #include <unistd.h>
 
 #include <fstream>
@@ -29,6 +32,30 @@ json small_sweep(int realizations = 1) {
 
 RunExecutor synthetic() {
   return [](const Scene& s, std::uint64_t seed, const RunControl&) { return synthetic_result(s, seed); };
+}
+
+// One request written as it goes over the wire (as clients other than ApiClient send
+// them), and the answer's status and body.
+std::pair<int, json> raw_http(const std::string& url, const std::string& request) {
+  const int port = std::stoi(url.substr(url.rfind(':') + 1));
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  EXPECT_GE(fd, 0);
+  sockaddr_in address{};
+  address.sin_family = AF_INET;
+  address.sin_port = htons(static_cast<std::uint16_t>(port));
+  address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  EXPECT_EQ(::connect(fd, reinterpret_cast<const sockaddr*>(&address), sizeof address), 0);
+  EXPECT_EQ(::send(fd, request.data(), request.size(), 0), static_cast<ssize_t>(request.size()));
+  std::string answer;
+  char buffer[4096];
+  for (ssize_t got; (got = ::recv(fd, buffer, sizeof buffer, 0)) > 0;) answer.append(buffer, static_cast<std::size_t>(got));
+  ::close(fd);
+  const std::size_t body_at = answer.find("\r\n\r\n");
+  if (answer.rfind("HTTP/1.1 ", 0) != 0 || body_at == std::string::npos) {
+    ADD_FAILURE() << "not an HTTP answer: " << answer;
+    return {0, json()};
+  }
+  return {std::stoi(answer.substr(9, 3)), json::parse(answer.substr(body_at + 4), nullptr, false)};
 }
 
 struct Server {
@@ -138,8 +165,37 @@ TEST(ServiceApi, BadSweepsAre400WithFieldAndStoreNothing) {
       EXPECT_EQ(e.status(), 400);
     }
   }
+  // A number JSON cannot hold in a double.
+  {
+    const std::string body = R"({"name": "x", "preset": "paper-fast", "grid": {"epsilon": [1e400]}})";
+    const auto [status, answer] = raw_http(server.app->url(), "POST /v1/sweeps HTTP/1.1\r\nHost: x\r\nContent-Type: "
+                                                             "application/json\r\nConnection: close\r\nContent-Length: " +
+                                                                 std::to_string(body.size()) + "\r\n\r\n" + body);
+    EXPECT_EQ(status, 400) << answer.dump();
+    EXPECT_EQ(answer["error"], "invalid sweep");
+  }
   EXPECT_TRUE(server.client->get("/v1/sweeps")["sweeps"].empty()) << "nothing was stored";
   EXPECT_EQ(server.client->get("/v1/health")["queue"]["queued"], 0);
+}
+
+// `curl -X POST URL` sends neither Content-Length nor Transfer-Encoding: the body is empty.
+TEST(ServiceApi, APostWithoutABodyLengthHasAnEmptyBody) {
+  Server server(0);
+  const std::int64_t id = server.client->post("/v1/sweeps", small_sweep())["id"];
+  const auto bare = [&](const std::string& path) {
+    return raw_http(server.app->url(), "POST " + path + " HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
+  };
+  const auto [status, answer] = bare("/v1/sweeps/" + std::to_string(id) + "/cancel");
+  EXPECT_EQ(status, 200) << answer.dump();
+  EXPECT_EQ(answer["cancelled_runs"], 4);
+  EXPECT_EQ(server.client->get("/v1/sweeps/" + std::to_string(id))["state"], "cancelled");
+  const auto [empty_status, empty] = bare("/v1/sweeps");
+  EXPECT_EQ(empty_status, 400);
+  EXPECT_EQ(empty["error"], "invalid sweep");
+  EXPECT_NE(empty["detail"].get<std::string>().find("empty"), std::string::npos) << empty.dump();
+  const auto [missing_status, missing] = bare("/v1/nothing");
+  EXPECT_EQ(missing_status, 404);
+  EXPECT_EQ(missing["field"], "path");
 }
 
 TEST(ServiceApi, OversizedBodyIs413AndStoresNothing) {
