@@ -207,8 +207,10 @@ void ApiServer::install_routes() {
     const json body = body_of(req);
     const std::string worker = worker_of(body);
     const double progress = body.contains("progress") && body["progress"].is_number() ? body["progress"].get<double>() : 0.0;
+    if (!(progress >= 0.0 && progress <= 1.0)) throw InputError("progress", "must lie in [0, 1]");
     std::optional<double> eta;
     if (body.contains("eta_seconds") && body["eta_seconds"].is_number()) eta = body["eta_seconds"].get<double>();
+    if (eta && !(*eta >= 0.0)) throw InputError("eta_seconds", "must be a number of seconds, at least 0");
     const auto outcome = service_.heartbeat(id_of(req), worker, progress, eta);
     if (outcome == HeartbeatOutcome::NotFound) throw NotFound("id", "no run " + req.matches[1].str());
     const bool go_on = outcome == HeartbeatOutcome::Continue;

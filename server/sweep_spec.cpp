@@ -215,8 +215,15 @@ SweepPlan plan_sweep(const json& spec, const SweepLimits& limits, const std::str
 
   const bool has_run = spec.contains("run");
   if (has_run) {
-    if (!spec["run"].is_object()) throw InputError("run", "must be an object: {time}, {steps} or {until_settled}");
-    base["run"] = spec["run"];
+    const json& run = spec["run"];
+    if (!run.is_object()) throw InputError("run", "must be an object: {time}, {steps} or {until_settled}");
+    // The scene parser merges a run length into a preset's; a sweep's replaces it, so an
+    // empty one would silently keep the preset's.
+    if (run.size() != 1)
+      throw InputError("run", "give exactly one of time, steps, until_settled (got " + std::to_string(run.size()) + " keys)");
+    if (run.contains("steps") && run["steps"] == 0)
+      throw InputError("run.steps", "must be at least 1 (0 steps only export the placed packing)");
+    base["run"] = run;
   }
 
   const std::int64_t total = static_cast<std::int64_t>(entries.size()) * static_cast<std::int64_t>(plan.epsilon.size()) *

@@ -313,6 +313,13 @@ TEST(ServiceApi, WorkerEndpointsCheckTheirInput) {
   EXPECT_EQ(beat.status, 200);
   EXPECT_TRUE(beat.body["continue"].get<bool>());
   EXPECT_DOUBLE_EQ(server.client->get(run)["progress"].get<double>(), 0.25);
+  for (const json& bad : {json{{"worker", "w"}, {"progress", 0.5}, {"eta_seconds", -100}},
+                          json{{"worker", "w"}, {"progress", 2.0}}}) {
+    const ApiResponse refused = server.call("POST", run + "/heartbeat", bad);
+    EXPECT_EQ(refused.status, 400) << bad.dump();
+    EXPECT_EQ(refused.body["field"], bad.contains("eta_seconds") ? "eta_seconds" : "progress");
+  }
+  EXPECT_DOUBLE_EQ(server.client->get(run)["progress"].get<double>(), 0.25) << "a refused heartbeat stores nothing";
   const ApiResponse other = server.call("POST", run + "/heartbeat", json{{"worker", "someone-else"}});
   EXPECT_FALSE(other.body["continue"].get<bool>());
   EXPECT_EQ(server.call("POST", "/v1/runs/999/heartbeat", json{{"worker", "w"}}).status, 404);

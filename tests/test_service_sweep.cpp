@@ -143,6 +143,8 @@ TEST(ServiceSweep, EveryBadSweepNamesItsField) {
       {"zero attempts", [](json& s) { s["max_attempts"] = 0; }, "max_attempts"},
       {"bad run length", [](json& s) { s["run"] = {{"time", "-1 ms"}}; }, "run.time"},
       {"two run lengths", [](json& s) { s["run"] = {{"time", "1 ms"}, {"steps", 10}}; }, "run"},
+      {"no run length", [](json& s) { s["run"] = json::object(); }, "run"},
+      {"zero steps", [](json& s) { s["run"] = {{"steps", 0}}; }, "run.steps"},
       {"bad scene field", [](json& s) { s["scene"]["n"] = -5; }, "scene.n"},
       {"unknown scene field", [](json& s) { s["scene"]["colour"] = 1; }, "scene.colour"},
       {"too many runs", [](json& s) { s["grid"]["realizations"] = 10000; }, "grid"},
