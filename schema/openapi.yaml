@@ -97,7 +97,7 @@ paths:
   /v1/sweeps/{id}/cancel:
     post:
       summary: Cancel a sweep
-      description: Queued runs become cancelled; running runs are told to stop at their next heartbeat.
+      description: Queued runs become cancelled; running runs are told to stop at their next heartbeat. A finished sweep keeps its state (cancelled_runs 0).
       parameters: [{$ref: "#/components/parameters/Id"}]
       responses:
         "200":
@@ -216,8 +216,8 @@ paths:
               required: [worker]
               properties:
                 worker: {type: string}
-                progress: {type: number, minimum: 0, maximum: 1}
-                eta_seconds: {type: number, nullable: true}
+                progress: {type: number, minimum: 0, maximum: 1, description: "clamped to [0, 1]"}
+                eta_seconds: {type: number, minimum: 0, nullable: true, description: "a negative or non-finite one is dropped"}
       responses:
         "200":
           description: continue = false means stop (cancelled, lease lost or run finished)
@@ -229,6 +229,7 @@ paths:
                   continue: {type: boolean}
                   lease_seconds: {type: number}
                   reason: {type: string}
+        "400": {$ref: "#/components/responses/BadRequest"}
         "404": {$ref: "#/components/responses/NotFound"}
   /v1/runs/{id}/result:
     post:
@@ -365,7 +366,7 @@ components:
         workers_busy: {type: integer}
         threads_per_run:
           type: integer
-          description: the most threads a local run gets, the cores over the workers (at least 1)
+          description: the most threads a local run gets, the cores over the local workers (at least 1); absent with no local workers
         lease_seconds: {type: number}
         queue: {$ref: "#/components/schemas/Counts"}
     SweepCreated:

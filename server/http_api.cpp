@@ -64,7 +64,7 @@ json body_of(const httplib::Request& req) {
   try {
     return json::parse(req.body);
   } catch (const json::exception& e) {  // parse_error, and out_of_range for a number like 1e400
-    throw InputError("", std::string("the body is not valid JSON: ") + e.what());
+    throw InputError("", std::string("the body cannot be read as JSON: ") + e.what());
   }
 }
 
@@ -207,10 +207,8 @@ void ApiServer::install_routes() {
     const json body = body_of(req);
     const std::string worker = worker_of(body);
     const double progress = body.contains("progress") && body["progress"].is_number() ? body["progress"].get<double>() : 0.0;
-    if (!(progress >= 0.0 && progress <= 1.0)) throw InputError("progress", "must lie in [0, 1]");
     std::optional<double> eta;
     if (body.contains("eta_seconds") && body["eta_seconds"].is_number()) eta = body["eta_seconds"].get<double>();
-    if (eta && !(*eta >= 0.0)) throw InputError("eta_seconds", "must be a number of seconds, at least 0");
     const auto outcome = service_.heartbeat(id_of(req), worker, progress, eta);
     if (outcome == HeartbeatOutcome::NotFound) throw NotFound("id", "no run " + req.matches[1].str());
     const bool go_on = outcome == HeartbeatOutcome::Continue;
@@ -263,18 +261,23 @@ void ApiServer::install_routes() {
   // §6.3), as `curl -X POST URL` sends it; httplib 0.11 answers such a POST with a bare 400
   // before any route sees it. The pre-routing handler runs before that, so those POSTs are
   // dispatched here, with the empty body.
+  // The same for PUT and PATCH, which no route takes: their 404 (the error handler's) rather
+  // than that 400.
   server_->set_pre_routing_handler([this](const httplib::Request& req, httplib::Response& res) {
-    if (req.method != "POST" || req.has_header("Content-Length") || req.has_header("Transfer-Encoding")) {
+    const bool reads_a_body = req.method == "POST" || req.method == "PUT" || req.method == "PATCH";
+    if (!reads_a_body || req.has_header("Content-Length") || req.has_header("Transfer-Encoding")) {
       return httplib::Server::HandlerResponse::Unhandled;
     }
-    for (const auto& [pattern, handler] : bodiless_posts_) {
+    if (req.method == "POST") {
       httplib::Request bodiless = req;
-      if (std::regex_match(bodiless.path, bodiless.matches, pattern)) {
-        handler(bodiless, res);
-        return httplib::Server::HandlerResponse::Handled;
+      for (const auto& [pattern, handler] : bodiless_posts_) {
+        if (std::regex_match(bodiless.path, bodiless.matches, pattern)) {
+          handler(bodiless, res);
+          return httplib::Server::HandlerResponse::Handled;
+        }
       }
     }
-    send(res, 404, error_body("not found", "path", "no route " + req.method + " " + req.path));
+    res.status = 404;
     return httplib::Server::HandlerResponse::Handled;
   });
 

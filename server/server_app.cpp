@@ -6,6 +6,7 @@
 
 #include <cerrno>
 #include <cstring>
+#include <filesystem>
 #include <stdexcept>
 #include <spdlog/spdlog.h>
 
@@ -24,7 +25,11 @@ constexpr const char* kLocalWorkerPrefix = "local-";
 // file itself: closing any descriptor of that file would drop SQLite's own fcntl locks, and
 // on NFS flock is emulated by fcntl locks.
 ServerApp::DatabaseLock::DatabaseLock(const std::string& db_path) {
-  const std::string path = db_path + "-lock";
+  // By the file the name resolves to: SQLite follows symbolic links, so two names of one
+  // database must meet at one lock.
+  std::error_code ec;
+  const std::filesystem::path resolved = std::filesystem::weakly_canonical(db_path, ec);
+  const std::string path = (ec ? std::filesystem::path(db_path) : resolved).string() + "-lock";
   fd_ = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
   if (fd_ < 0) {
     throw std::runtime_error("opening database " + db_path + ": its lock file " + path + ": " + std::strerror(errno));
@@ -38,8 +43,10 @@ ServerApp::DatabaseLock::DatabaseLock(const std::string& db_path) {
     ::close(fd_);
     fd_ = -1;
     if (error == EWOULDBLOCK) {
-      throw std::runtime_error("another granpack server" + (pid.empty() ? "" : " (process " + pid + ")") +
-                               " is using " + db_path + "; one server per database (lock " + path + ")");
+      const std::string holder_name = pid == std::to_string(::getpid()) ? "this process's own server"
+                                      : pid.empty()                      ? "another granpack server"
+                                                                         : "another granpack server (process " + pid + ")";
+      throw std::runtime_error(holder_name + " is using " + db_path + "; one server per database (lock " + path + ")");
     }
     throw std::runtime_error("cannot lock " + path + ": " + std::strerror(error));
   }
@@ -69,6 +76,28 @@ ServerApp::ServerApp(ServerOptions options) : options_(std::move(options)) {
 ServerApp::~ServerApp() { stop(); }
 
 int ServerApp::start() {
+  if (started_) return port_;
+  try {
+    open();
+  } catch (...) {
+    close();
+    throw;
+  }
+  started_ = true;
+  return port_;
+}
+
+void ServerApp::close() {
+  if (service_) service_->set_work_listener({});
+  pool_.reset();
+  queue_.reset();
+  api_.reset();
+  service_.reset();
+  store_.reset();
+  db_lock_ = DatabaseLock();
+}
+
+void ServerApp::open() {
   db_lock_ = DatabaseLock(options_.db_path);
   store_ = std::make_unique<Store>(options_.db_path);
   ServiceOptions service_options;
@@ -83,9 +112,11 @@ int ServerApp::start() {
   }
 
   api_ = std::make_unique<ApiServer>(*service_, options_.http, [this] {
-    return nlohmann::json{{"workers", options_.workers}, {"workers_busy", pool_ ? pool_->busy() : 0},
-                          {"threads_per_run", pool_ ? pool_->threads_per_run() : 1},
-                          {"lease_seconds", options_.lease_seconds}};
+    nlohmann::json extra{{"workers", options_.workers},
+                         {"workers_busy", pool_ ? pool_->busy() : 0},
+                         {"lease_seconds", options_.lease_seconds}};
+    if (options_.workers > 0) extra["threads_per_run"] = threads_per_run();
+    return extra;
   });
   port_ = api_->bind();
 
@@ -117,8 +148,6 @@ int ServerApp::start() {
   http_thread_ = std::thread([this] { api_->listen(); });
   // stop() can only interrupt a server that is already listening.
   for (int i = 0; i < 500 && !api_->running(); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  started_ = true;
-  return port_;
 }
 
 void ServerApp::stop() {
@@ -135,6 +164,8 @@ void ServerApp::stop() {
   if (service_) service_->set_work_listener({});
   if (api_) api_->stop();
   if (http_thread_.joinable()) http_thread_.join();
+  stopping_ = false;
+  close();
 }
 
 std::string ServerApp::url() const {

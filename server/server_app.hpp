@@ -33,9 +33,11 @@ class ServerApp {
   ServerApp(const ServerApp&) = delete;
   ServerApp& operator=(const ServerApp&) = delete;
 
-  // Opens the store, takes back the leases of a previous server's local workers, binds the
-  // address, starts the workers, the maintenance thread and the HTTP thread. Returns the port.
+  // Locks and opens the store, takes back the leases of a previous server's local workers,
+  // binds the address, starts the workers, the maintenance thread and the HTTP thread.
+  // Returns the port. A start that throws leaves nothing open or locked.
   int start();
+  // Stops the threads (running runs go back to the queue) and closes the store.
   void stop();
   std::string url() const;
   Service& service() { return *service_; }
@@ -44,6 +46,9 @@ class ServerApp {
   int threads_per_run() const { return pool_ ? pool_->threads_per_run() : 1; }
 
  private:
+  void open();
+  void close();  // what open() made, in reverse order, the lock last
+
   ServerOptions options_;
   // Held from start() until the store is closed (declared before store_, so released after
   // it): one server per database. A second one would take its live runs back from the first.

@@ -366,8 +366,10 @@ std::optional<ClaimedRun> Service::claim(const std::string& owner, const std::st
 
 HeartbeatOutcome Service::heartbeat(std::int64_t run_id, const std::string& owner, double progress,
                                     std::optional<double> eta_seconds) {
+  // A heartbeat renews the lease whatever its figures say: they are mended or dropped, not
+  // refused, as a refused heartbeat would cost the worker its run.
   if (!std::isfinite(progress)) progress = 0;
-  if (eta_seconds && !std::isfinite(*eta_seconds)) eta_seconds.reset();
+  if (eta_seconds && !(std::isfinite(*eta_seconds) && *eta_seconds >= 0)) eta_seconds.reset();
   return store_.heartbeat(run_id, owner, unix_now(), options_.lease_seconds, std::clamp(progress, 0.0, 1.0),
                           eta_seconds);
 }

@@ -219,10 +219,7 @@ SweepPlan plan_sweep(const json& spec, const SweepLimits& limits, const std::str
     if (!run.is_object()) throw InputError("run", "must be an object: {time}, {steps} or {until_settled}");
     // The scene parser merges a run length into a preset's; a sweep's replaces it, so an
     // empty one would silently keep the preset's.
-    if (run.size() != 1)
-      throw InputError("run", "give exactly one of time, steps, until_settled (got " + std::to_string(run.size()) + " keys)");
-    if (run.contains("steps") && run["steps"] == 0)
-      throw InputError("run.steps", "must be at least 1 (0 steps only export the placed packing)");
+    if (run.empty()) throw InputError("run", "give exactly one of time, steps, until_settled (got none)");
     base["run"] = run;
   }
 
@@ -236,13 +233,18 @@ SweepPlan plan_sweep(const json& spec, const SweepLimits& limits, const std::str
   }
 
   // The base scene alone first, so its own mistakes are reported as scene.* fields.
+  Scene parsed_base;
   try {
-    parse_scene(base, base_dir);
+    parsed_base = parse_scene(base, base_dir);
   } catch (const InputError& e) {
     const bool run_field = e.field() == "run" || e.field().rfind("run.", 0) == 0;
     const bool preset_field = e.field() == "preset" && spec.contains("preset");
     throw InputError(run_field && has_run ? e.field() : preset_field ? "preset" : "scene." + e.field(), e.detail());
   }
+  // A scene of 0 steps only exports its placed packing (granpack run); a sweep of them would
+  // fit φ(ε) to the initial packings.
+  if (parsed_base.run.kind == RunLength::Kind::Steps && parsed_base.run.steps == 0)
+    throw InputError(has_run ? "run.steps" : "scene.run.steps", "must be at least 1 in a sweep");
 
   // One canonical scene per (distribution, ε); realizations differ by seed only.
   std::vector<std::vector<Scene>> scenes(entries.size());

@@ -6,6 +6,7 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <filesystem>
 #include <fstream>
 #include <set>
 
@@ -34,9 +35,10 @@ RunExecutor synthetic() {
   return [](const Scene& s, std::uint64_t seed, const RunControl&) { return synthetic_result(s, seed); };
 }
 
-// One request written as it goes over the wire (as clients other than ApiClient send
-// them), and the answer's status and body.
-std::pair<int, json> raw_http(const std::string& url, const std::string& request) {
+// Requests written as they go over the wire (as clients other than ApiClient send them),
+// one after the other on one connection, each answer read before the next request; the
+// answers' statuses and bodies.
+std::vector<std::pair<int, json>> raw_http(const std::string& url, const std::vector<std::string>& requests) {
   const int port = std::stoi(url.substr(url.rfind(':') + 1));
   const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
   EXPECT_GE(fd, 0);
@@ -45,17 +47,36 @@ std::pair<int, json> raw_http(const std::string& url, const std::string& request
   address.sin_port = htons(static_cast<std::uint16_t>(port));
   address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
   EXPECT_EQ(::connect(fd, reinterpret_cast<const sockaddr*>(&address), sizeof address), 0);
-  EXPECT_EQ(::send(fd, request.data(), request.size(), 0), static_cast<ssize_t>(request.size()));
-  std::string answer;
+  std::vector<std::pair<int, json>> answers;
+  std::string pending;
   char buffer[4096];
-  for (ssize_t got; (got = ::recv(fd, buffer, sizeof buffer, 0)) > 0;) answer.append(buffer, static_cast<std::size_t>(got));
-  ::close(fd);
-  const std::size_t body_at = answer.find("\r\n\r\n");
-  if (answer.rfind("HTTP/1.1 ", 0) != 0 || body_at == std::string::npos) {
-    ADD_FAILURE() << "not an HTTP answer: " << answer;
-    return {0, json()};
+  const auto receive = [&] {
+    const ssize_t got = ::recv(fd, buffer, sizeof buffer, 0);
+    if (got > 0) pending.append(buffer, static_cast<std::size_t>(got));
+    return got > 0;
+  };
+  for (const std::string& request : requests) {
+    EXPECT_EQ(::send(fd, request.data(), request.size(), 0), static_cast<ssize_t>(request.size()));
+    std::size_t body_at;
+    while ((body_at = pending.find("\r\n\r\n")) == std::string::npos && receive()) {
+    }
+    if (pending.rfind("HTTP/1.1 ", 0) != 0 || body_at == std::string::npos) {
+      ADD_FAILURE() << "not an HTTP answer: " << pending;
+      break;
+    }
+    const std::size_t length_at = pending.find("Content-Length: ");
+    const std::size_t length = length_at < body_at ? std::stoul(pending.substr(length_at + 16)) : 0;
+    while (pending.size() < body_at + 4 + length && receive()) {
+    }
+    answers.emplace_back(std::stoi(pending.substr(9, 3)), json::parse(pending.substr(body_at + 4, length), nullptr, false));
+    pending.erase(0, body_at + 4 + length);
   }
-  return {std::stoi(answer.substr(9, 3)), json::parse(answer.substr(body_at + 4), nullptr, false)};
+  ::close(fd);
+  return answers;
+}
+std::pair<int, json> raw_http(const std::string& url, const std::string& request) {
+  const auto answers = raw_http(url, std::vector<std::string>{request});
+  return answers.empty() ? std::pair<int, json>{0, json()} : answers.front();
 }
 
 struct Server {
@@ -196,6 +217,18 @@ TEST(ServiceApi, APostWithoutABodyLengthHasAnEmptyBody) {
   const auto [missing_status, missing] = bare("/v1/nothing");
   EXPECT_EQ(missing_status, 404);
   EXPECT_EQ(missing["field"], "path");
+  const auto [put_status, put] =
+      raw_http(server.app->url(), "PUT /v1/sweeps/1/cancel HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
+  EXPECT_EQ(put_status, 404);
+  EXPECT_EQ(put["error"], "not found");
+  // The connection stays usable after such a request.
+  const auto answers = raw_http(server.app->url(), {"POST /v1/sweeps/" + std::to_string(id) + "/cancel HTTP/1.1\r\nHost: x\r\n\r\n",
+                                                    "GET /v1/health HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n"});
+  ASSERT_EQ(answers.size(), 2u);
+  EXPECT_EQ(answers[0].first, 200);
+  EXPECT_EQ(answers[0].second["state"], "cancelled");
+  EXPECT_EQ(answers[1].first, 200);
+  EXPECT_EQ(answers[1].second["status"], "ok");
 }
 
 TEST(ServiceApi, OversizedBodyIs413AndStoresNothing) {
@@ -313,13 +346,12 @@ TEST(ServiceApi, WorkerEndpointsCheckTheirInput) {
   EXPECT_EQ(beat.status, 200);
   EXPECT_TRUE(beat.body["continue"].get<bool>());
   EXPECT_DOUBLE_EQ(server.client->get(run)["progress"].get<double>(), 0.25);
-  for (const json& bad : {json{{"worker", "w"}, {"progress", 0.5}, {"eta_seconds", -100}},
-                          json{{"worker", "w"}, {"progress", 2.0}}}) {
-    const ApiResponse refused = server.call("POST", run + "/heartbeat", bad);
-    EXPECT_EQ(refused.status, 400) << bad.dump();
-    EXPECT_EQ(refused.body["field"], bad.contains("eta_seconds") ? "eta_seconds" : "progress");
-  }
-  EXPECT_DOUBLE_EQ(server.client->get(run)["progress"].get<double>(), 0.25) << "a refused heartbeat stores nothing";
+  // Figures out of range are mended or dropped, and the lease is renewed all the same.
+  const ApiResponse odd = server.call("POST", run + "/heartbeat", json{{"worker", "w"}, {"progress", 2.0}, {"eta_seconds", -100}});
+  EXPECT_EQ(odd.status, 200);
+  EXPECT_TRUE(odd.body["continue"].get<bool>());
+  EXPECT_DOUBLE_EQ(server.client->get(run)["progress"].get<double>(), 1.0);
+  EXPECT_TRUE(server.client->get(run)["eta_seconds"].is_null()) << server.client->get(run).dump();
   const ApiResponse other = server.call("POST", run + "/heartbeat", json{{"worker", "someone-else"}});
   EXPECT_FALSE(other.body["continue"].get<bool>());
   EXPECT_EQ(server.call("POST", "/v1/runs/999/heartbeat", json{{"worker", "w"}}).status, 404);
@@ -347,8 +379,7 @@ TEST(ServiceApi, ASecondServerOnTheSamePortOrDatabaseIsRefused) {
   auto server = std::make_unique<Server>(0);
   const std::string url = server->app->url();
   const int port = std::stoi(url.substr(url.rfind(':') + 1));
-  const auto expect_refused = [](ServerOptions o, const std::string& says) {
-    ServerApp second(std::move(o));
+  const auto expect_refused = [](ServerApp& second, const std::string& says) {
     try {
       second.start();
       ADD_FAILURE() << "a second server started";
@@ -356,24 +387,38 @@ TEST(ServiceApi, ASecondServerOnTheSamePortOrDatabaseIsRefused) {
       EXPECT_NE(std::string(e.what()).find(says), std::string::npos) << e.what();
     }
   };
-  ServerOptions same_port;
-  same_port.db_path = server->dir.file("other.db");
-  same_port.workers = 0;
-  same_port.http.port = port;
-  expect_refused(same_port, "cannot listen on 127.0.0.1:" + std::to_string(port));
-  ServerOptions same_db;
-  same_db.db_path = server->app->options().db_path;
-  same_db.workers = 0;
-  same_db.http.port = 0;
-  expect_refused(same_db, "another granpack server (process " + std::to_string(::getpid()) + ") is using");
+  const auto options = [](const std::string& db, int on_port) {
+    ServerOptions o;
+    o.db_path = db;
+    o.workers = 0;
+    o.http.port = on_port;
+    return o;
+  };
+  const std::string listen_error = "cannot listen on 127.0.0.1:" + std::to_string(port);
+  {
+    // Twice: a start that fails leaves nothing locked, not even for the same object.
+    ServerApp same_port(options(server->dir.file("other.db"), port));
+    expect_refused(same_port, listen_error);
+    expect_refused(same_port, listen_error);
+    ServerApp other_port(options(server->dir.file("other.db"), 0));
+    EXPECT_GT(other_port.start(), 0);
+  }
+  const std::string db = server->app->options().db_path;
+  ServerApp same_db(options(db, 0));
+  expect_refused(same_db, "this process's own server is using " + db);
+  // SQLite follows a symbolic link to the same file, and so does the lock.
+  const std::string link = server->dir.file("link.db");
+  std::filesystem::create_symlink(db, link);
+  ServerApp through_link(options(link, 0));
+  expect_refused(through_link, "is using " + link);
   EXPECT_EQ(server->client->get("/v1/health")["status"], "ok");
 
-  // Stopped and closed, the first one lets the next start on its database and its port.
-  server->app.reset();
-  same_db.http.port = port;
-  ServerApp next(same_db);
+  // Stopped, the first one lets the next start on its database and its port.
+  server->app->stop();
+  ServerApp next(options(db, port));
   EXPECT_EQ(next.start(), port);
   next.stop();
+  EXPECT_GT(through_link.start(), 0);
 }
 
 }  // namespace

@@ -3,6 +3,7 @@
 // leased again, errors are retried or not, shutdown gives leases back, and a repeated sweep
 // reuses its results.
 #include <gtest/gtest.h>
+#include <sched.h>
 
 #include <atomic>
 #include <cmath>
@@ -304,7 +305,6 @@ TEST(ServiceQueue, RunsGetAtMostTheirShareOfTheCores) {
           return synthetic_result(s, seed);
         },
         c.workers, 30.0, 0.1, c.cores);
-    EXPECT_EQ(h.pool.threads_per_run(), std::max(1, c.cores / c.workers));
     h.pool.start();
     json spec = sweep(1, 1, 3);
     spec["scene"]["threads"] = c.asked;
@@ -314,6 +314,25 @@ TEST(ServiceQueue, RunsGetAtMostTheirShareOfTheCores) {
     std::lock_guard lock(mutex);
     EXPECT_EQ(given, std::vector<int>(3, c.expected));
   }
+}
+
+// The cores a pool shares by default are the process's affinity mask (a Slurm task's CPUs).
+TEST(ServiceQueue, TheCoresAreThoseOfTheAffinityMask) {
+  cpu_set_t all;
+  ASSERT_EQ(sched_getaffinity(0, sizeof all, &all), 0);
+  EXPECT_EQ(usable_cores(), CPU_COUNT(&all));
+  int first = 0;
+  while (!CPU_ISSET(first, &all)) ++first;
+  cpu_set_t one;
+  CPU_ZERO(&one);
+  CPU_SET(first, &one);
+  ASSERT_EQ(sched_setaffinity(0, sizeof one, &one), 0);
+  const int narrowed = usable_cores();
+  Harness h([](const Scene& s, std::uint64_t seed, const RunControl&) { return synthetic_result(s, seed); }, 1);
+  const int threads = h.pool.threads_per_run();
+  ASSERT_EQ(sched_setaffinity(0, sizeof all, &all), 0);
+  EXPECT_EQ(narrowed, 1);
+  EXPECT_EQ(threads, 1);
 }
 
 }  // namespace

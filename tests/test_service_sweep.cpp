@@ -145,6 +145,13 @@ TEST(ServiceSweep, EveryBadSweepNamesItsField) {
       {"two run lengths", [](json& s) { s["run"] = {{"time", "1 ms"}, {"steps", 10}}; }, "run"},
       {"no run length", [](json& s) { s["run"] = json::object(); }, "run"},
       {"zero steps", [](json& s) { s["run"] = {{"steps", 0}}; }, "run.steps"},
+      {"zero steps in the scene",
+       [](json& s) {
+         s.erase("run");
+         s["scene"]["run"] = {{"steps", 0}};
+       },
+       "scene.run.steps"},
+      {"unknown run key", [](json& s) { s["run"] = {{"steps", 10}, {"foo", 1}}; }, "run.foo"},
       {"bad scene field", [](json& s) { s["scene"]["n"] = -5; }, "scene.n"},
       {"unknown scene field", [](json& s) { s["scene"]["colour"] = 1; }, "scene.colour"},
       {"too many runs", [](json& s) { s["grid"]["realizations"] = 10000; }, "grid"},
