@@ -5,11 +5,11 @@
 
 #include <cstdio>
 #include <filesystem>
-#include <fstream>
 
 #include "commands.hpp"
 #include "granpack/configuration_file.hpp"
 #include "granpack/errors.hpp"
+#include "granpack/input_file.hpp"
 #include "granpack/observables.hpp"
 
 namespace granpack::cli {
@@ -36,14 +36,7 @@ int cmd_analyze(const Args& args) {
     return 2;
   }
   try {
-    std::ifstream in(scene_path);
-    if (!in) throw InputError("--scene", "cannot read " + scene_path);
-    nlohmann::json j;
-    try {
-      j = nlohmann::json::parse(in);
-    } catch (const nlohmann::json::parse_error& e) {
-      throw InputError("--scene", scene_path + " is not valid JSON: " + e.what());
-    }
+    const nlohmann::json j = read_json_input_file(scene_path, "--scene");
     std::string base = std::filesystem::path(scene_path).parent_path().string();
     const Scene scene = parse_scene(j, base.empty() ? "." : base);
     const Packing p = read_configuration_file(config, scene.box, scene.initial.length_unit, 1.0);

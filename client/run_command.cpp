@@ -4,11 +4,10 @@
 
 #include <cstdio>
 #include <filesystem>
-#include <fstream>
-#include <sstream>
 
 #include "commands.hpp"
 #include "granpack/errors.hpp"
+#include "granpack/input_file.hpp"
 #include "granpack/simulation.hpp"
 #include "output_files.hpp"
 
@@ -55,7 +54,8 @@ int fail(const RunOptions& o, int code, const std::string& kind, const std::stri
 }
 
 nlohmann::json load_scene_json(const std::string& arg, std::string& base_dir) {
-  if (!fs::exists(arg)) {
+  std::error_code ec;
+  if (!fs::exists(arg, ec)) {
     for (const std::string& name : preset_names()) {
       if (name == arg) {
         base_dir = ".";
@@ -64,15 +64,9 @@ nlohmann::json load_scene_json(const std::string& arg, std::string& base_dir) {
     }
     throw InputError("scene", "no such file or preset '" + arg + "'");
   }
-  std::ifstream in(arg);
-  if (!in) throw InputError("scene", "cannot read " + arg);
   base_dir = fs::path(arg).parent_path().string();
   if (base_dir.empty()) base_dir = ".";
-  try {
-    return nlohmann::json::parse(in);
-  } catch (const nlohmann::json::parse_error& e) {
-    throw InputError("scene", arg + " is not valid JSON: " + e.what());
-  }
+  return read_json_input_file(arg, "scene");
 }
 
 void print_progress(const Progress& p, bool tty) {

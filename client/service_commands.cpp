@@ -23,6 +23,8 @@
 #include "api_client.hpp"
 #include "commands.hpp"
 #include "demo_sweep.hpp"
+#include "granpack/errors.hpp"
+#include "granpack/input_file.hpp"
 #include "granpack/simulation.hpp"
 #include "server_app.hpp"
 #include "worker.hpp"
@@ -347,12 +349,10 @@ std::string results_csv(const json& r) {
 }
 
 json read_json_file(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw UsageError("cannot read " + path);
   try {
-    return json::parse(in);
-  } catch (const json::parse_error& e) {
-    throw UsageError(path + " is not valid JSON: " + e.what());
+    return read_json_input_file(path, path);
+  } catch (const InputError& e) {
+    throw UsageError(e.detail());
   }
 }
 

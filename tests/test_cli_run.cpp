@@ -1,15 +1,20 @@
 // `granpack run` as a user meets it: exit codes, error messages, and that bad input or a
-// failed run never leaves an output folder that looks complete.
+// failed run never leaves an output folder that looks complete; interrupted runs and
+// --resume; the other commands' input files.
 #include <gtest/gtest.h>
+#include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <array>
+#include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <thread>
 
 namespace fs = std::filesystem;
 
@@ -20,8 +25,9 @@ struct Outcome {
   std::string out;
 };
 
-Outcome run_cli(const std::string& args) {
-  const std::string cmd = std::string(GRANPACK_BINARY) + " " + args + " 2>/dev/null";
+// stdout, with stderr merged into it when `with_stderr` (the service commands' errors go there).
+Outcome run_cli(const std::string& args, bool with_stderr = false) {
+  const std::string cmd = std::string(GRANPACK_BINARY) + " " + args + (with_stderr ? " 2>&1" : " 2>/dev/null");
   Outcome o{-1, ""};
   FILE* p = popen(cmd.c_str(), "r");
   if (!p) return o;
@@ -122,4 +128,108 @@ TEST(CliRun, UnknownOptionAndMissingSceneExitTwo) {
   EXPECT_EQ(run_cli("run --bogus").code, 2);
   EXPECT_EQ(run_cli("run /nonexistent/scene.json --out /tmp/x").code, 2);
   EXPECT_EQ(run_cli("nosuchcommand").code, 2);
+}
+
+TEST(CliRun, DirectoryAsSceneIsBadInputNamingIt) {
+  const fs::path d = temp_dir("dirscene");
+  const fs::path scene = d / "scene.json";
+  fs::create_directories(scene);
+  const Outcome o = run_cli("run " + scene.string() + " --out " + (d / "out").string() + " --json");
+  EXPECT_EQ(o.code, 2);
+  ASSERT_TRUE(nlohmann::json::accept(o.out)) << o.out;
+  const auto j = nlohmann::json::parse(o.out);
+  EXPECT_EQ(j["error"], "bad_input");
+  EXPECT_EQ(j["field"], "scene");
+  const std::string detail = j["detail"];
+  EXPECT_NE(detail.find(scene.string()), std::string::npos) << detail;
+  EXPECT_NE(detail.find("is a directory"), std::string::npos) << detail;
+  EXPECT_FALSE(fs::exists(d / "out"));
+  EXPECT_FALSE(fs::exists(d / "out.partial"));
+  fs::remove_all(d);
+}
+
+TEST(CliRun, DirectoryAsInitialConfigurationIsBadInputNamingIt) {
+  const fs::path d = temp_dir("dirbed");
+  fs::create_directories(d / "bed");
+  write(d / "scene.json", R"({"preset": "paper-fast", "initial": {"type": "file", "path": "bed"}})");
+  const Outcome o = run_cli("run " + (d / "scene.json").string() + " --out " + (d / "out").string() + " --json");
+  EXPECT_EQ(o.code, 2);
+  ASSERT_TRUE(nlohmann::json::accept(o.out)) << o.out;
+  const auto j = nlohmann::json::parse(o.out);
+  EXPECT_EQ(j["field"], "initial.path");
+  const std::string detail = j["detail"];
+  EXPECT_NE(detail.find((d / "bed").string()), std::string::npos) << detail;
+  EXPECT_NE(detail.find("is a directory"), std::string::npos) << detail;
+  EXPECT_FALSE(fs::exists(d / "out"));
+  fs::remove_all(d);
+}
+
+// analyze, submit and demo read their files before anything else (no server is reached).
+TEST(CliRun, OtherCommandsRefuseADirectoryAsAnInputFile) {
+  const fs::path d = temp_dir("dirinputs");
+  const std::string dir = (d / "folder").string();
+  fs::create_directories(dir);
+  write(d / "scene.json", R"({"preset": "paper-fast"})");
+  write(d / "bed.txt", "10e-6 10e-6 10e-6 2e-6\n");
+  const std::string scene = (d / "scene.json").string(), bed = (d / "bed.txt").string();
+  for (const std::string& args :
+       {"analyze " + bed + " --scene " + dir, "analyze " + dir + " --scene " + scene,
+        "submit " + dir + " --server http://127.0.0.1:1", "demo --sweep " + dir}) {
+    const Outcome o = run_cli(args, true);
+    EXPECT_EQ(o.code, 2) << args << "\n" << o.out;
+    EXPECT_EQ(std::count(o.out.begin(), o.out.end(), '\n'), 1) << args << "\n" << o.out;
+    EXPECT_NE(o.out.find("'" + dir + "' is a directory"), std::string::npos) << args << "\n" << o.out;
+  }
+  fs::remove_all(d);
+}
+
+// A run stopped by SIGTERM (a timeout, Slurm) leaves OUT.partial/ with its last checkpoint,
+// and --resume continues from it into OUT.
+TEST(CliRun, InterruptedRunLeavesItsCheckpointAndResumes) {
+  const fs::path d = temp_dir("resume");
+  const std::string scene = (d / "scene.json").string(), out = (d / "out").string();
+  write(scene, R"({"preset": "paper-fast", "n": 40,
+    "box": {"lx": "20 um", "ly": "20 um", "lz": "30 um"},
+    "size_distribution": {"type": "uniform", "r_min": "1 um", "r_max": "2 um"},
+    "run": {"time": "60 ms"}, "inner_box_margin": "2 um", "checkpoint_every": 20000})");
+  const fs::path checkpoint = d / "out.partial" / "checkpoint" / "checkpoint.bin";
+  const fs::path driver_state = checkpoint.string() + ".json";
+
+  const pid_t pid = fork();
+  if (pid == 0) {
+    std::freopen("/dev/null", "w", stdout);
+    std::freopen("/dev/null", "w", stderr);
+    execl(GRANPACK_BINARY, GRANPACK_BINARY, "run", scene.c_str(), "--out", out.c_str(), "--quiet", nullptr);
+    _exit(127);
+  }
+  ASSERT_GT(pid, 0);
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+  while (!fs::exists(driver_state) && std::chrono::steady_clock::now() < deadline)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  kill(pid, SIGTERM);
+  int status = 0;
+  waitpid(pid, &status, 0);
+  ASSERT_TRUE(WIFSIGNALED(status) && WTERMSIG(status) == SIGTERM) << "the run ended before its first checkpoint";
+  EXPECT_FALSE(fs::exists(out));
+  EXPECT_TRUE(fs::exists(checkpoint));
+  EXPECT_TRUE(fs::exists(driver_state));
+
+  // A checkpoint or driver state that is a directory is bad input naming it.
+  fs::copy_file(checkpoint, d / "copy.bin");
+  fs::create_directories(d / "copy.bin.json");
+  for (const fs::path& from : {d / "copy.bin", d}) {
+    const Outcome bad = run_cli("run " + scene + " --out " + (d / "other").string() + " --quiet --json --resume " +
+                                from.string());
+    EXPECT_EQ(bad.code, 2) << from << "\n" << bad.out;
+    ASSERT_TRUE(nlohmann::json::accept(bad.out)) << bad.out;
+    const auto j = nlohmann::json::parse(bad.out);
+    EXPECT_EQ(j["field"], "checkpoint");
+    EXPECT_NE(j["detail"].get<std::string>().find("is a directory"), std::string::npos) << j["detail"];
+  }
+
+  const Outcome resumed = run_cli("run " + scene + " --out " + out + " --quiet --json --resume " + checkpoint.string());
+  ASSERT_EQ(resumed.code, 0) << resumed.out;
+  EXPECT_TRUE(fs::exists(d / "out" / "result.json"));
+  EXPECT_FALSE(fs::exists(d / "out.partial"));
+  fs::remove_all(d);
 }

@@ -5,12 +5,13 @@
 #include <charconv>
 #include <cmath>
 #include <cstdint>
-#include <fstream>
+#include <sstream>
 #include <string>
 #include <string_view>
 #include <vector>
 
 #include "granpack/errors.hpp"
+#include "granpack/input_file.hpp"
 #include "granpack/units.hpp"
 
 namespace granpack {
@@ -129,8 +130,7 @@ Packing read_configuration_file(const std::string& path, const Box& box, double 
     throw InputError("initial.length_unit", format_number(length_unit) + " is outside the allowed range (0, inf) m");
   if (!(velocity_unit > 0 && std::isfinite(velocity_unit)))
     throw InputError("initial.velocity_unit", format_number(velocity_unit) + " is outside the allowed range (0, inf) m/s");
-  std::ifstream in(path);
-  if (!in) throw InputError("initial.path", "cannot open '" + path + "'");
+  std::istringstream in(read_input_file(path, "initial.path"));
 
   Packing p;
   std::vector<std::size_t> lines;  // the file line of each sphere
@@ -182,7 +182,6 @@ Packing read_configuration_file(const std::string& path, const Box& box, double 
       p.spin.push_back(Vec3::Zero());
     }
   }
-  if (in.bad()) throw InputError("initial.path", "error while reading '" + path + "'");
   if (p.size() == 0) throw InputError("initial.path", "'" + path + "' holds no spheres");
   check_overlaps(p, lines, box);
   return p;

@@ -8,6 +8,7 @@
 
 #include "granpack/configuration_file.hpp"
 #include "granpack/errors.hpp"
+#include "granpack/input_file.hpp"
 #include "granpack/observables.hpp"
 #include "granpack/placement.hpp"
 #include "granpack/rng.hpp"
@@ -105,9 +106,10 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
   // no series is written.
   const bool with_series_z = scene.outputs.series || until_settled;
   if (resume) {
-    std::ifstream in(control.resume_from + ".json");
-    if (!in) throw InputError("checkpoint", "missing driver state " + control.resume_from + ".json");
-    const nlohmann::json j = nlohmann::json::parse(in);
+    const std::string driver_state = control.resume_from + ".json";
+    std::error_code ec;
+    if (!std::filesystem::exists(driver_state, ec)) throw InputError("checkpoint", "missing driver state " + driver_state);
+    const nlohmann::json j = read_json_input_file(driver_state, "checkpoint");
     result.phi_initial = j.at("phi_initial").get<double>();
     for (const auto& s : j.at("series")) result.series.push_back(sample_from_json(s));
   } else {

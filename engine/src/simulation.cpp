@@ -17,6 +17,7 @@
 
 #include "granpack/contact_law.hpp"
 #include "granpack/errors.hpp"
+#include "granpack/input_file.hpp"
 #include "granpack/neighbor_list.hpp"
 #include "contact_kernels.hpp"
 
@@ -1284,8 +1285,7 @@ void Simulation::write_checkpoint(const std::string& path) const {
 }
 
 Simulation Simulation::from_checkpoint(const Scene& scene, const std::string& path) {
-  Reader rd{std::ifstream(path, std::ios::binary), path};
-  if (!rd.in) throw InputError("checkpoint", "cannot open " + path);
+  Reader rd{open_input_file(path, "checkpoint", std::ios::binary), path};
   char magic[8];
   rd.in.read(magic, sizeof magic);
   if (!rd.in || std::memcmp(magic, kMagic, 6) != 0)

@@ -1,0 +1,46 @@
+#include "granpack/input_file.hpp"
+
+#include <array>
+#include <cerrno>
+#include <cstring>
+#include <filesystem>
+
+#include "granpack/errors.hpp"
+
+namespace granpack {
+
+std::ifstream open_input_file(const std::string& path, const std::string& field, std::ios::openmode mode) {
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec)) throw InputError(field, "'" + path + "' is a directory, not a file");
+  errno = 0;
+  std::ifstream in(path, mode | std::ios::in);
+  if (!in) {
+    const int reason = errno;
+    throw InputError(field, "cannot open '" + path + "'" + (reason != 0 ? ": " + std::string(std::strerror(reason)) : ""));
+  }
+  return in;
+}
+
+std::string read_input_file(const std::string& path, const std::string& field) {
+  std::ifstream in = open_input_file(path, field, std::ios::binary);
+  std::string text;
+  std::array<char, 1 << 16> chunk;
+  // istream::read turns an exception from the stream buffer into badbit.
+  do {
+    in.read(chunk.data(), static_cast<std::streamsize>(chunk.size()));
+    text.append(chunk.data(), static_cast<std::size_t>(in.gcount()));
+  } while (in);
+  if (in.bad()) throw InputError(field, "error while reading '" + path + "'");
+  return text;
+}
+
+nlohmann::json read_json_input_file(const std::string& path, const std::string& field) {
+  const std::string text = read_input_file(path, field);
+  try {
+    return nlohmann::json::parse(text);
+  } catch (const nlohmann::json::parse_error& e) {
+    throw InputError(field, path + " is not valid JSON: " + e.what());
+  }
+}
+
+}  // namespace granpack
