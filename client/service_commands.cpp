@@ -636,8 +636,9 @@ int cmd_results(const Args& args) {
       std::printf(
           "usage: granpack results ID [--format table|csv|json] [--server URL]\n\n"
           "  table (default): per distribution × eps the mean ± standard error of final phi and z\n"
-          "                   and the mean initial phi, then the phi(eps) fit per distribution\n"
-          "  csv:  the per-cell table, SI units (epsilon in J)\n"
+          "                   (- where there is none: one realization) and the mean initial phi,\n"
+          "                   then the phi(eps) fit per distribution\n"
+          "  csv:  the per-cell table, SI units (epsilon in J), empty fields where there is no value\n"
           "  json: the API's results document (cells and fits)\n");
       return 0;
     }

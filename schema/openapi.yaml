@@ -474,6 +474,7 @@ components:
             scene: {type: object, description: the canonical scene of this run}
     MeanError:
       type: object
+      description: Over a cell's done realizations; all null when there is none, std_error and std_dev null when there is one.
       properties:
         mean: {type: number, nullable: true}
         std_error: {type: number, nullable: true}

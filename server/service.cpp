@@ -47,8 +47,11 @@ json sweep_summary(const SweepRow& s) {
           {"progress", sweep_progress(s)}};
 }
 
+// One realization has no scatter to measure: its standard deviation and error are unknown
+// (null), not the 0 that MeanError holds for them.
 json mean_error_json(const MeanError& m) {
   if (m.n == 0) return {{"mean", nullptr}, {"std_error", nullptr}, {"std_dev", nullptr}};
+  if (m.n == 1) return {{"mean", finite_or_null(m.mean)}, {"std_error", nullptr}, {"std_dev", nullptr}};
   return {{"mean", finite_or_null(m.mean)}, {"std_error", finite_or_null(m.std_error)}, {"std_dev", finite_or_null(m.std_dev)}};
 }
 

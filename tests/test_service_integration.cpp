@@ -230,6 +230,67 @@ TEST(ServiceIntegration, SubmitFollowWithTheClientAndReadResults) {
   EXPECT_EQ(server.process().wait(20.0), 0) << server.log();
 }
 
+// With one realization per cell the client shows no standard error: "-" in the table, an
+// empty CSV field, null in the JSON (never a made-up 0).
+TEST(ServiceIntegration, OneRealizationPerCellShowsNoStandardError) {
+  TempDir dir("integration");
+  ServerProcess server(dir, dir.file("n1.db"), {"--workers", "2"});
+  const std::string sweep = write_sweep(dir, "single", 1, "0.2 ms", 100, false);
+  const Output submitted = run_client(dir, {"submit", sweep, "--quiet", "--server", server.url()});
+  ASSERT_EQ(submitted.code, 0) << submitted.err;
+  const std::string id = std::to_string(std::stoll(submitted.out));
+  const Output watched = run_client(dir, {"status", id, "--watch", "--interval", "0.2", "--server", server.url()});
+  ASSERT_EQ(watched.code, 0) << watched.out << watched.err;
+
+  const Output as_json = run_client(dir, {"results", id, "--format", "json", "--server", server.url()});
+  ASSERT_EQ(as_json.code, 0) << as_json.err;
+  const json results = json::parse(as_json.out);
+  ASSERT_EQ(results["cells"].size(), 4u);
+  for (const auto& c : results["cells"]) {
+    EXPECT_EQ(c["n"], 1);
+    EXPECT_TRUE(c["phi_final"]["mean"].is_number());
+    EXPECT_TRUE(c["phi_final"]["std_error"].is_null()) << c.dump();
+    EXPECT_TRUE(c["phi_final"]["std_dev"].is_null()) << c.dump();
+    EXPECT_TRUE(c["z_final"]["std_error"].is_null()) << c.dump();
+  }
+
+  const Output table = run_client(dir, {"results", id, "--server", server.url()});
+  ASSERT_EQ(table.code, 0) << table.err;
+  std::istringstream lines(table.out);
+  int cell_lines = 0;
+  for (std::string line; std::getline(lines, line);) {
+    if (line.rfind("gaussian ", 0) != 0) continue;
+    ++cell_lines;
+    // phi and z: a mean, then "± -".
+    std::size_t dashes = 0;
+    for (std::size_t at = line.find("± -"); at != std::string::npos; at = line.find("± -", at + 1)) ++dashes;
+    EXPECT_EQ(dashes, 2u) << line;
+  }
+  EXPECT_EQ(cell_lines, 4) << table.out;
+
+  const Output csv = run_client(dir, {"results", id, "--format", "csv", "--server", server.url()});
+  ASSERT_EQ(csv.code, 0) << csv.err;
+  std::istringstream rows(csv.out);
+  std::string row;
+  std::getline(rows, row);
+  EXPECT_EQ(row, "distribution,epsilon_J,n,phi_final_mean,phi_final_std_error,z_final_mean,z_final_std_error,"
+                 "phi_initial_mean");
+  int data_rows = 0;
+  while (std::getline(rows, row)) {
+    ++data_rows;
+    std::vector<std::string> fields;
+    std::stringstream split(row);
+    for (std::string f; std::getline(split, f, ',');) fields.push_back(f);
+    ASSERT_EQ(fields.size(), 8u) << row;
+    EXPECT_EQ(fields[2], "1") << row;
+    EXPECT_FALSE(fields[3].empty()) << row;
+    EXPECT_TRUE(fields[4].empty()) << row;
+    EXPECT_FALSE(fields[5].empty()) << row;
+    EXPECT_TRUE(fields[6].empty()) << row;
+  }
+  EXPECT_EQ(data_rows, 4) << csv.out;
+}
+
 TEST(ServiceIntegration, KilledServerRestartsAndFinishesWithNoRunLostOrRunTwice) {
   TempDir dir("integration");
   const std::string db = dir.file("k.db");

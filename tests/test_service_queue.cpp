@@ -107,6 +107,41 @@ TEST(ServiceQueue, SweepRunsToTheEndWithAggregatesAndFit) {
   }
 }
 
+// One realization per cell: no scatter, so no standard deviation or error (null, not 0). The
+// fit still runs over the realizations, unweighted, its errors from their scatter about the
+// curve (here an ε-dependent offset on the synthetic law).
+TEST(ServiceQueue, OneRealizationPerCellHasNoStandardError) {
+  Harness h([](const Scene& s, std::uint64_t seed, const RunControl&) {
+    RunResult r = synthetic_result(s, seed);
+    r.phi_final += 2e-3 * std::sin(s.cohesion.epsilon / 1e-18);
+    return r;
+  });
+  h.pool.start();
+  const std::int64_t id = h.service.submit(sweep(1, 6, 1))["id"];
+  ASSERT_TRUE(wait_until([&] { return h.finished(id); }, 30.0));
+  const json r = h.service.sweep_results(id);
+  ASSERT_EQ(r["cells"].size(), 6u);
+  for (const auto& c : r["cells"]) {
+    EXPECT_EQ(c["n"], 1);
+    for (const char* figure : {"phi_final", "z_final"}) {
+      EXPECT_TRUE(c[figure]["mean"].is_number()) << c.dump();
+      EXPECT_TRUE(c[figure]["std_error"].is_null()) << c.dump();
+      EXPECT_TRUE(c[figure]["std_dev"].is_null()) << c.dump();
+    }
+  }
+  ASSERT_EQ(r["fits"].size(), 1u);
+  const json& f = r["fits"][0];
+  ASSERT_TRUE(f["ok"].get<bool>()) << f.dump();
+  EXPECT_FALSE(f["weighted"].get<bool>());
+  EXPECT_EQ(f["points"], 6);
+  EXPECT_NEAR(f["phi_max"].get<double>(), 0.62, 0.01);
+  for (const char* error : {"phi_max_err", "A_err", "B_err_per_J"}) {
+    ASSERT_TRUE(f[error].is_number()) << f.dump();
+    EXPECT_GT(f[error].get<double>(), 0.0) << error;
+    EXPECT_TRUE(std::isfinite(f[error].get<double>())) << error;
+  }
+}
+
 TEST(ServiceQueue, CancelStopsRunningRunsWithinSeconds) {
   std::atomic<int> started{0}, stopped{0};
   Harness h([&](const Scene&, std::uint64_t, const RunControl& control) -> RunResult {
