@@ -335,13 +335,25 @@ std::string results_table(const json& r) {
   return out.str();
 }
 
+// RFC 4180: a field holding a comma, a double quote, CR or LF goes in double quotes, with its
+// quotes doubled (distribution labels are any string).
+std::string csv_field(const std::string& text) {
+  if (text.find_first_of(",\"\r\n") == std::string::npos) return text;
+  std::string out = "\"";
+  for (const char c : text) {
+    if (c == '"') out += '"';
+    out += c;
+  }
+  return out + "\"";
+}
+
 std::string results_csv(const json& r) {
   std::ostringstream out;
   out << "distribution,epsilon_J,n,phi_final_mean,phi_final_std_error,z_final_mean,z_final_std_error,phi_initial_mean\n";
   const auto field = [](const json& v) { return v.is_number() ? number(v, "%.17g") : std::string(); };
   for (const auto& c : r["cells"]) {
-    out << c.value("distribution", std::string()) << "," << number(c["epsilon_J"], "%.17g") << "," << c.value("n", 0)
-        << "," << field(c["phi_final"]["mean"]) << "," << field(c["phi_final"]["std_error"]) << ","
+    out << csv_field(c.value("distribution", std::string())) << "," << number(c["epsilon_J"], "%.17g") << ","
+        << c.value("n", 0) << "," << field(c["phi_final"]["mean"]) << "," << field(c["phi_final"]["std_error"]) << ","
         << field(c["z_final"]["mean"]) << "," << field(c["z_final"]["std_error"]) << ","
         << field(c["phi_initial_mean"]) << "\n";
   }

@@ -12,6 +12,7 @@
 #include <map>
 #include <set>
 #include <sstream>
+#include <utility>
 
 #include "api_client.hpp"
 #include "service_test_support.hpp"
@@ -144,6 +145,35 @@ std::string write_sweep(const TempDir& dir, const std::string& name, int realiza
   const std::string path = dir.file(name + ".json");
   std::ofstream(path) << sweep.dump(2);
   return path;
+}
+
+// Rows of RFC 4180 CSV. A quote may only open a field; anything else is reported as a failure.
+std::vector<std::vector<std::string>> parse_csv(const std::string& text) {
+  std::vector<std::vector<std::string>> rows;
+  std::vector<std::string> row;
+  std::string field;
+  bool quoted = false, was_quoted = false;
+  for (std::size_t i = 0; i < text.size(); ++i) {
+    const char c = text[i];
+    if (quoted) {
+      if (c != '"') field += c;
+      else if (i + 1 < text.size() && text[i + 1] == '"') field += text[++i];
+      else quoted = false;
+    } else if (c == '"') {
+      if (!field.empty() || was_quoted) ADD_FAILURE() << "a quote inside an unquoted field at offset " << i;
+      quoted = was_quoted = true;
+    } else if (c == ',' || c == '\n') {
+      row.push_back(field);
+      field.clear();
+      was_quoted = false;
+      if (c == '\n') rows.push_back(std::exchange(row, {}));
+    } else {
+      if (was_quoted) ADD_FAILURE() << "text after a closing quote at offset " << i;
+      field += c;
+    }
+  }
+  if (quoted || !row.empty() || !field.empty()) ADD_FAILURE() << "the CSV does not end with a complete row";
+  return rows;
 }
 
 json runs_of(ApiClient& api, std::int64_t sweep) {
@@ -289,6 +319,27 @@ TEST(ServiceIntegration, OneRealizationPerCellShowsNoStandardError) {
     EXPECT_TRUE(fields[6].empty()) << row;
   }
   EXPECT_EQ(data_rows, 4) << csv.out;
+}
+
+TEST(ServiceIntegration, CsvQuotesLabelsWithCommasQuotesAndLineBreaks) {
+  TempDir dir("integration");
+  ServerProcess server(dir, dir.file("csv.db"), {"--workers", "0"});
+  const std::vector<std::string> labels = {"plain", "wide, \"gaussian\"", "two\nlines", "\"quoted\""};
+  json distributions = json::array();
+  for (const auto& label : labels) distributions.push_back({{"label", label}, {"type", "gaussian"}});
+  const json sweep = {{"name", "labels"},
+                      {"scene", {{"preset", "paper-fast"}, {"n", 100}}},
+                      {"grid", {{"distributions", distributions}, {"epsilon", {"0 aJ", "5 aJ"}}, {"realizations", 1}}}};
+  const std::int64_t id = server.api().post("/v1/sweeps", sweep)["id"];
+
+  const Output csv = run_client(dir, {"results", std::to_string(id), "--format", "csv", "--server", server.url()});
+  ASSERT_EQ(csv.code, 0) << csv.err;
+  const auto rows = parse_csv(csv.out);
+  ASSERT_EQ(rows.size(), 1 + labels.size() * 2) << csv.out;
+  for (std::size_t k = 0; k < rows.size(); ++k) {
+    EXPECT_EQ(rows[k].size(), 8u) << "row " << k << "\n" << csv.out;
+    if (k > 0 && !rows[k].empty()) EXPECT_EQ(rows[k][0], labels[(k - 1) / 2]) << "row " << k;
+  }
 }
 
 TEST(ServiceIntegration, KilledServerRestartsAndFinishesWithNoRunLostOrRunTwice) {
