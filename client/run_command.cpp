@@ -2,6 +2,7 @@
 #include <spdlog/spdlog.h>
 #include <unistd.h>
 
+#include <charconv>
 #include <cstdio>
 #include <filesystem>
 
@@ -33,7 +34,7 @@ void run_usage(std::FILE* out) {
   std::fprintf(out,
                "usage: granpack run SCENE.json|PRESET --out DIR [options]\n\n"
                "  --out DIR          output folder (result.json, series.csv, rdf.csv, final.xyz, final.data)\n"
-               "  --seed N           override the scene's seed\n"
+               "  --seed N           override the scene's seed (a whole number from 0 to 2^64 - 1)\n"
                "  --json             print the result summary (or the error) as JSON on stdout\n"
                "  --quiet            no progress line\n"
                "  --force            replace an existing output folder\n"
@@ -67,6 +68,16 @@ nlohmann::json load_scene_json(const std::string& arg, std::string& base_dir) {
   base_dir = fs::path(arg).parent_path().string();
   if (base_dir.empty()) base_dir = ".";
   return read_json_input_file(arg, "scene");
+}
+
+// The API's rule for "seed". std::stoull would take "-3" as 2^64 − 3 and "5x" as 5.
+std::uint64_t seed_option(const std::string& text) {
+  std::uint64_t seed = 0;
+  const char* end = text.data() + text.size();
+  const auto [stop, ec] = std::from_chars(text.data(), end, seed);
+  if (text.empty() || ec != std::errc() || stop != end)
+    throw InputError("--seed", "must be a non-negative integer below 2^64, got '" + text + "'");
+  return seed;
 }
 
 void print_progress(const Progress& p, bool tty) {
@@ -104,7 +115,7 @@ int cmd_run(const Args& args) {
       } else if (a == "--force") {
         o.force = true;
       } else if (a == "--seed") {
-        o.seed = std::stoull(value("--seed"));
+        o.seed = seed_option(value("--seed"));
         o.has_seed = true;
       } else if (a == "--resume") {
         o.resume = value("--resume");

@@ -130,6 +130,30 @@ TEST(CliRun, UnknownOptionAndMissingSceneExitTwo) {
   EXPECT_EQ(run_cli("nosuchcommand").code, 2);
 }
 
+// As the API's "seed": a negative, partial or too large number is refused, not wrapped to 2^64 − 3.
+TEST(CliRun, SeedMustBeANonNegativeIntegerBelow2To64) {
+  const fs::path d = temp_dir("seed");
+  write(d / "scene.json", R"({"preset": "paper-fast", "n": 40,
+    "box": {"lx": "20 um", "ly": "20 um", "lz": "30 um"},
+    "size_distribution": {"type": "uniform", "r_min": "1 um", "r_max": "2 um"},
+    "run": {"steps": 0}, "inner_box_margin": "2 um"})");
+  const std::string run = "run " + (d / "scene.json").string() + " --out " + (d / "out").string() + " --quiet --json";
+  for (const char* seed : {"-3", "5x", "abc", "1e3", "' 5'", "''", "18446744073709551616"}) {
+    const Outcome o = run_cli(run + " --seed " + seed);
+    EXPECT_EQ(o.code, 2) << seed;
+    ASSERT_TRUE(nlohmann::json::accept(o.out)) << seed << ": " << o.out;
+    const auto j = nlohmann::json::parse(o.out);
+    EXPECT_EQ(j["field"], "--seed") << seed;
+    EXPECT_NE(j["detail"].get<std::string>().find("must be a non-negative integer below 2^64"), std::string::npos)
+        << j["detail"];
+    EXPECT_FALSE(fs::exists(d / "out")) << seed;
+  }
+  const Outcome largest = run_cli(run + " --seed 18446744073709551615");
+  ASSERT_EQ(largest.code, 0) << largest.out;
+  EXPECT_EQ(nlohmann::json::parse(largest.out)["seed"].get<std::uint64_t>(), 18446744073709551615u);
+  fs::remove_all(d);
+}
+
 TEST(CliRun, DirectoryAsSceneIsBadInputNamingIt) {
   const fs::path d = temp_dir("dirscene");
   const fs::path scene = d / "scene.json";
