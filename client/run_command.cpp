@@ -2,6 +2,7 @@
 #include <spdlog/spdlog.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <charconv>
 #include <cstdio>
 #include <filesystem>
@@ -96,6 +97,8 @@ void print_progress(const Progress& p, bool tty) {
 
 int cmd_run(const Args& args) {
   RunOptions o;
+  // Known before the loop, so an argument error ahead of --json still comes as JSON.
+  o.json = std::find(args.begin(), args.end(), "--json") != args.end();
   for (std::size_t k = 0; k < args.size(); ++k) {
     const std::string& a = args[k];
     auto value = [&](const char* name) -> std::string {

@@ -154,6 +154,15 @@ TEST(CliRun, SeedMustBeANonNegativeIntegerBelow2To64) {
   fs::remove_all(d);
 }
 
+TEST(CliRun, ArgumentErrorsComeAsJsonWhereverJsonStands) {
+  for (const std::string& args : {"run paper-fast --out /tmp/x --bogus --json", "run paper-fast --seed -3 --json"}) {
+    const Outcome o = run_cli(args);
+    EXPECT_EQ(o.code, 2) << args;
+    ASSERT_TRUE(nlohmann::json::accept(o.out)) << args << ": " << o.out;
+    EXPECT_EQ(nlohmann::json::parse(o.out)["error"], "bad_input") << args;
+  }
+}
+
 TEST(CliRun, DirectoryAsSceneIsBadInputNamingIt) {
   const fs::path d = temp_dir("dirscene");
   const fs::path scene = d / "scene.json";
