@@ -152,7 +152,10 @@ int cmd_run(const Args& args) {
   } catch (const InputError& e) {
     return fail(o, 2, "bad_input", e.field(), e.detail());
   }
-  const fs::path out(o.out_dir);
+  // "runs/a/" has an empty filename: without the trailing separator its staging folder is
+  // runs/a.partial beside it, not runs/a/.partial inside the folder it is renamed to.
+  fs::path out = fs::path(o.out_dir).lexically_normal();
+  if (out.filename().empty() && out.has_parent_path()) out = out.parent_path();
   if (fs::exists(out) && !fs::is_empty(out) && !o.force)
     return fail(o, 2, "bad_input", "--out", o.out_dir + " exists and is not empty (use --force to replace it)");
 

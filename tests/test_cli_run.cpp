@@ -47,6 +47,15 @@ fs::path temp_dir(const std::string& tag) {
 
 void write(const fs::path& p, const std::string& text) { std::ofstream(p) << text; }
 
+// 40 spheres written out as placed (no steps): a run of a few milliseconds.
+std::string tiny_scene(const fs::path& dir) {
+  write(dir / "tiny.json", R"({"preset": "paper-fast", "n": 40,
+    "box": {"lx": "20 um", "ly": "20 um", "lz": "30 um"},
+    "size_distribution": {"type": "uniform", "r_min": "1 um", "r_max": "2 um"},
+    "run": {"steps": 0}, "inner_box_margin": "2 um"})");
+  return (dir / "tiny.json").string();
+}
+
 }  // namespace
 
 TEST(CliRun, TinySceneWritesEveryOutput) {
@@ -74,6 +83,16 @@ TEST(CliRun, TinySceneWritesEveryOutput) {
   std::string text((std::istreambuf_iterator<char>(data)), std::istreambuf_iterator<char>());
   EXPECT_NE(text.find("40 atoms"), std::string::npos);
   EXPECT_NE(text.find("Atoms # sphere"), std::string::npos);
+  fs::remove_all(d);
+}
+
+TEST(CliRun, OutputFolderWithATrailingSlash) {
+  const fs::path d = temp_dir("slash");
+  const Outcome o = run_cli("run " + tiny_scene(d) + " --out " + (d / "out").string() + "/ --quiet --json");
+  ASSERT_EQ(o.code, 0) << o.out;
+  EXPECT_TRUE(fs::exists(d / "out" / "result.json"));
+  EXPECT_FALSE(fs::exists(d / "out.partial"));
+  EXPECT_FALSE(fs::exists(d / "out" / ".partial"));
   fs::remove_all(d);
 }
 
@@ -133,11 +152,7 @@ TEST(CliRun, UnknownOptionAndMissingSceneExitTwo) {
 // As the API's "seed": a negative, partial or too large number is refused, not wrapped to 2^64 − 3.
 TEST(CliRun, SeedMustBeANonNegativeIntegerBelow2To64) {
   const fs::path d = temp_dir("seed");
-  write(d / "scene.json", R"({"preset": "paper-fast", "n": 40,
-    "box": {"lx": "20 um", "ly": "20 um", "lz": "30 um"},
-    "size_distribution": {"type": "uniform", "r_min": "1 um", "r_max": "2 um"},
-    "run": {"steps": 0}, "inner_box_margin": "2 um"})");
-  const std::string run = "run " + (d / "scene.json").string() + " --out " + (d / "out").string() + " --quiet --json";
+  const std::string run = "run " + tiny_scene(d) + " --out " + (d / "out").string() + " --quiet --json";
   for (const char* seed : {"-3", "5x", "abc", "1e3", "' 5'", "''", "18446744073709551616"}) {
     const Outcome o = run_cli(run + " --seed " + seed);
     EXPECT_EQ(o.code, 2) << seed;
