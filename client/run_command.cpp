@@ -39,8 +39,13 @@ void run_usage(std::FILE* out) {
                "  --json             print the result summary (or the error) as JSON on stdout\n"
                "  --quiet            no progress line\n"
                "  --force            replace an existing output folder\n"
-               "  --resume FILE      continue from a checkpoint written by this scene (checkpoint_every)\n"
+               "  --resume FILE      continue from a checkpoint written by this scene (checkpoint_every),\n"
+               "                     e.g. DIR.partial/checkpoint/checkpoint.bin (FILE.json is read too)\n"
                "  --progress-every S seconds between progress lines (default 1)\n\n"
+               "The run writes into DIR.partial/ beside DIR and renames it to DIR when it has finished.\n"
+               "A failed or stopped run (SIGTERM, Ctrl-C) leaves DIR.partial/ behind; a run without\n"
+               "--resume deletes it first. With \"checkpoint_every\": STEPS in the scene, the run rewrites\n"
+               "DIR.partial/checkpoint/checkpoint.bin and checkpoint.bin.json every STEPS steps.\n\n"
                "Presets: paper-literal, paper, paper-fast. Exit codes: 0 done, 2 bad input, 1 failure.\n");
 }
 
