@@ -427,7 +427,8 @@ int cmd_serve(const Args& args) {
           "  --port-file FILE  write the bound port there once listening\n"
           "  --lease S         lease length in seconds (default 30)\n"
           "  --heartbeat S     local workers renew leases every S seconds (default 2)\n"
-          "  --max-body BYTES  largest accepted request body (default 1048576; larger: 413)\n"
+          "  --max-body BYTES  largest accepted request body, 1024 to 1073741824 (default 1048576;\n"
+          "                    a larger body gets 413)\n"
           "  --log-level L     trace, debug, info, warn, error (default info)\n\n"
           "Stops on SIGINT/SIGTERM, giving running runs back to the queue.\n",
           default_workers(), service::kDefaultPort);
