@@ -698,8 +698,12 @@ int cmd_cancel(const Args& args) {
   ApiClient client(p.value("--server", service::default_server_url()));
   try {
     const json r = client.post("/v1/sweeps/" + std::to_string(id) + "/cancel", json::object());
-    std::printf("sweep %lld cancelled: %d run(s) stopped or dropped; %s\n", static_cast<long long>(id),
-                r.value("cancelled_runs", 0), counts_line(json{{"counts", r["counts"]},
+    const std::string state = r.value("state", std::string("cancelled"));
+    const int stopped = r.value("cancelled_runs", 0);
+    const std::string what = stopped == 0 && state != "cancelled" ? "already " + state + ", nothing to cancel"
+                                                                  : "cancelled: " + std::to_string(stopped) +
+                                                                        " run(s) stopped or dropped";
+    std::printf("sweep %lld %s; %s\n", static_cast<long long>(id), what.c_str(), counts_line(json{{"counts", r["counts"]},
                                                                {"total", r["counts"].value("queued", 0) +
                                                                              r["counts"].value("running", 0) +
                                                                              r["counts"].value("done", 0) +

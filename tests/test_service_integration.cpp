@@ -256,6 +256,12 @@ TEST(ServiceIntegration, SubmitFollowWithTheClientAndReadResults) {
   EXPECT_NE(again.out.find("16 reused"), std::string::npos) << again.out;
   EXPECT_NE(again.out.find("phi_max"), std::string::npos) << again.out;
 
+  // Cancelling it now changes nothing, and says so.
+  const Output late = run_client(dir, {"cancel", std::to_string(id), "--server", server.url()});
+  EXPECT_EQ(late.code, 0) << late.err;
+  EXPECT_NE(late.out.find("sweep " + std::to_string(id) + " already done, nothing to cancel"), std::string::npos) << late.out;
+  EXPECT_EQ(run_client(dir, {"status", std::to_string(id), "--watch", "--server", server.url()}).code, 0);
+
   server.process().kill(SIGTERM);
   EXPECT_EQ(server.process().wait(20.0), 0) << server.log();
 }
