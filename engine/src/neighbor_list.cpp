@@ -8,19 +8,26 @@
 
 namespace granpack {
 
+std::array<std::int64_t, 3> cells_within_budget(const std::array<double, 3>& side, double min_cell, double max_cells) {
+  for (double width = min_cell;; width *= 1.26) {
+    std::array<std::int64_t, 3> count{};
+    double total = 1.0;
+    for (int d = 0; d < 3; ++d) {
+      const double along = std::max(1.0, std::floor(side[d] / width));
+      total *= along;
+      count[d] = static_cast<std::int64_t>(std::min(along, 1e18));
+    }
+    if (total <= std::max(max_cells, 1.0)) return count;
+  }
+}
+
 void CellGrid::build(const Vec3List& x, const Box& box, double cell_size, std::size_t max_cells) {
   const double lengths[3] = {box.lx, box.ly, box.lz};
+  const auto count = cells_within_budget({box.lx, box.ly, box.lz}, cell_size, static_cast<double>(max_cells));
   std::size_t total = 1;
-  double size = cell_size;
-  // Grow the cells until the grid fits the budget (a huge box with tiny spheres).
-  for (;;) {
-    total = 1;
-    for (int d = 0; d < 3; ++d) {
-      dims_[d] = std::max(1, static_cast<int>(lengths[d] / size));
-      total *= static_cast<std::size_t>(dims_[d]);
-    }
-    if (total <= std::max<std::size_t>(max_cells, 1)) break;
-    size *= 1.26;
+  for (int d = 0; d < 3; ++d) {
+    dims_[d] = static_cast<int>(count[d]);
+    total *= static_cast<std::size_t>(dims_[d]);
   }
   for (int d = 0; d < 3; ++d) inv_size_[d] = dims_[d] / lengths[d];
 

@@ -8,6 +8,8 @@
 #include <stdexcept>
 #include <string>
 
+#include "granpack/neighbor_list.hpp"
+
 namespace granpack {
 namespace {
 
@@ -112,9 +114,9 @@ AxisTerms axis_terms(double alpha, double beta) {
 // row of cells are contiguous in memory: with a million particles scattered in memory, the
 // cache misses of an unsorted search cost more than the distance tests. Cells are at least
 // `min_cell` wide, and there are never many more cells than points.
-class CellGrid {
+class PointGrid {
  public:
-  CellGrid(const Vec3List& x, double min_cell) {
+  PointGrid(const Vec3List& x, double min_cell) {
     if (x.empty()) return;
     lo_ = x[0];
     Vec3 hi = x[0];
@@ -124,16 +126,9 @@ class CellGrid {
     }
     const Vec3 extent = hi - lo_;
     const double max_cells = 8.0 * static_cast<double>(x.size()) + 64.0;
-    double cell = std::max(min_cell, 1e-12 * std::max(1.0, extent.maxCoeff()));
-    for (;;) {
-      double total = 1.0;
-      for (int d = 0; d < 3; ++d) {
-        n_[d] = std::max<std::int64_t>(1, static_cast<std::int64_t>(std::floor(extent[d] / cell)));
-        total *= static_cast<double>(n_[d]);
-      }
-      if (total <= max_cells) break;
-      cell *= 1.25;
-    }
+    const double cell = std::max(min_cell, 1e-12 * std::max(1.0, extent.maxCoeff()));
+    const auto count = cells_within_budget({extent[0], extent[1], extent[2]}, cell, max_cells);
+    for (int d = 0; d < 3; ++d) n_[d] = count[d];
     for (int d = 0; d < 3; ++d)
       inv_size_[d] = extent[d] > 0.0 ? static_cast<double>(n_[d]) / extent[d] : 0.0;
 
@@ -315,7 +310,7 @@ std::vector<Coordination> coordination_numbers(const Vec3List& x, const std::vec
   const double widest = *std::max_element(scale.begin(), scale.end());
   const double r_max = *std::max_element(r.begin(), r.end());
   // Half-width cells: the search cube around a small sphere then spans fewer points.
-  const CellGrid grid(x, widest * r_max);
+  const PointGrid grid(x, widest * r_max);
   const std::vector<double> rs = grid.sorted(r);
 
   std::vector<std::int64_t> contacts(nt, 0), contacts_non_rattlers(nt, 0), wall_contacts(nt, 0);
@@ -400,7 +395,7 @@ RdfResult radial_distribution(const Vec3List& x, const InnerBox& reference, cons
   const double r_cut = shell_width * shells;
   // Cells a third of the cutoff wide: the cells searched around a point then span about
   // (7/3·r_cut)³ instead of (3·r_cut)³ with cutoff-wide cells.
-  const CellGrid grid(x, r_cut / 3.0);
+  const PointGrid grid(x, r_cut / 3.0);
   std::vector<std::int64_t> count(ns, 0);
   std::vector<double> expected_volume(ns, 0.0);  // Σ_ref |shell ∩ container|
   std::vector<double> ball(ns + 1, 0.0);

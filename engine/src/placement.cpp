@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "granpack/errors.hpp"
+#include "granpack/neighbor_list.hpp"
 
 namespace granpack {
 
@@ -19,23 +20,18 @@ struct PlacedSphere {
 
 // Uniform cells at least 2·r_max wide: any sphere overlapping a candidate has its centre
 // closer than r + r_max ≤ 2·r_max, so it lies in the candidate's cell or a neighbour. Wider
-// where the box would need more than 8 cells a sphere: a box side given as a bare number
-// (metres) where micrometres were meant asked for 10^8 cells and gigabytes for 40 spheres.
-// The cells only index the spheres: the overlap test, and so the packing, is the same.
-class CellGrid {
+// where the box would need more than 8 cells a sphere (cells_within_budget): a box side
+// given as a bare number (metres) where µm were meant asked for 10^8 cells and gigabytes for
+// 40 spheres. The cells only index the spheres: the overlap test, and so the packing, is the
+// same.
+class PlacementGrid {
  public:
-  CellGrid(const Box& box, double r_max, int n) {
+  PlacementGrid(const Box& box, double r_max, int n) {
     const std::array<double, 3> side{box.lx, box.ly, box.lz};
-    const double max_cells = 8.0 * n + 64.0;
-    for (double width = 2.0 * r_max;; width *= 1.25) {
-      double total = 1.0;
-      for (int d = 0; d < 3; ++d) total *= std::max(1.0, std::floor(side[d] / width));
-      if (total > max_cells) continue;
-      for (int d = 0; d < 3; ++d) {
-        count_[d] = static_cast<int>(std::max(1.0, std::floor(side[d] / width)));
-        width_[d] = side[d] / count_[d];
-      }
-      break;
+    const auto count = cells_within_budget(side, 2.0 * r_max, 8.0 * n + 64.0);
+    for (int d = 0; d < 3; ++d) {
+      count_[d] = static_cast<int>(count[d]);
+      width_[d] = side[d] / count_[d];
     }
     cells_.resize(static_cast<std::size_t>(count_[0]) * count_[1] * count_[2]);
   }
@@ -97,7 +93,7 @@ PlacementResult place_spheres(const Box& box, int n, const SizeDistribution& dis
   if (n < 0) throw InputError("n", "must be >= 0, got " + std::to_string(n));
 
   const double r_max = dist.r_max();
-  CellGrid grid(box, r_max, n);
+  PlacementGrid grid(box, r_max, n);
   PlacementResult result;
   result.packing.position.reserve(static_cast<std::size_t>(n));
   result.packing.radius.reserve(static_cast<std::size_t>(n));

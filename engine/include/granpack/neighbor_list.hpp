@@ -4,6 +4,7 @@
 // index), and sphere i searches only the cells within its own reach f·2Ri + skin. With a
 // 1:7 radius ratio this keeps the many small spheres' searches short instead of making
 // every sphere search as far as the largest pair needs.
+#include <array>
 #include <cstdint>
 #include <span>
 #include <vector>
@@ -20,6 +21,12 @@ struct HalfList {
   BulkVector<std::uint32_t> partner;
   std::size_t size() const { return partner.size(); }
 };
+
+// A uniform grid's cell counts along sides `side`: cells at least `min_cell` wide, widened
+// ×1.26 at a time until there are at most `max_cells` (a huge box with few spheres, e.g. a
+// side given in metres where µm were meant, would otherwise ask for billions). In floating
+// point, so that no count overflows before the budget is checked.
+std::array<std::int64_t, 3> cells_within_budget(const std::array<double, 3>& side, double min_cell, double max_cells);
 
 class CellGrid {
  public:
