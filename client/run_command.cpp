@@ -128,7 +128,10 @@ int cmd_run(const Args& args) {
       } else if (a == "--resume") {
         o.resume = value("--resume");
       } else if (a == "--progress-every") {
-        o.progress_interval = std::stod(value("--progress-every"));
+        const std::string text = value("--progress-every");
+        const auto seconds = number_in_range(text, 0.05, 86400.0);
+        if (!seconds) throw InputError("--progress-every", "must be a number of seconds from 0.05 to 86400, got '" + text + "'");
+        o.progress_interval = *seconds;
       } else if (!a.empty() && a[0] == '-') {
         return fail(o, 2, "bad_input", "arguments", "unknown option " + a);
       } else if (o.scene_arg.empty()) {

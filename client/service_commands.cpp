@@ -32,6 +32,16 @@
 namespace granpack::cli {
 
 namespace fs = std::filesystem;
+
+std::optional<double> number_in_range(const std::string& text, double lo, double hi) {
+  try {
+    std::size_t used = 0;
+    const double v = std::stod(text, &used);
+    if (used == text.size() && v >= lo && v <= hi) return v;
+  } catch (const std::exception&) {
+  }
+  return std::nullopt;
+}
 using nlohmann::json;
 using service::ApiClient;
 using service::ApiError;
@@ -101,12 +111,7 @@ int int_option(const ParsedArgs& p, const std::string& name, int fallback, int l
 double seconds_option(const ParsedArgs& p, const std::string& name, double fallback, double lo, double hi) {
   if (!p.values.count(name)) return fallback;
   const std::string& text = p.values.at(name);
-  try {
-    std::size_t used = 0;
-    const double v = std::stod(text, &used);
-    if (used == text.size() && v >= lo && v <= hi) return v;
-  } catch (const std::exception&) {
-  }
+  if (const auto v = number_in_range(text, lo, hi)) return *v;
   throw UsageError(name + " must be a number of seconds from " + std::to_string(lo) + " to " + std::to_string(hi) +
                    ", got '" + text + "'");
 }

@@ -169,6 +169,20 @@ TEST(CliRun, SeedMustBeANonNegativeIntegerBelow2To64) {
   fs::remove_all(d);
 }
 
+TEST(CliRun, ProgressIntervalMustBeANumberOfSeconds) {
+  const fs::path d = temp_dir("progress");
+  const std::string run = "run " + tiny_scene(d) + " --out " + (d / "out").string() + " --json";
+  for (const char* every : {"1x", "-1", "0", "abc", "''", "nan"}) {
+    const Outcome o = run_cli(run + " --progress-every " + every);
+    EXPECT_EQ(o.code, 2) << every;
+    ASSERT_TRUE(nlohmann::json::accept(o.out)) << every << ": " << o.out;
+    EXPECT_EQ(nlohmann::json::parse(o.out)["field"], "--progress-every") << every;
+    EXPECT_FALSE(fs::exists(d / "out")) << every;
+  }
+  EXPECT_EQ(run_cli(run + " --progress-every 0.5").code, 0);
+  fs::remove_all(d);
+}
+
 TEST(CliRun, ArgumentErrorsComeAsJsonWhereverJsonStands) {
   for (const std::string& args : {"run paper-fast --out /tmp/x --bogus --json", "run paper-fast --seed -3 --json"}) {
     const Outcome o = run_cli(args);
