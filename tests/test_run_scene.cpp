@@ -191,6 +191,41 @@ TEST_P(ResumedRun, EndsBitwiseIdentical) {
 
 INSTANTIATE_TEST_SUITE_P(RunScene, ResumedRun, ::testing::Values(0.0, 5e-18));
 
+// A run stopped between the checkpoint's two files (the driver state is written first) leaves
+// a series ahead of the engine's state: here the series of a checkpoint at step 2000 beside
+// the state at step 1000. The resumed run must drop the samples past step 1000 and end with
+// the whole run's series, sample for sample.
+TEST(RunScene, ResumeFromAStateBehindItsSeriesEndsWithTheWholeSeries) {
+  Scene scene = small_scene();
+  scene.run.time = 3e-4;
+  const RunResult whole = run_scene(scene, 3);
+  const auto root = std::filesystem::temp_directory_path() / ("granpack-between-" + std::to_string(::getpid()));
+  std::filesystem::remove_all(root);
+  const auto checkpoint_at = [&](std::int64_t every, const std::string& name) {
+    const auto dir = root / name;
+    Scene s = scene;
+    s.checkpoint_every = every;
+    RunControl control;
+    control.checkpoint_dir = dir.string();
+    control.cancelled = [dir] { return std::filesystem::exists(dir / "checkpoint.bin"); };
+    EXPECT_THROW(run_scene(s, 3, control), Cancelled);
+    return dir;
+  };
+  const auto early = checkpoint_at(1000, "early"), late = checkpoint_at(2000, "late");
+  std::filesystem::copy_file(late / "checkpoint.bin.json", early / "checkpoint.bin.json",
+                             std::filesystem::copy_options::overwrite_existing);
+  RunControl resume;
+  resume.resume_from = (early / "checkpoint.bin").string();
+  const RunResult resumed = run_scene(scene, 3, resume);
+  ASSERT_EQ(resumed.series.size(), whole.series.size());
+  for (std::size_t k = 0; k < whole.series.size(); ++k) {
+    EXPECT_EQ(resumed.series[k].time, whole.series[k].time) << k;
+    EXPECT_EQ(resumed.series[k].packing_fraction, whole.series[k].packing_fraction) << k;
+    EXPECT_EQ(resumed.series[k].coordination_number, whole.series[k].coordination_number) << k;
+  }
+  std::filesystem::remove_all(root);
+}
+
 TEST(RunScene, ResultsDoNotDependOnTheThreadCount) {
   // One thread scatters each pair's result onto both spheres; two split that pass in halves
   // (with one half empty at this size: test_physics_validation splits larger beds), each

@@ -112,6 +112,9 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
     const nlohmann::json j = read_json_input_file(driver_state, "checkpoint");
     result.phi_initial = j.at("phi_initial").get<double>();
     for (const auto& s : j.at("series")) result.series.push_back(sample_from_json(s));
+    // Samples past the state's time come from a run stopped between the checkpoint's two files
+    // (write_checkpoint, below): the resumed run takes them again.
+    while (!result.series.empty() && result.series.back().time > sim.time()) result.series.pop_back();
   } else {
     Packing state = sim.state();
     const Observation first = observe(scene, state, mass, 0.0, true);
@@ -153,10 +156,13 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
   };
 
   const bool checkpoints = scene.checkpoint_every > 0 && !control.checkpoint_dir.empty();
+  // The driver state first, then the engine's: each file is replaced whole (written aside and
+  // renamed), but a run stopped between the two leaves a series ahead of the state, never
+  // behind it, and a resume drops the samples past the state's time (above). The other order
+  // left a series short of the samples since the previous checkpoint.
   auto write_checkpoint = [&]() {
     std::filesystem::create_directories(control.checkpoint_dir);
     const std::string path = (std::filesystem::path(control.checkpoint_dir) / "checkpoint.bin").string();
-    sim.write_checkpoint(path);
     nlohmann::json j;
     j["phi_initial"] = result.phi_initial;
     j["series"] = nlohmann::json::array();
@@ -164,6 +170,7 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
     const std::string tmp = path + ".json.tmp";
     std::ofstream(tmp) << j.dump();
     std::filesystem::rename(tmp, path + ".json");
+    sim.write_checkpoint(path);
   };
 
   while (sim.step_count() < end_step && !result.settled) {
