@@ -164,8 +164,9 @@ void ServerApp::stop() {
   if (service_) service_->set_work_listener({});
   if (api_) api_->stop();
   if (http_thread_.joinable()) http_thread_.join();
-  stopping_ = false;
   close();
+  std::lock_guard lock(stop_mutex_);
+  stopping_ = false;  // a later start() runs a new maintenance thread
 }
 
 std::string ServerApp::url() const {

@@ -40,6 +40,7 @@ class ServerApp {
   // Stops the threads (running runs go back to the queue) and closes the store.
   void stop();
   std::string url() const;
+  // While started.
   Service& service() { return *service_; }
   Store& store() { return *store_; }
   const ServerOptions& options() const { return options_; }
