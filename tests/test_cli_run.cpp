@@ -266,7 +266,8 @@ TEST(CliRun, InterruptedRunLeavesItsCheckpointAndResumes) {
   }
   ASSERT_GT(pid, 0);
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
-  while (!fs::exists(driver_state) && std::chrono::steady_clock::now() < deadline)
+  // The engine's state is written last of the two.
+  while (!fs::exists(checkpoint) && std::chrono::steady_clock::now() < deadline)
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
   kill(pid, SIGTERM);
   int status = 0;

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <random>
 #include <unistd.h>
 
@@ -191,31 +192,36 @@ TEST_P(ResumedRun, EndsBitwiseIdentical) {
 
 INSTANTIATE_TEST_SUITE_P(RunScene, ResumedRun, ::testing::Values(0.0, 5e-18));
 
-// A run stopped between the checkpoint's two files (the driver state is written first) leaves
-// a series ahead of the engine's state: here the series of a checkpoint at step 2000 beside
-// the state at step 1000. The resumed run must drop the samples past step 1000 and end with
-// the whole run's series, sample for sample.
-TEST(RunScene, ResumeFromAStateBehindItsSeriesEndsWithTheWholeSeries) {
+// A run stopped between the checkpoint's two files: the driver state (written first) is ahead
+// of the engine's state. Here the second checkpoint's engine state cannot be written (a folder
+// stands where its temporary file goes), so the run fails with the series of step 2000 beside
+// the state of step 1000. The resume drops the samples past step 1000 and ends with the
+// whole run's series, sample for sample. A driver state behind its engine state is refused.
+TEST(RunScene, AStopBetweenTheCheckpointFilesLeavesTheSeriesAheadAndTheResumeTrimsIt) {
+  namespace fs = std::filesystem;
   Scene scene = small_scene();
   scene.run.time = 3e-4;
   const RunResult whole = run_scene(scene, 3);
-  const auto root = std::filesystem::temp_directory_path() / ("granpack-between-" + std::to_string(::getpid()));
-  std::filesystem::remove_all(root);
-  const auto checkpoint_at = [&](std::int64_t every, const std::string& name) {
-    const auto dir = root / name;
-    Scene s = scene;
-    s.checkpoint_every = every;
-    RunControl control;
-    control.checkpoint_dir = dir.string();
-    control.cancelled = [dir] { return std::filesystem::exists(dir / "checkpoint.bin"); };
-    EXPECT_THROW(run_scene(s, 3, control), Cancelled);
-    return dir;
+  const auto root = fs::temp_directory_path() / ("granpack-between-" + std::to_string(::getpid()));
+  fs::remove_all(root);
+  const auto dir = root / "a";
+  Scene every_1000 = scene;
+  every_1000.checkpoint_every = 1000;
+  RunControl first;
+  first.checkpoint_dir = dir.string();
+  first.cancelled = [&] {
+    if (fs::exists(dir / "checkpoint.bin") && !fs::exists(root / "early.json")) {
+      fs::copy_file(dir / "checkpoint.bin.json", root / "early.json");
+      fs::create_directories(dir / "checkpoint.bin.tmp");
+    }
+    return false;
   };
-  const auto early = checkpoint_at(1000, "early"), late = checkpoint_at(2000, "late");
-  std::filesystem::copy_file(late / "checkpoint.bin.json", early / "checkpoint.bin.json",
-                             std::filesystem::copy_options::overwrite_existing);
+  EXPECT_THROW(run_scene(every_1000, 3, first), SimulationError);
+  EXPECT_EQ(nlohmann::json::parse(std::ifstream(dir / "checkpoint.bin.json"))["step"], 2000);
+  EXPECT_EQ(nlohmann::json::parse(std::ifstream(root / "early.json"))["step"], 1000);
+
   RunControl resume;
-  resume.resume_from = (early / "checkpoint.bin").string();
+  resume.resume_from = (dir / "checkpoint.bin").string();
   const RunResult resumed = run_scene(scene, 3, resume);
   ASSERT_EQ(resumed.series.size(), whole.series.size());
   for (std::size_t k = 0; k < whole.series.size(); ++k) {
@@ -223,7 +229,28 @@ TEST(RunScene, ResumeFromAStateBehindItsSeriesEndsWithTheWholeSeries) {
     EXPECT_EQ(resumed.series[k].packing_fraction, whole.series[k].packing_fraction) << k;
     EXPECT_EQ(resumed.series[k].coordination_number, whole.series[k].coordination_number) << k;
   }
-  std::filesystem::remove_all(root);
+
+  // The state of step 2000 with the series of step 1000.
+  fs::remove_all(dir / "checkpoint.bin.tmp");
+  Scene every_2000 = scene;
+  every_2000.checkpoint_every = 2000;
+  RunControl second;
+  second.checkpoint_dir = (root / "b").string();
+  second.cancelled = [&] { return fs::exists(root / "b" / "checkpoint.bin"); };
+  EXPECT_THROW(run_scene(every_2000, 3, second), Cancelled);
+  fs::copy_file(root / "early.json", root / "b" / "checkpoint.bin.json", fs::copy_options::overwrite_existing);
+  resume.resume_from = (root / "b" / "checkpoint.bin").string();
+  try {
+    run_scene(scene, 3, resume);
+    ADD_FAILURE() << "resumed from a driver state behind its checkpoint";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.field(), "checkpoint");
+    EXPECT_NE(std::string(e.detail()).find("behind its checkpoint's step 2000"), std::string::npos) << e.detail();
+  }
+  // Not a driver state at all.
+  std::ofstream(root / "b" / "checkpoint.bin.json") << "[[1, 2]]";
+  EXPECT_THROW(run_scene(scene, 3, resume), InputError);
+  fs::remove_all(root);
 }
 
 TEST(RunScene, ResultsDoNotDependOnTheThreadCount) {

@@ -11,7 +11,13 @@ namespace granpack {
 
 std::ifstream open_input_file(const std::string& path, const std::string& field, std::ios::openmode mode) {
   std::error_code ec;
-  if (std::filesystem::is_directory(path, ec)) throw InputError(field, "'" + path + "' is a directory, not a file");
+  const auto status = std::filesystem::status(path, ec);
+  if (std::filesystem::is_directory(status)) throw InputError(field, "'" + path + "' is a directory, not a file");
+  // A device or a pipe: /dev/zero would be read until memory runs out, and a pipe is read
+  // twice (a scene's initial configuration is checked when the scene is read, and loaded
+  // when it runs).
+  if (std::filesystem::exists(status) && !std::filesystem::is_regular_file(status))
+    throw InputError(field, "'" + path + "' is not a regular file");
   errno = 0;
   std::ifstream in(path, mode | std::ios::in);
   if (!in) {

@@ -107,14 +107,23 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
   const bool with_series_z = scene.outputs.series || until_settled;
   if (resume) {
     const std::string driver_state = control.resume_from + ".json";
-    std::error_code ec;
-    if (!std::filesystem::exists(driver_state, ec)) throw InputError("checkpoint", "missing driver state " + driver_state);
     const nlohmann::json j = read_json_input_file(driver_state, "checkpoint");
-    result.phi_initial = j.at("phi_initial").get<double>();
-    for (const auto& s : j.at("series")) result.series.push_back(sample_from_json(s));
-    // Samples past the state's time come from a run stopped between the checkpoint's two files
-    // (write_checkpoint, below): the resumed run takes them again.
+    try {
+      // Written by write_checkpoint (below) before the engine's state: a run stopped between
+      // the two files leaves it ahead of the state, never behind.
+      if (j.contains("step") && j.at("step").get<std::int64_t>() < sim.step_count())
+        throw InputError("checkpoint", driver_state + " is of step " + std::to_string(j.at("step").get<std::int64_t>()) +
+                                           ", behind its checkpoint's step " + std::to_string(sim.step_count()) +
+                                           " (not the pair one run wrote)");
+      result.phi_initial = j.at("phi_initial").get<double>();
+      for (const auto& s : j.at("series")) result.series.push_back(sample_from_json(s));
+    } catch (const nlohmann::json::exception& e) {
+      throw InputError("checkpoint", driver_state + " is not a granpack driver state: " + e.what());
+    }
+    // Samples past the state's time: the resumed run takes them again.
     while (!result.series.empty() && result.series.back().time > sim.time()) result.series.pop_back();
+    if (result.series.empty() || result.series.front().time != 0.0)
+      throw InputError("checkpoint", driver_state + " has no series from t = 0");
   } else {
     Packing state = sim.state();
     const Observation first = observe(scene, state, mass, 0.0, true);
@@ -164,11 +173,18 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
     std::filesystem::create_directories(control.checkpoint_dir);
     const std::string path = (std::filesystem::path(control.checkpoint_dir) / "checkpoint.bin").string();
     nlohmann::json j;
+    j["step"] = sim.step_count();
     j["phi_initial"] = result.phi_initial;
     j["series"] = nlohmann::json::array();
     for (const auto& s : result.series) j["series"].push_back(sample_json(s));
     const std::string tmp = path + ".json.tmp";
-    std::ofstream(tmp) << j.dump();
+    {
+      std::ofstream out(tmp);
+      out << j.dump();
+      out.close();
+      // A short write must not replace the last good driver state.
+      if (!out) throw SimulationError("cannot write checkpoint " + tmp);
+    }
     std::filesystem::rename(tmp, path + ".json");
     sim.write_checkpoint(path);
   };

@@ -1279,6 +1279,7 @@ void Simulation::write_checkpoint(const std::string& path) const {
     w.vec(s.cohesion.start);
     w.vec(s.cohesion.partner);
     w.vec(s.walls);
+    w.out.close();  // the last buffered bytes too: a full disk shows here
     if (!w.out) throw SimulationError("cannot write checkpoint " + tmp);
   }
   if (std::rename(tmp.c_str(), path.c_str()) != 0) throw SimulationError("cannot move checkpoint into " + path);

@@ -10,8 +10,9 @@
 
 namespace granpack {
 
-// Opens `path` for reading; InputError(field, ...) when it is a directory or cannot be opened
-// ("cannot open 'PATH': No such file or directory").
+// Opens `path` for reading; InputError(field, ...) when it is a directory or not a regular
+// file (a device, a pipe), or cannot be opened ("cannot open 'PATH': No such file or
+// directory").
 std::ifstream open_input_file(const std::string& path, const std::string& field,
                               std::ios::openmode mode = std::ios::in);
 
