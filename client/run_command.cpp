@@ -41,7 +41,7 @@ void run_usage(std::FILE* out) {
                "  --force            replace an existing output folder\n"
                "  --resume FILE      continue from a checkpoint written by this scene (checkpoint_every),\n"
                "                     e.g. DIR.partial/checkpoint/checkpoint.bin (FILE.json is read too)\n"
-               "  --progress-every S seconds between progress lines (default 1)\n\n"
+               "  --progress-every S seconds between progress lines, 0.05 to 86400 (default 1)\n\n"
                "The run writes into DIR.partial/ beside DIR and renames it to DIR when it has finished.\n"
                "A failed or stopped run (SIGTERM, Ctrl-C) leaves DIR.partial/ behind; a run without\n"
                "--resume deletes it first. With \"checkpoint_every\": STEPS in the scene, the run rewrites\n"
@@ -62,7 +62,7 @@ int fail(const RunOptions& o, int code, const std::string& kind, const std::stri
 
 nlohmann::json load_scene_json(const std::string& arg, std::string& base_dir) {
   std::error_code ec;
-  if (!fs::exists(arg, ec)) {
+  if (!fs::exists(arg, ec) && !ec) {  // a path that cannot be looked at is read, to say why
     for (const std::string& name : preset_names()) {
       if (name == arg) {
         base_dir = ".";
@@ -141,8 +141,6 @@ int cmd_run(const Args& args) {
       }
     } catch (const InputError& e) {
       return fail(o, 2, "bad_input", e.field(), e.detail());
-    } catch (const std::exception&) {
-      return fail(o, 2, "bad_input", a, "needs a number");
     }
   }
   if (o.scene_arg.empty()) {
@@ -164,8 +162,22 @@ int cmd_run(const Args& args) {
   // runs/a.partial beside it, not runs/a/.partial inside the folder it is renamed to.
   fs::path out = fs::path(o.out_dir).lexically_normal();
   if (out.filename().empty() && out.has_parent_path()) out = out.parent_path();
-  if (fs::exists(out) && !fs::is_empty(out) && !o.force)
-    return fail(o, 2, "bad_input", "--out", o.out_dir + " exists and is not empty (use --force to replace it)");
+  // The folder is replaced whole at the end (with --force): never the working folder or one
+  // above it, which `--out .` or `--out ..` would name.
+  {
+    std::error_code ec;
+    const fs::path here = fs::weakly_canonical(fs::current_path(ec), ec);
+    const fs::path target = fs::weakly_canonical(fs::absolute(out, ec), ec);
+    const std::string name = out.filename().string();
+    const auto [mismatch, rest] = std::mismatch(target.begin(), target.end(), here.begin(), here.end());
+    if (name.empty() || name == "." || name == ".." || target == target.root_path() ||
+        (!ec && mismatch == target.end()))
+      return fail(o, 2, "bad_input", "--out", o.out_dir + " is the working folder or one above it; name a folder of its own");
+    const bool exists = fs::exists(out, ec);
+    if (ec) return fail(o, 2, "bad_input", "--out", "cannot look at " + o.out_dir + ": " + ec.message());
+    if (exists && !fs::is_empty(out, ec) && !o.force)
+      return fail(o, 2, "bad_input", "--out", o.out_dir + " exists and is not empty (use --force to replace it)");
+  }
 
   // Everything is written to a sibling folder first and moved into place only when the run
   // has finished, so an interrupted or failed run never leaves a folder that looks complete.
@@ -178,11 +190,11 @@ int cmd_run(const Args& args) {
   if (scene.checkpoint_every > 0) control.checkpoint_dir = (staging / "checkpoint").string();
 
   RunResult result;
+  bool made_staging = false;
   try {
-    if (o.resume.empty()) {
-      std::error_code ec;
-      fs::remove_all(staging, ec);
-    }
+    std::error_code ec;
+    if (o.resume.empty()) fs::remove_all(staging, ec);
+    made_staging = !fs::exists(staging, ec);
     fs::create_directories(staging);
     if (!o.quiet)
       spdlog::info("{}: {} spheres, seed {}", scene.name, scene.initial.kind == InitialConfiguration::Kind::File
@@ -196,14 +208,14 @@ int cmd_run(const Args& args) {
     result = run_scene(scene, scene.seed, control);
     if (!o.quiet && tty) std::fprintf(stderr, "\n");
     write_run_outputs(staging, scene, result);
-    std::error_code ec;
     fs::remove_all(staging / "checkpoint", ec);
     if (fs::exists(out)) fs::remove_all(out);
     fs::rename(staging, out);
   } catch (const InputError& e) {
     if (!o.quiet && tty) std::fprintf(stderr, "\n");
     std::error_code ec;
-    if (o.resume.empty()) fs::remove_all(staging, ec);
+    // Bad input writes nothing: a resume keeps the folder it continues, unless it made it.
+    if (o.resume.empty() || made_staging) fs::remove_all(staging, ec);
     return fail(o, 2, "bad_input", e.field(), e.detail());
   } catch (const std::exception& e) {
     if (!o.quiet && tty) std::fprintf(stderr, "\n");

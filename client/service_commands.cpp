@@ -705,9 +705,9 @@ int cmd_cancel(const Args& args) {
     const json r = client.post("/v1/sweeps/" + std::to_string(id) + "/cancel", json::object());
     const std::string state = r.value("state", std::string("cancelled"));
     const int stopped = r.value("cancelled_runs", 0);
-    const std::string what = stopped == 0 && state != "cancelled" ? "already " + state + ", nothing to cancel"
-                                                                  : "cancelled: " + std::to_string(stopped) +
-                                                                        " run(s) stopped or dropped";
+    // The server cancels only a sweep with runs left to stop.
+    const std::string what = stopped == 0 ? "already " + state + ", nothing to cancel"
+                                          : "cancelled: " + std::to_string(stopped) + " run(s) stopped or dropped";
     std::printf("sweep %lld %s; %s\n", static_cast<long long>(id), what.c_str(), counts_line(json{{"counts", r["counts"]},
                                                                {"total", r["counts"].value("queued", 0) +
                                                                              r["counts"].value("running", 0) +

@@ -26,8 +26,9 @@ struct Outcome {
 };
 
 // stdout, with stderr merged into it when `with_stderr` (the service commands' errors go there).
-Outcome run_cli(const std::string& args, bool with_stderr = false) {
-  const std::string cmd = std::string(GRANPACK_BINARY) + " " + args + (with_stderr ? " 2>&1" : " 2>/dev/null");
+Outcome run_cli(const std::string& args, bool with_stderr = false, const std::string& in_folder = "") {
+  const std::string cmd = (in_folder.empty() ? "" : "cd '" + in_folder + "' && ") + std::string(GRANPACK_BINARY) + " " +
+                          args + (with_stderr ? " 2>&1" : " 2>/dev/null");
   Outcome o{-1, ""};
   FILE* p = popen(cmd.c_str(), "r");
   if (!p) return o;
@@ -93,6 +94,27 @@ TEST(CliRun, OutputFolderWithATrailingSlash) {
   EXPECT_TRUE(fs::exists(d / "out" / "result.json"));
   EXPECT_FALSE(fs::exists(d / "out.partial"));
   EXPECT_FALSE(fs::exists(d / "out" / ".partial"));
+  fs::remove_all(d);
+}
+
+// The output folder is replaced whole at the end: `--out .` with --force deleted the files
+// of the working folder, `--out ..` those of the one above it.
+TEST(CliRun, TheWorkingFolderOrOneAboveItIsNoOutputFolder) {
+  const fs::path d = temp_dir("here");
+  fs::create_directories(d / "work");
+  write(d / "work" / "notes.txt", "keep");
+  write(d / "notes.txt", "keep");
+  const std::string scene = tiny_scene(d);
+  // From d/work: its own folder, the one above (d) and the root.
+  for (const std::string& out : std::vector<std::string>{".", "./", "..", "../", d.string(), "/"}) {
+    const Outcome o = run_cli("run " + scene + " --out " + out + " --force --quiet --json", false,
+                              (d / "work").string());
+    EXPECT_EQ(o.code, 2) << out << ": " << o.out;
+    ASSERT_TRUE(nlohmann::json::accept(o.out)) << o.out;
+    EXPECT_EQ(nlohmann::json::parse(o.out)["field"], "--out") << out;
+  }
+  EXPECT_TRUE(fs::exists(d / "work" / "notes.txt"));
+  EXPECT_TRUE(fs::exists(d / "notes.txt"));
   fs::remove_all(d);
 }
 
@@ -184,7 +206,7 @@ TEST(CliRun, ProgressIntervalMustBeANumberOfSeconds) {
 }
 
 TEST(CliRun, ArgumentErrorsComeAsJsonWhereverJsonStands) {
-  for (const std::string& args : {"run paper-fast --out /tmp/x --bogus --json", "run paper-fast --seed -3 --json"}) {
+  for (const std::string args : {"run paper-fast --out /tmp/x --bogus --json", "run paper-fast --seed -3 --json"}) {
     const Outcome o = run_cli(args);
     EXPECT_EQ(o.code, 2) << args;
     ASSERT_TRUE(nlohmann::json::accept(o.out)) << args << ": " << o.out;

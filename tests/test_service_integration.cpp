@@ -452,7 +452,9 @@ TEST(ServiceIntegration, CancelFromTheClientStopsTheSweep) {
   ASSERT_TRUE(wait_until([&] { return server.api().get("/v1/sweeps/" + std::to_string(id))["counts"]["running"] == 2; }, 30.0));
   const Output cancelled = run_client(dir, {"cancel", std::to_string(id), "--server", server.url()});
   EXPECT_EQ(cancelled.code, 0) << cancelled.err;
-  EXPECT_NE(cancelled.out.find("cancelled"), std::string::npos);
+  EXPECT_NE(cancelled.out.find("cancelled: 24 run(s) stopped or dropped"), std::string::npos) << cancelled.out;
+  const Output again = run_client(dir, {"cancel", std::to_string(id), "--server", server.url()});
+  EXPECT_NE(again.out.find("already cancelled, nothing to cancel"), std::string::npos) << again.out;
   const json s = server.api().get("/v1/sweeps/" + std::to_string(id));
   EXPECT_EQ(s["state"], "cancelled");
   EXPECT_EQ(s["counts"]["cancelled"], 24);
