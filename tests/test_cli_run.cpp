@@ -16,6 +16,8 @@
 #include <string>
 #include <thread>
 
+#include "granpack/simulation.hpp"
+
 namespace fs = std::filesystem;
 
 namespace {
@@ -94,6 +96,27 @@ TEST(CliRun, OutputFolderWithATrailingSlash) {
   EXPECT_TRUE(fs::exists(d / "out" / "result.json"));
   EXPECT_FALSE(fs::exists(d / "out.partial"));
   EXPECT_FALSE(fs::exists(d / "out" / ".partial"));
+  fs::remove_all(d);
+}
+
+// More threads than CPUs make a run's threads wait for each other's time slices: said, and
+// the run still runs (its results do not depend on the thread count).
+TEST(CliRun, MoreThreadsThanCpusIsWarnedOf) {
+  const fs::path d = temp_dir("threads");
+  const std::string scene = (d / "scene.json").string();
+  const auto with_threads = [&](int threads) {
+    write(scene, R"({"preset": "paper-fast", "n": 40, "box": {"lx": "20 um", "ly": "20 um", "lz": "30 um"},
+      "size_distribution": {"type": "uniform", "r_min": "1 um", "r_max": "2 um"},
+      "run": {"steps": 50}, "inner_box_margin": "2 um", "threads": )" + std::to_string(threads) + "}");
+    return run_cli("run " + scene + " --out " + (d / "out").string() + " --force --quiet", true);
+  };
+  const int cores = granpack::usable_cores();
+  const Outcome over = with_threads(cores + 1);
+  EXPECT_EQ(over.code, 0) << over.out;
+  EXPECT_NE(over.out.find("asks for " + std::to_string(cores + 1) + " threads"), std::string::npos) << over.out;
+  const Outcome fits = with_threads(cores);
+  EXPECT_EQ(fits.code, 0) << fits.out;
+  EXPECT_EQ(fits.out.find("asks for"), std::string::npos) << fits.out;
   fs::remove_all(d);
 }
 
