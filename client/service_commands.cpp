@@ -42,6 +42,7 @@ std::optional<double> number_in_range(const std::string& text, double lo, double
   }
   return std::nullopt;
 }
+
 using nlohmann::json;
 using service::ApiClient;
 using service::ApiError;
