@@ -165,13 +165,13 @@ int cmd_run(const Args& args) {
   // The folder is replaced whole at the end (with --force): never the working folder or one
   // above it, which `--out .` or `--out ..` would name.
   {
-    std::error_code ec;
-    const fs::path here = fs::weakly_canonical(fs::current_path(ec), ec);
+    std::error_code ec_here, ec;
+    const fs::path here = fs::weakly_canonical(fs::current_path(ec_here), ec_here);
     const fs::path target = fs::weakly_canonical(fs::absolute(out, ec), ec);
+    if (ec) return fail(o, 2, "bad_input", "--out", "cannot look at " + o.out_dir + ": " + ec.message());
     const std::string name = out.filename().string();
     const auto [mismatch, rest] = std::mismatch(target.begin(), target.end(), here.begin(), here.end());
-    if (name.empty() || name == "." || name == ".." || target == target.root_path() ||
-        (!ec && mismatch == target.end()))
+    if (name.empty() || name == "." || name == ".." || (!ec_here && mismatch == target.end()))
       return fail(o, 2, "bad_input", "--out", o.out_dir + " is the working folder or one above it; name a folder of its own");
     const bool exists = fs::exists(out, ec);
     if (ec) return fail(o, 2, "bad_input", "--out", "cannot look at " + o.out_dir + ": " + ec.message());
@@ -195,7 +195,10 @@ int cmd_run(const Args& args) {
     std::error_code ec;
     if (o.resume.empty()) fs::remove_all(staging, ec);
     made_staging = !fs::exists(staging, ec);
-    fs::create_directories(staging);
+    // A folder that cannot be made (a file on the way, no permission) is bad input, found
+    // before any work.
+    if (fs::create_directories(staging, ec); ec)
+      return fail(o, 2, "bad_input", "--out", "cannot make " + staging.string() + ": " + ec.message());
     if (!o.quiet)
       spdlog::info("{}: {} spheres, seed {}", scene.name, scene.initial.kind == InitialConfiguration::Kind::File
                                                               ? std::string("from file")

@@ -128,14 +128,20 @@ TEST(CliRun, TheWorkingFolderOrOneAboveItIsNoOutputFolder) {
   write(d / "work" / "notes.txt", "keep");
   write(d / "notes.txt", "keep");
   const std::string scene = tiny_scene(d);
-  // From d/work: its own folder, the one above (d) and the root.
+  // From d/work: its own folder, the one above (d) and the root. Without --force, so that a
+  // broken check ends at "exists and is not empty" and deletes nothing.
   for (const std::string& out : std::vector<std::string>{".", "./", "..", "../", d.string(), "/"}) {
-    const Outcome o = run_cli("run " + scene + " --out " + out + " --force --quiet --json", false,
-                              (d / "work").string());
+    const Outcome o = run_cli("run " + scene + " --out " + out + " --quiet --json", false, (d / "work").string());
     EXPECT_EQ(o.code, 2) << out << ": " << o.out;
     ASSERT_TRUE(nlohmann::json::accept(o.out)) << o.out;
-    EXPECT_EQ(nlohmann::json::parse(o.out)["field"], "--out") << out;
+    const auto j = nlohmann::json::parse(o.out);
+    EXPECT_EQ(j["field"], "--out") << out;
+    EXPECT_NE(j["detail"].get<std::string>().find("is the working folder or one above it"), std::string::npos)
+        << out << ": " << j["detail"];
   }
+  // A file where a folder should be made is bad input too.
+  const Outcome in_a_file = run_cli("run " + scene + " --out " + (d / "notes.txt" / "x").string() + " --quiet --json");
+  EXPECT_EQ(in_a_file.code, 2) << in_a_file.out;
   EXPECT_TRUE(fs::exists(d / "work" / "notes.txt"));
   EXPECT_TRUE(fs::exists(d / "notes.txt"));
   fs::remove_all(d);
@@ -333,7 +339,13 @@ TEST(CliRun, InterruptedRunLeavesItsCheckpointAndResumes) {
     const auto j = nlohmann::json::parse(bad.out);
     EXPECT_EQ(j["field"], "checkpoint");
     EXPECT_NE(j["detail"].get<std::string>().find("is a directory"), std::string::npos) << j["detail"];
+    EXPECT_FALSE(fs::exists(d / "other.partial")) << "a failed resume removes the staging folder it made";
   }
+  // A failed resume into the run's own staging folder keeps it, checkpoint and all.
+  const Outcome bad_into_own = run_cli("run " + scene + " --out " + out + " --quiet --json --resume " +
+                                       (d / "copy.bin").string());
+  EXPECT_EQ(bad_into_own.code, 2) << bad_into_own.out;
+  EXPECT_TRUE(fs::exists(checkpoint));
 
   const Outcome resumed = run_cli("run " + scene + " --out " + out + " --quiet --json --resume " + checkpoint.string());
   ASSERT_EQ(resumed.code, 0) << resumed.out;
