@@ -161,7 +161,6 @@ void ServerApp::stop() {
   if (maintenance_thread_.joinable()) maintenance_thread_.join();
   // Workers first: their last calls (giving leases back) go to the service directly.
   if (pool_) pool_->stop();
-  if (service_) service_->set_work_listener({});
   if (api_) api_->stop();
   if (http_thread_.joinable()) http_thread_.join();
   close();
