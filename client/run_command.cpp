@@ -8,6 +8,7 @@
 #include <filesystem>
 
 #include "commands.hpp"
+#include "granpack/cores.hpp"
 #include "granpack/errors.hpp"
 #include "granpack/input_file.hpp"
 #include "granpack/simulation.hpp"
@@ -205,8 +206,9 @@ int cmd_run(const Args& args) {
                                                               : std::to_string(scene.n),
                    scene.seed);
     if (scene.threads > usable_cores())
-      spdlog::warn("the scene asks for {} threads and this process may run on {} CPUs: the threads will wait for "
-                   "each other's time slices at every step (the results are the same on fewer threads)",
+      spdlog::warn("the scene asks for {} threads and this process can keep {} CPUs busy (its affinity mask and "
+                   "CPU quota): the threads will wait for each other's time slices at every step (the results "
+                   "are the same on fewer threads)",
                    scene.threads, usable_cores());
     result = run_scene(scene, scene.seed, control);
     if (!o.quiet && tty) std::fprintf(stderr, "\n");

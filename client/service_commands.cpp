@@ -23,6 +23,7 @@
 #include "api_client.hpp"
 #include "commands.hpp"
 #include "demo_sweep.hpp"
+#include "granpack/cores.hpp"
 #include "granpack/errors.hpp"
 #include "granpack/input_file.hpp"
 #include "granpack/simulation.hpp"
@@ -427,7 +428,7 @@ int cmd_serve(const Args& args) {
       std::printf(
           "usage: granpack serve [--db FILE] [--workers K] [options]\n\n"
           "  --db FILE         SQLite database, created when missing (default granpack.db)\n"
-          "  --workers K       local worker threads, one run each (default: %d, the core count; 0: remote only)\n"
+          "  --workers K       local worker threads, one run each (default: %d, the usable CPUs; 0: remote only)\n"
           "  --host ADDR       address to bind (default 127.0.0.1; 0.0.0.0 for remote workers)\n"
           "  --port P          port (default %d; 0: any free port)\n"
           "  --port-file FILE  write the bound port there once listening\n"
@@ -738,7 +739,7 @@ int cmd_demo(const Args& args) {
           "sweep (built in; the same as examples/demo-sweep.json), follows it with a progress line\n"
           "and prints the phi/z table and the phi(eps) fit of each distribution.\n\n"
           "  --db FILE       keep the database there (default: a temporary file, removed afterwards)\n"
-          "  --workers K     local workers (default: the core count, %d)\n"
+          "  --workers K     local workers (default: the usable CPUs, %d)\n"
           "  --sweep FILE    another sweep instead of the built-in one\n"
           "  --print-sweep   print the built-in sweep and exit\n",
           default_workers());

@@ -7,6 +7,7 @@
 #include <spdlog/spdlog.h>
 
 #include "api_client.hpp"
+#include "granpack/cores.hpp"
 #include "granpack/errors.hpp"
 #include "granpack/scene.hpp"
 #include "result_codec.hpp"

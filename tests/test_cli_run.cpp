@@ -16,6 +16,7 @@
 #include <string>
 #include <thread>
 
+#include "granpack/cores.hpp"
 #include "granpack/simulation.hpp"
 
 namespace fs = std::filesystem;

@@ -344,7 +344,9 @@ TEST(ServiceIntegration, CsvQuotesLabelsWithCommasQuotesAndLineBreaks) {
   ASSERT_EQ(rows.size(), 1 + labels.size() * 2) << csv.out;
   for (std::size_t k = 0; k < rows.size(); ++k) {
     EXPECT_EQ(rows[k].size(), 8u) << "row " << k << "\n" << csv.out;
-    if (k > 0 && !rows[k].empty()) EXPECT_EQ(rows[k][0], labels[(k - 1) / 2]) << "row " << k;
+    if (k > 0 && !rows[k].empty()) {
+      EXPECT_EQ(rows[k][0], labels[(k - 1) / 2]) << "row " << k;
+    }
   }
 }
 

@@ -10,6 +10,7 @@
 #include <mutex>
 #include <vector>
 
+#include "granpack/cores.hpp"
 #include "granpack/errors.hpp"
 #include "service.hpp"
 #include "service_test_support.hpp"
@@ -355,7 +356,7 @@ TEST(ServiceQueue, RunsGetAtMostTheirShareOfTheCores) {
 TEST(ServiceQueue, TheCoresAreThoseOfTheAffinityMask) {
   cpu_set_t all;
   ASSERT_EQ(sched_getaffinity(0, sizeof all, &all), 0);
-  EXPECT_EQ(usable_cores(), CPU_COUNT(&all));
+  EXPECT_LE(usable_cores(), CPU_COUNT(&all));  // a CPU quota may narrow it (test_cores.cpp)
   int first = 0;
   while (!CPU_ISSET(first, &all)) ++first;
   cpu_set_t one;

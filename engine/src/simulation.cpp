@@ -76,13 +76,6 @@ std::string fmt_g(double v) {
 
 }  // namespace
 
-int usable_cores() {
-  cpu_set_t set;
-  CPU_ZERO(&set);
-  if (sched_getaffinity(0, sizeof set, &set) == 0 && CPU_COUNT(&set) > 0) return CPU_COUNT(&set);
-  return static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-}
-
 StabilityLimits stability_limits(const Scene& scene, const Packing& initial) {
   StabilityLimits lim;
   const Material& mat = scene.material;

@@ -151,10 +151,4 @@ nlohmann::json to_json(const RunResult& r, bool include_series = false);
 
 const char* engine_version();
 
-// The CPUs this process may run on: its affinity mask, which a Slurm task or a cpuset narrows
-// (a CPU quota does not show in it), or the machine's count where the mask cannot be read.
-// More of a run's threads than these make the threads wait for each other's time slices at
-// every meeting, several a step.
-int usable_cores();
-
 }  // namespace granpack
