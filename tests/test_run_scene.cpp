@@ -394,3 +394,33 @@ TEST(RunScene, StreamedStoresGiveTheSameBits) {
     }
   }
 }
+
+// A run reads its initial configuration when it starts, which for a queued run is long after
+// the scene was read and checked: a file that has changed its sphere count since is refused.
+TEST(RunScene, AnInitialFileThatChangedSinceTheSceneWasReadIsRefused) {
+  const std::string path =
+      (std::filesystem::temp_directory_path() / ("granpack-changed-" + std::to_string(::getpid()) + ".txt")).string();
+  const auto write_spheres = [&](int count) {
+    std::ofstream out(path);
+    for (int k = 0; k < count; ++k) out << 4e-6 + 3.5e-6 * k << " 15e-6 10e-6 1.5e-6\n";
+  };
+  write_spheres(6);
+  const nlohmann::json j{{"preset", "paper-fast"},
+                   {"box", {{"lx", 30e-6}, {"ly", 30e-6}, {"lz", 40e-6}}},
+                   {"size_distribution", {{"type", "uniform"}, {"r_min", 1e-6}, {"r_max", 3e-6}}},
+                   {"initial", {{"type", "file"}, {"path", path}}},
+                   {"run", {{"steps", 10}}},
+                   {"inner_box_margin", 3e-6}};
+  const Scene scene = parse_scene(j);
+  EXPECT_EQ(scene.n, 6);
+  EXPECT_EQ(run_scene(scene, 1).final_packing.size(), 6u);
+  write_spheres(7);
+  try {
+    run_scene(scene, 1);
+    ADD_FAILURE() << "no error";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.field(), "initial.path");
+    EXPECT_NE(std::string(e.what()).find("holds 7 spheres; it held 6"), std::string::npos) << e.what();
+  }
+  std::filesystem::remove(path);
+}

@@ -53,6 +53,12 @@ Packing initial_packing(const Scene& scene, std::uint64_t seed, double& phi_box)
   if (scene.initial.kind == InitialConfiguration::Kind::File) {
     Packing p = read_configuration_file(scene.initial.path, scene.box, scene.initial.length_unit,
                                         scene.initial.velocity_unit);
+    // The scene's checks (n, the radii against the grids' bounds) were made on the file as
+    // it was when the scene was read; a queued run may read it much later.
+    if (static_cast<std::int64_t>(p.size()) != scene.n)
+      throw InputError("initial.path", "'" + scene.initial.path + "' holds " + std::to_string(p.size()) +
+                                           " spheres; it held " + std::to_string(scene.n) +
+                                           " when the scene was read (the file changed since)");
     phi_box = whole_box_fraction(p, scene.box);
     return p;
   }
