@@ -2,7 +2,10 @@
 // quota is read from cgroup trees built here, for v2 and v1, as a container or a systemd
 // slice would set them.
 #include <sched.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
+#include <climits>
 #include <fstream>
 
 #include <gtest/gtest.h>
@@ -39,48 +42,113 @@ TEST(Cores, CpuMaxTextGivesTheQuotaOrNothing) {
   EXPECT_EQ(cores_of_cfs_quota("", "100000"), std::nullopt);
 }
 
+// A mountinfo line for a cgroup hierarchy mounted at `point` showing cgroup `root` there.
+std::string mount_line(const std::filesystem::path& point, const std::string& root, bool v2,
+                       const std::string& options = "cpu,cpuacct") {
+  std::string escaped;
+  for (char c : point.string()) escaped += c == ' ' ? std::string("\\040") : std::string(1, c);
+  return "41 36 0:36 " + root + " " + escaped + " rw,nosuid,nodev,noexec,relatime shared:7 - " +
+         (v2 ? "cgroup2 cgroup2 rw,nsdelegate" : "cgroup cgroup rw," + options) + "\n";
+}
+
+const std::string kOtherMounts = "26 32 0:24 / /proc rw,relatime - proc proc rw\n"
+                                 "36 27 0:32 / /sys/fs/cgroup rw,relatime - tmpfs tmpfs rw,mode=755\n";
+
 // cgroup v2: the process's own cgroup and every one above it may set a quota; the tightest
 // counts. A container with its own cgroup namespace sees its cgroup as "/".
 TEST(Cores, V2TakesTheTightestQuotaOnThePath) {
   TempDir d("cores-v2");
-  const auto root = d.path();
+  const auto root = d.path() / "cgroup";
+  const std::string mounts = kOtherMounts + mount_line(root, "/", true);
   write(root / "cpu.max", "max 100000\n");
   write(root / "batch.slice" / "cpu.max", "300000 100000\n");
   write(root / "batch.slice" / "job-7" / "cpu.max", "max 100000\n");
   write(root / "batch.slice" / "job-7" / "task" / "cpu.max", "max 100000\n");
   write(root / "other" / "cpu.max", "100000 100000\n");  // not on the path
-  EXPECT_EQ(cgroup_quota_cores(root, "0::/batch.slice/job-7/task\n"), 3);
+  EXPECT_EQ(cgroup_quota_cores(mounts, "0::/batch.slice/job-7/task\n"), 3);
   write(root / "batch.slice" / "job-7" / "cpu.max", "150000 100000\n");
-  EXPECT_EQ(cgroup_quota_cores(root, "0::/batch.slice/job-7/task\n"), 2);
-  EXPECT_EQ(cgroup_quota_cores(root, "0::/\n"), std::nullopt);
+  EXPECT_EQ(cgroup_quota_cores(mounts, "0::/batch.slice/job-7/task\n"), 2);
+  EXPECT_EQ(cgroup_quota_cores(mounts, "0::/\n"), std::nullopt);
   write(root / "cpu.max", "100000 100000\n");
-  EXPECT_EQ(cgroup_quota_cores(root, "0::/\n"), 1);
+  EXPECT_EQ(cgroup_quota_cores(mounts, "0::/\n"), 1);
+  // The same hierarchy on a mount point with a space in it.
+  const auto spaced = d.path() / "my cgroup";
+  write(spaced / "a" / "cpu.max", "200000 100000\n");
+  EXPECT_EQ(cgroup_quota_cores(kOtherMounts + mount_line(spaced, "/", true), "0::/a\n"), 2);
 }
 
 TEST(Cores, NoQuotaFileOrALostPathGivesNothing) {
   TempDir d("cores-none");
-  EXPECT_EQ(cgroup_quota_cores(d.path(), "0::/a/b\n"), std::nullopt);
-  EXPECT_EQ(cgroup_quota_cores(d.path(), ""), std::nullopt);
-  EXPECT_EQ(cgroup_quota_cores(d.path(), "garbage\n"), std::nullopt);
-  write(d.path() / "a" / "cpu.max", "200000 100000\n");
-  // The process's cgroup is not there (a path from outside a container), its parent is.
-  EXPECT_EQ(cgroup_quota_cores(d.path(), "0::/a/gone\n"), 2);
+  const auto root = d.path() / "cgroup";
+  const std::string mounts = mount_line(root, "/", true);
+  EXPECT_EQ(cgroup_quota_cores(mounts, "0::/a/b\n"), std::nullopt);
+  EXPECT_EQ(cgroup_quota_cores(mounts, ""), std::nullopt);
+  EXPECT_EQ(cgroup_quota_cores(mounts, "garbage\n"), std::nullopt);
+  EXPECT_EQ(cgroup_quota_cores("", "0::/a\n"), std::nullopt);  // no cgroup mounted
+  write(root / "a" / "cpu.max", "200000 100000\n");
+  EXPECT_EQ(cgroup_quota_cores(mounts, "0::/a/gone\n"), 2);  // the cgroup's folder is not there, its parent is
+  // Outside the cgroup namespace the path climbs out of the mount's root: nothing is known of
+  // that cgroup, and the folders above the mount point are not cgroups at all.
+  write(root.parent_path() / "cpu.max", "100000 100000\n");
+  write(root / "x" / "cpu.max", "100000 100000\n");
+  EXPECT_EQ(cgroup_quota_cores(mounts, "0::/../x\n"), std::nullopt);
+  EXPECT_EQ(cgroup_quota_cores(mounts, "0::/a/../x\n"), std::nullopt);
 }
 
-// cgroup v1: the cpu controller's own hierarchy, mounted as cpu,cpuacct on most systems.
+// cgroup v1: the hierarchy with the cpu controller, under whatever name it is mounted.
 TEST(Cores, V1ReadsTheCpuControllersQuota) {
   TempDir d("cores-v1");
-  const auto root = d.path();
-  const auto cpu = root / "cpu,cpuacct";
+  const auto cpu = d.path() / "cpu,cpuacct";
   write(cpu / "cpu.cfs_quota_us", "-1\n");
   write(cpu / "cpu.cfs_period_us", "100000\n");
-  write(cpu / "docker" / "abc" / "cpu.cfs_quota_us", "200000\n");
+  write(cpu / "docker" / "cpu.cfs_quota_us", "400000\n");
+  write(cpu / "docker" / "cpu.cfs_period_us", "100000\n");
+  write(cpu / "docker" / "abc" / "cpu.cfs_quota_us", "-1\n");
   write(cpu / "docker" / "abc" / "cpu.cfs_period_us", "100000\n");
   const std::string self = "12:memory:/docker/abc\n4:cpu,cpuacct:/docker/abc\n1:name=systemd:/docker/abc\n";
-  EXPECT_EQ(cgroup_quota_cores(root, self), 2);
-  EXPECT_EQ(cgroup_quota_cores(root, "12:memory:/docker/abc\n"), std::nullopt);  // no cpu line
-  write(cpu / "docker" / "abc" / "cpu.cfs_quota_us", "-1\n");
-  EXPECT_EQ(cgroup_quota_cores(root, self), std::nullopt);
+  for (const char* options : {"cpu,cpuacct", "cpuacct,cpu", "cpu", "cpu,cpuacct,cpuset"})
+    EXPECT_EQ(cgroup_quota_cores(kOtherMounts + mount_line(cpu, "/", false, options), self), 4) << options;
+  const std::string mounts = kOtherMounts + mount_line(cpu, "/", false);
+  EXPECT_EQ(cgroup_quota_cores(mounts, "12:memory:/docker/abc\n"), std::nullopt);  // no cpu line
+  EXPECT_EQ(cgroup_quota_cores(kOtherMounts + mount_line(cpu, "/", false, "cpuacct"), self), std::nullopt);
+  EXPECT_EQ(cgroup_quota_cores(kOtherMounts + mount_line(cpu, "/", true), self), std::nullopt);  // v1 line, v2 mount
+  write(cpu / "docker" / "abc" / "cpu.cfs_quota_us", "150000\n");
+  EXPECT_EQ(cgroup_quota_cores(mounts, self), 2);
+}
+
+// Docker on cgroup v1 without a cgroup namespace: the container sees its own cgroup mounted
+// at /sys/fs/cgroup/cpu (the mount's root is /docker/abc) while /proc/self/cgroup names the
+// host's path, which may go further down.
+TEST(Cores, AMountOfACgroupBelowTheRootIsFollowedDown) {
+  TempDir d("cores-docker");
+  const auto point = d.path() / "cpu";
+  write(point / "cpu.cfs_quota_us", "400000\n");
+  write(point / "cpu.cfs_period_us", "100000\n");
+  write(point / "sub" / "cpu.cfs_quota_us", "100000\n");
+  write(point / "sub" / "cpu.cfs_period_us", "100000\n");
+  const std::string mounts = kOtherMounts + mount_line(point, "/docker/abc", false);
+  EXPECT_EQ(cgroup_quota_cores(mounts, "3:cpu,cpuacct:/docker/abc\n"), 4);
+  EXPECT_EQ(cgroup_quota_cores(mounts, "3:cpu,cpuacct:/docker/abc/sub\n"), 1);
+  EXPECT_EQ(cgroup_quota_cores(mounts, "3:cpu,cpuacct:/docker/abcd\n"), std::nullopt);  // not below /docker/abc
+  EXPECT_EQ(cgroup_quota_cores(mounts, "3:cpu,cpuacct:/other\n"), std::nullopt);
+}
+
+// A hybrid host: v1 hierarchies and the v2 one at /sys/fs/cgroup/unified.
+TEST(Cores, AHybridHostsV2MountIsReadWhereItIs) {
+  TempDir d("cores-hybrid");
+  const auto unified = d.path() / "unified";
+  write(unified / "x" / "cpu.max", "100000 100000\n");
+  const std::string mounts = kOtherMounts + mount_line(d.path() / "cpu", "/", false) + mount_line(unified, "/", true);
+  EXPECT_EQ(cgroup_quota_cores(mounts, "1:cpu:/\n0::/x\n"), 1);
+}
+
+// Quotas the kernel takes, up to ~1.8e13 µs on a 1 ms period, are far more CPUs than an int.
+TEST(Cores, AHugeQuotaIsManyCpusNeverNoneOrNegative) {
+  EXPECT_EQ(quota_cores(3'000'000'000'000, 1000), INT_MAX);
+  EXPECT_EQ(quota_cores(LLONG_MAX, 100000), INT_MAX);
+  EXPECT_EQ(quota_cores(LLONG_MAX, LLONG_MAX), 1);
+  EXPECT_EQ(cores_of_cpu_max("4294967296000 1000"), INT_MAX);
+  EXPECT_EQ(cores_of_cpu_max("99999999999999999999 100000"), std::nullopt);  // not a 64-bit number
 }
 
 TEST(Cores, UsableCoresAreAtMostTheAffinityMask) {
@@ -89,6 +157,34 @@ TEST(Cores, UsableCoresAreAtMostTheAffinityMask) {
   const int cores = usable_cores();
   EXPECT_GE(cores, 1);
   EXPECT_LE(cores, CPU_COUNT(&all));
+}
+
+// The whole path on this machine's own cgroups, where it may make one (root, cgroup v1's cpu
+// controller at /sys/fs/cgroup/cpu): a child process moves itself into a cgroup of one CPU's
+// quota and counts its cores there.
+TEST(Cores, AProcessInACgroupWithAQuotaCountsTheQuota) {
+  const std::filesystem::path cpu = "/sys/fs/cgroup/cpu";
+  if (::geteuid() != 0 || !std::filesystem::exists(cpu / "cpu.cfs_quota_us"))
+    GTEST_SKIP() << "needs root and cgroup v1's cpu controller at " << cpu;
+  cpu_set_t all;
+  ASSERT_EQ(sched_getaffinity(0, sizeof all, &all), 0);
+  if (CPU_COUNT(&all) < 2) GTEST_SKIP() << "one CPU: a quota of one changes nothing";
+  const std::filesystem::path group = cpu / ("granpack-test-" + std::to_string(::getpid()));
+  std::error_code ec;
+  if (!std::filesystem::create_directory(group, ec)) GTEST_SKIP() << "cannot make " << group << ": " << ec.message();
+  std::ofstream(group / "cpu.cfs_period_us") << 100000;
+  std::ofstream(group / "cpu.cfs_quota_us") << 100000;
+  const pid_t child = ::fork();
+  if (child == 0) {
+    std::ofstream(group / "cgroup.procs") << ::getpid();
+    ::_exit(std::min(usable_cores(), 100));
+  }
+  int status = 0;
+  ASSERT_EQ(::waitpid(child, &status, 0), child);
+  std::filesystem::remove(group, ec);  // empty again once the child has exited
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 1);
+  EXPECT_GE(usable_cores(), 2) << "this process was not in the cgroup";
 }
 
 }  // namespace

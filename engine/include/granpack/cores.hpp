@@ -2,7 +2,6 @@
 // How many CPUs this process can keep busy: the worker pool's default worker count and its cap
 // on a run's threads, and `granpack run`'s warning. More of a run's threads than these make
 // the threads wait for each other's time slices at every meeting, several a step.
-#include <filesystem>
 #include <optional>
 #include <string_view>
 
@@ -10,12 +9,12 @@ namespace granpack {
 
 // The CPUs this process may run on: its affinity mask (which a Slurm task or a cpuset
 // narrows), or the machine's count where the mask cannot be read; fewer where a cgroup CPU
-// quota allows fewer (`docker --cpus`, a Kubernetes CPU limit): such a process has the host's
-// CPUs in its mask but gets only the quota's time on them.
+// quota allows fewer (`docker --cpus`, a Kubernetes CPU limit, systemd's CPUQuota=): such a
+// process has the host's CPUs in its mask but gets only the quota's time on them.
 int usable_cores();
 
 // The whole CPUs a quota of `quota` µs every `period` µs keeps busy: quota / period rounded
-// up, at least 1 (1.5 CPUs' time is two threads' worth of work on two CPUs).
+// up (1.5 CPUs' time is two threads' worth of work on two CPUs), from 1 to INT_MAX.
 int quota_cores(long long quota, long long period);
 
 // A cgroup v2 `cpu.max` ("150000 100000", or "max 100000" for none): its quota_cores, or
@@ -25,9 +24,12 @@ std::optional<int> cores_of_cpu_max(std::string_view text);
 // The same for cgroup v1's `cpu.cfs_quota_us` (-1: none) and `cpu.cfs_period_us`.
 std::optional<int> cores_of_cfs_quota(std::string_view quota, std::string_view period);
 
-// The tightest CPU quota on this process's cgroup and its ancestors: `proc_self_cgroup` is
-// /proc/self/cgroup's text, `root` where the cgroup file systems are mounted (v2 at the root;
-// v1's cpu controller in `cpu` or `cpu,cpuacct` under it). Nothing when no level has one.
-std::optional<int> cgroup_quota_cores(const std::filesystem::path& root, std::string_view proc_self_cgroup);
+// The tightest CPU quota on this process's cgroup and the cgroups above it that its mounts
+// show: `mountinfo` is /proc/self/mountinfo's text (where each cgroup hierarchy is mounted,
+// and which of its cgroups is the mount's root), `proc_self_cgroup` /proc/self/cgroup's (the
+// process's cgroup in each hierarchy). cgroup v2 reads `cpu.max`; v1 the hierarchy with the
+// cpu controller, `cpu.cfs_quota_us` and `cpu.cfs_period_us`. Nothing when no level has a
+// quota, or the process's cgroup is not below a mount's root (outside its cgroup namespace).
+std::optional<int> cgroup_quota_cores(std::string_view mountinfo, std::string_view proc_self_cgroup);
 
 }  // namespace granpack
