@@ -424,3 +424,25 @@ TEST(RunScene, AnInitialFileThatChangedSinceTheSceneWasReadIsRefused) {
   }
   std::filesystem::remove(path);
 }
+
+// Without outputs.series a run measures z only at the start and the end; the samples between
+// (which the driver keeps for its own checks) are not output, so no series shows a z of 0 it
+// never measured. φ, z and KE at the ends are those of the run with the series on.
+TEST(RunScene, WithoutTheSeriesOnlyTheMeasuredEndsAreOutput) {
+  Scene scene = small_scene();
+  scene.run.kind = RunLength::Kind::Time;
+  scene.run.time = 3e-3;
+  scene.outputs.rdf = false;
+  const RunResult with = run_scene(scene, 5);
+  scene.outputs.series = false;
+  const RunResult without = run_scene(scene, 5);
+  ASSERT_GT(with.series.size(), 10u);
+  ASSERT_EQ(without.series.size(), 2u);
+  EXPECT_EQ(without.series.front().time, 0.0);
+  EXPECT_EQ(without.series.back().time, with.series.back().time);
+  EXPECT_EQ(without.series.front().coordination_number, with.series.front().coordination_number);
+  EXPECT_EQ(without.series.back().coordination_number, with.series.back().coordination_number);
+  EXPECT_GT(without.series.back().coordination_number, 0.0);
+  EXPECT_EQ(without.series.back().packing_fraction, with.series.back().packing_fraction);
+  EXPECT_EQ(without.z_final, with.z_final);
+}

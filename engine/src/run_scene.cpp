@@ -239,6 +239,11 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
   last.sample.coordination_number = by_tolerance.front().mean;
   if (result.series.empty() || result.series.back().time != last.sample.time) result.series.push_back(last.sample);
   else result.series.back() = last.sample;
+  // Without `outputs.series` the samples between were the driver's own (the settle test, the
+  // checkpoints), with z unmeasured on a run of fixed length: only the first and the last,
+  // whose z is measured, are the run's output.
+  if (!scene.outputs.series && result.series.size() > 2)
+    result.series.erase(result.series.begin() + 1, result.series.end() - 1);
   result.phi_final = last.sample.packing_fraction;
   result.z_final = last.sample.coordination_number;
   result.z_final_without_rattlers = by_tolerance.front().mean_without_rattlers;
