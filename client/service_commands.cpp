@@ -310,20 +310,29 @@ std::string results_table(const json& r) {
       << r.value("state", std::string()) << ", " << r.value("done_runs", 0) << "/" << r.value("total_runs", 0)
       << " runs done" << (r.value("complete", false) ? "" : " (partial results)") << "\n\n";
   char line[256];
-  std::snprintf(line, sizeof line, "%-14s %10s %3s  %-20s %-16s %s\n", "distribution",
-                (std::string("eps [") + unit.name + "]").c_str(), "n", "phi final (± s.e.)", "z final (± s.e.)",
-                "phi initial");
+  std::snprintf(line, sizeof line, "%-14s %10s %3s %7s  %-20s %-16s %s\n", "distribution",
+                (std::string("eps [") + unit.name + "]").c_str(), "n", "settled", "phi final (± s.e.)",
+                "z final (± s.e.)", "phi initial (inner box)");
   out << line;
+  int runs = 0, unsettled = 0;
   for (const auto& c : cells) {
+    runs += c.value("n", 0);
+    unsettled += c.value("n", 0) - c.value("settled", 0);
     const json& phi = c["phi_final"];
     const json& z = c["z_final"];
     const std::string phi_text = number(phi["mean"], "%.4f") + " ± " + number(phi["std_error"], "%.4f");
     const std::string z_text = number(z["mean"], "%.3f") + " ± " + number(z["std_error"], "%.3f");
-    std::snprintf(line, sizeof line, "%-14s %10s %3d  %-20s %-16s %s\n", c.value("distribution", std::string()).c_str(),
+    std::snprintf(line, sizeof line, "%-14s %10s %3d %7d  %-20s %-16s %s\n",
+                  c.value("distribution", std::string()).c_str(),
                   number(json(c.value("epsilon_J", 0.0) / unit.joules), "%g").c_str(), c.value("n", 0),
-                  phi_text.c_str(), z_text.c_str(), number(c["phi_initial_mean"], "%.4f").c_str());
+                  c.value("settled", 0), phi_text.c_str(), z_text.c_str(),
+                  number(c["phi_initial_mean"], "%.4f").c_str());
     out << line;
   }
+  if (unsettled > 0)
+    out << "\n" << unsettled << " of " << runs
+        << " runs did not meet the settle criterion (a run until settled stopped at its max_time;\n"
+           "a run of fixed length has none): their phi and z are those at their end\n";
   out << "\nfit phi(eps) = phi_max - A exp(B eps), per distribution"
       << (r.value("complete", false) ? "" : " (on the runs done so far)") << ":\n";
   for (const auto& f : r["fits"]) {
@@ -356,13 +365,14 @@ std::string csv_field(const std::string& text) {
 
 std::string results_csv(const json& r) {
   std::ostringstream out;
-  out << "distribution,epsilon_J,n,phi_final_mean,phi_final_std_error,z_final_mean,z_final_std_error,phi_initial_mean\n";
+  out << "distribution,epsilon_J,n,phi_final_mean,phi_final_std_error,z_final_mean,z_final_std_error,phi_initial_mean,"
+         "n_settled\n";
   const auto field = [](const json& v) { return v.is_number() ? number(v, "%.17g") : std::string(); };
   for (const auto& c : r["cells"]) {
     out << csv_field(c.value("distribution", std::string())) << "," << number(c["epsilon_J"], "%.17g") << ","
         << c.value("n", 0) << "," << field(c["phi_final"]["mean"]) << "," << field(c["phi_final"]["std_error"]) << ","
         << field(c["z_final"]["mean"]) << "," << field(c["z_final"]["std_error"]) << ","
-        << field(c["phi_initial_mean"]) << "\n";
+        << field(c["phi_initial_mean"]) << "," << c.value("settled", 0) << "\n";
   }
   return out.str();
 }

@@ -7,14 +7,15 @@ std::vector<CellAggregate> aggregate_cells(const GridAxis& axis, const std::vect
   for (std::size_t d = 0; d < axis.distributions.size(); ++d) {
     for (std::size_t k = 0; k < axis.epsilon.size(); ++k) {
       std::vector<double> phi, z, phi0;
+      CellAggregate c;
       for (const auto& p : points) {
         if (p.distribution_index == static_cast<int>(d) && p.epsilon_index == static_cast<int>(k)) {
           phi.push_back(p.phi_final);
           z.push_back(p.z_final);
           phi0.push_back(p.phi_initial);
+          c.settled += p.settled ? 1 : 0;
         }
       }
-      CellAggregate c;
       c.distribution = axis.distributions[d];
       c.distribution_index = static_cast<int>(d);
       c.epsilon = axis.epsilon[k];

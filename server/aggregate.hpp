@@ -20,6 +20,7 @@ struct CellAggregate {
   double epsilon = 0;
   int epsilon_index = 0;
   MeanError phi_final, z_final, phi_initial;
+  int settled = 0;  // of the phi_final.n runs, those that met their settle criterion
 };
 
 std::vector<CellAggregate> aggregate_cells(const GridAxis& axis, const std::vector<CellPoint>& points);

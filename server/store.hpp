@@ -131,6 +131,7 @@ struct CellPoint {  // one done run, for aggregation
   int epsilon_index = 0;
   int realization = 0;
   double phi_initial = 0, phi_final = 0, z_final = 0;
+  bool settled = false;  // met its settle criterion; false: its figures are those at its end
 };
 
 struct FitRow {

@@ -202,6 +202,7 @@ TEST(ServiceIntegration, SubmitFollowWithTheClientAndReadResults) {
 
   // Each cell's mean is the mean of its runs' own final φ, read one by one.
   std::map<std::pair<std::string, double>, std::vector<double>> phi_by_cell;
+  std::map<std::pair<std::string, double>, int> settled_by_cell;
   for (const auto& run : runs_of(server.api(), id)) {
     const json detail = server.api().get("/v1/runs/" + std::to_string(run["id"].get<std::int64_t>()));
     EXPECT_EQ(detail["state"], "done");
@@ -214,6 +215,7 @@ TEST(ServiceIntegration, SubmitFollowWithTheClientAndReadResults) {
     EXPECT_GT(phi, 0.0);
     EXPECT_LT(phi, 1.0);
     phi_by_cell[{detail["distribution"], detail["epsilon_J"]}].push_back(phi);
+    settled_by_cell[{detail["distribution"], detail["epsilon_J"]}] += detail["result"]["settled"].get<bool>() ? 1 : 0;
     const json series = server.api().get("/v1/runs/" + std::to_string(run["id"].get<std::int64_t>()) + "/series?max_points=10");
     EXPECT_GE(series["points"].get<int>(), 2);
     EXPECT_LE(series["points"].get<int>(), 10);
@@ -228,6 +230,8 @@ TEST(ServiceIntegration, SubmitFollowWithTheClientAndReadResults) {
     EXPECT_NEAR(c["phi_final"]["std_error"].get<double>(), std::abs(phis[0] - phis[1]) / 2, 1e-12);
     EXPECT_GT(c["phi_initial_mean"].get<double>(), 0.1);
     EXPECT_GE(c["z_final"]["mean"].get<double>(), 0.0);
+    // The runs that met their settle criterion, counted from the runs themselves.
+    EXPECT_EQ(c["settled"], (settled_by_cell[{c["distribution"], c["epsilon_J"]}])) << c.dump();
   }
   ASSERT_EQ(results["fits"].size(), 2u);
   for (const auto& f : results["fits"]) {
@@ -310,14 +314,14 @@ TEST(ServiceIntegration, OneRealizationPerCellShowsNoStandardError) {
   std::string row;
   std::getline(rows, row);
   EXPECT_EQ(row, "distribution,epsilon_J,n,phi_final_mean,phi_final_std_error,z_final_mean,z_final_std_error,"
-                 "phi_initial_mean");
+                 "phi_initial_mean,n_settled");
   int data_rows = 0;
   while (std::getline(rows, row)) {
     ++data_rows;
     std::vector<std::string> fields;
     std::stringstream split(row);
     for (std::string f; std::getline(split, f, ',');) fields.push_back(f);
-    ASSERT_EQ(fields.size(), 8u) << row;
+    ASSERT_EQ(fields.size(), 9u) << row;
     EXPECT_EQ(fields[2], "1") << row;
     EXPECT_FALSE(fields[3].empty()) << row;
     EXPECT_TRUE(fields[4].empty()) << row;
@@ -343,7 +347,7 @@ TEST(ServiceIntegration, CsvQuotesLabelsWithCommasQuotesAndLineBreaks) {
   const auto rows = parse_csv(csv.out);
   ASSERT_EQ(rows.size(), 1 + labels.size() * 2) << csv.out;
   for (std::size_t k = 0; k < rows.size(); ++k) {
-    EXPECT_EQ(rows[k].size(), 8u) << "row " << k << "\n" << csv.out;
+    EXPECT_EQ(rows[k].size(), 9u) << "row " << k << "\n" << csv.out;
     if (k > 0 && !rows[k].empty()) {
       EXPECT_EQ(rows[k][0], labels[(k - 1) / 2]) << "row " << k;
     }

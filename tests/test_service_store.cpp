@@ -9,6 +9,7 @@
 #include <sstream>
 #include <thread>
 
+#include "aggregate.hpp"
 #include "migrations.hpp"
 #include "service_test_support.hpp"
 #include "sha256.hpp"
@@ -307,6 +308,39 @@ TEST(ServiceStore, SameParametersReuseADoneResult) {
   ASSERT_EQ(points.size(), 2u);
   EXPECT_DOUBLE_EQ(points[1].phi_final, 0.5) << "a reused run reads its twin's result";
   EXPECT_FALSE(store.claim("w", "h", 5.0, 5.0)) << "nothing was run twice";
+}
+
+// A cell counts the runs that met their settle criterion: the others' φ and z are those at
+// the end of their run length, which a reader of the means must be able to see.
+TEST(ServiceStore, ACellCountsItsSettledRuns) {
+  TempDir dir("store");
+  Store store(dir.file("s.db"));
+  NewSweep sweep = small_sweep(3);
+  for (int i = 0; i < 3; ++i) {
+    sweep.runs[i].epsilon = 0;
+    sweep.runs[i].epsilon_index = 0;
+    sweep.runs[i].realization = i;
+  }
+  store.create_sweep(sweep, 0.0);
+  for (const bool settled : {true, false, true}) {
+    const auto claimed = store.claim("w", "h", 1.0, 5.0);
+    ASSERT_TRUE(claimed);
+    StoredResult r = stored_result_from_synthetic(0.6);
+    r.settled = settled;
+    store.complete(claimed->run_id, "w", 2.0, r);
+  }
+  const auto points = store.done_points(1);
+  ASSERT_EQ(points.size(), 3u);
+  EXPECT_TRUE(points[0].settled);
+  EXPECT_FALSE(points[1].settled);
+  EXPECT_TRUE(points[2].settled);
+  GridAxis axis;
+  axis.distributions = {"gaussian"};
+  axis.epsilon = {0.0};
+  const auto cells = aggregate_cells(axis, points);
+  ASSERT_EQ(cells.size(), 1u);
+  EXPECT_EQ(cells[0].phi_final.n, 3);
+  EXPECT_EQ(cells[0].settled, 2);
 }
 
 TEST(ServiceStore, RestartTakesBackLeasesOfFormerLocalWorkers) {
