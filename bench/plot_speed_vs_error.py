@@ -39,10 +39,14 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("summaries", nargs="+", help="summary CSV files from bench/speed_vs_error.sh")
     ap.add_argument("-o", "--output", default=os.path.join(os.path.dirname(__file__), "speed_vs_error.svg"))
-    ap.add_argument("--title", default="Speed against error, 1000-sphere reduced scene, 3 seeds per setting")
+    ap.add_argument("--title", help="default: the scene and the seeds per setting, from the summaries")
     args = ap.parse_args()
 
     rows = read_rows(args.summaries)
+    if args.title is None:
+        seeds = sorted({int(r["seeds"]) for r in rows})
+        counted = str(seeds[0]) if len(seeds) == 1 else "%d–%d" % (seeds[0], seeds[-1])
+        args.title = "Speed against error, 1000-sphere reduced scene, %s seeds per setting" % counted
     sweeps = list(dict.fromkeys(r["sweep"] for r in rows))
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     markers = "osD^vP*X"

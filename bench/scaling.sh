@@ -16,12 +16,19 @@
 # symmetric one; plain translated copies instead put a rough layer against a rough layer, and
 # the bed then flows into the seams (measured: inner-box z 4.6 → 2.2 over 1.2 ms, 3×3 tiles).
 #
-# Environment: GRANPACK (default build/granpack), N_BASE, STEPS, WORK (default a fresh
-# temporary folder), SCENE_EXTRA (JSON merged into every stepped scene, e.g.
+# Environment: GRANPACK (default the repository's build/granpack, built by deploy/build.sh if
+# missing), N_BASE (default 1000), STEPS (the fewest steps a tiled run takes, default 400),
+# PARTICLE_STEPS (each tiled run takes at least this many particle-steps, default 4e8), WORK
+# (default a fresh temporary folder), SCENE_EXTRA (JSON merged into every stepped scene, e.g.
 # '{"cohesion":{"epsilon":"5 aJ"}}').
 set -euo pipefail
 
-GRANPACK=${GRANPACK:-build/granpack}
+# The repository's own build unless GRANPACK names a binary (relative to the calling folder).
+if [ -z "${GRANPACK:-}" ]; then
+  root=$(cd "$(dirname "$0")/.." && pwd)
+  [ -x "$root/build/granpack" ] || bash "$root/deploy/build.sh" >&2
+  GRANPACK=$root/build/granpack
+fi
 N_BASE=${N_BASE:-1000}
 STEPS=${STEPS:-400}
 PARTICLE_STEPS=${PARTICLE_STEPS:-400000000}

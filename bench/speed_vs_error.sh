@@ -20,14 +20,20 @@
 # Every sweep also writes WORK/summary-SWEEP.csv (one row per setting, the table's numbers
 # unrounded), which bench/plot_speed_vs_error.py draws.
 #
-# Environment: GRANPACK (default build/granpack), SEEDS (default "1 2 3"), CUTOFF_SEEDS and
+# Environment: GRANPACK (default the repository's build/granpack, built by deploy/build.sh if
+# missing), SEEDS (default "1 2 3"), CUTOFF_SEEDS and
 # YOUNGS_SEEDS (default $SEEDS), WORK (the runs' folder; default a fresh temporary one). Runs
 # are stored by the SHA-1 of their scene under WORK/runs, so a scene that appears in several
 # sweeps (e.g. the default settings) runs once, and a sweep can be resumed or re-tabulated.
 # Runs go one at a time, one thread each.
 set -euo pipefail
 
-GRANPACK=${GRANPACK:-build/granpack}
+# The repository's own build unless GRANPACK names a binary (relative to the calling folder).
+if [ -z "${GRANPACK:-}" ]; then
+  root=$(cd "$(dirname "$0")/.." && pwd)
+  [ -x "$root/build/granpack" ] || bash "$root/deploy/build.sh" >&2
+  GRANPACK=$root/build/granpack
+fi
 SEEDS=${SEEDS:-"1 2 3"}
 CUTOFF_SEEDS=${CUTOFF_SEEDS:-$SEEDS}
 YOUNGS_SEEDS=${YOUNGS_SEEDS:-$SEEDS}

@@ -10,4 +10,4 @@ $SUDO apt-get install -y -qq --no-install-recommends \
   libeigen3-dev libsqlite3-dev sqlite3 nlohmann-json3-dev \
   libcpp-httplib-dev libssl-dev zlib1g-dev libbrotli-dev \
   libspdlog-dev libfmt-dev libgtest-dev libgmock-dev libbenchmark-dev \
-  curl python3 >/dev/null
+  curl python3 time >/dev/null
