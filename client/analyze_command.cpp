@@ -14,6 +14,31 @@
 
 namespace granpack::cli {
 
+namespace {
+
+// The configuration's errors name CONFIG, not the scene key a run's file would have
+// ("initial.path:LINE"), and say what to do with granpack's own outputs, which are for OVITO
+// and LAMMPS.
+Packing read_config(const std::string& config, const Scene& scene) {
+  try {
+    return read_configuration_file(config, scene.box, scene.initial.length_unit, 1.0);
+  } catch (const InputError& e) {
+    std::string field = e.field(), detail = e.detail();
+    if (field.rfind("initial.path", 0) == 0) field = config + field.substr(std::string("initial.path").size());
+    const std::string ext = std::filesystem::path(config).extension().string();
+    if (detail.find("numbers; expected") != std::string::npos || detail.find("is not a number") != std::string::npos) {
+      if (ext == ".xyz")
+        detail += " (granpack's final.xyz is for OVITO; its spheres as x y z r lines: "
+                  "awk 'NR > 2 {print $2, $3, $4, $5}' final.xyz)";
+      else if (ext == ".data")
+        detail += " (granpack's final.data is for LAMMPS; its Atoms lines are id type diameter density x y z)";
+    }
+    throw InputError(field, detail);
+  }
+}
+
+}  // namespace
+
 int cmd_analyze(const Args& args) {
   std::string config, scene_path;
   for (std::size_t k = 0; k < args.size(); ++k) {
@@ -39,7 +64,7 @@ int cmd_analyze(const Args& args) {
     const nlohmann::json j = read_json_input_file(scene_path, "--scene");
     std::string base = std::filesystem::path(scene_path).parent_path().string();
     const Scene scene = parse_scene(j, base.empty() ? "." : base);
-    const Packing p = read_configuration_file(config, scene.box, scene.initial.length_unit, 1.0);
+    const Packing p = read_config(config, scene);
     const InnerBox inner = inner_measurement_box(scene.box, p.position, p.radius, scene.inner_box_margin);
     const Coordination z = coordination_number(p.position, p.radius, scene.box, inner, scene.contact_tolerance);
     nlohmann::json out = {{"particles", p.size()},

@@ -297,6 +297,33 @@ TEST(CliRun, OtherCommandsRefuseADirectoryAsAnInputFile) {
   fs::remove_all(d);
 }
 
+// analyze's errors in CONFIG name the file (not the scene key "initial.path"), and a run's own
+// final.xyz, which is not in x y z r lines, gets the line that converts it; converted, it
+// measures the run's own φ.
+TEST(CliRun, AnalyzeNamesItsFileAndSaysHowToReadARunsOutputs) {
+  const fs::path d = temp_dir("analyze");
+  const std::string scene = tiny_scene(d), out = (d / "out").string();
+  ASSERT_EQ(run_cli("run " + scene + " --out " + out + " --force --quiet").code, 0);
+  const Outcome xyz = run_cli("analyze " + out + "/final.xyz --scene " + scene, true);
+  EXPECT_EQ(xyz.code, 2) << xyz.out;
+  EXPECT_NE(xyz.out.find(out + "/final.xyz:1: has 1 numbers"), std::string::npos) << xyz.out;
+  EXPECT_EQ(xyz.out.find("initial.path"), std::string::npos) << xyz.out;
+  EXPECT_NE(xyz.out.find("awk 'NR > 2 {print $2, $3, $4, $5}' final.xyz"), std::string::npos) << xyz.out;
+  const Outcome data = run_cli("analyze " + out + "/final.data --scene " + scene, true);
+  EXPECT_EQ(data.code, 2) << data.out;
+  EXPECT_NE(data.out.find("final.data is for LAMMPS"), std::string::npos) << data.out;
+  ASSERT_EQ(std::system(("awk 'NR > 2 {print $2, $3, $4, $5}' " + out + "/final.xyz > " + (d / "bed.txt").string())
+                            .c_str()),
+            0);
+  const Outcome bed = run_cli("analyze " + (d / "bed.txt").string() + " --scene " + scene);
+  ASSERT_EQ(bed.code, 0) << bed.out;
+  std::ifstream result(out + "/result.json");
+  const nlohmann::json r = nlohmann::json::parse(result);
+  EXPECT_NEAR(nlohmann::json::parse(bed.out)["packing_fraction"].get<double>(),
+              r["packing_fraction"]["final"].get<double>(), 1e-9);
+  fs::remove_all(d);
+}
+
 // A run stopped by SIGTERM (a timeout, Slurm) leaves OUT.partial/ with its last checkpoint,
 // and --resume continues from it into OUT.
 TEST(CliRun, InterruptedRunLeavesItsCheckpointAndResumes) {

@@ -120,7 +120,27 @@ TEST(RunScene, AllowUnstableRunsAndTheBlowUpIsCaughtNotWritten) {
   probe.position = {Vec3(5e-6, 5e-6, 5e-6)};
   scene.dt.value = 40 * stability_limits(scene, probe).dt_max;
   scene.run.time = 2000 * scene.dt.value;
-  EXPECT_THROW(run_scene(scene, 1), SimulationError);
+  try {
+    run_scene(scene, 1);
+    ADD_FAILURE() << "no blow-up";
+  } catch (const SimulationError& e) {
+    EXPECT_NE(std::string(e.what()).find("too large for this scene"), std::string::npos) << e.what();
+    EXPECT_EQ(std::string(e.what()).find("cohesion"), std::string::npos) << e.what();
+  }
+}
+
+// A cohesion far too strong for the material (1 fJ against paper-fast's Y = 1e5 Pa, or a
+// unit slip) blows up at any dt: the message names the cohesion as well as the step.
+TEST(RunScene, ABlowUpUnderStrongCohesionNamesTheCohesion) {
+  Scene scene = small_scene();
+  scene.cohesion.epsilon = 1e-15;
+  scene.run.time = 2e-4;
+  try {
+    run_scene(scene, 1);
+    ADD_FAILURE() << "no blow-up";
+  } catch (const SimulationError& e) {
+    EXPECT_NE(std::string(e.what()).find("or the cohesion (ε = 1e-15 J)"), std::string::npos) << e.what();
+  }
 }
 
 TEST(RunScene, ASphereThatLeavesTheBoxIsNamed) {

@@ -994,7 +994,14 @@ class SimulationImpl {
     if (max_overlap > kMaxOverlapRatio) {
       throw SimulationError("blow-up at step " + std::to_string(steps) + " (t = " + fmt_g(steps * dt) +
                             " s): an overlap reached " + fmt_g(100 * max_overlap) +
-                            "% of the smaller radius (limit 10%); dt " + fmt_g(dt) + " s is too large for this scene");
+                            "% of the smaller radius (limit 10%): dt " + fmt_g(dt) + " s is too large for this scene" +
+                            (cohesive && scene.cohesion.epsilon > 0
+                                 ? ", or the cohesion (ε = " + fmt_g(scene.cohesion.epsilon) +
+                                       " J) pulls the spheres deeper than the material's stiffness (Y = " +
+                                       fmt_g(scene.material.youngs_modulus) +
+                                       " Pa) allows; a smaller dt gives the same blow-up then (a unit slip: a bare "
+                                       "number is in J, 1 aJ = 1e-18 J)"
+                                 : std::string()));
     }
   }
 
