@@ -212,6 +212,7 @@ int cmd_run(const Args& args) {
                    scene.threads, usable_cores());
     result = run_scene(scene, scene.seed, control);
     if (!o.quiet && tty) std::fprintf(stderr, "\n");
+    for (const std::string& w : result.warnings) spdlog::warn("{}", w);
     write_run_outputs(staging, scene, result);
     fs::remove_all(staging / "checkpoint", ec);
     if (fs::exists(out)) fs::remove_all(out);

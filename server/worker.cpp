@@ -247,6 +247,7 @@ void WorkerPool::execute(Slot& slot, const ClaimedRun& claimed) {
     control.cancelled = [this, &slot] { return slot.cancel.load() || stopping_.load(); };
     control.progress_interval = std::min(1.0, options_.heartbeat_interval / 2);
     const RunResult r = executor_(scene, claimed.seed, control);
+    for (const std::string& w : r.warnings) spdlog::warn("{}: run {}: {}", slot.name, claimed.run_id, w);
     result = stored_result_from(r, queue_.host(), slot.name);
   } catch (const Cancelled&) {
     if (stopping_ && !slot.cancel) {

@@ -466,3 +466,32 @@ TEST(RunScene, WithoutTheSeriesOnlyTheMeasuredEndsAreOutput) {
   EXPECT_EQ(without.series.back().packing_fraction, with.series.back().packing_fraction);
   EXPECT_EQ(without.z_final, with.z_final);
 }
+
+// The final inner box and its counts are in the result; a bed too shallow for its margins has
+// an empty inner box, whose φ and z of 0 come with a warning rather than as measurements.
+TEST(RunScene, TheInnerBoxIsReportedAndAnEmptyOneIsWarnedOf) {
+  Scene scene = parse_scene(nlohmann::json{{"preset", "paper-fast"},
+                                           {"n", 60},
+                                           {"box", {{"lx", 30e-6}, {"ly", 30e-6}, {"lz", 40e-6}}},
+                                           {"inner_box_margin", 12e-6},
+                                           {"run", {{"time", 4e-3}}}});
+  scene.outputs.rdf = false;
+  const RunResult shallow = run_scene(scene, 1);
+  EXPECT_TRUE(shallow.inner_final.empty());
+  EXPECT_EQ(shallow.phi_final, 0.0);
+  ASSERT_EQ(shallow.warnings.size(), 1u);
+  EXPECT_NE(shallow.warnings[0].find("inner box is empty"), std::string::npos) << shallow.warnings[0];
+  EXPECT_TRUE(to_json(shallow)["inner_box"]["empty"].get<bool>());
+
+  scene.inner_box_margin = 3e-6;
+  const RunResult deep = run_scene(scene, 1);
+  EXPECT_TRUE(deep.warnings.empty());
+  EXPECT_FALSE(deep.inner_final.empty());
+  EXPECT_GT(deep.inner_box_particles, 0);
+  EXPECT_LE(deep.rattlers, deep.inner_box_particles);
+  const nlohmann::json j = to_json(deep);
+  EXPECT_EQ(j["inner_box"]["particles"], deep.inner_box_particles);
+  EXPECT_EQ(j["inner_box"]["lo_m"][2].get<double>(), 3e-6);  // the floor's margin
+  EXPECT_EQ(j["coordination_number"]["rattlers"], deep.rattlers);
+  EXPECT_TRUE(j["warnings"].empty());
+}

@@ -11,6 +11,7 @@
 #include "granpack/input_file.hpp"
 #include "granpack/observables.hpp"
 #include "granpack/placement.hpp"
+#include "granpack/units.hpp"
 #include "granpack/rng.hpp"
 #include "granpack/simulation.hpp"
 #include "granpack/size_distribution.hpp"
@@ -247,6 +248,16 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
   result.phi_final = last.sample.packing_fraction;
   result.z_final = last.sample.coordination_number;
   result.z_final_without_rattlers = by_tolerance.front().mean_without_rattlers;
+  result.inner_final = last.inner;
+  result.inner_box_particles = by_tolerance.front().particles;
+  result.rattlers = by_tolerance.front().rattlers;
+  result.wall_contacts_per_particle = by_tolerance.front().wall_contacts_per_particle;
+  if (last.inner.empty())
+    result.warnings.push_back("the final inner box is empty (the packing is not higher than twice inner_box_margin, " +
+                              format_number(scene.inner_box_margin) +
+                              " m): phi and z are 0 by convention, not measurements");
+  else if (result.inner_box_particles == 0)
+    result.warnings.push_back("no sphere centre lies in the final inner box: z is 0 by convention");
   for (std::size_t k = 0; k < tolerances.size(); ++k)
     result.z_by_tolerance.emplace_back(tolerances[k], by_tolerance[k].mean);
   result.ke_final_translational = last.sample.ke_translational;
@@ -291,8 +302,17 @@ nlohmann::json to_json(const RunResult& r, bool include_series) {
       {"initial", r.phi_initial}, {"initial_whole_box", r.phi_initial_box}, {"final", r.phi_final}};
   nlohmann::json by_tau = nlohmann::json::array();
   for (const auto& [tau, z] : r.z_by_tolerance) by_tau.push_back({{"tolerance", tau}, {"z", z}});
-  j["coordination_number"] = {
-      {"final", r.z_final}, {"final_without_rattlers", r.z_final_without_rattlers}, {"by_tolerance", by_tau}};
+  j["coordination_number"] = {{"final", r.z_final},
+                               {"final_without_rattlers", r.z_final_without_rattlers},
+                               {"by_tolerance", by_tau},
+                               {"rattlers", r.rattlers},
+                               {"wall_contacts_per_particle", r.wall_contacts_per_particle}};
+  const InnerBox& b = r.inner_final;
+  j["inner_box"] = {{"lo_m", {b.lo.x(), b.lo.y(), b.lo.z()}},
+                    {"hi_m", {b.hi.x(), b.hi.y(), b.hi.z()}},
+                    {"particles", r.inner_box_particles},
+                    {"empty", b.empty()}};
+  j["warnings"] = r.warnings;
   j["kinetic_energy_per_particle"] = {{"final", r.ke_final_translational + r.ke_final_rotational},
                                       {"final_translational", r.ke_final_translational},
                                       {"final_rotational", r.ke_final_rotational},

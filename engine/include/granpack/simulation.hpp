@@ -65,6 +65,13 @@ struct RunResult {
   // z of the final packing for contact tolerances τ = 0, 1e-3, 1e-2, 5e-2 (design.md §5.10):
   // cohesive pairs sit at contact, where τ = 0 counts about half of them.
   std::vector<std::pair<double, double>> z_by_tolerance;
+  // The final packing's inner box, and what coordination_number counts in it.
+  InnerBox inner_final;
+  int inner_box_particles = 0;  // centres in the inner box: the spheres z averages over
+  int rattlers = 0;             // of those, z_i < 2
+  double wall_contacts_per_particle = 0;
+  // What a reader of φ and z must know (an empty inner box: both 0 by convention).
+  std::vector<std::string> warnings;
   double ke_final_translational = 0, ke_final_rotational = 0;  // [J] per particle
   double sim_time = 0;
   bool settled = false;
