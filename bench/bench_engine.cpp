@@ -2,7 +2,10 @@
 // figures, not tests. usage: build/bench/bench_engine [--benchmark_filter=...]
 // GRANPACK_BENCH_N sets the bed size (default 2000 spheres, paper-fast, Gaussian 1–7 µm).
 // GRANPACK_BENCH_BED names a file that keeps the settled bed between runs: read when it
-// exists (configuration format), written after settling otherwise.
+// holds a bed of GRANPACK_BENCH_N spheres in this size's box, written after settling
+// otherwise. The per-step counters are inverted rates, which Google Benchmark prints with a
+// trailing "s": the figure is in the unit its name gives (us_per_particle_step=0.0359s is
+// 0.0359 µs).
 #include <benchmark/benchmark.h>
 
 #include <cstdio>
@@ -13,6 +16,7 @@
 
 #include "../engine/src/contact_kernels.hpp"
 #include "granpack/configuration_file.hpp"
+#include "granpack/errors.hpp"
 
 #include "granpack/neighbor_list.hpp"
 #include "granpack/observables.hpp"
@@ -53,9 +57,18 @@ const Packing& settled_bed() {
     const Scene s = bed_scene();
     const char* cache = std::getenv("GRANPACK_BENCH_BED");
     if (cache && std::filesystem::exists(cache)) {
-      Packing p = read_configuration_file(cache, s.box);
-      std::fprintf(stderr, "settled bed of %zu spheres read from %s\n", p.size(), cache);
-      return p;
+      // A bed of another size (another GRANPACK_BENCH_N, or a file left by something else)
+      // is settled anew and replaced: its box is not this size's.
+      try {
+        Packing p = read_configuration_file(cache, s.box);
+        if (static_cast<int>(p.size()) == s.n) {
+          std::fprintf(stderr, "settled bed of %zu spheres read from %s\n", p.size(), cache);
+          return p;
+        }
+        std::fprintf(stderr, "%s holds %zu spheres, not %d: replacing it\n", cache, p.size(), s.n);
+      } catch (const InputError& e) {
+        std::fprintf(stderr, "%s is not a bed of this size (%s): replacing it\n", cache, e.what());
+      }
     }
     std::fprintf(stderr, "settling a bed of %d spheres (paper-fast) ...\n", s.n);
     RunResult r = run_scene(s, 1);
