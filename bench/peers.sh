@@ -156,7 +156,7 @@ read -r phi_lig z_lig < <(analyze "$work"/settled-liggghts.txt)
 read -r sphi_gp sz_gp < <(python3 "$templates"/slab_measure.py "$work"/settled-granpack.txt)
 read -r sphi_lmp sz_lmp < <(python3 "$templates"/slab_measure.py "$work"/settled-lammps.txt)
 read -r sphi_lig sz_lig < <(python3 "$templates"/slab_measure.py "$work"/settled-liggghts.txt)
-ke_gp=$(printf %.3e "$(jq '.kinetic_energy_per_particle.final_translational' "$res")")
+ke_gp=$(printf %.3e "$(jq '.kinetic_energy_per_particle_J.final_translational' "$res")")
 ke_lmp=$(final_ke "$work"/settle-lammps.screen)
 ke_lig=$(final_ke "$work"/settle-liggghts.screen)
 for code in lammps liggghts; do

@@ -13,6 +13,7 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <set>
 #include <string>
 #include <thread>
 
@@ -60,6 +61,41 @@ std::string tiny_scene(const fs::path& dir) {
   return (dir / "tiny.json").string();
 }
 
+// Whether `value` has the schema's type ("number" takes an integer, as JSON does).
+bool has_schema_type(const nlohmann::json& value, const nlohmann::json& type) {
+  if (type.is_array()) return std::any_of(type.begin(), type.end(), [&](const auto& t) { return has_schema_type(value, t); });
+  const std::string t = type.get<std::string>();
+  return (t == "number" && value.is_number()) || (t == "integer" && value.is_number_integer()) ||
+         (t == "string" && value.is_string()) || (t == "boolean" && value.is_boolean()) ||
+         (t == "array" && value.is_array()) || (t == "object" && value.is_object()) || (t == "null" && value.is_null());
+}
+
+// Every object of `value` has exactly the keys of its schema node, each of the type it names;
+// array items are checked against `items`. A `$ref` (the scene) is checked by test_scene.cpp.
+void expect_matches_schema(const nlohmann::json& schema, const nlohmann::json& value, const std::string& where) {
+  if (schema.contains("$ref")) return;
+  if (schema.contains("type")) {
+    EXPECT_TRUE(has_schema_type(value, schema["type"])) << where << ": " << value.dump();
+  }
+  if (schema.contains("enum")) {
+    EXPECT_NE(std::find(schema["enum"].begin(), schema["enum"].end(), value), schema["enum"].end()) << where;
+  }
+  if (value.is_object()) {
+    ASSERT_TRUE(schema.contains("properties")) << where;
+    EXPECT_EQ(schema.value("additionalProperties", true), false) << where;
+    std::set<std::string> in_value, in_schema;
+    for (const auto& item : value.items()) in_value.insert(item.key());
+    for (const auto& item : schema["properties"].items()) in_schema.insert(item.key());
+    EXPECT_EQ(in_value, in_schema) << where;
+    for (const auto& item : value.items())
+      if (schema["properties"].contains(item.key()))
+        expect_matches_schema(schema["properties"][item.key()], item.value(), where + "/" + item.key());
+  } else if (value.is_array() && schema.contains("items")) {
+    for (std::size_t k = 0; k < value.size(); ++k)
+      expect_matches_schema(schema["items"], value[k], where + "/" + std::to_string(k));
+  }
+}
+
 }  // namespace
 
 TEST(CliRun, TinySceneWritesEveryOutput) {
@@ -77,11 +113,20 @@ TEST(CliRun, TinySceneWritesEveryOutput) {
   const auto j = nlohmann::json::parse(in);
   for (const char* key : {"initial", "final"}) EXPECT_TRUE(j["packing_fraction"][key].is_number()) << key;
   EXPECT_TRUE(j["coordination_number"]["final"].is_number());
-  EXPECT_TRUE(j["kinetic_energy_per_particle"]["final"].is_number());
+  EXPECT_TRUE(j["kinetic_energy_per_particle_J"]["final"].is_number());
   EXPECT_EQ(j["seed"].get<std::uint64_t>(), 1u);
   EXPECT_GT(j["dt_s"].get<double>(), 0.0);
   EXPECT_GT(j["cost"]["steps"].get<long>(), 0);
   EXPECT_TRUE(j["engine_version"].is_string());
+  // schema/result.schema.json describes exactly this file; --json prints it without the scene.
+  std::ifstream schema_file(std::string(GRANPACK_SOURCE_DIR) + "/schema/result.schema.json");
+  ASSERT_TRUE(schema_file.good());
+  const auto schema = nlohmann::json::parse(schema_file);
+  expect_matches_schema(schema, j, "result.json");
+  nlohmann::json printed = nlohmann::json::parse(o.out);
+  EXPECT_FALSE(printed.contains("scene"));
+  printed["scene"] = j["scene"];
+  EXPECT_EQ(printed.dump(), j.dump()) << "--json prints result.json less its scene";
   // The LAMMPS data file names 40 atoms and lists them.
   std::ifstream data(d / "out" / "final.data");
   std::string text((std::istreambuf_iterator<char>(data)), std::istreambuf_iterator<char>());

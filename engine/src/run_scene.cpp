@@ -284,7 +284,7 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
   return result;
 }
 
-nlohmann::json to_json(const RunResult& r, bool include_series) {
+nlohmann::json to_json(const RunResult& r) {
   nlohmann::json j;
   j["engine_version"] = r.engine_version;
   j["seed"] = r.seed;
@@ -313,10 +313,9 @@ nlohmann::json to_json(const RunResult& r, bool include_series) {
                     {"particles", r.inner_box_particles},
                     {"empty", b.empty()}};
   j["warnings"] = r.warnings;
-  j["kinetic_energy_per_particle"] = {{"final", r.ke_final_translational + r.ke_final_rotational},
-                                      {"final_translational", r.ke_final_translational},
-                                      {"final_rotational", r.ke_final_rotational},
-                                      {"unit", "J"}};
+  j["kinetic_energy_per_particle_J"] = {{"final", r.ke_final_translational + r.ke_final_rotational},
+                                        {"final_translational", r.ke_final_translational},
+                                        {"final_rotational", r.ke_final_rotational}};
   j["simulated_time_s"] = r.sim_time;
   j["settled"] = r.settled;
   j["radii_m"] = {{"mean", r.radii.mean},         {"std_dev", r.radii.std_dev},
@@ -328,17 +327,6 @@ nlohmann::json to_json(const RunResult& r, bool include_series) {
                {"wall_seconds", r.wall_seconds},
                {"analysis_seconds", r.analysis_seconds},
                {"us_per_particle_step", r.us_per_particle_step}};
-  if (include_series) {
-    nlohmann::json s = nlohmann::json::array();
-    for (const auto& x : r.series)
-      s.push_back({{"t_s", x.time},
-                   {"phi", x.packing_fraction},
-                   {"z", x.coordination_number},
-                   {"ke_translational_J", x.ke_translational},
-                   {"ke_rotational_J", x.ke_rotational}});
-    j["series"] = s;
-    j["rdf"] = {{"r_m", r.rdf.r}, {"g_paper", r.rdf.g_paper}, {"g_ideal", r.rdf.g_ideal}};
-  }
   return j;
 }
 

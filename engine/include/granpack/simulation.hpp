@@ -153,8 +153,9 @@ void check_time_step(const Scene& scene, const Packing& initial);
 // stability governor refuses), SimulationError on a blow-up, Cancelled when asked to stop.
 RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& control = {});
 
-// Result as JSON, units in the key names.
-nlohmann::json to_json(const RunResult& r, bool include_series = false);
+// Result as JSON (result.json, schema/result.schema.json without its "scene"), units in the key
+// names; the series and the RDF are written apart (series.csv, rdf.csv).
+nlohmann::json to_json(const RunResult& r);
 
 const char* engine_version();
 
