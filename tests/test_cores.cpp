@@ -23,6 +23,12 @@ void write(const std::filesystem::path& p, const std::string& text) {
   std::ofstream(p) << text;
 }
 
+// A cgroup v1 folder's quota (µs, -1: none) over a period of 100 ms.
+void write_cfs(const std::filesystem::path& dir, long long quota) {
+  write(dir / "cpu.cfs_quota_us", std::to_string(quota) + "\n");
+  write(dir / "cpu.cfs_period_us", "100000\n");
+}
+
 TEST(Cores, AQuotaRoundsUpToWholeCpus) {
   EXPECT_EQ(quota_cores(200000, 100000), 2);
   EXPECT_EQ(quota_cores(150000, 100000), 2);  // --cpus 1.5
@@ -99,12 +105,9 @@ TEST(Cores, NoQuotaFileOrALostPathGivesNothing) {
 TEST(Cores, V1ReadsTheCpuControllersQuota) {
   TempDir d("cores-v1");
   const auto cpu = d.path() / "cpu,cpuacct";
-  write(cpu / "cpu.cfs_quota_us", "-1\n");
-  write(cpu / "cpu.cfs_period_us", "100000\n");
-  write(cpu / "docker" / "cpu.cfs_quota_us", "400000\n");
-  write(cpu / "docker" / "cpu.cfs_period_us", "100000\n");
-  write(cpu / "docker" / "abc" / "cpu.cfs_quota_us", "-1\n");
-  write(cpu / "docker" / "abc" / "cpu.cfs_period_us", "100000\n");
+  write_cfs(cpu, -1);
+  write_cfs(cpu / "docker", 400000);
+  write_cfs(cpu / "docker" / "abc", -1);
   const std::string self = "12:memory:/docker/abc\n4:cpu,cpuacct:/docker/abc\n1:name=systemd:/docker/abc\n";
   for (const char* options : {"cpu,cpuacct", "cpuacct,cpu", "cpu", "cpu,cpuacct,cpuset"})
     EXPECT_EQ(cgroup_quota_cores(kOtherMounts + mount_line(cpu, "/", false, options), self), 4) << options;
@@ -112,7 +115,7 @@ TEST(Cores, V1ReadsTheCpuControllersQuota) {
   EXPECT_EQ(cgroup_quota_cores(mounts, "12:memory:/docker/abc\n"), std::nullopt);  // no cpu line
   EXPECT_EQ(cgroup_quota_cores(kOtherMounts + mount_line(cpu, "/", false, "cpuacct"), self), std::nullopt);
   EXPECT_EQ(cgroup_quota_cores(kOtherMounts + mount_line(cpu, "/", true), self), std::nullopt);  // v1 line, v2 mount
-  write(cpu / "docker" / "abc" / "cpu.cfs_quota_us", "150000\n");
+  write_cfs(cpu / "docker" / "abc", 150000);
   EXPECT_EQ(cgroup_quota_cores(mounts, self), 2);
 }
 
@@ -122,10 +125,8 @@ TEST(Cores, V1ReadsTheCpuControllersQuota) {
 TEST(Cores, AMountOfACgroupBelowTheRootIsFollowedDown) {
   TempDir d("cores-docker");
   const auto point = d.path() / "cpu";
-  write(point / "cpu.cfs_quota_us", "400000\n");
-  write(point / "cpu.cfs_period_us", "100000\n");
-  write(point / "sub" / "cpu.cfs_quota_us", "100000\n");
-  write(point / "sub" / "cpu.cfs_period_us", "100000\n");
+  write_cfs(point, 400000);
+  write_cfs(point / "sub", 100000);
   const std::string mounts = kOtherMounts + mount_line(point, "/docker/abc", false);
   EXPECT_EQ(cgroup_quota_cores(mounts, "3:cpu,cpuacct:/docker/abc\n"), 4);
   EXPECT_EQ(cgroup_quota_cores(mounts, "3:cpu,cpuacct:/docker/abc/sub\n"), 1);
