@@ -415,34 +415,65 @@ TEST(RunScene, StreamedStoresGiveTheSameBits) {
   }
 }
 
-// A run reads its initial configuration when it starts, which for a queued run is long after
-// the scene was read and checked: a file that has changed its sphere count since is refused.
-TEST(RunScene, AnInitialFileThatChangedSinceTheSceneWasReadIsRefused) {
-  const std::string path =
-      (std::filesystem::temp_directory_path() / ("granpack-changed-" + std::to_string(::getpid()) + ".txt")).string();
-  const auto write_spheres = [&](int count) {
+// A run's initial file is read when its scene is read and again when it runs: a queued run
+// (whose worker reads the canonical scene, n included) refuses a file whose count has changed,
+// and a resumed run takes its spheres' radii and masses from its checkpoint, whatever the file
+// holds by then.
+TEST(RunScene, AnInitialFileThatChangedBeforeTheRunOrTheResumeIsNotTakenForTheRunsOwn) {
+  const auto dir = std::filesystem::temp_directory_path() / ("granpack-changed-" + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  const std::string path = (dir / "bed.txt").string();
+  const auto write_spheres = [&](int count, double radius) {
     std::ofstream out(path);
-    for (int k = 0; k < count; ++k) out << 4e-6 + 3.5e-6 * k << " 15e-6 10e-6 1.5e-6\n";
+    for (int k = 0; k < count; ++k) out << 4e-6 + 3.5e-6 * (k % 7) << " 15e-6 " << 4e-6 + 4e-6 * (k / 7) << " " << radius << "\n";
   };
-  write_spheres(6);
+  write_spheres(14, 1.5e-6);
   const nlohmann::json j{{"preset", "paper-fast"},
-                   {"box", {{"lx", 30e-6}, {"ly", 30e-6}, {"lz", 40e-6}}},
-                   {"size_distribution", {{"type", "uniform"}, {"r_min", 1e-6}, {"r_max", 3e-6}}},
-                   {"initial", {{"type", "file"}, {"path", path}}},
-                   {"run", {{"steps", 10}}},
-                   {"inner_box_margin", 3e-6}};
-  const Scene scene = parse_scene(j);
-  EXPECT_EQ(scene.n, 6);
-  EXPECT_EQ(run_scene(scene, 1).final_packing.size(), 6u);
-  write_spheres(7);
+                         {"box", {{"lx", 30e-6}, {"ly", 30e-6}, {"lz", 40e-6}}},
+                         {"size_distribution", {{"type", "uniform"}, {"r_min", 1e-6}, {"r_max", 3e-6}}},
+                         {"initial", {{"type", "file"}, {"path", path}}},
+                         {"run", {{"steps", 4000}}},
+                         {"inner_box_margin", 3e-6}};
+  Scene scene = parse_scene(j);
+  ASSERT_EQ(scene.n, 14);
+  const RunResult whole = run_scene(scene, 1);
+
+  scene.checkpoint_every = 1000;
+  RunControl first;
+  first.checkpoint_dir = (dir / "checkpoint").string();
+  first.cancelled = [&] { return std::filesystem::exists(dir / "checkpoint" / "checkpoint.bin"); };
+  EXPECT_THROW(run_scene(scene, 1, first), Cancelled);
+  scene.checkpoint_every = 0;
+  RunControl second;
+  second.resume_from = (dir / "checkpoint" / "checkpoint.bin").string();
+
+  write_spheres(14, 1.0e-6);  // the same count, other radii
+  const RunResult resumed = run_scene(scene, 1, second);
+  EXPECT_EQ(resumed.radii.mean, whole.radii.mean);
+  EXPECT_EQ(resumed.phi_initial_box, whole.phi_initial_box);
+  EXPECT_EQ(resumed.ke_final_translational, whole.ke_final_translational);
+  EXPECT_EQ(resumed.phi_final, whole.phi_final);
+
+  write_spheres(15, 1.5e-6);
   try {
-    run_scene(scene, 1);
+    run_scene(scene, 1, second);
     ADD_FAILURE() << "no error";
   } catch (const InputError& e) {
-    EXPECT_EQ(e.field(), "initial.path");
-    EXPECT_NE(std::string(e.what()).find("holds 7 spheres; it held 6"), std::string::npos) << e.what();
+    EXPECT_EQ(e.field(), "checkpoint");
+    EXPECT_NE(std::string(e.what()).find("holds 14 spheres and the scene's initial configuration 15"),
+              std::string::npos)
+        << e.what();
   }
-  std::filesystem::remove(path);
+  // The canonical scene, as a worker reads it, names n: the file's new count is refused.
+  try {
+    parse_scene(to_json(scene));
+    ADD_FAILURE() << "no error";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.field(), "n");
+    EXPECT_NE(std::string(e.what()).find("14 does not match the 15 spheres"), std::string::npos) << e.what();
+  }
+  std::filesystem::remove_all(dir);
 }
 
 // Without outputs.series a run measures z only at the start and the end; the samples between

@@ -54,12 +54,6 @@ Packing initial_packing(const Scene& scene, std::uint64_t seed, double& phi_box)
   if (scene.initial.kind == InitialConfiguration::Kind::File) {
     Packing p = read_configuration_file(scene.initial.path, scene.box, scene.initial.length_unit,
                                         scene.initial.velocity_unit);
-    // The scene's checks (n, the radii against the grids' bounds) were made on the file as
-    // it was when the scene was read; a queued run may read it much later.
-    if (static_cast<std::int64_t>(p.size()) != scene.n)
-      throw InputError("initial.path", "'" + scene.initial.path + "' holds " + std::to_string(p.size()) +
-                                           " spheres; it held " + std::to_string(scene.n) +
-                                           " when the scene was read (the file changed since)");
     phi_box = whole_box_fraction(p, scene.box);
     return p;
   }
@@ -97,13 +91,24 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
     check_time_step(scene, probe);
   }
   Packing initial = initial_packing(scene, seed, result.phi_initial_box);
+  const bool resume = !control.resume_from.empty();
+  Simulation sim = resume ? Simulation::from_checkpoint(scene, control.resume_from) : Simulation(scene, initial);
+  if (resume) {
+    // The run's spheres are the checkpoint's: an initial file that has changed since the run
+    // began must not give the observables other radii and masses.
+    const Packing state = sim.state();
+    if (state.size() != initial.size())
+      throw InputError("checkpoint", control.resume_from + " holds " + std::to_string(state.size()) +
+                                         " spheres and the scene's initial configuration " +
+                                         std::to_string(initial.size()) + ": not the same run");
+    initial.radius = state.radius;
+    result.phi_initial_box = whole_box_fraction(initial, scene.box);
+  }
   result.radii = radius_stats(initial.radius);
   std::vector<double> mass(initial.size());
   for (std::size_t i = 0; i < initial.size(); ++i)
     mass[i] = scene.material.density * (4.0 / 3.0) * kPi * std::pow(initial.radius[i], 3);
 
-  const bool resume = !control.resume_from.empty();
-  Simulation sim = resume ? Simulation::from_checkpoint(scene, control.resume_from) : Simulation(scene, initial);
   result.dt = sim.dt();
   result.limits = sim.limits();
   const std::size_t n = sim.size();

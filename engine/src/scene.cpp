@@ -473,7 +473,9 @@ Scene read_scene(const json& j, const std::string& base_dir, bool n_given) {
                                            std::to_string(kMaxParticles));
     if (n_given && count != s.n)
       throw InputError("n", std::to_string(s.n) + " does not match the " + std::to_string(count) +
-                                " spheres in initial.path (leave n out to take it from the file)");
+                                " spheres in initial.path (a scene written out, as a sweep's runs are, names the "
+                                "count the file had then: the file has changed since; in a scene of your own, leave "
+                                "n out to take it from the file)");
     s.n = static_cast<int>(count);
     double smallest = kInf, largest = 0;
     for (double r : packing.radius) {
