@@ -302,6 +302,13 @@ json watch(ApiClient& client, std::int64_t id, double interval, bool one_line, d
   }
 }
 
+// `text` padded with spaces to `width` characters (printf pads bytes, and "±" is two).
+std::string padded(const std::string& text, std::size_t width) {
+  const auto chars = static_cast<std::size_t>(
+      std::count_if(text.begin(), text.end(), [](char c) { return (static_cast<unsigned char>(c) & 0xC0) != 0x80; }));
+  return chars < width ? text + std::string(width - chars, ' ') : text;
+}
+
 std::string results_table(const json& r) {
   std::ostringstream out;
   const json& cells = r["cells"];
@@ -310,29 +317,34 @@ std::string results_table(const json& r) {
       << r.value("state", std::string()) << ", " << r.value("done_runs", 0) << "/" << r.value("total_runs", 0)
       << " runs done" << (r.value("complete", false) ? "" : " (partial results)") << "\n\n";
   char line[256];
-  std::snprintf(line, sizeof line, "%-14s %10s %3s %7s  %-20s %-16s %s\n", "distribution",
-                (std::string("eps [") + unit.name + "]").c_str(), "n", "settled", "phi final (± s.e.)",
-                "z final (± s.e.)", "phi initial (inner box)");
+  std::snprintf(line, sizeof line, "%-14s %10s %3s %7s  %s %s %s\n", "distribution",
+                (std::string("eps [") + unit.name + "]").c_str(), "n", "settled",
+                padded("phi final (± s.e.)", 20).c_str(), padded("z final (± s.e.)", 16).c_str(),
+                "phi initial (inner box)");
   out << line;
   int runs = 0, unsettled = 0;
   for (const auto& c : cells) {
-    runs += c.value("n", 0);
-    unsettled += c.value("n", 0) - c.value("settled", 0);
+    const bool criterion = c.contains("settled") && c["settled"].is_number();
+    if (criterion) {
+      runs += c.value("n", 0);
+      unsettled += c.value("n", 0) - c["settled"].get<int>();
+    }
     const json& phi = c["phi_final"];
     const json& z = c["z_final"];
     const std::string phi_text = number(phi["mean"], "%.4f") + " ± " + number(phi["std_error"], "%.4f");
     const std::string z_text = number(z["mean"], "%.3f") + " ± " + number(z["std_error"], "%.3f");
-    std::snprintf(line, sizeof line, "%-14s %10s %3d %7d  %-20s %-16s %s\n",
+    std::snprintf(line, sizeof line, "%-14s %10s %3d %7s  %s %s %s\n",
                   c.value("distribution", std::string()).c_str(),
                   number(json(c.value("epsilon_J", 0.0) / unit.joules), "%g").c_str(), c.value("n", 0),
-                  c.value("settled", 0), phi_text.c_str(), z_text.c_str(),
+                  criterion ? std::to_string(c["settled"].get<int>()).c_str() : "-", padded(phi_text, 20).c_str(),
+                  padded(z_text, 16).c_str(),
                   number(c["phi_initial_mean"], "%.4f").c_str());
     out << line;
   }
   if (unsettled > 0)
     out << "\n" << unsettled << " of " << runs
-        << " runs did not meet the settle criterion (a run until settled stopped at its max_time;\n"
-           "a run of fixed length has none): their phi and z are those at their end\n";
+        << " runs until settled stopped at their max_time before meeting the settle criterion:\n"
+           "their phi and z are those at their end\n";
   out << "\nfit phi(eps) = phi_max - A exp(B eps), per distribution"
       << (r.value("complete", false) ? "" : " (on the runs done so far)") << ":\n";
   for (const auto& f : r["fits"]) {
@@ -372,7 +384,7 @@ std::string results_csv(const json& r) {
     out << csv_field(c.value("distribution", std::string())) << "," << number(c["epsilon_J"], "%.17g") << ","
         << c.value("n", 0) << "," << field(c["phi_final"]["mean"]) << "," << field(c["phi_final"]["std_error"]) << ","
         << field(c["z_final"]["mean"]) << "," << field(c["z_final"]["std_error"]) << ","
-        << field(c["phi_initial_mean"]) << "," << c.value("settled", 0) << "\n";
+        << field(c["phi_initial_mean"]) << "," << field(c.value("settled", json(nullptr))) << "\n";
   }
   return out.str();
 }

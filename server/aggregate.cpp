@@ -13,7 +13,8 @@ std::vector<CellAggregate> aggregate_cells(const GridAxis& axis, const std::vect
           phi.push_back(p.phi_final);
           z.push_back(p.z_final);
           phi0.push_back(p.phi_initial);
-          c.settled += p.settled ? 1 : 0;
+          c.until_settled += p.until_settled ? 1 : 0;
+          c.settled += p.until_settled && p.settled ? 1 : 0;
         }
       }
       c.distribution = axis.distributions[d];

@@ -20,7 +20,8 @@ struct CellAggregate {
   double epsilon = 0;
   int epsilon_index = 0;
   MeanError phi_final, z_final, phi_initial;
-  int settled = 0;  // of the phi_final.n runs, those that met their settle criterion
+  int until_settled = 0;  // of the phi_final.n runs, those with a settle criterion
+  int settled = 0;        // of those, the ones that met it
 };
 
 std::vector<CellAggregate> aggregate_cells(const GridAxis& axis, const std::vector<CellPoint>& points);

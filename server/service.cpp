@@ -235,7 +235,7 @@ json Service::sweep_results(std::int64_t id) {
     cells.push_back({{"distribution", c.distribution},
                      {"epsilon_J", c.epsilon},
                      {"n", c.phi_final.n},
-                     {"settled", c.settled},
+                     {"settled", c.until_settled > 0 ? json(c.settled) : json(nullptr)},
                      {"phi_final", mean_error_json(c.phi_final)},
                      {"z_final", mean_error_json(c.z_final)},
                      {"phi_initial_mean", c.phi_initial.n > 0 ? finite_or_null(c.phi_initial.mean) : json(nullptr)}});

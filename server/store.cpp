@@ -606,7 +606,8 @@ std::vector<CellPoint> Store::done_points(std::int64_t sweep_id) {
     std::vector<CellPoint> out;
     auto q = db.prepare(
         "SELECT r.id, r.distribution, r.distribution_index, r.epsilon, r.epsilon_index, r.realization, "
-        "  res.phi_initial, res.phi_final, res.z_final, res.settled "
+        "  res.phi_initial, res.phi_final, res.z_final, res.settled, "
+        "  json_extract(r.scene_json, '$.run.until_settled') IS NOT NULL "
         "FROM runs r JOIN results res ON res.run_id = COALESCE(r.reused_from, r.id) "
         "WHERE r.sweep_id = ?1 AND r.state = 'done' "
         "ORDER BY r.distribution_index, r.epsilon_index, r.realization");
@@ -623,6 +624,7 @@ std::vector<CellPoint> Store::done_points(std::int64_t sweep_id) {
       p.phi_final = q.column_double(7);
       p.z_final = q.column_double(8);
       p.settled = q.column_int(9) != 0;
+      p.until_settled = q.column_int(10) != 0;
       out.push_back(p);
     }
     return out;

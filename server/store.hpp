@@ -131,7 +131,8 @@ struct CellPoint {  // one done run, for aggregation
   int epsilon_index = 0;
   int realization = 0;
   double phi_initial = 0, phi_final = 0, z_final = 0;
-  bool settled = false;  // met its settle criterion; false: its figures are those at its end
+  bool until_settled = false;  // its scene runs until settled (else its length is fixed: no criterion)
+  bool settled = false;        // met its settle criterion; false: its figures are those at its end
 };
 
 struct FitRow {

@@ -230,8 +230,9 @@ TEST(ServiceIntegration, SubmitFollowWithTheClientAndReadResults) {
     EXPECT_NEAR(c["phi_final"]["std_error"].get<double>(), std::abs(phis[0] - phis[1]) / 2, 1e-12);
     EXPECT_GT(c["phi_initial_mean"].get<double>(), 0.1);
     EXPECT_GE(c["z_final"]["mean"].get<double>(), 0.0);
-    // The runs that met their settle criterion, counted from the runs themselves.
-    EXPECT_EQ(c["settled"], (settled_by_cell[{c["distribution"], c["epsilon_J"]}])) << c.dump();
+    // These runs are of fixed length: no settle criterion, so no count of settled runs.
+    EXPECT_TRUE(c["settled"].is_null()) << c.dump();
+    EXPECT_EQ((settled_by_cell[{c["distribution"], c["epsilon_J"]}]), 0);
   }
   ASSERT_EQ(results["fits"].size(), 2u);
   for (const auto& f : results["fits"]) {
@@ -310,25 +311,21 @@ TEST(ServiceIntegration, OneRealizationPerCellShowsNoStandardError) {
 
   const Output csv = run_client(dir, {"results", id, "--format", "csv", "--server", server.url()});
   ASSERT_EQ(csv.code, 0) << csv.err;
-  std::istringstream rows(csv.out);
-  std::string row;
-  std::getline(rows, row);
-  EXPECT_EQ(row, "distribution,epsilon_J,n,phi_final_mean,phi_final_std_error,z_final_mean,z_final_std_error,"
-                 "phi_initial_mean,n_settled");
-  int data_rows = 0;
-  while (std::getline(rows, row)) {
-    ++data_rows;
-    std::vector<std::string> fields;
-    std::stringstream split(row);
-    for (std::string f; std::getline(split, f, ',');) fields.push_back(f);
-    ASSERT_EQ(fields.size(), 9u) << row;
-    EXPECT_EQ(fields[2], "1") << row;
-    EXPECT_FALSE(fields[3].empty()) << row;
-    EXPECT_TRUE(fields[4].empty()) << row;
-    EXPECT_FALSE(fields[5].empty()) << row;
-    EXPECT_TRUE(fields[6].empty()) << row;
+  const auto rows = parse_csv(csv.out);
+  ASSERT_EQ(rows.size(), 5u) << csv.out;
+  EXPECT_EQ(rows[0], (std::vector<std::string>{"distribution", "epsilon_J", "n", "phi_final_mean",
+                                               "phi_final_std_error", "z_final_mean", "z_final_std_error",
+                                               "phi_initial_mean", "n_settled"}));
+  for (std::size_t k = 1; k < rows.size(); ++k) {
+    const auto& fields = rows[k];
+    ASSERT_EQ(fields.size(), 9u) << csv.out;
+    EXPECT_EQ(fields[2], "1") << csv.out;
+    EXPECT_FALSE(fields[3].empty()) << csv.out;
+    EXPECT_TRUE(fields[4].empty()) << csv.out;
+    EXPECT_FALSE(fields[5].empty()) << csv.out;
+    EXPECT_TRUE(fields[6].empty()) << csv.out;
+    EXPECT_TRUE(fields[8].empty()) << "runs of fixed length have no settle criterion\n" << csv.out;
   }
-  EXPECT_EQ(data_rows, 4) << csv.out;
 }
 
 TEST(ServiceIntegration, CsvQuotesLabelsWithCommasQuotesAndLineBreaks) {
@@ -352,6 +349,40 @@ TEST(ServiceIntegration, CsvQuotesLabelsWithCommasQuotesAndLineBreaks) {
       EXPECT_EQ(rows[k][0], labels[(k - 1) / 2]) << "row " << k;
     }
   }
+}
+
+// Runs until settled that reach their max_time first are counted as not settled, in every
+// format: JSON settled 0, CSV n_settled 0, the table's column and the line under it.
+TEST(ServiceIntegration, RunsThatStopAtTheirMaxTimeAreCountedAsNotSettled) {
+  TempDir dir("integration");
+  ServerProcess server(dir, dir.file("unsettled.db"), {"--workers", "2"});
+  const json sweep = {
+      {"name", "unsettled"},
+      {"scene", {{"preset", "paper-fast"}, {"n", 100}, {"box", {{"lx", "30 um"}, {"ly", "30 um"}, {"lz", "40 um"}}}}},
+      {"grid", {{"distributions", {"gaussian"}}, {"epsilon", {"0 aJ", "2 aJ", "5 aJ", "10 aJ"}}, {"realizations", 1}}},
+      {"seed", 5},
+      {"run", {{"until_settled", {{"min_time", "0.1 ms"}, {"window", "0.05 ms"}, {"max_time", "0.2 ms"}}}}}};
+  const std::string path = dir.file("unsettled.json");
+  std::ofstream(path) << sweep.dump(2);
+  const Output submitted = run_client(dir, {"submit", path, "--quiet", "--server", server.url()});
+  ASSERT_EQ(submitted.code, 0) << submitted.err;
+  const std::string id = std::to_string(std::stoll(submitted.out));
+  const Output watched = run_client(dir, {"status", id, "--watch", "--interval", "0.2", "--server", server.url()});
+  ASSERT_EQ(watched.code, 0) << watched.out << watched.err;
+
+  const Output as_json = run_client(dir, {"results", id, "--format", "json", "--server", server.url()});
+  ASSERT_EQ(as_json.code, 0) << as_json.err;
+  const json results = json::parse(as_json.out);
+  ASSERT_EQ(results["cells"].size(), 4u);
+  for (const auto& c : results["cells"]) EXPECT_EQ(c["settled"], 0) << c.dump();
+  const Output table = run_client(dir, {"results", id, "--server", server.url()});
+  ASSERT_EQ(table.code, 0) << table.err;
+  EXPECT_NE(table.out.find("4 of 4 runs until settled stopped at their max_time"), std::string::npos) << table.out;
+  const Output csv = run_client(dir, {"results", id, "--format", "csv", "--server", server.url()});
+  ASSERT_EQ(csv.code, 0) << csv.err;
+  const auto rows = parse_csv(csv.out);
+  ASSERT_EQ(rows.size(), 5u) << csv.out;
+  for (std::size_t k = 1; k < rows.size(); ++k) EXPECT_EQ(rows[k].back(), "0") << csv.out;
 }
 
 TEST(ServiceIntegration, KilledServerRestartsAndFinishesWithNoRunLostOrRunTwice) {

@@ -311,18 +311,21 @@ TEST(ServiceStore, SameParametersReuseADoneResult) {
 }
 
 // A cell counts the runs that met their settle criterion: the others' φ and z are those at
-// the end of their run length, which a reader of the means must be able to see.
+// their max_time, which a reader of the means must be able to see. A run of fixed length has
+// no criterion, and is not counted either way.
 TEST(ServiceStore, ACellCountsItsSettledRuns) {
   TempDir dir("store");
   Store store(dir.file("s.db"));
-  NewSweep sweep = small_sweep(3);
-  for (int i = 0; i < 3; ++i) {
+  NewSweep sweep = small_sweep(4);
+  for (int i = 0; i < 4; ++i) {
     sweep.runs[i].epsilon = 0;
     sweep.runs[i].epsilon_index = 0;
     sweep.runs[i].realization = i;
+    sweep.runs[i].scene_json = i < 3 ? R"({"n": 10, "run": {"until_settled": {"max_time": 0.04}}})"
+                                     : R"({"n": 10, "run": {"time": 0.001}})";
   }
   store.create_sweep(sweep, 0.0);
-  for (const bool settled : {true, false, true}) {
+  for (const bool settled : {true, false, true, false}) {
     const auto claimed = store.claim("w", "h", 1.0, 5.0);
     ASSERT_TRUE(claimed);
     StoredResult r = stored_result_from_synthetic(0.6);
@@ -330,16 +333,18 @@ TEST(ServiceStore, ACellCountsItsSettledRuns) {
     store.complete(claimed->run_id, "w", 2.0, r);
   }
   const auto points = store.done_points(1);
-  ASSERT_EQ(points.size(), 3u);
+  ASSERT_EQ(points.size(), 4u);
   EXPECT_TRUE(points[0].settled);
   EXPECT_FALSE(points[1].settled);
   EXPECT_TRUE(points[2].settled);
+  for (int i = 0; i < 4; ++i) EXPECT_EQ(points[i].until_settled, i < 3) << i;
   GridAxis axis;
   axis.distributions = {"gaussian"};
   axis.epsilon = {0.0};
   const auto cells = aggregate_cells(axis, points);
   ASSERT_EQ(cells.size(), 1u);
-  EXPECT_EQ(cells[0].phi_final.n, 3);
+  EXPECT_EQ(cells[0].phi_final.n, 4);
+  EXPECT_EQ(cells[0].until_settled, 3);
   EXPECT_EQ(cells[0].settled, 2);
 }
 
