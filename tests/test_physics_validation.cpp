@@ -399,7 +399,7 @@ TEST(LennardJones, PairJustOutsideContactFallsInAndComesBack) {
 // of 16 µm cells (no overlaps, φ ≈ 0.1), Gaussian velocities with 0.05 m/s rms speed, six
 // walls, no gravity, γn = μ = μr = 0, ε = 0, Y = 1e8 Pa, auto dt. Total energy
 // (kinetic + Hertz elastic) must stay within 1e-4 of its start over 1e5 steps.
-// The size: 1e5 steps of it take 1–2 s on one core here in Release.
+// Full size: 1e5 steps of it take 1–2 s on one core in Release.
 TEST(ElasticGas, ThousandSpheresConserveEnergy) {
   const int side = 10;
   const double cell = 16e-6;
