@@ -6,9 +6,16 @@
 #        Paths given are taken from the calling folder.
 set -euo pipefail
 absolute() { case $1 in /*) echo "$1" ;; *) echo "$PWD/$1" ;; esac; }
+# A binary given by name alone is looked up on PATH, as the other scripts do.
+binary() {
+  case $1 in
+    */*) absolute "$1" ;;
+    *) if command -v "$1" > /dev/null; then command -v "$1"; elif [ -x "$1" ]; then absolute "$1"; else echo "$1"; fi ;;
+  esac
+}
 scene=$(absolute "${1:-$(dirname "$0")/../examples/paper-fast-gaussian.json}")
 out=$(absolute "${2:-$(mktemp -d)/main-job}")
-gp=${GRANPACK:+$(absolute "$GRANPACK")}
+gp=${GRANPACK:+$(binary "$GRANPACK")}
 cd "$(dirname "$0")/.."
 if [ -z "$gp" ]; then
   [ -x build/granpack ] || bash deploy/build.sh

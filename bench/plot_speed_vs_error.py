@@ -39,7 +39,8 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("summaries", nargs="+", help="summary CSV files from bench/speed_vs_error.sh")
     ap.add_argument("-o", "--output", default=os.path.join(os.path.dirname(__file__), "speed_vs_error.svg"))
-    ap.add_argument("--title", help="default: the scene and the seeds per setting, from the summaries")
+    ap.add_argument("--title", help="default: the 1000-sphere reduced scene's title, with the seeds per setting "
+                    "counted in the summaries")
     args = ap.parse_args()
 
     rows = read_rows(args.summaries)

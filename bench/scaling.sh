@@ -37,6 +37,7 @@ SCENE_EXTRA=${SCENE_EXTRA:-'{}'}
 TILES=("$@")
 [[ ${#TILES[@]} -gt 0 ]] || TILES=(1 3 5 7 10 32)
 mkdir -p "$WORK"
+WORK=$(cd "$WORK" && pwd)  # the scenes name files in it by absolute path
 
 side_um=$(python3 -c "import math; print(80 * math.sqrt($N_BASE / 5000))")
 if [[ ! -s "$WORK/base/final.xyz" ]]; then

@@ -39,6 +39,7 @@ CUTOFF_SEEDS=${CUTOFF_SEEDS:-$SEEDS}
 YOUNGS_SEEDS=${YOUNGS_SEEDS:-$SEEDS}
 WORK=${WORK:-$(mktemp -d -t speed_vs_error.XXXXXX)}
 mkdir -p "$WORK"
+WORK=$(cd "$WORK" && pwd)  # the scenes name files in it by absolute path
 
 BASE='{"preset":"paper-fast","n":1000,"box":{"lx":"40 um","ly":"40 um","lz":"100 um"},"outputs":{"series":true,"rdf":false,"configuration":false}}'
 

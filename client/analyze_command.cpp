@@ -28,8 +28,8 @@ Packing read_config(const std::string& config, const Scene& scene) {
     const std::string ext = std::filesystem::path(config).extension().string();
     if (detail.find("numbers; expected") != std::string::npos || detail.find("is not a number") != std::string::npos) {
       if (ext == ".xyz")
-        detail += " (granpack's final.xyz is for OVITO; its spheres as x y z r lines: "
-                  "awk 'NR > 2 {print $2, $3, $4, $5}' final.xyz)";
+        detail += " (granpack's final.xyz is for OVITO; its spheres as x y z r lines in m, read with the "
+                  "scene's initial.length_unit left at m: awk 'NR > 2 {print $2, $3, $4, $5}' final.xyz)";
       else if (ext == ".data")
         detail += " (granpack's final.data is for LAMMPS; its Atoms lines are id type diameter density x y z)";
     }
