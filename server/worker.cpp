@@ -10,6 +10,7 @@
 #include "granpack/cores.hpp"
 #include "granpack/errors.hpp"
 #include "granpack/scene.hpp"
+#include "granpack/units.hpp"
 #include "result_codec.hpp"
 #include "service.hpp"
 
@@ -247,6 +248,12 @@ void WorkerPool::execute(Slot& slot, const ClaimedRun& claimed) {
     control.cancelled = [this, &slot] { return slot.cancel.load() || stopping_.load(); };
     control.progress_interval = std::min(1.0, options_.heartbeat_interval / 2);
     const RunResult r = executor_(scene, claimed.seed, control);
+    // A sweep's cells average φ and z: an empty inner box has neither, and its zeros would
+    // pull the means and the fit down. The run fails with the reason instead.
+    if (r.inner_final.empty())
+      throw InputError("inner_box_margin", "the final inner box is empty (the packing is not higher than twice " +
+                                               format_number(scene.inner_box_margin) +
+                                               " m): no phi or z to count; lower the margin or add spheres");
     for (const std::string& w : r.warnings) spdlog::warn("{}: run {}: {}", slot.name, claimed.run_id, w);
     result = stored_result_from(r, queue_.host(), slot.name);
   } catch (const Cancelled&) {

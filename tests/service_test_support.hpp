@@ -55,6 +55,9 @@ inline RunResult synthetic_result(const Scene& scene, std::uint64_t seed, int se
   r.ke_final_rotational = 2e-22;
   r.sim_time = 1e-3;
   r.settled = true;
+  r.inner_final.lo = Vec3(5e-6, 5e-6, 5e-6);
+  r.inner_final.hi = Vec3(25e-6, 25e-6, 20e-6);
+  r.inner_box_particles = 40;
   r.steps = 40000;
   r.wall_seconds = 0.01;
   r.us_per_particle_step = 0.5;

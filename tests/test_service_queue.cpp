@@ -220,6 +220,27 @@ TEST(ServiceQueue, EngineErrorsFailAtOnce) {
   EXPECT_NE(s["failed"][0]["error"].get<std::string>().find("sphere 3"), std::string::npos);
 }
 
+// A run whose final inner box is empty has no φ or z: it fails, once, with the reason, and
+// adds no zeros to its cell's means.
+TEST(ServiceQueue, ARunWithAnEmptyInnerBoxFailsInsteadOfCountingZeros) {
+  std::atomic<int> calls{0};
+  Harness h([&](const Scene& scene, std::uint64_t seed, const RunControl&) {
+    ++calls;
+    RunResult r = synthetic_result(scene, seed);
+    r.inner_final = InnerBox{};  // lo = hi: empty
+    r.phi_final = r.z_final = 0;
+    return r;
+  });
+  h.pool.start();
+  const std::int64_t id = h.service.submit(sweep(1, 1, 1))["id"];
+  ASSERT_TRUE(wait_until([&] { return h.finished(id); }, 10.0));
+  const json s = h.status(id);
+  EXPECT_EQ(s["state"], "failed");
+  EXPECT_EQ(calls.load(), 1);
+  EXPECT_NE(s["failed"][0]["error"].get<std::string>().find("inner box is empty"), std::string::npos) << s.dump();
+  EXPECT_EQ(h.service.sweep_results(id)["cells"][0]["n"], 0);
+}
+
 TEST(ServiceQueue, ShutdownGivesRunningRunsBackUncharged) {
   std::atomic<int> started{0};
   Harness h([&](const Scene&, std::uint64_t, const RunControl& control) -> RunResult {
