@@ -61,6 +61,10 @@ for key, r in runs.items():
         names[key], r["steps"], r["t"] * 1e3, settled, r["dt"], r["cpu"], r["wall"],
         1e6 * r["cpu"] / (r["steps"] * r["n"]), final))
 pf0, pf10, p0, p10 = runs["pf0"], runs["pf10"], runs["p0"], runs["p10"]
+for key in ("pf0", "pf10"):
+    if not runs[key]["settled"]:
+        print("\nwarning: %s stopped at its max_time unsettled; the estimate takes its length as a whole run's"
+              % names[key])
 fast = 40 * pf0["cpu"] + 200 * pf10["cpu"]
 steps0, steps10 = pf0["t"] / p0["dt"], pf10["t"] / p10["dt"]
 cpu0, cpu10 = steps0 * pf0["cpu"] / pf0["steps"], steps10 * pf10["cpu"] / pf10["steps"]
