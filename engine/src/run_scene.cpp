@@ -11,10 +11,10 @@
 #include "granpack/input_file.hpp"
 #include "granpack/observables.hpp"
 #include "granpack/placement.hpp"
-#include "granpack/units.hpp"
 #include "granpack/rng.hpp"
 #include "granpack/simulation.hpp"
 #include "granpack/size_distribution.hpp"
+#include "granpack/units.hpp"
 
 namespace granpack {
 
