@@ -316,12 +316,12 @@ std::string results_table(const json& r) {
   out << "sweep " << r.value("sweep_id", 0) << " \"" << r.value("name", std::string()) << "\": "
       << r.value("state", std::string()) << ", " << r.value("done_runs", 0) << "/" << r.value("total_runs", 0)
       << " runs done" << (r.value("complete", false) ? "" : " (partial results)") << "\n\n";
-  char line[256];
-  std::snprintf(line, sizeof line, "%-14s %10s %3s %7s  %s %s %s\n", "distribution",
-                (std::string("eps [") + unit.name + "]").c_str(), "n", "settled",
-                padded("phi final (± s.e.)", 20).c_str(), padded("z final (± s.e.)", 16).c_str(),
-                "phi initial (inner box)");
-  out << line;
+  // Columns padded by characters (labels are any string); a long label widens its row only.
+  char numbers[64];
+  std::snprintf(numbers, sizeof numbers, "%10s %3s %7s", (std::string("eps [") + unit.name + "]").c_str(), "n",
+                "settled");
+  out << padded("distribution", 14) << " " << numbers << "  " << padded("phi final (± s.e.)", 20) << " "
+      << padded("z final (± s.e.)", 16) << " phi initial (inner box)\n";
   int runs = 0, unsettled = 0;
   for (const auto& c : cells) {
     const bool criterion = c.contains("settled") && c["settled"].is_number();
@@ -333,13 +333,11 @@ std::string results_table(const json& r) {
     const json& z = c["z_final"];
     const std::string phi_text = number(phi["mean"], "%.4f") + " ± " + number(phi["std_error"], "%.4f");
     const std::string z_text = number(z["mean"], "%.3f") + " ± " + number(z["std_error"], "%.3f");
-    std::snprintf(line, sizeof line, "%-14s %10s %3d %7s  %s %s %s\n",
-                  c.value("distribution", std::string()).c_str(),
+    std::snprintf(numbers, sizeof numbers, "%10s %3d %7s",
                   number(json(c.value("epsilon_J", 0.0) / unit.joules), "%g").c_str(), c.value("n", 0),
-                  criterion ? std::to_string(c["settled"].get<int>()).c_str() : "-", padded(phi_text, 20).c_str(),
-                  padded(z_text, 16).c_str(),
-                  number(c["phi_initial_mean"], "%.4f").c_str());
-    out << line;
+                  criterion ? std::to_string(c["settled"].get<int>()).c_str() : "-");
+    out << padded(c.value("distribution", std::string()), 14) << " " << numbers << "  " << padded(phi_text, 20)
+        << " " << padded(z_text, 16) << " " << number(c["phi_initial_mean"], "%.4f") << "\n";
   }
   if (unsettled > 0)
     out << "\n" << unsettled << " of " << runs

@@ -498,7 +498,7 @@ components:
               distribution: {type: string}
               epsilon_J: {type: number}
               n: {type: integer}
-              settled: {type: integer, nullable: true, description: "of the n runs, those that met their settle criterion; null when the sweep's runs are of fixed length (no criterion)"}
+              settled: {type: integer, nullable: true, description: "of the n runs, those that met their settle criterion; null when none of the cell's done runs has a criterion (runs of fixed length, or none done yet)"}
               phi_final: {$ref: "#/components/schemas/MeanError"}
               z_final: {$ref: "#/components/schemas/MeanError"}
               phi_initial_mean: {type: number, nullable: true}

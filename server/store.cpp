@@ -609,7 +609,9 @@ std::vector<CellPoint> Store::done_points(std::int64_t sweep_id) {
         "  res.phi_initial, res.phi_final, res.z_final, res.settled, "
         "  json_extract(r.scene_json, '$.run.until_settled') IS NOT NULL "
         "FROM runs r JOIN results res ON res.run_id = COALESCE(r.reused_from, r.id) "
-        "WHERE r.sweep_id = ?1 AND r.state = 'done' "
+        // φ = 0 is an empty inner box (a result of a worker that handed such runs in): no
+        // measurement to count.
+        "WHERE r.sweep_id = ?1 AND r.state = 'done' AND res.phi_final > 0 "
         "ORDER BY r.distribution_index, r.epsilon_index, r.realization");
     q.bind(1, sweep_id);
     while (q.step()) {

@@ -254,6 +254,9 @@ void WorkerPool::execute(Slot& slot, const ClaimedRun& claimed) {
       throw InputError("inner_box_margin", "the final inner box is empty (the packing is not higher than twice " +
                                                format_number(scene.inner_box_margin) +
                                                " m): no phi or z to count; lower the margin or add spheres");
+    if (r.inner_box_particles == 0)
+      throw InputError("inner_box_margin", "no sphere centre lies in the final inner box: no z to count; lower the "
+                                           "margin or add spheres");
     for (const std::string& w : r.warnings) spdlog::warn("{}: run {}: {}", slot.name, claimed.run_id, w);
     result = stored_result_from(r, queue_.host(), slot.name);
   } catch (const Cancelled&) {

@@ -239,6 +239,20 @@ TEST(ServiceQueue, ARunWithAnEmptyInnerBoxFailsInsteadOfCountingZeros) {
   EXPECT_EQ(calls.load(), 1);
   EXPECT_NE(s["failed"][0]["error"].get<std::string>().find("inner box is empty"), std::string::npos) << s.dump();
   EXPECT_EQ(h.service.sweep_results(id)["cells"][0]["n"], 0);
+
+  // An inner box with no sphere centre in it has a φ but no z.
+  Harness centreless([&](const Scene& scene, std::uint64_t seed, const RunControl&) {
+    RunResult r = synthetic_result(scene, seed);
+    r.inner_box_particles = 0;
+    r.z_final = 0;
+    return r;
+  });
+  centreless.pool.start();
+  const std::int64_t second = centreless.service.submit(sweep(1, 1, 1))["id"];
+  ASSERT_TRUE(wait_until([&] { return centreless.finished(second); }, 10.0));
+  const json t = centreless.status(second);
+  EXPECT_EQ(t["state"], "failed");
+  EXPECT_NE(t["failed"][0]["error"].get<std::string>().find("no sphere centre"), std::string::npos) << t.dump();
 }
 
 TEST(ServiceQueue, ShutdownGivesRunningRunsBackUncharged) {

@@ -348,6 +348,21 @@ TEST(ServiceStore, ACellCountsItsSettledRuns) {
   EXPECT_EQ(cells[0].settled, 2);
 }
 
+// A result of φ = 0 (an empty inner box, as a worker of an earlier version handed in) is a
+// done run but no measurement: the cells and the fits leave it out.
+TEST(ServiceStore, AResultOfAnEmptyInnerBoxIsLeftOutOfTheCells) {
+  TempDir dir("store");
+  Store store(dir.file("s.db"));
+  store.create_sweep(small_sweep(2), 0.0);
+  const auto a = store.claim("w", "h", 0.0, 5.0);
+  store.complete(a->run_id, "w", 1.0, stored_result_from_synthetic(0.0));
+  const auto b = store.claim("w", "h", 1.0, 5.0);
+  store.complete(b->run_id, "w", 2.0, stored_result_from_synthetic(0.6));
+  const auto points = store.done_points(1);
+  ASSERT_EQ(points.size(), 1u);
+  EXPECT_EQ(points[0].run_id, b->run_id);
+}
+
 TEST(ServiceStore, RestartTakesBackLeasesOfFormerLocalWorkers) {
   TempDir dir("store");
   const std::string path = dir.file("s.db");
