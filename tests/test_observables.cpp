@@ -275,12 +275,15 @@ TEST(InnerBox, OneSphereBouncingAboveTheBedDoesNotLiftTheTop) {
   x.emplace_back(40e-6, 40e-6, 78e-6);
   r.push_back(2e-6);
   EXPECT_DOUBLE_EQ(inner_measurement_box(box, x, r, 5e-6).hi.z(), 15e-6);
+  EXPECT_DOUBLE_EQ(packing_top(x, r), 20e-6);  // the top the RDF's container takes too
   // Three flyers hold 0.75 %: more than the outlier allowance, so the top follows them.
   for (int k = 0; k < 2; ++k) {
     x.emplace_back(20e-6 + 20e-6 * k, 60e-6, 78e-6);
     r.push_back(2e-6);
   }
   EXPECT_DOUBLE_EQ(inner_measurement_box(box, x, r, 5e-6).hi.z(), 75e-6);
+  EXPECT_DOUBLE_EQ(packing_top(x, r), 80e-6);
+  EXPECT_EQ(packing_top({}, {}), 0.0);
 }
 
 TEST(InnerBox, TooLowPackingGivesAnEmptyBoxAndZeroPhi) {

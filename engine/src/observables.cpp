@@ -260,9 +260,18 @@ InnerBox inner_measurement_box(const Box& box, const Vec3List& x, const std::vec
     b.hi = b.lo;
     return b;
   }
-  // The top of the packing ignores the few highest spheres that together hold at most
-  // kTopOutlierVolume of the sphere volume, so that one sphere still bouncing above a bed
-  // does not lift the box (and dilute φ) by tens of µm.
+  const double top = packing_top(x, r);
+  b.hi = Vec3(box.lx - margin, box.ly - margin, std::min(top, box.lz) - margin);
+  if (!((b.hi.array() > b.lo.array()).all())) b.hi = b.lo;
+  return b;
+}
+
+double packing_top(const Vec3List& x, const std::vector<double>& r) {
+  require_same_size(x.size(), r.size(), "packing_top");
+  if (x.empty()) return 0.0;
+  // The few highest spheres that together hold at most kTopOutlierVolume of the sphere
+  // volume are ignored, so that one sphere still bouncing above a bed does not lift the box
+  // (and dilute φ) by tens of µm.
   std::vector<std::pair<double, double>> tops(x.size());  // (top, volume ∝ r³)
   double total = 0;
   for (std::size_t i = 0; i < x.size(); ++i) {
@@ -273,10 +282,7 @@ InnerBox inner_measurement_box(const Box& box, const Vec3List& x, const std::vec
   double skipped = 0;
   std::size_t k = 0;
   while (k + 1 < tops.size() && skipped + tops[k].second <= kTopOutlierVolume * total) skipped += tops[k++].second;
-  const double top = tops[k].first;
-  b.hi = Vec3(box.lx - margin, box.ly - margin, std::min(top, box.lz) - margin);
-  if (!((b.hi.array() > b.lo.array()).all())) b.hi = b.lo;
-  return b;
+  return tops[k].first;
 }
 
 double packing_fraction(const Vec3List& x, const std::vector<double>& r, const InnerBox& b) {

@@ -268,10 +268,10 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
   result.ke_final_translational = last.sample.ke_translational;
   result.ke_final_rotational = last.sample.ke_rotational;
   if (scene.outputs.rdf) {
+    // The ideal gas fills the box up to the packing's top, the inner box's (a sphere bouncing
+    // above the bed would otherwise add empty space and scale g_ideal by it).
     const Vec3 lo = Vec3::Zero();
-    double top = 0;
-    for (std::size_t i = 0; i < final_state.size(); ++i)
-      top = std::max(top, final_state.position[i].z() + final_state.radius[i]);
+    const double top = packing_top(final_state.position, final_state.radius);
     const Vec3 hi(scene.box.lx, scene.box.ly, std::min(top, scene.box.lz));
     result.rdf = radial_distribution(final_state.position, last.inner, lo, hi, scene.rdf_shell_width, scene.rdf_shells);
   }

@@ -40,6 +40,8 @@ struct InnerBox {
 };
 InnerBox inner_measurement_box(const Box& box, const Vec3List& x, const std::vector<double>& r,
                                double margin);
+// That top of the packing (not yet capped at the lid); 0 for no spheres.
+double packing_top(const Vec3List& x, const std::vector<double>& r);
 
 // φ = Σ_i |ball_i ∩ b| / |b|, the exact volume of the sphere parts inside the box over its
 // volume (overlaps between spheres are counted twice, as in any sum over particles).
