@@ -169,21 +169,30 @@ TEST(Cores, AProcessInACgroupWithAQuotaCountsTheQuota) {
     GTEST_SKIP() << "needs root and cgroup v1's cpu controller at " << cpu;
   cpu_set_t all;
   ASSERT_EQ(sched_getaffinity(0, sizeof all, &all), 0);
-  if (CPU_COUNT(&all) < 2) GTEST_SKIP() << "one CPU: a quota of one changes nothing";
+  if (CPU_COUNT(&all) < 2 || usable_cores() < 2) GTEST_SKIP() << "one usable CPU: a quota of one changes nothing";
   const std::filesystem::path group = cpu / ("granpack-test-" + std::to_string(::getpid()));
   std::error_code ec;
   if (!std::filesystem::create_directory(group, ec)) GTEST_SKIP() << "cannot make " << group << ": " << ec.message();
   std::ofstream(group / "cpu.cfs_period_us") << 100000;
   std::ofstream(group / "cpu.cfs_quota_us") << 100000;
-  const pid_t child = ::fork();
+  std::string quota;
+  std::ifstream(group / "cpu.cfs_quota_us") >> quota;
+  constexpr int kNotMoved = 200;  // the child could not join the cgroup (a container's limits)
+  const pid_t child = quota == "100000" ? ::fork() : -1;
   if (child == 0) {
     std::ofstream(group / "cgroup.procs") << ::getpid();
+    std::ifstream self("/proc/self/cgroup");
+    const std::string text((std::istreambuf_iterator<char>(self)), std::istreambuf_iterator<char>());
+    if (text.find(group.filename().string()) == std::string::npos) ::_exit(kNotMoved);
     ::_exit(std::min(usable_cores(), 100));
   }
   int status = 0;
-  ASSERT_EQ(::waitpid(child, &status, 0), child);
+  const bool waited = child > 0 && ::waitpid(child, &status, 0) == child;
   std::filesystem::remove(group, ec);  // empty again once the child has exited
+  if (child < 0) GTEST_SKIP() << "the quota did not take: '" << quota << "'";
+  ASSERT_TRUE(waited);
   ASSERT_TRUE(WIFEXITED(status));
+  if (WEXITSTATUS(status) == kNotMoved) GTEST_SKIP() << "a process cannot join " << group << " here";
   EXPECT_EQ(WEXITSTATUS(status), 1);
   EXPECT_GE(usable_cores(), 2) << "this process was not in the cgroup";
 }
