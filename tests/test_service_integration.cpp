@@ -132,6 +132,21 @@ class ServerProcess {
   int port_ = 0;
 };
 
+// Submits a sweep file with the client, follows it to its end (`status --watch`) and returns
+// its id and its results as JSON (`results --format json`); an empty id where a step failed.
+std::pair<std::string, json> submit_follow_and_read(const TempDir& dir, ServerProcess& server, const std::string& sweep) {
+  const Output submitted = run_client(dir, {"submit", sweep, "--quiet", "--server", server.url()});
+  EXPECT_EQ(submitted.code, 0) << submitted.err;
+  if (submitted.code != 0) return {};
+  const std::string id = std::to_string(std::stoll(submitted.out));
+  const Output watched = run_client(dir, {"status", id, "--watch", "--interval", "0.2", "--server", server.url()});
+  EXPECT_EQ(watched.code, 0) << watched.out << watched.err;
+  const Output as_json = run_client(dir, {"results", id, "--format", "json", "--server", server.url()});
+  EXPECT_EQ(as_json.code, 0) << as_json.err;
+  if (watched.code != 0 || as_json.code != 0) return {};
+  return {id, json::parse(as_json.out)};
+}
+
 // 2 (or 1) distributions × 4 ε × `realizations` tiny paper-fast runs of about a second each.
 std::string write_sweep(const TempDir& dir, const std::string& name, int realizations, const std::string& time,
                         int n = 100, bool both_distributions = true) {
@@ -276,16 +291,8 @@ TEST(ServiceIntegration, SubmitFollowWithTheClientAndReadResults) {
 TEST(ServiceIntegration, OneRealizationPerCellShowsNoStandardError) {
   TempDir dir("integration");
   ServerProcess server(dir, dir.file("n1.db"), {"--workers", "2"});
-  const std::string sweep = write_sweep(dir, "single", 1, "0.2 ms", 100, false);
-  const Output submitted = run_client(dir, {"submit", sweep, "--quiet", "--server", server.url()});
-  ASSERT_EQ(submitted.code, 0) << submitted.err;
-  const std::string id = std::to_string(std::stoll(submitted.out));
-  const Output watched = run_client(dir, {"status", id, "--watch", "--interval", "0.2", "--server", server.url()});
-  ASSERT_EQ(watched.code, 0) << watched.out << watched.err;
-
-  const Output as_json = run_client(dir, {"results", id, "--format", "json", "--server", server.url()});
-  ASSERT_EQ(as_json.code, 0) << as_json.err;
-  const json results = json::parse(as_json.out);
+  const auto [id, results] = submit_follow_and_read(dir, server, write_sweep(dir, "single", 1, "0.2 ms", 100, false));
+  ASSERT_FALSE(id.empty());
   ASSERT_EQ(results["cells"].size(), 4u);
   for (const auto& c : results["cells"]) {
     EXPECT_EQ(c["n"], 1);
@@ -364,15 +371,8 @@ TEST(ServiceIntegration, RunsThatStopAtTheirMaxTimeAreCountedAsNotSettled) {
       {"run", {{"until_settled", {{"min_time", "0.1 ms"}, {"window", "0.05 ms"}, {"max_time", "0.2 ms"}}}}}};
   const std::string path = dir.file("unsettled.json");
   std::ofstream(path) << sweep.dump(2);
-  const Output submitted = run_client(dir, {"submit", path, "--quiet", "--server", server.url()});
-  ASSERT_EQ(submitted.code, 0) << submitted.err;
-  const std::string id = std::to_string(std::stoll(submitted.out));
-  const Output watched = run_client(dir, {"status", id, "--watch", "--interval", "0.2", "--server", server.url()});
-  ASSERT_EQ(watched.code, 0) << watched.out << watched.err;
-
-  const Output as_json = run_client(dir, {"results", id, "--format", "json", "--server", server.url()});
-  ASSERT_EQ(as_json.code, 0) << as_json.err;
-  const json results = json::parse(as_json.out);
+  const auto [id, results] = submit_follow_and_read(dir, server, path);
+  ASSERT_FALSE(id.empty());
   ASSERT_EQ(results["cells"].size(), 4u);
   for (const auto& c : results["cells"]) EXPECT_EQ(c["settled"], 0) << c.dump();
   const Output table = run_client(dir, {"results", id, "--server", server.url()});

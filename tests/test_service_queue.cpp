@@ -7,6 +7,7 @@
 
 #include <atomic>
 #include <cmath>
+#include <functional>
 #include <mutex>
 #include <vector>
 
@@ -220,39 +221,38 @@ TEST(ServiceQueue, EngineErrorsFailAtOnce) {
   EXPECT_NE(s["failed"][0]["error"].get<std::string>().find("sphere 3"), std::string::npos);
 }
 
-// A run whose final inner box is empty has no φ or z: it fails, once, with the reason, and
-// adds no zeros to its cell's means.
+// A run whose final inner box is empty has no φ or z, and one with no sphere centre in it no
+// z: it fails, once, with the reason, and adds no zeros to its cell's means.
 TEST(ServiceQueue, ARunWithAnEmptyInnerBoxFailsInsteadOfCountingZeros) {
-  std::atomic<int> calls{0};
-  Harness h([&](const Scene& scene, std::uint64_t seed, const RunControl&) {
-    ++calls;
-    RunResult r = synthetic_result(scene, seed);
-    r.inner_final = InnerBox{};  // lo = hi: empty
-    r.phi_final = r.z_final = 0;
-    return r;
-  });
-  h.pool.start();
-  const std::int64_t id = h.service.submit(sweep(1, 1, 1))["id"];
-  ASSERT_TRUE(wait_until([&] { return h.finished(id); }, 10.0));
-  const json s = h.status(id);
-  EXPECT_EQ(s["state"], "failed");
-  EXPECT_EQ(calls.load(), 1);
-  EXPECT_NE(s["failed"][0]["error"].get<std::string>().find("inner box is empty"), std::string::npos) << s.dump();
-  EXPECT_EQ(h.service.sweep_results(id)["cells"][0]["n"], 0);
-
-  // An inner box with no sphere centre in it has a φ but no z.
-  Harness centreless([&](const Scene& scene, std::uint64_t seed, const RunControl&) {
-    RunResult r = synthetic_result(scene, seed);
-    r.inner_box_particles = 0;
-    r.z_final = 0;
-    return r;
-  });
-  centreless.pool.start();
-  const std::int64_t second = centreless.service.submit(sweep(1, 1, 1))["id"];
-  ASSERT_TRUE(wait_until([&] { return centreless.finished(second); }, 10.0));
-  const json t = centreless.status(second);
-  EXPECT_EQ(t["state"], "failed");
-  EXPECT_NE(t["failed"][0]["error"].get<std::string>().find("no sphere centre"), std::string::npos) << t.dump();
+  const auto expect_failure = [](const std::function<void(RunResult&)>& spoil, const std::string& reason) {
+    std::atomic<int> calls{0};
+    Harness h([&](const Scene& scene, std::uint64_t seed, const RunControl&) {
+      ++calls;
+      RunResult r = synthetic_result(scene, seed);
+      spoil(r);
+      return r;
+    });
+    h.pool.start();
+    const std::int64_t id = h.service.submit(sweep(1, 1, 1))["id"];
+    ASSERT_TRUE(wait_until([&] { return h.finished(id); }, 10.0));
+    const json s = h.status(id);
+    EXPECT_EQ(s["state"], "failed");
+    EXPECT_EQ(calls.load(), 1) << "not retried";
+    EXPECT_NE(s["failed"][0]["error"].get<std::string>().find(reason), std::string::npos) << s.dump();
+    EXPECT_EQ(h.service.sweep_results(id)["cells"][0]["n"], 0);
+  };
+  expect_failure(
+      [](RunResult& r) {
+        r.inner_final = InnerBox{};  // lo = hi: empty
+        r.phi_final = r.z_final = 0;
+      },
+      "inner box is empty");
+  expect_failure(
+      [](RunResult& r) {
+        r.inner_box_particles = 0;
+        r.z_final = 0;
+      },
+      "no sphere centre");
 }
 
 TEST(ServiceQueue, ShutdownGivesRunningRunsBackUncharged) {
