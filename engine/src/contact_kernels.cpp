@@ -408,8 +408,8 @@ __attribute__((target("avx512f"))) void scatter_cohesion_avx512(const CohesionPa
       if (law.prefetch && k + kPrefetchAhead + kLanes <= total)
         for (std::uint32_t e = 0; e < kLanes; ++e) {
           const std::size_t ahead = partner[k + kPrefetchAhead + e];
-          __builtin_prefetch(xr + 4 * ahead, 0, kPrefetchLocality);
-          __builtin_prefetch(sum4 + 4 * ahead, 1, kPrefetchLocality);
+          __builtin_prefetch(xr + 4 * ahead, 0, kCohesionPrefetchLocality);
+          __builtin_prefetch(sum4 + 4 * ahead, 1, kCohesionPrefetchLocality);
         }
       double* dst[kLanes];
       if (!Shared || (k + kLanes <= end && share.holds_all8(partner + k)))
@@ -624,8 +624,8 @@ namespace {
 
 // Entry k's spheres' data, asked for ahead of the passes that read it: the partner's (no
 // hardware prefetcher follows an index) and the owner's (owners rise in index order, but
-// without it the 1e5 and 1e6 steps were dearer: bench/RESULTS.md), into the level-2 cache
-// (kPrefetchLocality).
+// without it the 1e5 and 1e6 steps were dearer: bench/RESULTS.md), into the cache level
+// kPrefetchLocality names.
 [[gnu::always_inline]] inline void prefetch_entry(const TouchSources& s, std::size_t k) {
   const ContactEntry& ahead = s.C[k];
   const std::size_t i = ahead.i, j = ahead.j;

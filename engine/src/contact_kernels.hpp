@@ -43,12 +43,16 @@ struct ContactEntry {
   double sqrt_rbar;  // √(RiRj/(Ri+Rj)), fixed for the pair: saves a division and a sqrt per step
 };
 
-// Software prefetches (the kernels' and the force pass's ahead of the kick) go into the
-// level-2 cache, not level 1 (locality 2, prefetcht1): asking for four to six lines a contact
-// entry into level 1 filled its miss buffers and evicted the batch's lanes; the 1e5 bed's
-// step was ~1.2× cheaper for it, and the cohesive 25 000-sphere bed's ~1.03× for the
-// cohesion scatter's (bench/RESULTS.md, "against N").
-inline constexpr int kPrefetchLocality = 2;
+// How far up the caches the software prefetches ask for their lines (bench/RESULTS.md,
+// "against N"). The touch test's (partners' rows and records) and the force pass's ahead of
+// the kick: level 1 (locality 3, prefetcht0). On 24 Dec's AMD EPYC (Zen 5) the 1e6 bed's
+// step was ~1.05× cheaper for it than with level 2 (medians; lower in 8 rounds of 8), the 1e5
+// bed's the same within the noise; on 13 Dec's Intel Xeon level 2 had been ~1.2× cheaper at
+// 1e5. The cohesion scatter's (~38 partners a sphere): level 2 (prefetcht1); with both at
+// level 1 the cohesive 1e5 bed's step was ~1.06× dearer than with both at level 2, with this
+// split ~1.03× cheaper.
+inline constexpr int kPrefetchLocality = 3;
+inline constexpr int kCohesionPrefetchLocality = 2;
 
 // Which path a kernel takes (for tests): `best` is the best the CPU runs. The touch test, the
 // lane loads, the kick and the drift have an AVX-512 path and a plain one (`avx2` takes the

@@ -930,7 +930,7 @@ class SimulationImpl {
     cohesion_shared = true;
   }
 
-  // What the kick and the drift of spheres [a, e) read, asked for into the level-2 cache
+  // What the kick and the drift of spheres [a, e) read, asked for into the caches
   // while the force pass runs ahead of them: they read each array in bursts of a block, a
   // step apart, so the lines come from memory and the hardware prefetcher meets each burst
   // anew. On the 1e5-sphere bed the step was ~1.1× cheaper for it (bench/RESULTS.md).
