@@ -205,11 +205,11 @@ int cmd_run(const Args& args) {
                                                               ? std::string("from file")
                                                               : std::to_string(scene.n),
                    scene.seed);
-    if (scene.threads > usable_cores())
+    if (const int cores = usable_cores(); scene.threads > cores)
       spdlog::warn("the scene asks for {} threads and this process can keep {} CPUs busy (its affinity mask and "
                    "CPU quota): the threads will wait for each other's time slices at every step (the results "
                    "are the same on fewer threads)",
-                   scene.threads, usable_cores());
+                   scene.threads, cores);
     result = run_scene(scene, scene.seed, control);
     if (!o.quiet && tty) std::fprintf(stderr, "\n");
     for (const std::string& w : result.warnings) spdlog::warn("{}", w);

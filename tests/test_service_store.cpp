@@ -57,6 +57,16 @@ StoredResult stored_result_from_synthetic(double phi) {
   return r;
 }
 
+// Worker "w" claims the next queued run at time t and hands in `result` half a second later;
+// returns the run's id.
+std::int64_t complete_next(Store& store, double t, const StoredResult& result) {
+  const auto claimed = store.claim("w", "h", t, 5.0);
+  EXPECT_TRUE(claimed);
+  if (!claimed) return 0;
+  store.complete(claimed->run_id, "w", t + 0.5, result);
+  return claimed->run_id;
+}
+
 TEST(ServiceSha256, KnownVectors) {
   // FIPS 180-4 examples (one block, two blocks) and the empty message; the 55/56/64-byte
   // digests (checked against Python's hashlib) straddle the padding boundaries.
@@ -266,15 +276,14 @@ TEST(ServiceStore, CancelStopsQueuedAndRunningRunsAndDiscardsTheirResults) {
   TempDir dir("store");
   Store store(dir.file("s.db"));
   store.create_sweep(small_sweep(3), 0.0);
-  const auto done = store.claim("w", "h", 0.0, 5.0);
-  store.complete(done->run_id, "w", 0.5, stored_result_from_synthetic(0.6));
+  const std::int64_t done = complete_next(store, 0.0, stored_result_from_synthetic(0.6));
   const auto running = store.claim("w", "h", 1.0, 5.0);
   EXPECT_EQ(store.cancel_sweep(1, 2.0), 2);
   EXPECT_FALSE(store.cancel_sweep(99, 2.0));
   EXPECT_EQ(store.run(running->run_id)->state, RunState::Cancelled);
   EXPECT_EQ(store.heartbeat(running->run_id, "w", 2.5, 5.0, 0.5, 1.0), HeartbeatOutcome::Stop);
   EXPECT_EQ(store.complete(running->run_id, "w", 3.0, stored_result_from_synthetic(0.6)), CompleteOutcome::Discarded);
-  EXPECT_EQ(store.run(done->run_id)->state, RunState::Done) << "finished work stays";
+  EXPECT_EQ(store.run(done)->state, RunState::Done) << "finished work stays";
   const auto s = store.sweep(1);
   EXPECT_TRUE(s->cancelled);
   EXPECT_EQ(s->counts.cancelled, 2);
@@ -326,11 +335,9 @@ TEST(ServiceStore, ACellCountsItsSettledRuns) {
   }
   store.create_sweep(sweep, 0.0);
   for (const bool settled : {true, false, true, false}) {
-    const auto claimed = store.claim("w", "h", 1.0, 5.0);
-    ASSERT_TRUE(claimed);
     StoredResult r = stored_result_from_synthetic(0.6);
     r.settled = settled;
-    store.complete(claimed->run_id, "w", 2.0, r);
+    complete_next(store, 1.0, r);
   }
   const auto points = store.done_points(1);
   ASSERT_EQ(points.size(), 4u);
@@ -354,13 +361,11 @@ TEST(ServiceStore, AResultOfAnEmptyInnerBoxIsLeftOutOfTheCells) {
   TempDir dir("store");
   Store store(dir.file("s.db"));
   store.create_sweep(small_sweep(2), 0.0);
-  const auto a = store.claim("w", "h", 0.0, 5.0);
-  store.complete(a->run_id, "w", 1.0, stored_result_from_synthetic(0.0));
-  const auto b = store.claim("w", "h", 1.0, 5.0);
-  store.complete(b->run_id, "w", 2.0, stored_result_from_synthetic(0.6));
+  complete_next(store, 0.0, stored_result_from_synthetic(0.0));
+  const std::int64_t measured = complete_next(store, 1.0, stored_result_from_synthetic(0.6));
   const auto points = store.done_points(1);
   ASSERT_EQ(points.size(), 1u);
-  EXPECT_EQ(points[0].run_id, b->run_id);
+  EXPECT_EQ(points[0].run_id, measured);
 }
 
 TEST(ServiceStore, RestartTakesBackLeasesOfFormerLocalWorkers) {
