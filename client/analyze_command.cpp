@@ -1,6 +1,7 @@
-// `granpack analyze CONFIG --scene SCENE.json`: granpack's observables (inner-box φ, z, RDF)
-// of any packing written as "x y z r" lines, so packings from other codes are measured with
-// exactly the same definitions.
+// `granpack analyze CONFIG --scene SCENE.json`: granpack's observables (inner-box φ, z)
+// of any packing written as "x y z r" lines or as extended XYZ, so packings from other codes
+// are measured with exactly the same definitions; `granpack analyze OUT` those of a run's
+// final.xyz, in the scene its result.json holds.
 #include <spdlog/spdlog.h>
 
 #include <cstdio>
@@ -17,8 +18,7 @@ namespace granpack::cli {
 namespace {
 
 // The configuration's errors name CONFIG, not the scene key a run's file would have
-// ("initial.path:LINE"), and say what to do with granpack's own outputs, which are for OVITO
-// and LAMMPS.
+// ("initial.path:LINE"), and say what to do with a LAMMPS data file.
 Packing read_config(const std::string& config, const Scene& scene) {
   try {
     return read_configuration_file(config, scene.box, scene.initial.length_unit, 1.0);
@@ -27,11 +27,9 @@ Packing read_config(const std::string& config, const Scene& scene) {
     if (field.rfind("initial.path", 0) == 0) field = config + field.substr(std::string("initial.path").size());
     const std::string ext = std::filesystem::path(config).extension().string();
     if (detail.find("numbers; expected") != std::string::npos || detail.find("is not a number") != std::string::npos) {
-      if (ext == ".xyz")
-        detail += " (granpack's final.xyz is for OVITO; its spheres as x y z r lines in m, read with the "
-                  "scene's initial.length_unit left at m: awk 'NR > 2 {print $2, $3, $4, $5}' final.xyz)";
-      else if (ext == ".data")
-        detail += " (granpack's final.data is for LAMMPS; its Atoms lines are id type diameter density x y z)";
+      if (ext == ".data")
+        detail += " (granpack's final.data is for LAMMPS; its Atoms lines are id type diameter density x y z; "
+                  "the run's final.xyz holds the same packing and is read as it is)";
     }
     throw InputError(field, detail);
   }
@@ -44,8 +42,11 @@ int cmd_analyze(const Args& args) {
   for (std::size_t k = 0; k < args.size(); ++k) {
     if (args[k] == "--help" || args[k] == "-h") {
       std::printf("usage: granpack analyze CONFIG --scene SCENE.json\n"
+                  "       granpack analyze OUT [--scene SCENE.json]\n"
                   "  CONFIG: lines \"x y z r [vx vy vz wx wy wz]\" in the scene's units (SI unless\n"
-                  "  initial.length_unit says otherwise). Prints phi, z and counts as JSON.\n");
+                  "  initial.length_unit says otherwise), or an extended XYZ file (a run's final.xyz).\n"
+                  "  OUT: a run's output folder: its final.xyz, in the scene of its result.json.\n"
+                  "  Prints phi, z and counts as JSON.\n");
       return 0;
     } else if (args[k] == "--scene" && k + 1 < args.size()) {
       scene_path = args[++k];
@@ -56,14 +57,38 @@ int cmd_analyze(const Args& args) {
       return 2;
     }
   }
-  if (config.empty() || scene_path.empty()) {
-    spdlog::error("usage: granpack analyze CONFIG --scene SCENE.json");
+  const bool run_folder = !config.empty() && std::filesystem::is_directory(config);
+  if (config.empty() || (scene_path.empty() && !run_folder)) {
+    spdlog::error("usage: granpack analyze CONFIG --scene SCENE.json, or granpack analyze OUT (a run's folder)");
     return 2;
   }
   try {
-    const nlohmann::json j = read_json_input_file(scene_path, "--scene");
-    std::string base = std::filesystem::path(scene_path).parent_path().string();
-    const Scene scene = parse_scene(j, base.empty() ? "." : base);
+    Scene scene;
+    if (run_folder) {
+      const std::filesystem::path out(config);
+      if (!std::filesystem::exists(out / "result.json"))
+        throw InputError(config, "'" + config + "' is a directory, and no run's output folder (it holds no "
+                                 "result.json); CONFIG is a configuration file or a run's folder");
+      config = (out / "final.xyz").string();
+      if (!std::filesystem::exists(config))
+        throw InputError(config, "does not exist: the run wrote no final packing (outputs.configuration was off)");
+      if (scene_path.empty()) {
+        const std::string result = (out / "result.json").string();
+        nlohmann::json j = read_json_input_file(result, result);
+        if (!j.contains("scene") || !j["scene"].is_object())
+          throw InputError(result, "holds no \"scene\": not a granpack run's result.json");
+        // The scene's box and measuring rules; where its spheres first came from does not
+        // matter here (the file it read may be gone).
+        nlohmann::json s = j["scene"];
+        s["initial"] = {{"type", "placement"}};
+        scene = parse_scene(s, out.string());
+      }
+    }
+    if (!scene_path.empty()) {
+      const nlohmann::json j = read_json_input_file(scene_path, "--scene");
+      std::string base = std::filesystem::path(scene_path).parent_path().string();
+      scene = parse_scene(j, base.empty() ? "." : base);
+    }
     const Packing p = read_config(config, scene);
     const InnerBox inner = inner_measurement_box(scene.box, p.position, p.radius, scene.inner_box_margin);
     const Coordination z = coordination_number(p.position, p.radius, scene.box, inner, scene.contact_tolerance);

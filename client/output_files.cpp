@@ -44,13 +44,14 @@ void write_xyz(const std::filesystem::path& file, const Scene& scene, const Pack
   auto out = open_for_write(file);
   out << p.size() << '\n';
   out << "Lattice=\"" << scene.box.lx << " 0 0 0 " << scene.box.ly << " 0 0 0 " << scene.box.lz
-      << "\" Origin=\"0 0 0\" Properties=species:S:1:pos:R:3:radius:R:1:velo:R:3 Time=" << time
+      << "\" Origin=\"0 0 0\" Properties=species:S:1:pos:R:3:radius:R:1:velo:R:3:omega:R:3 Time=" << time
       << " units=SI(m,m/s,s)\n";
   for (std::size_t i = 0; i < p.size(); ++i) {
     const Vec3& x = p.position[i];
     const Vec3 v = p.velocity.empty() ? Vec3::Zero() : p.velocity[i];
+    const Vec3 w = p.spin.empty() ? Vec3::Zero() : p.spin[i];
     out << "S " << x.x() << ' ' << x.y() << ' ' << x.z() << ' ' << p.radius[i] << ' ' << v.x() << ' ' << v.y() << ' '
-        << v.z() << '\n';
+        << v.z() << ' ' << w.x() << ' ' << w.y() << ' ' << w.z() << '\n';
   }
 }
 

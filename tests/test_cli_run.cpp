@@ -342,30 +342,55 @@ TEST(CliRun, OtherCommandsRefuseADirectoryAsAnInputFile) {
   fs::remove_all(d);
 }
 
-// analyze's errors in CONFIG name the file (not the scene key "initial.path"), and a run's own
-// final.xyz, which is not in x y z r lines, gets the line that converts it; converted, it
-// measures the run's own φ.
-TEST(CliRun, AnalyzeNamesItsFileAndSaysHowToReadARunsOutputs) {
+// analyze reads a run's own final.xyz (extended XYZ), given as the file or as the run's folder
+// (the scene then from its result.json), and measures the run's own final φ and z to the bit;
+// errors in CONFIG name the file (not the scene key "initial.path"), and a LAMMPS data file
+// gets a line on what it is.
+TEST(CliRun, AnalyzeReadsARunsFinalXyzAndNamesItsFile) {
   const fs::path d = temp_dir("analyze");
-  const std::string scene = tiny_scene(d), out = (d / "out").string();
+  // Twelve spheres in touching columns, pressed together by 0.25 % of a radius, 10 steps.
+  {
+    std::ofstream bed(d / "bed.txt");
+    bed.precision(17);
+    const double r = 2e-6, dent = 5e-9;
+    for (double x : {8e-6, 12e-6 - dent})
+      for (double y : {8e-6, 12e-6 - dent})
+        for (int k = 0; k < 3; ++k) bed << x << ' ' << y << ' ' << r + k * (2 * r - dent) << ' ' << r << '\n';
+  }
+  write(d / "bed.json", R"({"preset": "paper-fast", "box": {"lx": "20 um", "ly": "20 um", "lz": "30 um"},
+    "initial": {"type": "file", "path": "bed.txt"}, "run": {"steps": 10}, "inner_box_margin": "2 um"})");
+  const std::string scene = (d / "bed.json").string(), out = (d / "out").string();
   ASSERT_EQ(run_cli("run " + scene + " --out " + out + " --force --quiet").code, 0);
-  const Outcome xyz = run_cli("analyze " + out + "/final.xyz --scene " + scene, true);
-  EXPECT_EQ(xyz.code, 2) << xyz.out;
-  EXPECT_NE(xyz.out.find(out + "/final.xyz:1: has 1 numbers"), std::string::npos) << xyz.out;
-  EXPECT_EQ(xyz.out.find("initial.path"), std::string::npos) << xyz.out;
-  EXPECT_NE(xyz.out.find("awk 'NR > 2 {print $2, $3, $4, $5}' final.xyz"), std::string::npos) << xyz.out;
-  const Outcome data = run_cli("analyze " + out + "/final.data --scene " + scene, true);
-  EXPECT_EQ(data.code, 2) << data.out;
-  EXPECT_NE(data.out.find("final.data is for LAMMPS"), std::string::npos) << data.out;
-  ASSERT_EQ(std::system(("awk 'NR > 2 {print $2, $3, $4, $5}' " + out + "/final.xyz > " + (d / "bed.txt").string())
-                            .c_str()),
-            0);
-  const Outcome bed = run_cli("analyze " + (d / "bed.txt").string() + " --scene " + scene);
-  ASSERT_EQ(bed.code, 0) << bed.out;
   std::ifstream result(out + "/result.json");
   const nlohmann::json r = nlohmann::json::parse(result);
-  EXPECT_NEAR(nlohmann::json::parse(bed.out)["packing_fraction"].get<double>(),
-              r["packing_fraction"]["final"].get<double>(), 1e-9);
+  for (const std::string& args : {"analyze " + out + "/final.xyz --scene " + scene, "analyze " + out}) {
+    const Outcome xyz = run_cli(args);
+    ASSERT_EQ(xyz.code, 0) << args << "\n" << xyz.out;
+    const nlohmann::json a = nlohmann::json::parse(xyz.out);
+    EXPECT_EQ(a["packing_fraction"].get<double>(), r["packing_fraction"]["final"].get<double>()) << args;
+    EXPECT_EQ(a["coordination_number"].get<double>(), r["coordination_number"]["final"].get<double>()) << args;
+    EXPECT_EQ(a["particles"].get<int>(), r["scene"]["n"].get<int>()) << args;
+  }
+  EXPECT_GT(r["coordination_number"]["final"].get<double>(), 2.0);  // the spheres touch
+  const Outcome data = run_cli("analyze " + out + "/final.data --scene " + scene, true);
+  EXPECT_EQ(data.code, 2) << data.out;
+  EXPECT_NE(data.out.find(out + "/final.data:1: "), std::string::npos) << data.out;
+  EXPECT_EQ(data.out.find("initial.path"), std::string::npos) << data.out;
+  EXPECT_NE(data.out.find("final.data is for LAMMPS"), std::string::npos) << data.out;
+  // A folder without a final packing, and one that is no run's.
+  fs::remove(out + "/final.xyz");
+  const Outcome none = run_cli("analyze " + out, true);
+  EXPECT_EQ(none.code, 2) << none.out;
+  EXPECT_NE(none.out.find("final.xyz: does not exist"), std::string::npos) << none.out;
+  fs::create_directories(d / "empty");
+  std::ofstream(d / "empty" / "result.json") << "{}\n";
+  const Outcome empty = run_cli("analyze " + (d / "empty").string(), true);
+  EXPECT_EQ(empty.code, 2) << empty.out;
+  EXPECT_NE(empty.out.find("final.xyz: does not exist"), std::string::npos) << empty.out;
+  std::ofstream(d / "empty" / "final.xyz") << "1\nProperties=pos:R:3:radius:R:1\n1e-5 1e-5 1e-5 1e-6\n";
+  const Outcome no_scene = run_cli("analyze " + (d / "empty").string(), true);
+  EXPECT_EQ(no_scene.code, 2) << no_scene.out;
+  EXPECT_NE(no_scene.out.find("holds no \"scene\""), std::string::npos) << no_scene.out;
   fs::remove_all(d);
 }
 

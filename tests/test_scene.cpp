@@ -490,6 +490,83 @@ TEST(ConfigurationFile, ContactsCompressedBelowTheToleranceAreAccepted) {
   std::filesystem::remove(path);
 }
 
+// An extended XYZ file (granpack's final.xyz, OVITO's, ASE's): columns by Properties, in m
+// where units=SI(...) says so whatever the length unit asked for plain files; velocities from
+// velo, spins from omega (zero where a file has velo alone).
+std::string write_text(const std::string& name, const std::string& text) {
+  const auto path = std::filesystem::temp_directory_path() / name;
+  std::ofstream(path) << text;
+  return path.string();
+}
+
+TEST(ConfigurationFile, ReadsExtendedXyzByItsProperties) {
+  const std::string lattice = "Lattice=\"2e-05 0 0 0 2e-05 0 0 0 3e-05\" ";
+  const std::string path = write_text(
+      "granpack_test_scene.xyz",
+      "2\n" + lattice +
+          "Properties=species:S:1:pos:R:3:radius:R:1:velo:R:3:omega:R:3 Time=0 units=SI(m,m/s,s)\n"
+          "S 5e-06 6e-06 7e-06 2e-06 0.001 -0.002 0.003 10 20 30\n"
+          "S 1.2e-05 1.3e-05 1.4e-05 1.5e-06 0 0 0 0 0 -5\n");
+  const Box box{20e-6, 20e-6, 30e-6};
+  for (double length_unit : {1.0, 1e-6}) {  // units=SI: the scene's unit for plain files is not applied
+    const Packing p = read_configuration_file(path, box, length_unit, length_unit);
+    ASSERT_EQ(p.size(), 2u);
+    EXPECT_EQ(p.position[0], Vec3(5e-6, 6e-6, 7e-6));
+    EXPECT_EQ(p.radius[1], 1.5e-6);
+    ASSERT_EQ(p.velocity.size(), 2u);
+    EXPECT_EQ(p.velocity[0], Vec3(0.001, -0.002, 0.003));
+    EXPECT_EQ(p.spin[0], Vec3(10, 20, 30));
+    EXPECT_EQ(p.spin[1], Vec3(0, 0, -5));
+  }
+  // Columns in another order, no species, no velocities, no units: the plain files' unit.
+  const std::string bare = write_text("granpack_test_scene_bare.xyz",
+                                      "1\nProperties=radius:R:1:pos:R:3\n2 5 6 7\n");
+  const Packing q = read_configuration_file(bare, box, 1e-6);
+  ASSERT_EQ(q.size(), 1u);
+  EXPECT_EQ(q.position[0], Vec3(5e-6, 6e-6, 7e-6));
+  EXPECT_EQ(q.radius[0], 2e-6);
+  EXPECT_TRUE(q.velocity.empty());
+  // Velocities without spins: spins zero.
+  const std::string velo = write_text("granpack_test_scene_velo.xyz",
+                                      "1\nProperties=pos:R:3:velo:R:3:radius:R:1 units=SI\n5e-6 6e-6 7e-6 1 2 3 2e-6\n");
+  const Packing v = read_configuration_file(velo, box);
+  ASSERT_EQ(v.spin.size(), 1u);
+  EXPECT_EQ(v.velocity[0], Vec3(1, 2, 3));
+  EXPECT_EQ(v.spin[0], Vec3::Zero());
+  for (const std::string& f : {path, bare, velo}) std::filesystem::remove(f);
+}
+
+TEST(ConfigurationFile, BadExtendedXyzNamesTheLineAndWhy) {
+  const Box box{20e-6, 20e-6, 30e-6};
+  const std::string atom = "S 5e-06 6e-06 7e-06 2e-06\n";
+  const std::string props = "Properties=species:S:1:pos:R:3:radius:R:1";
+  const struct {
+    std::string text, field, words;
+  } cases[] = {
+      {"1\nTime=0\n" + atom, "initial.path:2", "no Properties="},
+      {"1\nProperties=species:S:1:pos:R:3\n" + atom, "initial.path:2", "names no radius:R:1"},
+      {"1\nProperties=pos:R:2:radius:R:1\n1 2 3\n", "initial.path:2", "pos should be R:3"},
+      {"1\nProperties=pos:R:3:radius\n" + atom, "initial.path:2", "not a list of name:type:columns"},
+      {"2\n" + props + "\n" + atom, "initial.path", "counts 2 atoms on its first line and holds 1"},
+      {"1\n" + props + "\n" + atom + atom, "initial.path:4", "past the 1 atoms"},
+      {"1\n" + props + "\nS 5e-06 6e-06 7e-06\n", "initial.path:3", "has 4 columns; the XYZ file's Properties name 5"},
+      {"1\nLattice=\"1e-05 0 0 0 2e-05 0 0 0 3e-05\" " + props + "\n" + atom, "initial.path:2", "not the scene's"},
+      {"1\n" + props + "\nS 5e-06 6e-06 7e-06 -2e-06\n", "initial.path:3", "not positive"},
+      {"1\n" + props + "\nS 5e-06 abc 7e-06 2e-06\n", "initial.path:3", "number 3 'abc' is not a number"},
+  };
+  for (const auto& c : cases) {
+    const std::string path = write_text("granpack_test_scene_bad.xyz", c.text);
+    try {
+      read_configuration_file(path, box);
+      ADD_FAILURE() << "accepted: " << c.text;
+    } catch (const InputError& e) {
+      EXPECT_EQ(e.field(), c.field) << c.text << "\n" << e.what();
+      EXPECT_NE(std::string(e.what()).find(c.words), std::string::npos) << c.text << "\n" << e.what();
+    }
+    std::filesystem::remove(path);
+  }
+}
+
 // ---- presets ------------------------------------------------------------------------------
 
 TEST(Presets, NamesAndSharedValues) {

@@ -2,9 +2,11 @@
 #include "granpack/configuration_file.hpp"
 
 #include <algorithm>
+#include <cctype>
 #include <charconv>
 #include <cmath>
 #include <cstdint>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <string_view>
@@ -123,6 +125,110 @@ void check_overlaps(const Packing& p, const std::vector<std::size_t>& lines, con
   }
 }
 
+// Where an extended XYZ file (as granpack's final.xyz, OVITO's and ASE's) keeps each
+// quantity: the first token of an atom line of each, by its Properties name.
+struct XyzColumns {
+  int pos = -1, radius = -1, velo = -1, omega = -1;
+  std::size_t tokens = 0;  // an atom line's
+};
+
+// The value of `key=` in an extended XYZ comment line: quoted or up to the next blank.
+std::optional<std::string> xyz_key(std::string_view comment, std::string_view key) {
+  for (std::size_t at = comment.find(key); at != std::string_view::npos; at = comment.find(key, at + 1)) {
+    const bool starts = at == 0 || is_blank(comment[at - 1]);
+    const std::size_t eq = at + key.size();
+    if (!starts || eq >= comment.size() || comment[eq] != '=') continue;
+    std::size_t begin = eq + 1, end;
+    if (begin < comment.size() && comment[begin] == '"') {
+      end = comment.find('"', ++begin);
+      if (end == std::string_view::npos) end = comment.size();
+    } else {
+      end = begin;
+      while (end < comment.size() && !is_blank(comment[end])) ++end;
+    }
+    return std::string(comment.substr(begin, end - begin));
+  }
+  return std::nullopt;
+}
+
+std::string lowercase(std::string_view s) {
+  std::string out(s);
+  for (char& c : out) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return out;
+}
+
+XyzColumns xyz_columns(std::string_view comment) {
+  const auto properties = xyz_key(comment, "Properties");
+  if (!properties)
+    throw InputError(line_field(2), "an XYZ file's comment line has no Properties=...: granpack reads extended XYZ "
+                                    "files, whose Properties name the columns (pos:R:3 and radius:R:1 at least)");
+  XyzColumns c;
+  std::vector<std::string> parts;
+  std::stringstream list(*properties);
+  for (std::string part; std::getline(list, part, ':');) parts.push_back(part);
+  if (parts.size() % 3 != 0)
+    throw InputError(line_field(2), "Properties=" + *properties + " is not a list of name:type:columns triples");
+  for (std::size_t k = 0; k < parts.size(); k += 3) {
+    const std::string name = lowercase(parts[k]);
+    int width = 0;
+    const auto [end, ec] = std::from_chars(parts[k + 2].data(), parts[k + 2].data() + parts[k + 2].size(), width);
+    if (ec != std::errc() || end != parts[k + 2].data() + parts[k + 2].size() || width < 1)
+      throw InputError(line_field(2), "Properties=" + *properties + ": '" + parts[k + 2] + "' is not a column count");
+    const int first = static_cast<int>(c.tokens);
+    auto take = [&](int& column, int wanted) {
+      if (width != wanted || lowercase(parts[k + 1]) != "r")
+        throw InputError(line_field(2), "Properties=" + *properties + ": " + parts[k] + " should be R:" +
+                                            std::to_string(wanted));
+      column = first;
+    };
+    if (name == "pos") take(c.pos, 3);
+    else if (name == "radius") take(c.radius, 1);
+    else if (name == "velo") take(c.velo, 3);
+    else if (name == "omega") take(c.omega, 3);
+    c.tokens += static_cast<std::size_t>(width);
+  }
+  if (c.pos < 0 || c.radius < 0)
+    throw InputError(line_field(2), "Properties=" + *properties + " names no " + (c.pos < 0 ? "pos:R:3" : "radius:R:1") +
+                                        " column; granpack needs both");
+  return c;
+}
+
+// Whether the file is extended XYZ: a count alone on its first line.
+bool looks_like_xyz(const std::string& contents) {
+  std::istringstream in(contents);
+  std::string first;
+  if (!std::getline(in, first)) return false;
+  const auto tokens = split_tokens(first);
+  if (tokens.size() != 1) return false;
+  std::size_t count = 0;
+  const auto [end, ec] = std::from_chars(tokens[0].data(), tokens[0].data() + tokens[0].size(), count);
+  return ec == std::errc() && end == tokens[0].data() + tokens[0].size();
+}
+
+// The box an extended XYZ file declares (Lattice="lx 0 0 0 ly 0 0 0 lz", in the file's
+// length unit) must be the scene's: φ and z are measured in the scene's box.
+void check_xyz_lattice(std::string_view comment, const Box& box, double length_unit) {
+  const auto lattice = xyz_key(comment, "Lattice");
+  if (!lattice) return;
+  const auto tokens = split_tokens(*lattice);
+  double m[9] = {};
+  bool numbers = tokens.size() == 9;
+  for (std::size_t k = 0; numbers && k < 9; ++k) {
+    const auto x = parse_scaled_number(tokens[k], length_unit);
+    numbers = x.has_value();
+    if (x) m[k] = *x;
+  }
+  if (!numbers) throw InputError(line_field(2), "Lattice=\"" + *lattice + "\" is not nine numbers");
+  const double sides[3] = {box.lx, box.ly, box.lz};
+  const bool off_diagonal = m[1] != 0 || m[2] != 0 || m[3] != 0 || m[5] != 0 || m[6] != 0 || m[7] != 0;
+  bool same = !off_diagonal;
+  for (int a = 0; a < 3; ++a) same = same && std::fabs(m[4 * a] - sides[a]) <= 1e-9 * sides[a];
+  if (!same)
+    throw InputError(line_field(2), "the file's box (Lattice=\"" + *lattice + "\") is not the scene's, " +
+                                        format_number(box.lx) + " x " + format_number(box.ly) + " x " +
+                                        format_number(box.lz) + " m: use the scene that wrote it");
+}
+
 }  // namespace
 
 Packing read_configuration_file(const std::string& path, const Box& box, double length_unit, double velocity_unit) {
@@ -130,7 +236,8 @@ Packing read_configuration_file(const std::string& path, const Box& box, double 
     throw InputError("initial.length_unit", format_number(length_unit) + " is outside the allowed range (0, inf) m");
   if (!(velocity_unit > 0 && std::isfinite(velocity_unit)))
     throw InputError("initial.velocity_unit", format_number(velocity_unit) + " is outside the allowed range (0, inf) m/s");
-  std::istringstream in(read_input_file(path, "initial.path"));
+  const std::string contents = read_input_file(path, "initial.path");
+  std::istringstream in(contents);
 
   Packing p;
   std::vector<std::size_t> lines;  // the file line of each sphere
@@ -138,10 +245,48 @@ Packing read_configuration_file(const std::string& path, const Box& box, double 
   std::string text;
   std::size_t line = 0;
   const double tolerance = kConfigurationOverlapTolerance;
+  // Extended XYZ: line 1 the count, line 2 the comment naming the columns; a file that
+  // declares units=SI(...) is in m and m/s whatever the scene's units for plain files.
+  std::optional<XyzColumns> xyz;
+  std::size_t xyz_count = 0;
+  if (looks_like_xyz(contents)) {
+    std::string count_line, comment;
+    std::getline(in, count_line);
+    xyz_count = std::stoull(count_line);
+    if (!std::getline(in, comment)) throw InputError(line_field(2), "an XYZ file ends before its comment line");
+    line = 2;
+    xyz = xyz_columns(comment);
+    if (const auto units = xyz_key(comment, "units"); units && units->rfind("SI", 0) == 0)
+      length_unit = velocity_unit = 1.0;
+    check_xyz_lattice(comment, box, length_unit);
+  }
+  std::string joined;  // an XYZ atom line's columns, as a plain line
+  std::vector<int> file_column;  // where each of them is on the line (0-based; -1: not in the file)
   while (std::getline(in, text)) {
     ++line;
     std::string_view content(text);
-    if (const auto hash = content.find('#'); hash != std::string_view::npos) content = content.substr(0, hash);
+    if (xyz) {
+      const auto all = split_tokens(content);
+      if (all.empty()) continue;
+      if (p.size() == xyz_count)
+        throw InputError(line_field(line), "is past the " + std::to_string(xyz_count) +
+                                               " atoms the XYZ file's first line counts");
+      if (all.size() != xyz->tokens)
+        throw InputError(line_field(line), "has " + std::to_string(all.size()) + " columns; the XYZ file's Properties "
+                                               "name " + std::to_string(xyz->tokens));
+      // The columns read_configuration_file reads as plain lines: x y z r [v, ω].
+      file_column.clear();
+      for (int k = 0; k < 3; ++k) file_column.push_back(xyz->pos + k);
+      file_column.push_back(xyz->radius);
+      if (xyz->velo >= 0 || xyz->omega >= 0)
+        for (int column : {xyz->velo, xyz->omega})
+          for (int k = 0; k < 3; ++k) file_column.push_back(column >= 0 ? column + k : -1);
+      joined.clear();
+      for (int column : file_column) (joined += column >= 0 ? all[static_cast<std::size_t>(column)] : "0") += ' ';
+      content = joined;
+    } else if (const auto hash = content.find('#'); hash != std::string_view::npos) {
+      content = content.substr(0, hash);
+    }
     const auto tokens = split_tokens(content);
     if (tokens.empty()) continue;
     if (tokens.size() != 4 && tokens.size() != 10)
@@ -151,7 +296,7 @@ Packing read_configuration_file(const std::string& path, const Box& box, double 
     double v[10] = {};
     for (std::size_t k = 0; k < tokens.size(); ++k) {
       const double factor = k < 4 ? length_unit : k < 7 ? velocity_unit : 1.0;
-      v[k] = parse_token(tokens[k], factor, line, static_cast<int>(k) + 1);
+      v[k] = parse_token(tokens[k], factor, line, xyz ? file_column[k] + 1 : static_cast<int>(k) + 1);
     }
     const Vec3 x(v[0], v[1], v[2]);
     const double r = v[3];
@@ -183,6 +328,9 @@ Packing read_configuration_file(const std::string& path, const Box& box, double 
     }
   }
   if (p.size() == 0) throw InputError("initial.path", "'" + path + "' holds no spheres");
+  if (xyz && p.size() != xyz_count)
+    throw InputError("initial.path", "'" + path + "' counts " + std::to_string(xyz_count) + " atoms on its first line " +
+                                         "and holds " + std::to_string(p.size()));
   check_overlaps(p, lines, box);
   return p;
 }

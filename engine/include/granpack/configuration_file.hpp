@@ -1,6 +1,8 @@
 #pragma once
 // Initial configurations from a text file: one sphere a line, "x y z r [vx vy vz wx wy wz]";
-// '#' starts a comment; blank lines are skipped.
+// '#' starts a comment; blank lines are skipped. Or extended XYZ (a run's final.xyz, OVITO's):
+// the atom count alone on line 1, a comment line whose Properties name the columns
+// (pos:R:3 and radius:R:1 at least; velo:R:3 and omega:R:3 read where present).
 #include <string>
 #include "granpack/packing.hpp"
 #include "granpack/scene.hpp"
@@ -20,6 +22,9 @@ inline constexpr double kConfigurationOverlapTolerance = 1e-2;
 // 4 numbers (x y z r) or 10 (x y z r vx vy vz wx wy wz). length_unit converts positions and
 // radii to m, velocity_unit velocities to m/s; spins are rad/s. Velocities and spins stay
 // empty when no line has them, and are zero for 4-number lines in a file that has some.
+// An XYZ file that declares units=SI(...) is read in m and m/s whatever the units asked for;
+// one whose Lattice is not the box is refused (field "initial.path:2"), as is an atom count
+// other than its first line's.
 Packing read_configuration_file(const std::string& path, const Box& box, double length_unit = 1.0,
                                 double velocity_unit = 1.0);
 
