@@ -63,7 +63,7 @@ particle_steps = float(sys.argv[7])
 lines = open(src).read().splitlines()
 lattice = [float(v) for v in re.search(r'Lattice="([^"]+)"', lines[1]).group(1).split()]
 lx, ly, lz = lattice[0], lattice[4], lattice[8]
-rows = [l.split()[1:] for l in lines[2:] if l.strip()]
+rows = [l.split()[1:8] for l in lines[2:] if l.strip()]  # x y z r vx vy vz (the spins are left at zero)
 steps = max(steps, int(particle_steps / (len(rows) * k * k)))
 with open(out, "w") as f:
     for a in range(k):
