@@ -418,7 +418,7 @@ TEST(RunScene, StreamedStoresGiveTheSameBits) {
 // A run's initial file is read when its scene is read and again when it runs: a queued run
 // (whose worker reads the canonical scene, n included) refuses a file whose count has changed,
 // and a resumed run takes its spheres' radii and masses from its checkpoint, whatever the file
-// holds by then.
+// holds by then, and refuses a scene of another count (as the scene read anew gives it).
 TEST(RunScene, AnInitialFileThatChangedBeforeTheRunOrTheResumeIsNotTakenForTheRunsOwn) {
   const auto dir = std::filesystem::temp_directory_path() / ("granpack-changed-" + std::to_string(::getpid()));
   std::filesystem::remove_all(dir);
@@ -457,13 +457,11 @@ TEST(RunScene, AnInitialFileThatChangedBeforeTheRunOrTheResumeIsNotTakenForTheRu
 
   write_spheres(15, 1.5e-6);
   try {
-    run_scene(scene, 1, second);
+    run_scene(parse_scene(j), 1, second);  // n from the file, as `granpack run --resume` reads it
     ADD_FAILURE() << "no error";
   } catch (const InputError& e) {
     EXPECT_EQ(e.field(), "checkpoint");
-    EXPECT_NE(std::string(e.what()).find("holds 14 spheres and the scene's initial configuration 15"),
-              std::string::npos)
-        << e.what();
+    EXPECT_NE(std::string(e.what()).find("holds 14 spheres and the scene 15"), std::string::npos) << e.what();
   }
   // The canonical scene, as a worker reads it, names n: the file's new count is refused.
   try {

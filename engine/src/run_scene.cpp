@@ -90,17 +90,19 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
     probe.position = {Vec3::Zero()};
     check_time_step(scene, probe);
   }
-  Packing initial = initial_packing(scene, seed, result.phi_initial_box);
   const bool resume = !control.resume_from.empty();
+  // A resumed run's spheres are the checkpoint's: it is not placed again nor its file read
+  // again, and an initial file that has changed since the run began gives the observables no
+  // other radii and masses.
+  Packing initial;
+  if (!resume) initial = initial_packing(scene, seed, result.phi_initial_box);
   Simulation sim = resume ? Simulation::from_checkpoint(scene, control.resume_from) : Simulation(scene, initial);
   if (resume) {
-    // The run's spheres are the checkpoint's: an initial file that has changed since the run
-    // began must not give the observables other radii and masses.
     const Packing state = sim.state();
-    if (state.size() != initial.size())
+    if (static_cast<std::int64_t>(state.size()) != static_cast<std::int64_t>(scene.n))
       throw InputError("checkpoint", control.resume_from + " holds " + std::to_string(state.size()) +
-                                         " spheres and the scene's initial configuration " +
-                                         std::to_string(initial.size()) + ": not the same run");
+                                         " spheres and the scene " + std::to_string(scene.n) +
+                                         " (n, or the spheres of its initial file): not the same run");
     initial.radius = state.radius;
     result.phi_initial_box = whole_box_fraction(initial, scene.box);
   }
