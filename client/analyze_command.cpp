@@ -66,14 +66,12 @@ int cmd_analyze(const Args& args) {
     Scene scene;
     if (run_folder) {
       const std::filesystem::path out(config);
-      if (!std::filesystem::exists(out / "result.json"))
-        throw InputError(config, "'" + config + "' is a directory, and no run's output folder (it holds no "
-                                 "result.json); CONFIG is a configuration file or a run's folder");
-      config = (out / "final.xyz").string();
-      if (!std::filesystem::exists(config))
-        throw InputError(config, "does not exist: the run wrote no final packing (outputs.configuration was off)");
+      const std::string result = (out / "result.json").string();
+      const bool has_result = std::filesystem::exists(result);
       if (scene_path.empty()) {
-        const std::string result = (out / "result.json").string();
+        if (!has_result)
+          throw InputError(config, "'" + config + "' is a directory, and no run's output folder (it holds no "
+                                   "result.json); CONFIG is a configuration file or a run's folder");
         nlohmann::json j = read_json_input_file(result, result);
         if (!j.contains("scene") || !j["scene"].is_object())
           throw InputError(result, "holds no \"scene\": not a granpack run's result.json");
@@ -83,6 +81,12 @@ int cmd_analyze(const Args& args) {
         s["initial"] = {{"type", "placement"}};
         scene = parse_scene(s, out.string());
       }
+      config = (out / "final.xyz").string();
+      if (!std::filesystem::exists(config))
+        throw InputError(config, has_result ? "does not exist: the run wrote no final packing (outputs.configuration "
+                                              "was off)"
+                                            : "does not exist: '" + out.string() + "' is a directory, and no run's "
+                                              "output folder");
     }
     if (!scene_path.empty()) {
       const nlohmann::json j = read_json_input_file(scene_path, "--scene");

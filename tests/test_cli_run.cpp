@@ -382,15 +382,17 @@ TEST(CliRun, AnalyzeReadsARunsFinalXyzAndNamesItsFile) {
   const Outcome none = run_cli("analyze " + out, true);
   EXPECT_EQ(none.code, 2) << none.out;
   EXPECT_NE(none.out.find("final.xyz: does not exist"), std::string::npos) << none.out;
-  fs::create_directories(d / "empty");
-  std::ofstream(d / "empty" / "result.json") << "{}\n";
-  const Outcome empty = run_cli("analyze " + (d / "empty").string(), true);
-  EXPECT_EQ(empty.code, 2) << empty.out;
-  EXPECT_NE(empty.out.find("final.xyz: does not exist"), std::string::npos) << empty.out;
-  std::ofstream(d / "empty" / "final.xyz") << "1\nProperties=pos:R:3:radius:R:1\n1e-5 1e-5 1e-5 1e-6\n";
-  const Outcome no_scene = run_cli("analyze " + (d / "empty").string(), true);
+  fs::create_directories(d / "other");
+  std::ofstream(d / "other" / "result.json") << "{}\n";
+  const Outcome no_scene = run_cli("analyze " + (d / "other").string(), true);
   EXPECT_EQ(no_scene.code, 2) << no_scene.out;
   EXPECT_NE(no_scene.out.find("holds no \"scene\""), std::string::npos) << no_scene.out;
+  // With --scene, a folder's final.xyz needs no result.json beside it.
+  fs::create_directories(d / "copy");
+  fs::copy_file(out + "/final.data", d / "copy" / "final.xyz");  // not XYZ: its error names the copy
+  const Outcome copy = run_cli("analyze " + (d / "copy").string() + " --scene " + scene, true);
+  EXPECT_EQ(copy.code, 2) << copy.out;
+  EXPECT_NE(copy.out.find((d / "copy" / "final.xyz").string() + ":1: "), std::string::npos) << copy.out;
   fs::remove_all(d);
 }
 

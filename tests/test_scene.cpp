@@ -533,7 +533,17 @@ TEST(ConfigurationFile, ReadsExtendedXyzByItsProperties) {
   ASSERT_EQ(v.spin.size(), 1u);
   EXPECT_EQ(v.velocity[0], Vec3(1, 2, 3));
   EXPECT_EQ(v.spin[0], Vec3::Zero());
-  for (const std::string& f : {path, bare, velo}) std::filesystem::remove(f);
+  // The comment line as key=value pairs: a key inside another's quoted value is not a key;
+  // blanks around '=', {...} and '...' values, any case of the keys; Origin taken off.
+  const std::string pairs = write_text(
+      "granpack_test_scene_pairs.xyz",
+      "1\nnote=\"converted; Properties=radius:R:1:pos:R:3 units=SI\" properties = pos:R:3:radius:R:1 "
+      "LATTICE={2e-5 0 0 0 2e-5 0 0 0 3e-5} origin='-1e-5 -1e-5 0' units=SI(m)\n-5e-6 -4e-6 7e-6 2e-6\n");
+  const Packing c = read_configuration_file(pairs, box, 1e-6);
+  ASSERT_EQ(c.size(), 1u);
+  EXPECT_EQ(c.position[0], Vec3(-5e-6 - -1e-5, -4e-6 - -1e-5, 7e-6));  // in m (units=SI), the origin taken off
+  EXPECT_EQ(c.radius[0], 2e-6);
+  for (const std::string& f : {path, bare, velo, pairs}) std::filesystem::remove(f);
 }
 
 TEST(ConfigurationFile, BadExtendedXyzNamesTheLineAndWhy) {
@@ -553,6 +563,13 @@ TEST(ConfigurationFile, BadExtendedXyzNamesTheLineAndWhy) {
       {"1\nLattice=\"1e-05 0 0 0 2e-05 0 0 0 3e-05\" " + props + "\n" + atom, "initial.path:2", "not the scene's"},
       {"1\n" + props + "\nS 5e-06 6e-06 7e-06 -2e-06\n", "initial.path:3", "not positive"},
       {"1\n" + props + "\nS 5e-06 abc 7e-06 2e-06\n", "initial.path:3", "number 3 'abc' is not a number"},
+      {"1\nlattice = \"1 0 0 0 1 0 0 0 1\" " + props + "\n" + atom, "initial.path:2", "not the scene's"},
+      {"1\nLattice=\"2e-05 0 0 0 2e-05\" " + props + "\n" + atom, "initial.path:2", "is not 9 numbers"},
+      {"1\nnote=\"Properties=pos:R:3:radius:R:1\"\n" + atom, "initial.path:2", "no Properties="},
+      {"1\nProperties=pos:R:3:radius:R:1 units=SIlly\n5 6 7 2\n", "initial.path:3", "outside the box"},
+      {"2\n5e-6 5e-6 5e-6 1e-6\n1e-5 1e-5 1e-5 1e-6\n", "initial.path:2", "lone count, so the file is read as extended XYZ"},
+      {"1\n", "initial.path:1", "ends before an XYZ file's comment line"},
+      {"1\n" + props + "\n" + atom + "1\n" + props + "\n" + atom, "initial.path:4", "only one frame"},
   };
   for (const auto& c : cases) {
     const std::string path = write_text("granpack_test_scene_bad.xyz", c.text);

@@ -6,6 +6,7 @@
 #include <charconv>
 #include <cmath>
 #include <cstdint>
+#include <map>
 #include <optional>
 #include <sstream>
 #include <string>
@@ -132,36 +133,67 @@ struct XyzColumns {
   std::size_t tokens = 0;  // an atom line's
 };
 
-// The value of `key=` in an extended XYZ comment line: quoted or up to the next blank.
-std::optional<std::string> xyz_key(std::string_view comment, std::string_view key) {
-  for (std::size_t at = comment.find(key); at != std::string_view::npos; at = comment.find(key, at + 1)) {
-    const bool starts = at == 0 || is_blank(comment[at - 1]);
-    const std::size_t eq = at + key.size();
-    if (!starts || eq >= comment.size() || comment[eq] != '=') continue;
-    std::size_t begin = eq + 1, end;
-    if (begin < comment.size() && comment[begin] == '"') {
-      end = comment.find('"', ++begin);
-      if (end == std::string_view::npos) end = comment.size();
-    } else {
-      end = begin;
-      while (end < comment.size() && !is_blank(comment[end])) ++end;
-    }
-    return std::string(comment.substr(begin, end - begin));
-  }
-  return std::nullopt;
-}
-
 std::string lowercase(std::string_view s) {
   std::string out(s);
   for (char& c : out) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
   return out;
 }
 
-XyzColumns xyz_columns(std::string_view comment) {
-  const auto properties = xyz_key(comment, "Properties");
+// An extended XYZ comment line as its key=value pairs (keys lowercased; the first of a key
+// kept): values quoted with "...", '...' or {...}, or up to the next blank; blanks around '='
+// allowed; a key without '=' is a flag (empty value).
+using XyzComment = std::map<std::string, std::string>;
+XyzComment xyz_comment(std::string_view line) {
+  XyzComment pairs;
+  std::size_t at = 0;
+  const auto skip_blanks = [&] {
+    while (at < line.size() && is_blank(line[at])) ++at;
+  };
+  while (true) {
+    skip_blanks();
+    if (at >= line.size()) break;
+    const std::size_t key_start = at;
+    while (at < line.size() && !is_blank(line[at]) && line[at] != '=') ++at;
+    const std::string key = lowercase(line.substr(key_start, at - key_start));
+    skip_blanks();
+    std::string value;
+    if (at < line.size() && line[at] == '=') {
+      ++at;
+      skip_blanks();
+      const char open = at < line.size() ? line[at] : ' ';
+      const char close = open == '"' ? '"' : open == '\'' ? '\'' : open == '{' ? '}' : ' ';
+      if (close != ' ') {
+        const std::size_t end = line.find(close, ++at);
+        value = line.substr(at, end == std::string_view::npos ? std::string_view::npos : end - at);
+        at = end == std::string_view::npos ? line.size() : end + 1;
+      } else {
+        const std::size_t value_start = at;
+        while (at < line.size() && !is_blank(line[at])) ++at;
+        value = line.substr(value_start, at - value_start);
+      }
+    }
+    if (!key.empty()) pairs.emplace(key, value);
+  }
+  return pairs;
+}
+
+std::optional<std::string> xyz_value(const XyzComment& c, const std::string& key) {
+  const auto it = c.find(key);
+  if (it == c.end()) return std::nullopt;
+  return it->second;
+}
+
+// The error of a file read as extended XYZ because its first line is a lone count.
+std::string as_xyz(const std::string& why) {
+  return why + " (line 1 holds a lone count, so the file is read as extended XYZ)";
+}
+
+XyzColumns xyz_columns(const XyzComment& comment) {
+  const auto properties = xyz_value(comment, "properties");
   if (!properties)
-    throw InputError(line_field(2), "an XYZ file's comment line has no Properties=...: granpack reads extended XYZ "
-                                    "files, whose Properties name the columns (pos:R:3 and radius:R:1 at least)");
+    throw InputError(line_field(2), as_xyz("an XYZ file's comment line has no Properties=...: granpack reads extended "
+                                           "XYZ files, whose Properties name the columns (pos:R:3 and radius:R:1 at "
+                                           "least)"));
   XyzColumns c;
   std::vector<std::string> parts;
   std::stringstream list(*properties);
@@ -194,39 +226,47 @@ XyzColumns xyz_columns(std::string_view comment) {
 }
 
 // Whether the file is extended XYZ: a count alone on its first line.
-bool looks_like_xyz(const std::string& contents) {
-  std::istringstream in(contents);
-  std::string first;
-  if (!std::getline(in, first)) return false;
-  const auto tokens = split_tokens(first);
+bool looks_like_xyz(std::string_view contents) {
+  const auto tokens = split_tokens(contents.substr(0, contents.find('\n')));
   if (tokens.size() != 1) return false;
   std::size_t count = 0;
   const auto [end, ec] = std::from_chars(tokens[0].data(), tokens[0].data() + tokens[0].size(), count);
   return ec == std::errc() && end == tokens[0].data() + tokens[0].size();
 }
 
+// `key`'s numbers (`count` of them, in the file's length unit), or none where the comment
+// line does not have it.
+std::optional<std::vector<double>> xyz_numbers(const XyzComment& comment, const std::string& key,
+                                               const char* name, std::size_t count, double length_unit) {
+  const auto text = xyz_value(comment, key);
+  if (!text) return std::nullopt;
+  const auto tokens = split_tokens(*text);
+  std::vector<double> values;
+  for (std::string_view t : tokens)
+    if (const auto x = parse_scaled_number(t, length_unit)) values.push_back(*x);
+  if (tokens.size() != count || values.size() != count)
+    throw InputError(line_field(2), std::string(name) + "=\"" + *text + "\" is not " + std::to_string(count) + " numbers");
+  return values;
+}
+
 // The box an extended XYZ file declares (Lattice="lx 0 0 0 ly 0 0 0 lz", in the file's
-// length unit) must be the scene's: φ and z are measured in the scene's box.
-void check_xyz_lattice(std::string_view comment, const Box& box, double length_unit) {
-  const auto lattice = xyz_key(comment, "Lattice");
-  if (!lattice) return;
-  const auto tokens = split_tokens(*lattice);
-  double m[9] = {};
-  bool numbers = tokens.size() == 9;
-  for (std::size_t k = 0; numbers && k < 9; ++k) {
-    const auto x = parse_scaled_number(tokens[k], length_unit);
-    numbers = x.has_value();
-    if (x) m[k] = *x;
-  }
-  if (!numbers) throw InputError(line_field(2), "Lattice=\"" + *lattice + "\" is not nine numbers");
+// length unit) must be the scene's: φ and z are measured in the scene's box. Its Origin (if
+// any) is where the scene's box has 0: returned, to be taken off the positions.
+Vec3 check_xyz_cell(const XyzComment& comment, const Box& box, double length_unit) {
+  Vec3 origin = Vec3::Zero();
+  if (const auto o = xyz_numbers(comment, "origin", "Origin", 3, length_unit)) origin = Vec3((*o)[0], (*o)[1], (*o)[2]);
+  const auto m = xyz_numbers(comment, "lattice", "Lattice", 9, length_unit);
+  if (!m) return origin;
   const double sides[3] = {box.lx, box.ly, box.lz};
-  const bool off_diagonal = m[1] != 0 || m[2] != 0 || m[3] != 0 || m[5] != 0 || m[6] != 0 || m[7] != 0;
-  bool same = !off_diagonal;
-  for (int a = 0; a < 3; ++a) same = same && std::fabs(m[4 * a] - sides[a]) <= 1e-9 * sides[a];
+  const auto& a = *m;
+  bool same = a[1] == 0 && a[2] == 0 && a[3] == 0 && a[5] == 0 && a[6] == 0 && a[7] == 0;
+  for (int d = 0; d < 3; ++d) same = same && std::fabs(a[4 * static_cast<std::size_t>(d)] - sides[d]) <= 1e-9 * sides[d];
   if (!same)
-    throw InputError(line_field(2), "the file's box (Lattice=\"" + *lattice + "\") is not the scene's, " +
-                                        format_number(box.lx) + " x " + format_number(box.ly) + " x " +
-                                        format_number(box.lz) + " m: use the scene that wrote it");
+    throw InputError(line_field(2), "the file's box (Lattice=\"" + *xyz_value(comment, "lattice") +
+                                        "\") is not the scene's, " + format_number(box.lx) + " x " +
+                                        format_number(box.ly) + " x " + format_number(box.lz) +
+                                        " m: use the scene that wrote it");
+  return origin;
 }
 
 }  // namespace
@@ -236,7 +276,8 @@ Packing read_configuration_file(const std::string& path, const Box& box, double 
     throw InputError("initial.length_unit", format_number(length_unit) + " is outside the allowed range (0, inf) m");
   if (!(velocity_unit > 0 && std::isfinite(velocity_unit)))
     throw InputError("initial.velocity_unit", format_number(velocity_unit) + " is outside the allowed range (0, inf) m/s");
-  const std::string contents = read_input_file(path, "initial.path");
+  std::string contents = read_input_file(path, "initial.path");
+  if (contents.rfind("\xEF\xBB\xBF", 0) == 0) contents.erase(0, 3);  // a UTF-8 byte-order mark
   std::istringstream in(contents);
 
   Packing p;
@@ -249,16 +290,19 @@ Packing read_configuration_file(const std::string& path, const Box& box, double 
   // declares units=SI(...) is in m and m/s whatever the scene's units for plain files.
   std::optional<XyzColumns> xyz;
   std::size_t xyz_count = 0;
+  Vec3 origin = Vec3::Zero();  // an XYZ file's Origin: where the scene's box has 0
   if (looks_like_xyz(contents)) {
-    std::string count_line, comment;
+    std::string count_line, comment_line;
     std::getline(in, count_line);
     xyz_count = std::stoull(count_line);
-    if (!std::getline(in, comment)) throw InputError(line_field(2), "an XYZ file ends before its comment line");
+    if (!std::getline(in, comment_line))
+      throw InputError(line_field(1), as_xyz("the file ends before an XYZ file's comment line"));
     line = 2;
+    const XyzComment comment = xyz_comment(comment_line);
     xyz = xyz_columns(comment);
-    if (const auto units = xyz_key(comment, "units"); units && units->rfind("SI", 0) == 0)
+    if (const auto units = xyz_value(comment, "units"); units && (*units == "SI" || units->rfind("SI(", 0) == 0))
       length_unit = velocity_unit = 1.0;
-    check_xyz_lattice(comment, box, length_unit);
+    origin = check_xyz_cell(comment, box, length_unit);
   }
   std::string joined;  // an XYZ atom line's columns, as a plain line
   std::vector<int> file_column;  // where each of them is on the line (0-based; -1: not in the file)
@@ -270,7 +314,7 @@ Packing read_configuration_file(const std::string& path, const Box& box, double 
       if (all.empty()) continue;
       if (p.size() == xyz_count)
         throw InputError(line_field(line), "is past the " + std::to_string(xyz_count) +
-                                               " atoms the XYZ file's first line counts");
+                                               " atoms the XYZ file's first line counts (only one frame is read)");
       if (all.size() != xyz->tokens)
         throw InputError(line_field(line), "has " + std::to_string(all.size()) + " columns; the XYZ file's Properties "
                                                "name " + std::to_string(xyz->tokens));
@@ -298,7 +342,7 @@ Packing read_configuration_file(const std::string& path, const Box& box, double 
       const double factor = k < 4 ? length_unit : k < 7 ? velocity_unit : 1.0;
       v[k] = parse_token(tokens[k], factor, line, xyz ? file_column[k] + 1 : static_cast<int>(k) + 1);
     }
-    const Vec3 x(v[0], v[1], v[2]);
+    const Vec3 x = Vec3(v[0], v[1], v[2]) - origin;
     const double r = v[3];
     if (!(r > 0)) throw InputError(line_field(line), "radius " + std::string(tokens[3]) + " is not positive");
     const double sides[3] = {box.lx, box.ly, box.lz};

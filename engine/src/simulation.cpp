@@ -15,6 +15,7 @@
 #include <unistd.h>
 #endif
 
+#include "granpack/configuration_file.hpp"
 #include "granpack/contact_law.hpp"
 #include "granpack/errors.hpp"
 #include "granpack/input_file.hpp"
@@ -27,8 +28,10 @@ namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 // A run stops with an error when an overlap exceeds this fraction of the smaller radius:
-// Hertz theory is meaningless there and it only happens when dt is far too large.
+// Hertz theory is meaningless there and it only happens when dt is far too large. Whatever a
+// run writes out, a configuration file may hold.
 constexpr double kMaxOverlapRatio = 0.10;
+static_assert(kMaxOverlapRatio == kConfigurationOverlapTolerance, "a run's own beds must read back");
 
 using kernels::ContactEntry;
 

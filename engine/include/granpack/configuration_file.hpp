@@ -10,10 +10,12 @@
 namespace granpack {
 
 // Overlaps (and reaches past a wall) up to this fraction of the smaller radius are accepted,
-// so a bed written out by a run can be read back: its contacts are compressed by ~1e-5 R
-// (Y = 1e8 Pa) to ~5e-3 R (Y = 1e5 Pa with aJ cohesion). Files with wrong units, repeated
-// lines or badly generated positions overlap far more; anything deeper is an error.
-inline constexpr double kConfigurationOverlapTolerance = 1e-2;
+// so that any bed a run writes out can be read back: a run stops at this overlap (the step's
+// blow-up limit, simulation.cpp), and cohesion presses settled contacts deep (at Y = 1e5 Pa
+// ~1e-3 R without it, 0.9 % of R at 25 aJ, 1.5 % at 50 aJ, 2.3 % at 100 aJ). Files with wrong
+// units, repeated lines or badly generated positions overlap far more; anything deeper is an
+// error.
+inline constexpr double kConfigurationOverlapTolerance = 0.10;
 
 // Reads and checks a configuration: every sphere inside the box, no two overlapping, every
 // line well formed. Throws InputError with field "initial.path:LINE" (the 1-based line; for an
@@ -23,8 +25,8 @@ inline constexpr double kConfigurationOverlapTolerance = 1e-2;
 // radii to m, velocity_unit velocities to m/s; spins are rad/s. Velocities and spins stay
 // empty when no line has them, and are zero for 4-number lines in a file that has some.
 // An XYZ file that declares units=SI(...) is read in m and m/s whatever the units asked for;
-// one whose Lattice is not the box is refused (field "initial.path:2"), as is an atom count
-// other than its first line's.
+// its Origin is taken off the positions; one whose Lattice is not the box is refused (field
+// "initial.path:2"), as is an atom count other than its first line's (one frame is read).
 Packing read_configuration_file(const std::string& path, const Box& box, double length_unit = 1.0,
                                 double velocity_unit = 1.0);
 
