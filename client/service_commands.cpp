@@ -395,6 +395,22 @@ json read_json_file(const std::string& path) {
   }
 }
 
+// A sweep file, with its scene's relative initial.path resolved against the file's folder
+// (as `granpack run` resolves a scene file's): the server takes only absolute paths.
+json read_sweep_file(const std::string& path) {
+  json spec = read_json_file(path);
+  if (spec.is_object() && spec.contains("scene") && spec["scene"].is_object() && spec["scene"].contains("initial") &&
+      spec["scene"]["initial"].is_object()) {
+    json& initial = spec["scene"]["initial"];
+    if (initial.contains("path") && initial["path"].is_string()) {
+      const fs::path given = initial["path"].get<std::string>();
+      if (!given.empty() && given.is_relative())
+        initial["path"] = fs::absolute(fs::path(path).parent_path() / given).lexically_normal().string();
+    }
+  }
+  return spec;
+}
+
 int exit_code_for_final(const json& s) { return s.value("state", std::string()) == "done" ? 0 : 1; }
 
 // Blocks SIGINT/SIGTERM in every thread started afterwards; wait_for_signal() takes them.
@@ -596,7 +612,7 @@ int cmd_submit(const Args& args) {
       return 0;
     }
     if (p.positional.size() != 1) throw UsageError("expects one sweep file");
-    spec = read_json_file(p.positional[0]);
+    spec = read_sweep_file(p.positional[0]);
   } catch (const UsageError& e) {
     return usage_error(name, e.what());
   }
@@ -771,7 +787,7 @@ int cmd_demo(const Args& args) {
     }
     if (!p.positional.empty()) throw UsageError("unexpected argument " + p.positional[0]);
     set_log_level(p, "warn");
-    spec = p.has("--sweep") ? read_json_file(p.value("--sweep", "")) : json::parse(embedded_demo_sweep());
+    spec = p.has("--sweep") ? read_sweep_file(p.value("--sweep", "")) : json::parse(embedded_demo_sweep());
     o.workers = int_option(p, "--workers", default_workers(), 1, 4096);
   } catch (const UsageError& e) {
     return usage_error(name, e.what());

@@ -1,6 +1,7 @@
 #include "api_client.hpp"
 
 #include <cstdlib>
+#include <optional>
 #include <httplib.h>
 
 namespace granpack::service {
@@ -29,10 +30,17 @@ ApiClient::ApiClient(std::string base_url, double timeout_seconds)
 
 ApiResponse ApiClient::request(const std::string& method, const std::string& path, const std::optional<json>& body) {
   // A fresh connection per request keeps the client safe to share between threads.
-  httplib::Client client(url_);
-  if (!client.is_valid()) {
-    throw ApiError(ApiError::Kind::Unreachable, 0, "", "", "not a usable server address: " + url_);
+  std::optional<httplib::Client> made;
+  try {
+    made.emplace(url_);
+  } catch (const std::exception&) {  // a scheme cpp-httplib does not speak throws here
+    made.reset();
   }
+  if (!made || !made->is_valid()) {
+    throw ApiError(ApiError::Kind::Unreachable, 0, "", "",
+                   "not a usable server address: " + url_ + " (an http:// address is expected)");
+  }
+  httplib::Client& client = *made;
   const auto seconds = static_cast<time_t>(timeout_seconds_);
   const auto micros = static_cast<time_t>((timeout_seconds_ - static_cast<double>(seconds)) * 1e6);
   client.set_connection_timeout(seconds < 5 ? seconds : 5, seconds < 5 ? micros : 0);

@@ -61,8 +61,16 @@ std::int64_t id_of(const httplib::Request& req) {
 
 json body_of(const httplib::Request& req) {
   if (req.body.empty()) throw InputError("", "the request body is empty; a JSON object is expected");
+  // Nesting is bounded: a deep document would be copied and destroyed recursively later on,
+  // and ~1e5 levels (a body well under the size limit) overflow the stack.
+  constexpr int kMaxDepth = 64;
+  const json::parser_callback_t shallow = [](int depth, json::parse_event_t event, json&) {
+    if (depth > kMaxDepth && (event == json::parse_event_t::object_start || event == json::parse_event_t::array_start))
+      throw InputError("", "the body nests objects or arrays deeper than " + std::to_string(kMaxDepth) + " levels");
+    return true;
+  };
   try {
-    return json::parse(req.body);
+    return json::parse(req.body, shallow);
   } catch (const json::exception& e) {  // parse_error, and out_of_range for a number like 1e400
     throw InputError("", std::string("the body cannot be read as JSON: ") + e.what());
   }

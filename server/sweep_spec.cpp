@@ -2,9 +2,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <set>
 
 #include "granpack/errors.hpp"
+#include "granpack/input_file.hpp"
 #include "granpack/rng.hpp"
 #include "granpack/scene.hpp"
 #include "granpack/simulation.hpp"
@@ -127,6 +129,19 @@ std::uint64_t run_seed(std::uint64_t sweep_seed, const std::string& distribution
   return mix_seed(mix_seed(sweep_seed, distribution_key), static_cast<std::uint64_t>(realization));
 }
 
+std::string initial_file_digest(const std::string& path) { return sha256_hex(read_input_file(path, "initial.path")); }
+
+void check_initial_file(json& canonical_scene) {
+  if (!canonical_scene.contains("initial") || !canonical_scene["initial"].contains("sha256")) return;
+  json& initial = canonical_scene["initial"];
+  const std::string want = initial["sha256"].get<std::string>();
+  initial.erase("sha256");
+  const std::string path = initial.value("path", std::string());
+  if (initial_file_digest(path) != want)
+    throw InputError("initial.path", "'" + path + "' has changed since the sweep was submitted (its SHA-256 is no "
+                                     "longer " + want + "): submit the sweep again to run the new file");
+}
+
 std::string parameter_hash(const json& canonical_scene, std::uint64_t seed, const std::string& engine_version) {
   json scene = canonical_scene;
   scene.erase("name");
@@ -241,6 +256,26 @@ SweepPlan plan_sweep(const json& spec, const SweepLimits& limits, const std::str
     const bool preset_field = e.field() == "preset" && spec.contains("preset");
     throw InputError(run_field && has_run ? e.field() : preset_field ? "preset" : "scene." + e.field(), e.detail());
   }
+  // A sweep runs on a server, possibly from another folder and later: a file it starts from
+  // is named by an absolute path (granpack submit makes a sweep file's relative ones so) and
+  // pinned by its digest. Its packing is the runs' whatever the grid's distribution or seed
+  // (the seed only places spheres), so more than one of either would repeat one run.
+  std::string initial_digest;
+  if (parsed_base.initial.kind == InitialConfiguration::Kind::File) {
+    const json& initial = base["initial"];
+    const std::string given = initial.value("path", std::string());
+    if (!std::filesystem::path(given).is_absolute())
+      throw InputError("scene.initial.path", "'" + given + "' is relative; a sweep's file must be named by an absolute "
+                                             "path (the server may run elsewhere; granpack submit resolves a sweep "
+                                             "file's relative paths against its folder)");
+    if (entries.size() > 1)
+      throw InputError("grid.distributions", "the base scene starts from a file, whose spheres every run takes "
+                                             "whatever the distribution: give one distribution");
+    if (plan.realizations > 1)
+      throw InputError("grid.realizations", "the base scene starts from a file: with no spheres to place, every "
+                                            "realization would repeat the same run; give 1");
+    initial_digest = initial_file_digest(parsed_base.initial.path);
+  }
   // A scene of 0 steps only exports its placed packing (granpack run); a sweep of them would
   // fit φ(ε) to the initial packings.
   if (parsed_base.run.kind == RunLength::Kind::Steps && parsed_base.run.steps == 0)
@@ -270,7 +305,8 @@ SweepPlan plan_sweep(const json& spec, const SweepLimits& limits, const std::str
         Scene scene = scenes[d][k];
         scene.seed = seed;
         scene.name = plan.name + "/" + entries[d].label + "/eps" + std::to_string(k) + "/r" + std::to_string(r);
-        const json canonical = to_json(scene);
+        json canonical = to_json(scene);
+        if (!initial_digest.empty()) canonical["initial"]["sha256"] = initial_digest;
         NewRun run;
         run.distribution = entries[d].label;
         run.distribution_index = static_cast<int>(d);

@@ -13,6 +13,7 @@
 #include "granpack/units.hpp"
 #include "result_codec.hpp"
 #include "service.hpp"
+#include "sweep_spec.hpp"
 
 namespace granpack::service {
 
@@ -234,7 +235,9 @@ void WorkerPool::execute(Slot& slot, const ClaimedRun& claimed) {
 
   std::optional<StoredResult> result;
   try {
-    Scene scene = parse_scene(json::parse(claimed.scene_json));
+    json scene_json = json::parse(claimed.scene_json);
+    check_initial_file(scene_json);
+    Scene scene = parse_scene(scene_json);
     if (scene.threads > threads_per_run_) {
       spdlog::info("{}: run {} asks for {} threads; runs {} ({} workers share the cores)", slot.name, claimed.run_id,
                    scene.threads, threads_per_run_, options_.workers);

@@ -321,6 +321,22 @@ TEST(SceneValidation, UnknownPreset) {
   EXPECT_THROW(preset_json("PAPER"), InputError);
 }
 
+// Placement is refused before it starts where the spheres, all at r_min at least, need more
+// than the box's volume.
+TEST(Scene, MoreSpheresThanTheBoxHoldsAreRefusedAtOnce) {
+  const json j = {{"preset", "paper-fast"}, {"n", 100000}, {"box", {{"lx", "30 um"}, {"ly", "30 um"}, {"lz", "40 um"}}}};
+  try {
+    parse_scene(j);
+    ADD_FAILURE() << "accepted";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.field(), "n");
+    EXPECT_NE(std::string(e.what()).find("times the box's volume"), std::string::npos) << e.what();
+  }
+  json fits = j;
+  fits["n"] = 100;
+  EXPECT_NO_THROW(parse_scene(fits));
+}
+
 // ---- configuration files -----------------------------------------------------------------
 
 TEST(ConfigurationFile, ReadsPositionsRadiiVelocitiesAndSpinsInTheirUnits) {

@@ -195,8 +195,35 @@ TEST(ServiceApi, BadSweepsAre400WithFieldAndStoreNothing) {
     EXPECT_EQ(status, 400) << answer.dump();
     EXPECT_EQ(answer["error"], "invalid sweep");
   }
+  // Nesting deeper than 64 levels: refused, whether it would fit the stack or (90 000
+  // levels, ~540 KB, under the size limit) overflow it where the document is copied.
+  for (const int depth : {100, 90000}) {
+    std::string scene;
+    for (int k = 0; k < depth; ++k) scene += "{\"a\":";
+    scene += "1";
+    scene.append(static_cast<std::size_t>(depth), '}');
+    const std::string body =
+        "{\"scene\":" + scene + R"(,"grid":{"distributions":["gaussian"],"epsilon":[0],"realizations":1}})";
+    const auto [status, answer] = raw_http(server.app->url(), "POST /v1/sweeps HTTP/1.1\r\nHost: x\r\nContent-Type: "
+                                                             "application/json\r\nConnection: close\r\nContent-Length: " +
+                                                                 std::to_string(body.size()) + "\r\n\r\n" + body);
+    EXPECT_EQ(status, 400) << depth;
+    EXPECT_NE(answer.value("detail", std::string()).find("deeper than 64 levels"), std::string::npos) << answer.dump();
+  }
   EXPECT_TRUE(server.client->get("/v1/sweeps")["sweeps"].empty()) << "nothing was stored";
   EXPECT_EQ(server.client->get("/v1/health")["queue"]["queued"], 0);
+}
+
+// An address of a scheme cpp-httplib does not speak is an unreachable server, not a crash.
+TEST(ServiceApi, AServerAddressOfAnotherSchemeIsUnreachable) {
+  ApiClient client("ftp://127.0.0.1:1", 1.0);
+  try {
+    client.get("/v1/health");
+    ADD_FAILURE() << "no error";
+  } catch (const ApiError& e) {
+    EXPECT_EQ(e.kind(), ApiError::Kind::Unreachable);
+    EXPECT_NE(std::string(e.what()).find("not a usable server address"), std::string::npos) << e.what();
+  }
 }
 
 // `curl -X POST URL` sends neither Content-Length nor Transfer-Encoding: the body is empty.

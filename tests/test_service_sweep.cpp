@@ -1,7 +1,10 @@
 // Sweep specs: expansion into runs, seeds per design.md §5.13, parameter hashes, and the
 // field named by every kind of bad sweep.
 #include <gtest/gtest.h>
+#include <unistd.h>
 
+#include <filesystem>
+#include <functional>
 #include <fstream>
 #include <map>
 #include <set>
@@ -155,6 +158,7 @@ TEST(ServiceSweep, EveryBadSweepNamesItsField) {
       {"bad scene field", [](json& s) { s["scene"]["n"] = -5; }, "scene.n"},
       {"unknown scene field", [](json& s) { s["scene"]["colour"] = 1; }, "scene.colour"},
       {"too many runs", [](json& s) { s["grid"]["realizations"] = 10000; }, "grid"},
+      {"more spheres than the box holds", [](json& s) { s["scene"]["n"] = 100000; }, "scene.n"},
   };
   for (const auto& c : cases) {
     json spec = tiny_sweep();
@@ -168,6 +172,65 @@ TEST(ServiceSweep, EveryBadSweepNamesItsField) {
     }
   }
   EXPECT_THROW(plan_sweep(json::array()), InputError);
+}
+
+// A sweep that starts from a file: named by an absolute path, one distribution and one
+// realization (the file's spheres are every run's, and nothing is placed), and pinned by the
+// file's SHA-256 in the canonical scene, so that a changed file is a new parameter set and a
+// worker refuses a file changed after the sweep was planned.
+TEST(ServiceSweep, AFileSceneIsPinnedByItsDigest) {
+  const auto dir = std::filesystem::temp_directory_path() / ("granpack-sweep-file-" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  const std::string bed = (dir / "bed.txt").string();
+  const auto write_bed = [&](double z) {
+    std::ofstream(bed) << "10e-6 10e-6 " << z << " 2e-6\n20e-6 20e-6 " << z << " 2e-6\n";
+  };
+  write_bed(10e-6);
+  json spec = tiny_sweep();
+  spec["scene"].erase("n");
+  spec["scene"]["initial"] = {{"type", "file"}, {"path", bed}};
+  spec["grid"]["distributions"] = {"uniform"};
+  spec["grid"]["realizations"] = 1;
+  const SweepPlan plan = plan_sweep(spec);
+  ASSERT_EQ(plan.runs.size(), 3u);
+  json scene = json::parse(plan.runs[0].scene_json);
+  ASSERT_TRUE(scene["initial"].contains("sha256"));
+  EXPECT_EQ(scene["initial"]["sha256"].get<std::string>().size(), 64u);
+  json unchanged = scene;
+  check_initial_file(unchanged);  // the file as planned: taken off, and the scene parses
+  EXPECT_FALSE(unchanged["initial"].contains("sha256"));
+  EXPECT_NO_THROW(parse_scene(unchanged));
+
+  write_bed(12e-6);  // the same count, other positions
+  EXPECT_NE(plan_sweep(spec).runs[0].param_hash, plan.runs[0].param_hash);
+  try {
+    check_initial_file(scene);
+    ADD_FAILURE() << "a changed file accepted";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.field(), "initial.path");
+    EXPECT_NE(std::string(e.what()).find("has changed since the sweep was submitted"), std::string::npos) << e.what();
+  }
+
+  const struct {
+    const char* what;
+    std::function<void(json&)> change;
+    const char* field;
+  } bad[] = {
+      {"relative path", [](json& s) { s["scene"]["initial"]["path"] = "bed.txt"; }, "scene.initial.path"},
+      {"two distributions", [](json& s) { s["grid"]["distributions"] = {"uniform", "gaussian"}; }, "grid.distributions"},
+      {"two realizations", [](json& s) { s["grid"]["realizations"] = 2; }, "grid.realizations"},
+  };
+  for (const auto& c : bad) {
+    json b = spec;
+    c.change(b);
+    try {
+      plan_sweep(b);
+      ADD_FAILURE() << c.what << ": accepted";
+    } catch (const InputError& e) {
+      EXPECT_EQ(e.field(), c.field) << c.what << ": " << e.what();
+    }
+  }
+  std::filesystem::remove_all(dir);
 }
 
 TEST(ServiceSweep, SchemaFileListsTheKeysThePlannerAccepts) {

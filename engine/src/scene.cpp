@@ -462,6 +462,17 @@ Scene read_scene(const json& j, const std::string& base_dir, bool n_given) {
                                              format_number(s.box.lx) + " × " + format_number(s.box.ly) + " × " +
                                              format_number(s.box.lz) + " m");
 
+  if (s.initial.kind == InitialConfiguration::Kind::Placement) {
+    // Placement would search for max_tries before giving up on spheres that cannot fit: n
+    // spheres of r_min at least would need more than the box's volume.
+    constexpr double kPi = 3.14159265358979323846;
+    const double least = static_cast<double>(s.n) * (4.0 / 3.0) * kPi * std::pow(s.size_distribution.r_min, 3);
+    const double fraction = least / (s.box.lx * s.box.ly * s.box.lz);
+    if (fraction > 1.0)
+      throw InputError("n", std::to_string(s.n) + " spheres of radius r_min = " + format_number(s.size_distribution.r_min) +
+                                " m or more need " + format_number(fraction) +
+                                " times the box's volume: lower n or enlarge the box");
+  }
   if (s.initial.kind == InitialConfiguration::Kind::File) {
     std::filesystem::path p(s.initial.path);
     if (p.is_relative()) p = std::filesystem::path(base_dir) / p;
