@@ -448,7 +448,7 @@ CompleteOutcome Store::complete(std::int64_t run_id, const std::string& owner, d
     }
     db.prepare(
           "UPDATE runs SET state = 'done', progress = 1, eta_seconds = 0, lease_owner = NULL, "
-          "  lease_expires_at = NULL, finished_at = ?2, worker = ?3, host = ?4 WHERE id = ?1")
+          "  lease_expires_at = NULL, last_error = NULL, finished_at = ?2, worker = ?3, host = ?4 WHERE id = ?1")
         .bind(1, run_id)
         .bind(2, now)
         .bind(3, result.worker.empty() ? owner : result.worker)

@@ -30,6 +30,19 @@ std::string type_name(const json& j) {
   return "an object";
 }
 
+// A name or label as shown in tables and terminals: 1 to 200 characters (UTF-8 code points),
+// none of them a control character (a newline would break a table's rows, an escape reach
+// the terminal).
+void check_display_text(const std::string& text, const std::string& field) {
+  std::size_t characters = 0;
+  for (const unsigned char c : text) {
+    if (c < 0x20 || c == 0x7f)
+      throw InputError(field, "must not hold control characters (newlines, tabs, escapes)");
+    characters += (c & 0xC0) != 0x80 ? 1 : 0;
+  }
+  if (characters == 0 || characters > 200) throw InputError(field, "must be 1 to 200 characters");
+}
+
 std::string join(const std::vector<std::string>& names) {
   std::string out;
   for (const auto& n : names) out += (out.empty() ? "" : ", ") + n;
@@ -89,6 +102,7 @@ DistributionEntry read_distribution(const json& j, int index) {
     throw InputError(field + ".label", "a distribution object needs a non-empty string label");
   }
   entry.label = j["label"].get<std::string>();
+  check_display_text(entry.label, field + ".label");
   entry.size_distribution = j;
   entry.size_distribution.erase("label");
   if (!entry.size_distribution.contains("type")) {
@@ -158,7 +172,7 @@ SweepPlan plan_sweep(const json& spec, const SweepLimits& limits, const std::str
   if (spec.contains("name")) {
     if (!spec["name"].is_string()) throw InputError("name", "must be a string, got " + type_name(spec["name"]));
     plan.name = spec["name"].get<std::string>();
-    if (plan.name.empty() || plan.name.size() > 200) throw InputError("name", "must be 1 to 200 characters");
+    check_display_text(plan.name, "name");
   }
 
   json base;

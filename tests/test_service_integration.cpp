@@ -335,10 +335,20 @@ TEST(ServiceIntegration, OneRealizationPerCellShowsNoStandardError) {
   }
 }
 
-TEST(ServiceIntegration, CsvQuotesLabelsWithCommasQuotesAndLineBreaks) {
+// Labels are shown in tables and terminals: a line break or another control character in
+// one is refused at submission; commas and quotes are quoted in the CSV.
+TEST(ServiceIntegration, CsvQuotesLabelsWithCommasAndQuotes) {
   TempDir dir("integration");
   ServerProcess server(dir, dir.file("csv.db"), {"--workers", "0"});
-  const std::vector<std::string> labels = {"plain", "wide, \"gaussian\"", "two\nlines", "\"quoted\""};
+  const json broken = {{"name", "labels"},
+                       {"scene", {{"preset", "paper-fast"}, {"n", 100}}},
+                       {"grid", {{"distributions", {{{"label", "two\nlines"}, {"type", "gaussian"}}}},
+                                 {"epsilon", {"0 aJ"}},
+                                 {"realizations", 1}}}};
+  const ApiResponse refused = server.api().request("POST", "/v1/sweeps", broken);
+  EXPECT_EQ(refused.status, 400) << refused.body.dump();
+  EXPECT_EQ(refused.body.value("field", std::string()), "grid.distributions[0].label") << refused.body.dump();
+  const std::vector<std::string> labels = {"plain", "wide, \"gaussian\"", "semi;colon", "\"quoted\""};
   json distributions = json::array();
   for (const auto& label : labels) distributions.push_back({{"label", label}, {"type", "gaussian"}});
   const json sweep = {{"name", "labels"},

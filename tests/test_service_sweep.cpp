@@ -159,6 +159,11 @@ TEST(ServiceSweep, EveryBadSweepNamesItsField) {
       {"unknown scene field", [](json& s) { s["scene"]["colour"] = 1; }, "scene.colour"},
       {"too many runs", [](json& s) { s["grid"]["realizations"] = 10000; }, "grid"},
       {"more spheres than the box holds", [](json& s) { s["scene"]["n"] = 100000; }, "scene.n"},
+      {"a name of 201 characters", [](json& s) { s["name"] = std::string(201, 'x'); }, "name"},
+      {"a name with a newline", [](json& s) { s["name"] = "a\nb"; }, "name"},
+      {"a label with an escape",
+       [](json& s) { s["grid"]["distributions"][0] = {{"label", "g\x1b[31m"}, {"type", "gaussian"}}; },
+       "grid.distributions[0].label"},
   };
   for (const auto& c : cases) {
     json spec = tiny_sweep();
@@ -231,6 +236,15 @@ TEST(ServiceSweep, AFileSceneIsPinnedByItsDigest) {
     }
   }
   std::filesystem::remove_all(dir);
+}
+
+// The name's limit counts characters, as the schema's maxLength does, not bytes.
+TEST(ServiceSweep, NamesOfTwoHundredCharactersInAnyScriptAreAccepted) {
+  json spec = tiny_sweep();
+  std::string name;
+  for (int k = 0; k < 200; ++k) name += "\xc3\xa9";  // é, two bytes
+  spec["name"] = name;
+  EXPECT_EQ(plan_sweep(spec).name, name);
 }
 
 TEST(ServiceSweep, SchemaFileListsTheKeysThePlannerAccepts) {
