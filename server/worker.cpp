@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <thread>
 #include <spdlog/spdlog.h>
 
 #include "api_client.hpp"
@@ -126,6 +127,9 @@ void HttpQueue::release(std::int64_t run_id, const std::string& worker) {
 // ---- WorkerPool
 
 namespace {
+// How long a finished run's result is tried again before the run is left to be leased anew.
+constexpr double kResultRetrySeconds = 600.0;
+
 double steady_seconds() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
@@ -278,15 +282,29 @@ void WorkerPool::execute(Slot& slot, const ClaimedRun& claimed) {
     report("reporting the failure", [&] { queue_.fail(claimed.run_id, slot.name, e.what(), true); });
   }
 
-  if (result) {
+  // A result that cannot be handed in (a full disk, a database that stays locked) is tried
+  // again for a while, the lease renewed meanwhile: given up, the run is leased again and
+  // computed anew. The store takes a result once, whole or not at all, so a retry is safe.
+  for (double wait = 1.0, give_up = steady_seconds() + kResultRetrySeconds; result;) {
     try {
       queue_.complete(claimed.run_id, slot.name, *result);
       ++completed_;
+      break;
     } catch (const InputError& e) {
       report("reporting the failure",
              [&] { queue_.fail(claimed.run_id, slot.name, std::string("result refused: ") + e.what(), false); });
+      break;
     } catch (const std::exception& e) {
-      spdlog::warn("{}: run {}: handing in the result failed: {}", slot.name, claimed.run_id, e.what());
+      if (stopping_ || slot.cancel || steady_seconds() + wait > give_up) {
+        spdlog::error("{}: run {}: handing in the result failed: {}; given up, the run will be leased again",
+                      slot.name, claimed.run_id, e.what());
+        break;
+      }
+      spdlog::warn("{}: run {}: handing in the result failed: {}; retrying in {:.0f} s", slot.name, claimed.run_id,
+                   e.what(), wait);
+      for (const double until = steady_seconds() + wait; steady_seconds() < until && !stopping_ && !slot.cancel;)
+        std::this_thread::sleep_for(std::chrono::milliseconds(50));
+      wait = std::min(2 * wait, 30.0);
     }
   }
 

@@ -15,6 +15,7 @@
 #include "granpack/errors.hpp"
 #include "service.hpp"
 #include "service_test_support.hpp"
+#include "sqlite_db.hpp"
 #include "worker.hpp"
 
 namespace granpack::service {
@@ -204,6 +205,47 @@ TEST(ServiceQueue, RetryableErrorsRetryUpToMaxAttemptsThenFailWithTheLastError) 
   EXPECT_EQ(s["failed"][0]["attempts"], 3);
   EXPECT_EQ(s["failed"][0]["error"], "disk full #3");
   EXPECT_EQ(calls.load(), 3);
+}
+
+// A result that cannot be stored at first (as on a full disk) is handed in again, not lost:
+// the run is done after one attempt and its result is the one computed.
+TEST(ServiceQueue, AResultThatCannotBeStoredAtFirstIsHandedInAgain) {
+  struct FlakyQueue : QueueClient {
+    explicit FlakyQueue(LocalQueue& q) : inner(q) {}
+    std::optional<ClaimedRun> claim(const std::string& w) override { return inner.claim(w); }
+    HeartbeatOutcome heartbeat(std::int64_t id, const std::string& w, double p, std::optional<double> eta) override {
+      return inner.heartbeat(id, w, p, eta);
+    }
+    void complete(std::int64_t id, const std::string& w, const StoredResult& r) override {
+      if (refusals.fetch_add(1) < 2) throw DatabaseError("database or disk is full", 13);
+      inner.complete(id, w, r);
+    }
+    void fail(std::int64_t id, const std::string& w, const std::string& e, bool retry) override {
+      inner.fail(id, w, e, retry);
+    }
+    void release(std::int64_t id, const std::string& w) override { inner.release(id, w); }
+    const std::string& host() const override { return inner.host(); }
+    LocalQueue& inner;
+    std::atomic<int> refusals{0};
+  };
+  TempDir dir("queue");
+  Store store(dir.file("q.db"));
+  Service service(store, ServiceOptions{30.0, {}, "."});
+  LocalQueue local(service);
+  FlakyQueue flaky(local);
+  WorkerPool pool(flaky, [](const Scene& s, std::uint64_t seed, const RunControl&) { return synthetic_result(s, seed); },
+                  WorkerPoolOptions{1, "local-test", 0.1, 0.05, 0});
+  service.set_work_listener([&pool] { pool.wake(); });
+  pool.start();
+  const std::int64_t id = service.submit(sweep(1, 1, 1))["id"];
+  ASSERT_TRUE(wait_until([&] { return !service.sweep_status(id)["finished_at"].is_null(); }, 30.0));
+  EXPECT_EQ(service.sweep_status(id)["state"], "done");
+  EXPECT_EQ(flaky.refusals.load(), 3);
+  const json runs = service.sweep_runs(id);
+  ASSERT_EQ(runs["runs"].size(), 1u);
+  EXPECT_EQ(service.run_detail(runs["runs"][0]["id"])["attempts"], 1);
+  pool.stop();
+  service.set_work_listener({});
 }
 
 TEST(ServiceQueue, EngineErrorsFailAtOnce) {
