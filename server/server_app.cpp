@@ -2,6 +2,7 @@
 
 #include <fcntl.h>
 #include <sys/file.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <cerrno>
@@ -25,6 +26,14 @@ constexpr const char* kLocalWorkerPrefix = "local-";
 // file itself: closing any descriptor of that file would drop SQLite's own fcntl locks, and
 // on NFS flock is emulated by fcntl locks.
 ServerApp::DatabaseLock::DatabaseLock(const std::string& db_path) {
+  // A hard-linked database has names no lock file can join, and SQLite keeps its journal
+  // (DB-wal) beside the name it was opened by: two servers by two names would write two
+  // journals of one database.
+  struct stat st {};
+  if (::stat(db_path.c_str(), &st) == 0 && S_ISREG(st.st_mode) && st.st_nlink > 1)
+    throw std::runtime_error("database " + db_path + " has " + std::to_string(st.st_nlink) +
+                             " hard links; SQLite's journal follows the name a database is opened by, so a "
+                             "database must have one name (copy it, or remove the other links)");
   // By the file the name resolves to: SQLite follows symbolic links, so two names of one
   // database must meet at one lock.
   std::error_code ec;

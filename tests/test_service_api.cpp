@@ -438,6 +438,12 @@ TEST(ServiceApi, ASecondServerOnTheSamePortOrDatabaseIsRefused) {
   std::filesystem::create_symlink(db, link);
   ServerApp through_link(options(link, 0));
   expect_refused(through_link, "is using " + link);
+  // A hard link is a second name no lock file can join: refused by any name while it lasts.
+  const std::string hard = server->dir.file("hard.db");
+  std::filesystem::create_hard_link(db, hard);
+  ServerApp through_hard_link(options(hard, 0));
+  expect_refused(through_hard_link, "has 2 hard links");
+  std::filesystem::remove(hard);
   EXPECT_EQ(server->client->get("/v1/health")["status"], "ok");
 
   // Stopped, the first one lets the next start on its database and its port.
