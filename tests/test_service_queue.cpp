@@ -7,12 +7,14 @@
 
 #include <atomic>
 #include <cmath>
+#include <fstream>
 #include <functional>
 #include <mutex>
 #include <vector>
 
 #include "granpack/cores.hpp"
 #include "granpack/errors.hpp"
+#include "granpack/scene.hpp"
 #include "service.hpp"
 #include "service_test_support.hpp"
 #include "sqlite_db.hpp"
@@ -246,6 +248,44 @@ TEST(ServiceQueue, AResultThatCannotBeStoredAtFirstIsHandedInAgain) {
   EXPECT_EQ(service.run_detail(runs["runs"][0]["id"])["attempts"], 1);
   pool.stop();
   service.set_work_listener({});
+}
+
+// A sweep from a file: its runs run while the file is the one submitted, and fail, saying
+// why, once it has changed; a run's detail shows the digest as provenance and the scene as
+// `granpack run` reads it.
+TEST(ServiceQueue, ARunFromAFileChangedSinceTheSweepFailsSayingSo) {
+  const auto executor = [](const Scene& s, std::uint64_t seed, const RunControl&) { return synthetic_result(s, seed); };
+  TempDir files("queue-file");
+  const std::string bed = files.file("bed.txt");
+  const auto write_bed = [&](double z) {
+    std::ofstream(bed) << "10e-6 10e-6 " << z << " 2e-6\n20e-6 20e-6 " << z << " 2e-6\n";
+  };
+  json spec = sweep(1, 4, 1);
+  spec["scene"].erase("n");
+  spec["scene"]["box"] = {{"lx", "30 um"}, {"ly", "30 um"}, {"lz", "40 um"}};
+  spec["scene"]["initial"] = {{"type", "file"}, {"path", bed}};
+  {
+    write_bed(10e-6);
+    Harness h(executor, 1);
+    const std::int64_t id = h.service.submit(spec)["id"];
+    write_bed(12e-6);  // before any run starts
+    h.pool.start();
+    ASSERT_TRUE(wait_until([&] { return h.finished(id); }, 30.0));
+    EXPECT_EQ(h.status(id)["counts"]["failed"], 4);
+    const json failed = h.service.run_detail(h.service.sweep_runs(id)["runs"][0]["id"]);
+    EXPECT_NE(failed["last_error"].get<std::string>().find("has changed since the sweep was submitted"),
+              std::string::npos)
+        << failed.dump();
+  }
+  Harness h(executor, 1);
+  const std::int64_t id = h.service.submit(spec)["id"];
+  h.pool.start();
+  ASSERT_TRUE(wait_until([&] { return h.finished(id); }, 30.0));
+  EXPECT_EQ(h.status(id)["state"], "done");
+  const json detail = h.service.run_detail(h.service.sweep_runs(id)["runs"][0]["id"]);
+  EXPECT_EQ(detail["provenance"]["initial_sha256"].get<std::string>().size(), 64u);
+  EXPECT_FALSE(detail["scene"]["initial"].contains("sha256"));
+  EXPECT_NO_THROW(parse_scene(detail["scene"]));
 }
 
 TEST(ServiceQueue, EngineErrorsFailAtOnce) {
