@@ -139,6 +139,7 @@ int usage_error(const char* command, const std::string& message) {
 int api_error(const char* command, const ApiError& e) {
   std::fprintf(stderr, "granpack %s: %s\n", command, e.what());
   if (e.kind() == ApiError::Kind::Http && e.status() >= 400 && e.status() < 500) return 2;
+  if (e.kind() == ApiError::Kind::BadAddress) return 2;
   return 1;
 }
 

@@ -447,7 +447,6 @@ components:
                 host: {type: string, nullable: true}
                 worker: {type: string, nullable: true}
                 result_of_run: {type: integer, nullable: true}
-                initial_sha256: {type: string, description: "only for a scene that starts from a file: the SHA-256 of the file it was submitted with, which the run refuses to run without (part of param_hash)"}
             timings:
               type: object
               properties:

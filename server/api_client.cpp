@@ -37,7 +37,7 @@ ApiResponse ApiClient::request(const std::string& method, const std::string& pat
     made.reset();
   }
   if (!made || !made->is_valid()) {
-    throw ApiError(ApiError::Kind::Unreachable, 0, "", "",
+    throw ApiError(ApiError::Kind::BadAddress, 0, "", "",
                    "not a usable server address: " + url_ + " (an http:// address is expected)");
   }
   httplib::Client& client = *made;

@@ -9,7 +9,8 @@ namespace granpack::service {
 
 class ApiError : public std::runtime_error {
  public:
-  enum class Kind { Unreachable, Http, BadResponse };
+  // BadAddress: a server URL no request can reach (another scheme): not worth retrying.
+  enum class Kind { Unreachable, Http, BadResponse, BadAddress };
   ApiError(Kind kind, int status, std::string field, std::string detail, const std::string& message)
       : std::runtime_error(message), kind_(kind), status_(status), field_(std::move(field)), detail_(std::move(detail)) {}
   Kind kind() const { return kind_; }

@@ -65,7 +65,8 @@ json body_of(const httplib::Request& req) {
   // and ~1e5 levels (a body well under the size limit) overflow the stack.
   constexpr int kMaxDepth = 64;
   const json::parser_callback_t shallow = [](int depth, json::parse_event_t event, json&) {
-    if (depth > kMaxDepth && (event == json::parse_event_t::object_start || event == json::parse_event_t::array_start))
+    // `depth` is that of the container being opened's parent: the top level opens at 0.
+    if (depth >= kMaxDepth && (event == json::parse_event_t::object_start || event == json::parse_event_t::array_start))
       throw InputError("", "the body nests objects or arrays deeper than " + std::to_string(kMaxDepth) + " levels");
     return true;
   };

@@ -295,14 +295,7 @@ json Service::run_detail(std::int64_t id) {
   } else {
     doc["result"] = nullptr;
   }
-  // The scene as `granpack run` reads it: the digest that pins its initial file (sweep_spec.hpp)
-  // is provenance.
-  json scene = json::parse(run->scene_json);
-  if (scene.contains("initial") && scene["initial"].contains("sha256")) {
-    doc["provenance"]["initial_sha256"] = scene["initial"]["sha256"];
-    scene["initial"].erase("sha256");
-  }
-  doc["scene"] = std::move(scene);
+  doc["scene"] = json::parse(run->scene_json);
   return doc;
 }
 

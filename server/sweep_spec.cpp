@@ -11,7 +11,7 @@
 #include "granpack/scene.hpp"
 #include "granpack/simulation.hpp"
 #include "granpack/units.hpp"
-#include "sha256.hpp"
+#include "granpack/sha256.hpp"
 
 namespace granpack::service {
 
@@ -31,13 +31,21 @@ std::string type_name(const json& j) {
 }
 
 // A name or label as shown in tables and terminals: 1 to 200 characters (UTF-8 code points),
-// none of them a control character (a newline would break a table's rows, an escape reach
-// the terminal).
+// none of them a control character (C0, DEL, C1), a line or paragraph separator or a
+// bidirectional override (a newline would break a table's rows, an escape reach the
+// terminal, an override turn the text around).
 void check_display_text(const std::string& text, const std::string& field) {
   std::size_t characters = 0;
-  for (const unsigned char c : text) {
-    if (c < 0x20 || c == 0x7f)
-      throw InputError(field, "must not hold control characters (newlines, tabs, escapes)");
+  const auto* bytes = reinterpret_cast<const unsigned char*>(text.data());
+  for (std::size_t k = 0; k < text.size(); ++k) {
+    const unsigned char c = bytes[k];
+    const unsigned char next = k + 1 < text.size() ? bytes[k + 1] : 0, after = k + 2 < text.size() ? bytes[k + 2] : 0;
+    const bool c1 = c == 0xC2 && next >= 0x80 && next <= 0x9F;                              // U+0080–U+009F
+    const bool separators = c == 0xE2 && next == 0x80 && after >= 0xA8 && after <= 0xAE;    // U+2028–U+202E
+    const bool isolates = c == 0xE2 && next == 0x81 && after >= 0xA6 && after <= 0xA9;      // U+2066–U+2069
+    if (c < 0x20 || c == 0x7f || c1 || separators || isolates)
+      throw InputError(field, "must not hold control characters (newlines, tabs, escapes, line separators, "
+                              "direction overrides)");
     characters += (c & 0xC0) != 0x80 ? 1 : 0;
   }
   if (characters == 0 || characters > 200) throw InputError(field, "must be 1 to 200 characters");
@@ -141,19 +149,6 @@ std::uint64_t run_seed(std::uint64_t sweep_seed, const std::string& distribution
   const std::string digest = sha256_hex(distribution);
   const std::uint64_t distribution_key = std::stoull(digest.substr(0, 16), nullptr, 16);
   return mix_seed(mix_seed(sweep_seed, distribution_key), static_cast<std::uint64_t>(realization));
-}
-
-std::string initial_file_digest(const std::string& path) { return sha256_hex(read_input_file(path, "initial.path")); }
-
-void check_initial_file(json& canonical_scene) {
-  if (!canonical_scene.contains("initial") || !canonical_scene["initial"].contains("sha256")) return;
-  json& initial = canonical_scene["initial"];
-  const std::string want = initial["sha256"].get<std::string>();
-  initial.erase("sha256");
-  const std::string path = initial.value("path", std::string());
-  if (initial_file_digest(path) != want)
-    throw InputError("initial.path", "'" + path + "' has changed since the sweep was submitted (its SHA-256 is no "
-                                     "longer " + want + "): submit the sweep again to run the new file");
 }
 
 std::string parameter_hash(const json& canonical_scene, std::uint64_t seed, const std::string& engine_version) {
@@ -288,7 +283,7 @@ SweepPlan plan_sweep(const json& spec, const SweepLimits& limits, const std::str
     if (plan.realizations > 1)
       throw InputError("grid.realizations", "the base scene starts from a file: with no spheres to place, every "
                                             "realization would repeat the same run; give 1");
-    initial_digest = initial_file_digest(parsed_base.initial.path);
+    initial_digest = sha256_hex(read_input_file(parsed_base.initial.path, "scene.initial.path"));
   }
   // A scene of 0 steps only exports its placed packing (granpack run); a sweep of them would
   // fit φ(ε) to the initial packings.
@@ -319,8 +314,8 @@ SweepPlan plan_sweep(const json& spec, const SweepLimits& limits, const std::str
         Scene scene = scenes[d][k];
         scene.seed = seed;
         scene.name = plan.name + "/" + entries[d].label + "/eps" + std::to_string(k) + "/r" + std::to_string(r);
-        json canonical = to_json(scene);
-        if (!initial_digest.empty()) canonical["initial"]["sha256"] = initial_digest;
+        if (!initial_digest.empty()) scene.initial.sha256 = initial_digest;
+        const json canonical = to_json(scene);
         NewRun run;
         run.distribution = entries[d].label;
         run.distribution_index = static_cast<int>(d);

@@ -43,14 +43,9 @@ SweepPlan plan_sweep(const nlohmann::json& spec, const SweepLimits& limits = {},
 // realization, not on ε, so the ε values of one realization start from the same packing.
 std::uint64_t run_seed(std::uint64_t sweep_seed, const std::string& distribution, int realization);
 
-// A run's canonical scene that starts from a file names the file's SHA-256 as
-// initial.sha256 (which no scene parser takes: check_initial_file takes it off): the file's
-// contents are then part of the run's parameters, and a worker refuses a file changed since.
-// Throws InputError("initial.path") where the file is not the one the digest names.
-void check_initial_file(nlohmann::json& canonical_scene);
-
 // SHA-256 of the canonical parameters that determine a result: the scene (its name aside,
-// its initial file's digest in), the seed and the engine version.
+// its initial file's SHA-256 in: initial.sha256, which a sweep sets and the scene parser
+// checks, so that a worker refuses a file changed since), the seed and the engine version.
 std::string parameter_hash(const nlohmann::json& canonical_scene, std::uint64_t seed,
                            const std::string& engine_version);
 

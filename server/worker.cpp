@@ -14,7 +14,6 @@
 #include "granpack/units.hpp"
 #include "result_codec.hpp"
 #include "service.hpp"
-#include "sweep_spec.hpp"
 
 namespace granpack::service {
 
@@ -239,9 +238,7 @@ void WorkerPool::execute(Slot& slot, const ClaimedRun& claimed) {
 
   std::optional<StoredResult> result;
   try {
-    json scene_json = json::parse(claimed.scene_json);
-    check_initial_file(scene_json);
-    Scene scene = parse_scene(scene_json);
+    Scene scene = parse_scene(json::parse(claimed.scene_json));
     if (scene.threads > threads_per_run_) {
       spdlog::info("{}: run {} asks for {} threads; runs {} ({} workers share the cores)", slot.name, claimed.run_id,
                    scene.threads, threads_per_run_, options_.workers);
@@ -298,6 +295,9 @@ void WorkerPool::execute(Slot& slot, const ClaimedRun& claimed) {
       if (stopping_ || slot.cancel || steady_seconds() + wait > give_up) {
         spdlog::error("{}: run {}: handing in the result failed: {}; given up, the run will be leased again",
                       slot.name, claimed.run_id, e.what());
+        // Stopping: the run goes back uncharged where the queue can still take it back.
+        if (stopping_ && !slot.cancel)
+          report("giving back the lease", [&] { queue_.release(claimed.run_id, slot.name); });
         break;
       }
       spdlog::warn("{}: run {}: handing in the result failed: {}; retrying in {:.0f} s", slot.name, claimed.run_id,

@@ -337,6 +337,48 @@ TEST(Scene, MoreSpheresThanTheBoxHoldsAreRefusedAtOnce) {
   EXPECT_NO_THROW(parse_scene(fits));
 }
 
+// initial.sha256 pins a file scene to its file's contents: checked where the file is read,
+// kept by to_json, refused in a placement scene or when not a SHA-256.
+TEST(Scene, AFilePinnedBySha256IsCheckedWhereItIsRead) {
+  const auto path = std::filesystem::temp_directory_path() / "granpack_test_scene_pinned.txt";
+  std::ofstream(path) << "10 10 10 2\n";  // µm (file_scene's unit)
+  const std::string abc = "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad";  // SHA-256 of "abc"
+  json j = file_scene(path.string());
+  j["initial"]["sha256"] = abc;
+  EXPECT_THROW(parse_scene(j), InputError);
+  std::ofstream(path, std::ios::trunc) << "abc";  // not a packing: the digest is checked first
+  try {
+    parse_scene(j);
+    ADD_FAILURE() << "accepted";
+  } catch (const InputError& e) {
+    EXPECT_NE(e.field(), "initial.sha256") << e.what();  // the digest matched; the contents are no packing
+  }
+  std::ofstream(path, std::ios::trunc) << "10 10 10 2\n";
+  try {
+    parse_scene(j);
+    ADD_FAILURE() << "accepted";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.field(), "initial.sha256");
+    EXPECT_NE(std::string(e.what()).find("has changed since this scene was written"), std::string::npos) << e.what();
+  }
+  j["initial"].erase("sha256");
+  const Scene plain = parse_scene(j);
+  EXPECT_TRUE(plain.initial.sha256.empty());
+  EXPECT_FALSE(to_json(plain)["initial"].contains("sha256"));
+  for (const std::string& bad : {std::string("ABC"), std::string(64, 'g'), std::string(63, 'a')}) {
+    j["initial"]["sha256"] = bad;
+    try {
+      parse_scene(j);
+      ADD_FAILURE() << bad;
+    } catch (const InputError& e) {
+      EXPECT_EQ(e.field(), "initial.sha256") << e.what();
+    }
+  }
+  const json placement = {{"preset", "paper-fast"}, {"initial", {{"type", "placement"}, {"sha256", abc}}}};
+  EXPECT_THROW(parse_scene(placement), InputError);
+  std::filesystem::remove(path);
+}
+
 // ---- configuration files -----------------------------------------------------------------
 
 TEST(ConfigurationFile, ReadsPositionsRadiiVelocitiesAndSpinsInTheirUnits) {

@@ -195,6 +195,19 @@ TEST(ServiceApi, BadSweepsAre400WithFieldAndStoreNothing) {
     EXPECT_EQ(status, 400) << answer.dump();
     EXPECT_EQ(answer["error"], "invalid sweep");
   }
+  // 64 levels of nesting are read; 65 are not.
+  for (const int levels : {64, 65}) {
+    std::string body;
+    for (int k = 0; k < levels; ++k) body += "{\"a\":";
+    body += "1";
+    body.append(static_cast<std::size_t>(levels), '}');
+    const auto [status, answer] = raw_http(server.app->url(), "POST /v1/sweeps HTTP/1.1\r\nHost: x\r\nContent-Type: "
+                                                             "application/json\r\nConnection: close\r\nContent-Length: " +
+                                                                 std::to_string(body.size()) + "\r\n\r\n" + body);
+    EXPECT_EQ(status, 400) << levels;  // no sweep either way
+    EXPECT_EQ(answer.value("detail", std::string()).find("deeper than 64 levels") != std::string::npos, levels > 64)
+        << levels << ": " << answer.dump();
+  }
   // Nesting deeper than 64 levels: refused, whether it would fit the stack or (90 000
   // levels, ~540 KB, under the size limit) overflow it where the document is copied.
   for (const int depth : {100, 90000}) {
@@ -214,14 +227,14 @@ TEST(ServiceApi, BadSweepsAre400WithFieldAndStoreNothing) {
   EXPECT_EQ(server.client->get("/v1/health")["queue"]["queued"], 0);
 }
 
-// An address of a scheme cpp-httplib does not speak is an unreachable server, not a crash.
-TEST(ServiceApi, AServerAddressOfAnotherSchemeIsUnreachable) {
+// An address of a scheme cpp-httplib does not speak is a bad address (no retry), not a crash.
+TEST(ServiceApi, AServerAddressOfAnotherSchemeIsABadAddress) {
   ApiClient client("ftp://127.0.0.1:1", 1.0);
   try {
     client.get("/v1/health");
     ADD_FAILURE() << "no error";
   } catch (const ApiError& e) {
-    EXPECT_EQ(e.kind(), ApiError::Kind::Unreachable);
+    EXPECT_EQ(e.kind(), ApiError::Kind::BadAddress);
     EXPECT_NE(std::string(e.what()).find("not a usable server address"), std::string::npos) << e.what();
   }
 }

@@ -251,8 +251,7 @@ TEST(ServiceQueue, AResultThatCannotBeStoredAtFirstIsHandedInAgain) {
 }
 
 // A sweep from a file: its runs run while the file is the one submitted, and fail, saying
-// why, once it has changed; a run's detail shows the digest as provenance and the scene as
-// `granpack run` reads it.
+// why, once it has changed; a run's scene, digest included, is one `granpack run` reads.
 TEST(ServiceQueue, ARunFromAFileChangedSinceTheSweepFailsSayingSo) {
   const auto executor = [](const Scene& s, std::uint64_t seed, const RunControl&) { return synthetic_result(s, seed); };
   TempDir files("queue-file");
@@ -273,7 +272,7 @@ TEST(ServiceQueue, ARunFromAFileChangedSinceTheSweepFailsSayingSo) {
     ASSERT_TRUE(wait_until([&] { return h.finished(id); }, 30.0));
     EXPECT_EQ(h.status(id)["counts"]["failed"], 4);
     const json failed = h.service.run_detail(h.service.sweep_runs(id)["runs"][0]["id"]);
-    EXPECT_NE(failed["last_error"].get<std::string>().find("has changed since the sweep was submitted"),
+    EXPECT_NE(failed["last_error"].get<std::string>().find("has changed since this scene was written"),
               std::string::npos)
         << failed.dump();
   }
@@ -283,9 +282,8 @@ TEST(ServiceQueue, ARunFromAFileChangedSinceTheSweepFailsSayingSo) {
   ASSERT_TRUE(wait_until([&] { return h.finished(id); }, 30.0));
   EXPECT_EQ(h.status(id)["state"], "done");
   const json detail = h.service.run_detail(h.service.sweep_runs(id)["runs"][0]["id"]);
-  EXPECT_EQ(detail["provenance"]["initial_sha256"].get<std::string>().size(), 64u);
-  EXPECT_FALSE(detail["scene"]["initial"].contains("sha256"));
-  EXPECT_NO_THROW(parse_scene(detail["scene"]));
+  EXPECT_EQ(detail["scene"]["initial"]["sha256"].get<std::string>().size(), 64u);
+  EXPECT_NO_THROW(parse_scene(detail["scene"]));  // as granpack run reads the run's scene
 }
 
 TEST(ServiceQueue, EngineErrorsFailAtOnce) {

@@ -12,7 +12,7 @@
 #include "aggregate.hpp"
 #include "migrations.hpp"
 #include "service_test_support.hpp"
-#include "sha256.hpp"
+#include "granpack/sha256.hpp"
 #include "sqlite_db.hpp"
 #include "store.hpp"
 

@@ -161,6 +161,9 @@ TEST(ServiceSweep, EveryBadSweepNamesItsField) {
       {"more spheres than the box holds", [](json& s) { s["scene"]["n"] = 100000; }, "scene.n"},
       {"a name of 201 characters", [](json& s) { s["name"] = std::string(201, 'x'); }, "name"},
       {"a name with a newline", [](json& s) { s["name"] = "a\nb"; }, "name"},
+      {"a name with an 8-bit escape", [](json& s) { s["name"] = "a\xc2\x9b" "31m"; }, "name"},
+      {"a name with a line separator", [](json& s) { s["name"] = "a\xe2\x80\xa8" "b"; }, "name"},
+      {"a name with a direction override", [](json& s) { s["name"] = "a\xe2\x80\xae" "b"; }, "name"},
       {"a label with an escape",
        [](json& s) { s["grid"]["distributions"][0] = {{"label", "g\x1b[31m"}, {"type", "gaussian"}}; },
        "grid.distributions[0].label"},
@@ -198,22 +201,19 @@ TEST(ServiceSweep, AFileSceneIsPinnedByItsDigest) {
   spec["grid"]["realizations"] = 1;
   const SweepPlan plan = plan_sweep(spec);
   ASSERT_EQ(plan.runs.size(), 3u);
-  json scene = json::parse(plan.runs[0].scene_json);
+  const json scene = json::parse(plan.runs[0].scene_json);
   ASSERT_TRUE(scene["initial"].contains("sha256"));
   EXPECT_EQ(scene["initial"]["sha256"].get<std::string>().size(), 64u);
-  json unchanged = scene;
-  check_initial_file(unchanged);  // the file as planned: taken off, and the scene parses
-  EXPECT_FALSE(unchanged["initial"].contains("sha256"));
-  EXPECT_NO_THROW(parse_scene(unchanged));
+  EXPECT_EQ(parse_scene(scene).initial.sha256, scene["initial"]["sha256"]);  // the file as planned
 
   write_bed(12e-6);  // the same count, other positions
   EXPECT_NE(plan_sweep(spec).runs[0].param_hash, plan.runs[0].param_hash);
   try {
-    check_initial_file(scene);
+    parse_scene(scene);  // as a worker, or granpack run of the run's scene, reads it
     ADD_FAILURE() << "a changed file accepted";
   } catch (const InputError& e) {
-    EXPECT_EQ(e.field(), "initial.path");
-    EXPECT_NE(std::string(e.what()).find("has changed since the sweep was submitted"), std::string::npos) << e.what();
+    EXPECT_EQ(e.field(), "initial.sha256");
+    EXPECT_NE(std::string(e.what()).find("has changed since this scene was written"), std::string::npos) << e.what();
   }
 
   const struct {

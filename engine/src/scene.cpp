@@ -12,6 +12,8 @@
 
 #include "granpack/configuration_file.hpp"
 #include "granpack/errors.hpp"
+#include "granpack/input_file.hpp"
+#include "granpack/sha256.hpp"
 #include "granpack/size_distribution.hpp"
 #include "granpack/units.hpp"
 
@@ -338,14 +340,14 @@ bool read_file_unit(const Section& sec, const std::string& key, Dimension d, dou
 }
 
 void read_initial(const json& j, InitialConfiguration& init) {
-  const Section sec(j, "initial", {"type", "max_tries", "path", "length_unit", "velocity_unit"});
+  const Section sec(j, "initial", {"type", "max_tries", "path", "length_unit", "velocity_unit", "sha256"});
   std::string type = init.kind == InitialConfiguration::Kind::File ? "file" : "placement";
   sec.string("type", type);
   if (type != "placement" && type != "file")
     throw InputError(sec.field("type"), "'" + type + "' is not an initial configuration; allowed: placement, file");
   const bool file = type == "file";
   init.kind = file ? InitialConfiguration::Kind::File : InitialConfiguration::Kind::Placement;
-  for (const char* key : {"path", "length_unit", "velocity_unit"})
+  for (const char* key : {"path", "length_unit", "velocity_unit", "sha256"})
     if (!file && sec.has(key)) throw InputError(sec.field(key), "applies only to type 'file' (this is type 'placement')");
   if (file && sec.has("max_tries"))
     throw InputError(sec.field("max_tries"), "applies only to type 'placement' (this is type 'file')");
@@ -355,6 +357,10 @@ void read_initial(const json& j, InitialConfiguration& init) {
     if (init.path.empty()) throw InputError(sec.field("path"), "is empty");
     read_file_unit(sec, "length_unit", Dimension::Length, init.length_unit);
     read_file_unit(sec, "velocity_unit", Dimension::Velocity, init.velocity_unit);
+    if (sec.string("sha256", init.sha256) &&
+        (init.sha256.size() != 64 ||
+         init.sha256.find_first_not_of("0123456789abcdef") != std::string::npos))
+      throw InputError(sec.field("sha256"), "'" + init.sha256 + "' is not a SHA-256 (64 lower-case hex digits)");
   }
 }
 
@@ -477,6 +483,14 @@ Scene read_scene(const json& j, const std::string& base_dir, bool n_given) {
     std::filesystem::path p(s.initial.path);
     if (p.is_relative()) p = std::filesystem::path(base_dir) / p;
     s.initial.path = std::filesystem::absolute(p).lexically_normal().string();
+    if (!s.initial.sha256.empty()) {
+      const std::string digest = sha256_hex(read_input_file(s.initial.path, "initial.path"));
+      if (digest != s.initial.sha256)
+        throw InputError("initial.sha256", "'" + s.initial.path + "' has changed since this scene was written (its "
+                                           "SHA-256 is " + digest + ", not " + s.initial.sha256 +
+                                           "): a sweep's runs keep to the file it was submitted with; submit it "
+                                           "again to run the new file");
+    }
     const Packing packing = read_configuration_file(s.initial.path, s.box, s.initial.length_unit, s.initial.velocity_unit);
     const auto count = static_cast<std::int64_t>(packing.size());
     if (count > kMaxParticles)
@@ -548,13 +562,15 @@ json to_json(const Scene& s) {
                    {"force_shifted", s.cohesion.force_shifted}};
   j["gravity"] = json::array({s.gravity.x(), s.gravity.y(), s.gravity.z()});
 
-  if (s.initial.kind == InitialConfiguration::Kind::File)
+  if (s.initial.kind == InitialConfiguration::Kind::File) {
     j["initial"] = {{"type", "file"},
                     {"path", s.initial.path},
                     {"length_unit", s.initial.length_unit},
                     {"velocity_unit", s.initial.velocity_unit}};
-  else
+    if (!s.initial.sha256.empty()) j["initial"]["sha256"] = s.initial.sha256;
+  } else {
     j["initial"] = {{"type", "placement"}, {"max_tries", s.initial.max_tries}};
+  }
 
   j["dt"] = s.dt.automatic ? json("auto") : json(s.dt.value);
   j["dt_safety_factor"] = s.dt.safety_factor;

@@ -56,6 +56,7 @@ struct InitialConfiguration {
   std::string path;                      // file: lines "x y z r [vx vy vz wx wy wz]"
   double length_unit = 1.0;              // file: metres per length unit in the file
   double velocity_unit = 1.0;            // file: (m/s) per velocity unit in the file
+  std::string sha256;                    // file: the SHA-256 its contents must have ("" = any)
   bool operator==(const InitialConfiguration&) const = default;
 };
 

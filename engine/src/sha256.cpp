@@ -1,10 +1,10 @@
-#include "sha256.hpp"
+#include "granpack/sha256.hpp"
 
 #include <array>
 #include <cstdint>
 #include <cstdio>
 
-namespace granpack::service {
+namespace granpack {
 
 namespace {
 
@@ -85,4 +85,4 @@ std::string sha256_hex(std::string_view data) {
   return hex;
 }
 
-}  // namespace granpack::service
+}  // namespace granpack
