@@ -52,8 +52,8 @@ void LocalQueue::release(std::int64_t run_id, const std::string& worker) { servi
 
 // ---- HttpQueue
 
-HttpQueue::HttpQueue(std::string server_url, double retry_seconds)
-    : client_(std::make_unique<ApiClient>(std::move(server_url), 60.0)), retry_seconds_(retry_seconds), host_(host_name()) {}
+HttpQueue::HttpQueue(std::string server_url)
+    : client_(std::make_unique<ApiClient>(std::move(server_url), 60.0)), host_(host_name()) {}
 
 HttpQueue::~HttpQueue() = default;
 
@@ -86,31 +86,17 @@ HeartbeatOutcome HttpQueue::heartbeat(std::int64_t run_id, const std::string& wo
   return response.body.value("continue", false) ? HeartbeatOutcome::Continue : HeartbeatOutcome::Stop;
 }
 
+// One try: an unreachable server or an error of its own (5xx) throws, and the worker pool
+// tries again (WorkerPool::execute), watching for a stop meanwhile.
 void HttpQueue::complete(std::int64_t run_id, const std::string& worker, const StoredResult& result) {
   const json body = {{"worker", worker}, {"result", to_wire(result)}};
-  const auto give_up = std::chrono::steady_clock::now() + std::chrono::duration<double>(retry_seconds_);
-  double wait = 1.0;
-  while (true) {
-    try {
-      const ApiResponse response = client_->request("POST", "/v1/runs/" + std::to_string(run_id) + "/result", body);
-      if (response.status < 500) {
-        if (response.status >= 400) {
-          spdlog::warn("run {}: the server refused the result (HTTP {}): {}", run_id, response.status,
-                       response.body.is_null() ? std::string() : response.body.dump());
-        }
-        return;
-      }
-      spdlog::warn("run {}: handing in the result answered HTTP {}; retrying", run_id, response.status);
-    } catch (const ApiError& e) {
-      if (e.kind() != ApiError::Kind::Unreachable) throw;
-      spdlog::warn("run {}: {}; retrying in {:.0f} s", run_id, e.what(), wait);
-    }
-    if (std::chrono::steady_clock::now() > give_up) {
-      spdlog::error("run {}: giving up handing in its result; the server will run it again", run_id);
-      return;
-    }
-    std::this_thread::sleep_for(std::chrono::duration<double>(wait));
-    wait = std::min(wait * 2, 30.0);
+  const ApiResponse response = client_->request("POST", "/v1/runs/" + std::to_string(run_id) + "/result", body);
+  if (response.status >= 500)
+    throw ApiError(ApiError::Kind::Http, response.status, "", "",
+                   "handing in the result answered HTTP " + std::to_string(response.status));
+  if (response.status >= 400) {
+    spdlog::warn("run {}: the server refused the result (HTTP {}): {}", run_id, response.status,
+                 response.body.is_null() ? std::string() : response.body.dump());
   }
 }
 

@@ -58,11 +58,12 @@ class LocalQueue : public QueueClient {
   std::string host_;
 };
 
-// Queue calls over the /v1 worker endpoints. Handing in a result is retried while the
-// server is unreachable (the server accepts a repeated result once).
+// Queue calls over the /v1 worker endpoints. A result the server cannot take yet (it is
+// unreachable, or answers 5xx) throws: the pool hands it in again (the server accepts a
+// repeated result once).
 class HttpQueue : public QueueClient {
  public:
-  explicit HttpQueue(std::string server_url, double retry_seconds = 600.0);
+  explicit HttpQueue(std::string server_url);
   ~HttpQueue() override;
   std::optional<ClaimedRun> claim(const std::string& worker) override;
   HeartbeatOutcome heartbeat(std::int64_t run_id, const std::string& worker, double progress,
@@ -74,7 +75,6 @@ class HttpQueue : public QueueClient {
 
  private:
   std::unique_ptr<ApiClient> client_;
-  double retry_seconds_;
   std::string host_;
 };
 

@@ -348,7 +348,7 @@ TEST(ServiceApi, SweepThroughHttpWithLocalWorkers) {
 TEST(ServiceApi, RemoteWorkersClaimRenewAndHandInOverHttp) {
   Server server(0);  // no local workers: only the remote pool below does work
   const std::int64_t id = server.client->post("/v1/sweeps", small_sweep())["id"];
-  HttpQueue queue(server.app->url(), 5.0);
+  HttpQueue queue(server.app->url());
   WorkerPool remote(queue, synthetic(), WorkerPoolOptions{2, "remote-test", 0.1, 0.05});
   remote.start();
   ASSERT_TRUE(wait_until([&] { return server.finished(id); }, 20.0));
