@@ -132,6 +132,7 @@ void apply_migrations(Database& db) {
                             ", newer than this granpack knows (" + std::to_string(latest_schema_version()) + ")",
                         0);
   }
+  db.exec("PRAGMA journal_mode = WAL");  // persistent: every later connection has it
   for (const auto& migration : migrations()) {
     if (migration.version <= current) continue;
     WriteTransaction transaction(db);

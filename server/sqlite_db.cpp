@@ -97,7 +97,8 @@ Database::Database(const std::string& path, int busy_timeout_ms) : path_(path) {
   }
   sqlite3_busy_timeout(db_, busy_timeout_ms);
   try {
-    exec("PRAGMA journal_mode = WAL");
+    // The journal mode (WAL) is the database's, set by apply_migrations once the schema
+    // version is one this binary knows: a newer database is refused as it was found.
     // NORMAL is durable across process crashes in WAL mode; only a power loss may drop the
     // last commits, which the queue recovers from by running those runs again.
     exec("PRAGMA synchronous = NORMAL");

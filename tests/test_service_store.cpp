@@ -108,9 +108,18 @@ TEST(ServiceMigrations, AppliedOnceAtOpenAndNewerDatabaseRefused) {
     auto q = db.prepare("PRAGMA journal_mode");
     ASSERT_TRUE(q.step());
     EXPECT_EQ(q.column_text(0), "wal");
+  }
+  {
+    Database db(path);
     db.exec("PRAGMA user_version = 999");
+    db.exec("PRAGMA journal_mode = DELETE");
   }
   EXPECT_THROW(Store{path}, DatabaseError);
+  // Refused as it was found: not switched to WAL.
+  Database db(path);
+  auto q = db.prepare("PRAGMA journal_mode");
+  ASSERT_TRUE(q.step());
+  EXPECT_EQ(q.column_text(0), "delete");
 }
 
 TEST(ServiceStore, ClaimsOldestFirstAndNeverTwice) {
