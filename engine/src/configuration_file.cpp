@@ -15,6 +15,7 @@
 
 #include "granpack/errors.hpp"
 #include "granpack/input_file.hpp"
+#include "granpack/sha256.hpp"
 #include "granpack/units.hpp"
 
 namespace granpack {
@@ -225,13 +226,14 @@ XyzColumns xyz_columns(const XyzComment& comment) {
   return c;
 }
 
-// Whether the file is extended XYZ: a count alone on its first line.
-bool looks_like_xyz(std::string_view contents) {
+// An extended XYZ file's atom count: a count alone on its first line (none: not XYZ).
+std::optional<std::size_t> xyz_atom_count(std::string_view contents) {
   const auto tokens = split_tokens(contents.substr(0, contents.find('\n')));
-  if (tokens.size() != 1) return false;
+  if (tokens.size() != 1) return std::nullopt;
   std::size_t count = 0;
   const auto [end, ec] = std::from_chars(tokens[0].data(), tokens[0].data() + tokens[0].size(), count);
-  return ec == std::errc() && end == tokens[0].data() + tokens[0].size();
+  if (ec != std::errc() || end != tokens[0].data() + tokens[0].size()) return std::nullopt;
+  return count;
 }
 
 // `key`'s numbers (`count` of them, in the file's length unit), or none where the comment
@@ -271,12 +273,21 @@ Vec3 check_xyz_cell(const XyzComment& comment, const Box& box, double length_uni
 
 }  // namespace
 
-Packing read_configuration_file(const std::string& path, const Box& box, double length_unit, double velocity_unit) {
+Packing read_configuration_file(const std::string& path, const Box& box, double length_unit, double velocity_unit,
+                                const std::string& sha256) {
   if (!(length_unit > 0 && std::isfinite(length_unit)))
     throw InputError("initial.length_unit", format_number(length_unit) + " is outside the allowed range (0, inf) m");
   if (!(velocity_unit > 0 && std::isfinite(velocity_unit)))
     throw InputError("initial.velocity_unit", format_number(velocity_unit) + " is outside the allowed range (0, inf) m/s");
   std::string contents = read_input_file(path, "initial.path");
+  if (!sha256.empty()) {
+    const std::string digest = sha256_hex(contents);
+    if (digest != sha256)
+      throw InputError("initial.sha256", "'" + path + "' has changed since this scene was written (its SHA-256 is " +
+                                             digest + ", not " + sha256 +
+                                             "): a sweep's runs keep to the file it was submitted with; submit it "
+                                             "again to run the new file");
+  }
   if (contents.rfind("\xEF\xBB\xBF", 0) == 0) contents.erase(0, 3);  // a UTF-8 byte-order mark
   std::istringstream in(contents);
 
@@ -291,10 +302,10 @@ Packing read_configuration_file(const std::string& path, const Box& box, double 
   std::optional<XyzColumns> xyz;
   std::size_t xyz_count = 0;
   Vec3 origin = Vec3::Zero();  // an XYZ file's Origin: where the scene's box has 0
-  if (looks_like_xyz(contents)) {
+  if (const auto count = xyz_atom_count(contents)) {
     std::string count_line, comment_line;
     std::getline(in, count_line);
-    xyz_count = std::stoull(count_line);
+    xyz_count = *count;
     if (!std::getline(in, comment_line))
       throw InputError(line_field(1), as_xyz("the file ends before an XYZ file's comment line"));
     line = 2;
@@ -304,8 +315,17 @@ Packing read_configuration_file(const std::string& path, const Box& box, double 
       length_unit = velocity_unit = 1.0;
     origin = check_xyz_cell(comment, box, length_unit);
   }
-  std::string joined;  // an XYZ atom line's columns, as a plain line
-  std::vector<int> file_column;  // where each of them is on the line (0-based; -1: not in the file)
+  // XYZ: where each number of a plain line (x y z r [v, ω]) is on an atom line (0-based;
+  // -1: not in the file, read as 0).
+  std::vector<int> file_column;
+  if (xyz) {
+    for (int k = 0; k < 3; ++k) file_column.push_back(xyz->pos + k);
+    file_column.push_back(xyz->radius);
+    if (xyz->velo >= 0 || xyz->omega >= 0)
+      for (int column : {xyz->velo, xyz->omega})
+        for (int k = 0; k < 3; ++k) file_column.push_back(column >= 0 ? column + k : -1);
+  }
+  std::vector<std::string_view> tokens;
   while (std::getline(in, text)) {
     ++line;
     std::string_view content(text);
@@ -318,21 +338,13 @@ Packing read_configuration_file(const std::string& path, const Box& box, double 
       if (all.size() != xyz->tokens)
         throw InputError(line_field(line), "has " + std::to_string(all.size()) + " columns; the XYZ file's Properties "
                                                "name " + std::to_string(xyz->tokens));
-      // The columns read_configuration_file reads as plain lines: x y z r [v, ω].
-      file_column.clear();
-      for (int k = 0; k < 3; ++k) file_column.push_back(xyz->pos + k);
-      file_column.push_back(xyz->radius);
-      if (xyz->velo >= 0 || xyz->omega >= 0)
-        for (int column : {xyz->velo, xyz->omega})
-          for (int k = 0; k < 3; ++k) file_column.push_back(column >= 0 ? column + k : -1);
-      joined.clear();
-      for (int column : file_column) (joined += column >= 0 ? all[static_cast<std::size_t>(column)] : "0") += ' ';
-      content = joined;
-    } else if (const auto hash = content.find('#'); hash != std::string_view::npos) {
-      content = content.substr(0, hash);
+      tokens.clear();
+      for (int column : file_column) tokens.push_back(column >= 0 ? all[static_cast<std::size_t>(column)] : "0");
+    } else {
+      if (const auto hash = content.find('#'); hash != std::string_view::npos) content = content.substr(0, hash);
+      tokens = split_tokens(content);
+      if (tokens.empty()) continue;
     }
-    const auto tokens = split_tokens(content);
-    if (tokens.empty()) continue;
     if (tokens.size() != 4 && tokens.size() != 10)
       throw InputError(line_field(line), "has " + std::to_string(tokens.size()) +
                                              " numbers; expected 4 (x y z r) or 10 (x y z r vx vy vz wx wy wz)");

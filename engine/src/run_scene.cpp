@@ -52,8 +52,10 @@ Observation observe(const Scene& scene, const Packing& state, const std::vector<
 
 Packing initial_packing(const Scene& scene, std::uint64_t seed, double& phi_box) {
   if (scene.initial.kind == InitialConfiguration::Kind::File) {
+    // The run's own read is checked against a pinned digest too: the file may change after
+    // the scene was read.
     Packing p = read_configuration_file(scene.initial.path, scene.box, scene.initial.length_unit,
-                                        scene.initial.velocity_unit);
+                                        scene.initial.velocity_unit, scene.initial.sha256);
     phi_box = whole_box_fraction(p, scene.box);
     return p;
   }

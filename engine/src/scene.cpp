@@ -12,8 +12,6 @@
 
 #include "granpack/configuration_file.hpp"
 #include "granpack/errors.hpp"
-#include "granpack/input_file.hpp"
-#include "granpack/sha256.hpp"
 #include "granpack/size_distribution.hpp"
 #include "granpack/units.hpp"
 
@@ -483,15 +481,8 @@ Scene read_scene(const json& j, const std::string& base_dir, bool n_given) {
     std::filesystem::path p(s.initial.path);
     if (p.is_relative()) p = std::filesystem::path(base_dir) / p;
     s.initial.path = std::filesystem::absolute(p).lexically_normal().string();
-    if (!s.initial.sha256.empty()) {
-      const std::string digest = sha256_hex(read_input_file(s.initial.path, "initial.path"));
-      if (digest != s.initial.sha256)
-        throw InputError("initial.sha256", "'" + s.initial.path + "' has changed since this scene was written (its "
-                                           "SHA-256 is " + digest + ", not " + s.initial.sha256 +
-                                           "): a sweep's runs keep to the file it was submitted with; submit it "
-                                           "again to run the new file");
-    }
-    const Packing packing = read_configuration_file(s.initial.path, s.box, s.initial.length_unit, s.initial.velocity_unit);
+    const Packing packing = read_configuration_file(s.initial.path, s.box, s.initial.length_unit, s.initial.velocity_unit,
+                                                    s.initial.sha256);
     const auto count = static_cast<std::int64_t>(packing.size());
     if (count > kMaxParticles)
       throw InputError("initial.path", "holds " + std::to_string(count) + " spheres, more than the allowed " +

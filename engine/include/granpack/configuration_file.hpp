@@ -27,7 +27,9 @@ inline constexpr double kConfigurationOverlapTolerance = 0.10;
 // An XYZ file that declares units=SI(...) is read in m and m/s whatever the units asked for;
 // its Origin is taken off the positions; one whose Lattice is not the box is refused (field
 // "initial.path:2"), as is an atom count other than its first line's (one frame is read).
+// With `sha256` given, the contents must have that SHA-256 (InputError "initial.sha256"
+// otherwise: the file has changed since a scene pinned it).
 Packing read_configuration_file(const std::string& path, const Box& box, double length_unit = 1.0,
-                                double velocity_unit = 1.0);
+                                double velocity_unit = 1.0, const std::string& sha256 = "");
 
 }  // namespace granpack
