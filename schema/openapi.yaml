@@ -170,7 +170,11 @@ paths:
                   r_m: {type: array, items: {type: number}, description: shell centres}
                   g_paper: {type: array, items: {type: number}, description: "eqs. 14-15, sums to 1"}
                   g_ideal: {type: array, items: {type: number}, description: ideal-gas normalised}
-        "404": {$ref: "#/components/responses/NotFound"}
+        "404":
+          description: No such run, or the run's scene set outputs.rdf to false (the detail says which)
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
         "409": {$ref: "#/components/responses/Conflict"}
   /v1/workers/claim:
     post:

@@ -352,6 +352,10 @@ json Service::run_series(std::int64_t id, std::optional<int> max_points) {
 json Service::run_rdf(std::int64_t id) {
   const std::int64_t result_id = done_result_id(store_, id);
   const RdfResult rdf = store_.rdf(result_id);
+  // A run computes its RDF only where its scene asks (outputs.rdf): say so rather than
+  // answer with empty columns that read as a measured g(r) of nothing.
+  if (rdf.r.empty())
+    throw NotFound("id", "run " + std::to_string(id) + " has no RDF: its scene's outputs.rdf is false");
   return {{"run_id", id}, {"result_of_run", result_id}, {"r_m", rdf.r}, {"g_paper", rdf.g_paper}, {"g_ideal", rdf.g_ideal}};
 }
 

@@ -72,7 +72,7 @@ inline RunResult synthetic_result(const Scene& scene, std::uint64_t seed, int se
     const double t = 1e-3 * i / std::max(1, series_points - 1);
     r.series.push_back(SeriesSample{t, 0.36 + (r.phi_final - 0.36) * t / 1e-3, 4.0 * t / 1e-3, 1e-18, 1e-19});
   }
-  for (int i = 0; i < 150; ++i) {
+  for (int i = 0; i < (scene.outputs.rdf ? 150 : 0); ++i) {
     r.rdf.r.push_back((i + 0.5) * 0.1e-6);
     r.rdf.g_paper.push_back(1.0 / 150);
     r.rdf.g_ideal.push_back(1.0);

@@ -315,6 +315,20 @@ TEST(ServiceApi, UnknownIdsAre404AndUnfinishedRunsAre409) {
   EXPECT_EQ(server.call("GET", "/v1/runs/" + std::to_string(run) + "/series?max_points=abc").status, 400);
 }
 
+TEST(ServiceApi, TheRdfOfARunWithoutOneIs404SayingWhy) {
+  Server server(1);
+  json sweep = small_sweep();
+  sweep["scene"]["outputs"] = {{"rdf", false}};
+  const std::int64_t id = server.client->post("/v1/sweeps", sweep)["id"];
+  ASSERT_TRUE(wait_until([&] { return server.finished(id); }, 20.0));
+  const std::int64_t run = server.client->get("/v1/sweeps/" + std::to_string(id) + "/runs")["runs"][0]["id"];
+  const ApiResponse rdf = server.call("GET", "/v1/runs/" + std::to_string(run) + "/rdf");
+  EXPECT_EQ(rdf.status, 404) << rdf.body.dump();
+  EXPECT_EQ(rdf.body["field"], "id");
+  EXPECT_NE(rdf.body["detail"].get<std::string>().find("outputs.rdf is false"), std::string::npos) << rdf.body.dump();
+  EXPECT_EQ(server.call("GET", "/v1/runs/" + std::to_string(run) + "/series").status, 200);
+}
+
 TEST(ServiceApi, SweepThroughHttpWithLocalWorkers) {
   Server server(2);
   const ApiResponse created = server.call("POST", "/v1/sweeps", small_sweep(2));
