@@ -1,10 +1,30 @@
 #include "sqlite_db.hpp"
 
 #include <sqlite3.h>
+#include <unistd.h>
+
+#include <filesystem>
 
 namespace granpack::service {
 
 namespace {
+
+// Why a database that opened cannot be written, or "" when it can: SQLite opens a file it
+// may not write read-only without a word, and a folder it may not write makes the first
+// write fail ("attempt to write a readonly database" either way, naming neither).
+std::string why_not_writable(sqlite3* db, const std::string& path) {
+  if (sqlite3_db_readonly(db, "main") == 1)
+    return "it is read-only to this process (its permissions, or a read-only file system); the server writes every "
+           "run into it";
+  if (path.empty() || path == ":memory:" || path.rfind("file:", 0) == 0) return "";
+  // The journal (DB-wal and DB-shm in WAL mode, DB-journal otherwise) is made beside it.
+  const std::filesystem::path folder = std::filesystem::absolute(path).parent_path();
+  const auto writable = [](const std::string& p) { return ::access(p.c_str(), W_OK) == 0; };
+  if (!writable(folder.string()) && !(writable(path + "-wal") && writable(path + "-shm")))
+    return "its folder " + folder.string() + " is not writable, and SQLite makes its journal (" + path +
+           "-wal, -shm) there";
+  return "";
+}
 
 [[noreturn]] void fail(sqlite3* db, int code, std::string_view context) {
   std::string message(context);
@@ -94,6 +114,11 @@ Database::Database(const std::string& path, int busy_timeout_ms) : path_(path) {
     sqlite3_close(db_);
     db_ = nullptr;
     throw DatabaseError(message, rc);
+  }
+  if (const std::string why = why_not_writable(db_, path); !why.empty()) {
+    sqlite3_close(db_);
+    db_ = nullptr;
+    throw DatabaseError("opening database " + path + ": " + why, SQLITE_READONLY);
   }
   sqlite3_busy_timeout(db_, busy_timeout_ms);
   try {

@@ -1,10 +1,14 @@
 // The store: migrations, the queue's SQL (claims, leases, retries, cancel, reuse) and the
 // all-or-nothing storing of a result.
 #include <gtest/gtest.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <atomic>
 #include <fstream>
+#include <optional>
 #include <set>
 #include <sstream>
 #include <thread>
@@ -120,6 +124,64 @@ TEST(ServiceMigrations, AppliedOnceAtOpenAndNewerDatabaseRefused) {
   auto q = db.prepare("PRAGMA journal_mode");
   ASSERT_TRUE(q.step());
   EXPECT_EQ(q.column_text(0), "delete");
+}
+
+// What opening `path` as a Database throws, from a process that file permissions bind: this
+// one, or, run as root (which they do not bind), a child turned into user nobody. "" when it
+// opens; nullopt when no such process can be had.
+std::optional<std::string> open_error_without_privileges(const std::string& path) {
+  const auto attempt = [&]() -> std::string {
+    try {
+      Database db(path);
+      return "";
+    } catch (const DatabaseError& e) {
+      return e.what();
+    }
+  };
+  if (::geteuid() != 0) return attempt();
+  int fds[2];
+  if (::pipe(fds) != 0) return std::nullopt;
+  const pid_t child = ::fork();
+  if (child == 0) {
+    ::close(fds[0]);
+    std::string message = "\x01";  // cannot drop privileges
+    if (::setgid(65534) == 0 && ::setuid(65534) == 0) message = attempt();
+    (void)!::write(fds[1], message.data(), message.size());
+    ::_exit(0);
+  }
+  ::close(fds[1]);
+  std::string message;
+  char buffer[512];
+  ssize_t got;
+  while ((got = ::read(fds[0], buffer, sizeof buffer)) > 0) message.append(buffer, static_cast<std::size_t>(got));
+  ::close(fds[0]);
+  int status = 0;
+  ::waitpid(child, &status, 0);
+  if (message == "\x01") return std::nullopt;
+  return message;
+}
+
+TEST(ServiceStore, AReadOnlyDatabaseOrFolderIsRefusedSayingWhy) {
+  TempDir dir("readonly");
+  const std::string path = dir.file("r.db");
+  { Store store(path); }
+  // SQLite alone would open these and fail at the first write: "attempt to write a readonly database".
+  ::chmod(dir.path().c_str(), 0777);
+  ::chmod(path.c_str(), 0444);
+  const auto file = open_error_without_privileges(path);
+  if (!file) GTEST_SKIP() << "no unprivileged process to be had (setuid refused)";
+  EXPECT_NE(file->find("read-only to this process"), std::string::npos) << *file;
+  EXPECT_NE(file->find(path), std::string::npos) << *file;
+  ::chmod(path.c_str(), 0666);
+  std::filesystem::remove(path + "-wal");
+  std::filesystem::remove(path + "-shm");
+  ::chmod(dir.path().c_str(), 0755);
+  const auto folder = open_error_without_privileges(path);
+  ASSERT_TRUE(folder);
+  EXPECT_NE(folder->find("is not writable, and SQLite makes its journal"), std::string::npos) << *folder;
+  ::chmod(dir.path().c_str(), 0777);
+  EXPECT_EQ(open_error_without_privileges(path), std::string()) << "writable again: it opens";
+  ::chmod(dir.path().c_str(), 0755);
 }
 
 TEST(ServiceStore, ClaimsOldestFirstAndNeverTwice) {
