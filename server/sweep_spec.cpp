@@ -244,6 +244,18 @@ SweepPlan plan_sweep(const json& spec, const SweepLimits& limits, const std::str
     // The scene parser merges a run length into a preset's; a sweep's replaces it, so an
     // empty one would silently keep the preset's.
     if (run.empty()) throw InputError("run", "give exactly one of time, steps, until_settled (got none)");
+    // The scene's own run length is replaced, but a mistake in it is still one: read it
+    // alone (with the preset it merges into), which reads no file.
+    if (base.is_object() && base.contains("run")) {
+      json own = {{"run", base["run"]}};
+      if (base.contains("preset")) own["preset"] = base["preset"];
+      try {
+        (void)parse_scene(own, base_dir);
+      } catch (const InputError& e) {
+        if (e.field() == "run" || e.field().rfind("run.", 0) == 0)
+          throw InputError("scene." + e.field(), e.detail() + " (the sweep's run replaces it, but it must be valid)");
+      }
+    }
     base["run"] = run;
   }
 
@@ -301,7 +313,19 @@ SweepPlan plan_sweep(const json& spec, const SweepLimits& limits, const std::str
       try {
         scenes[d].push_back(parse_scene(scene_json, base_dir));
       } catch (const InputError& e) {
-        throw InputError(sweep_field_for(e.field(), static_cast<int>(d), static_cast<int>(k), has_run), e.detail());
+        const std::string field = sweep_field_for(e.field(), static_cast<int>(d), static_cast<int>(k), has_run);
+        if (field.rfind("scene.", 0) != 0) throw InputError(field, e.detail());
+        // The base scene parsed, so the grid's entry made this scene.* field wrong: the
+        // distribution if the scene fails with it alone, else the ε.
+        bool distribution_alone_fails = false;
+        try {
+          (void)parse_scene(with_d, base_dir);
+        } catch (const InputError&) {
+          distribution_alone_fails = true;
+        }
+        throw InputError(distribution_alone_fails ? "grid.distributions[" + std::to_string(d) + "]"
+                                                  : "grid.epsilon[" + std::to_string(k) + "]",
+                         "with it, " + field + ": " + e.detail());
       }
     }
   }

@@ -164,6 +164,13 @@ TEST(ServiceSweep, EveryBadSweepNamesItsField) {
       {"a name with an 8-bit escape", [](json& s) { s["name"] = "a\xc2\x9b" "31m"; }, "name"},
       {"a name with a line separator", [](json& s) { s["name"] = "a\xe2\x80\xa8" "b"; }, "name"},
       {"a name with a direction override", [](json& s) { s["name"] = "a\xe2\x80\xae" "b"; }, "name"},
+      {"a distribution too wide for the box",
+       [](json& s) {
+         s["grid"]["distributions"][1] = {{"label", "wide"}, {"type", "uniform"}, {"r_min", "1 um"}, {"r_max", "20 um"}};
+       },
+       "grid.distributions[1]"},
+      {"an invalid run length in the scene, which the sweep's replaces",
+       [](json& s) { s["scene"]["run"] = {{"time", "-1 ms"}}; }, "scene.run.time"},
       {"a label with an escape",
        [](json& s) { s["grid"]["distributions"][0] = {{"label", "g\x1b[31m"}, {"type", "gaussian"}}; },
        "grid.distributions[0].label"},
