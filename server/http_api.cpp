@@ -295,9 +295,16 @@ void ApiServer::install_routes() {
                                                                      httplib::Response& res) {
     if (!res.body.empty()) return httplib::Server::HandlerResponse::Unhandled;
     if (res.status == 413) {
-      send(res, 413, error_body("payload too large", "", "the body exceeds " +
-                                                             std::to_string(std::max(options_.max_body_bytes, options_.max_result_bytes)) +
-                                                             " bytes"));
+      // httplib (as Debian builds it) reads a form-encoded body, what curl's --data sends
+      // unless told otherwise, only up to 8192 bytes, below every limit of the API's own.
+      const bool form = req.get_header_value("Content-Type").rfind("application/x-www-form-urlencoded", 0) == 0;
+      const std::size_t limit =
+          req.path == "/v1/sweeps" ? options_.max_body_bytes : std::max(options_.max_body_bytes, options_.max_result_bytes);
+      send(res, 413, error_body("payload too large", "",
+                                form ? "a body sent as application/x-www-form-urlencoded (curl --data's default) is "
+                                       "read only up to 8192 bytes; the API takes JSON: send it with the header "
+                                       "Content-Type: application/json"
+                                     : "the body exceeds " + std::to_string(limit) + " bytes"));
     } else if (res.status == 404) {
       send(res, 404, error_body("not found", "path", "no route " + req.method + " " + req.path));
     } else {

@@ -271,6 +271,24 @@ TEST(ServiceApi, APostWithoutABodyLengthHasAnEmptyBody) {
   EXPECT_EQ(answers[1].second["status"], "ok");
 }
 
+TEST(ServiceApi, AFormEncodedBodyOverHttplibsLimitIs413SayingToSendJson) {
+  Server server(0);
+  const std::string body = small_sweep().dump() + std::string(9000, ' ');  // JSON may end in blanks
+  ASSERT_GT(body.size(), 8192u);
+  ASSERT_LT(body.size(), std::size_t{1} << 20) << "under the API's own limit";
+  const auto post = [&](const std::string& type) {
+    return raw_http(server.app->url(), "POST /v1/sweeps HTTP/1.1\r\nHost: x\r\nContent-Type: " + type +
+                                           "\r\nConnection: close\r\nContent-Length: " + std::to_string(body.size()) +
+                                           "\r\n\r\n" + body);
+  };
+  // What curl --data sends unless told otherwise.
+  const auto [status, answer] = post("application/x-www-form-urlencoded");
+  EXPECT_EQ(status, 413) << answer.dump();
+  EXPECT_NE(answer["detail"].get<std::string>().find("Content-Type: application/json"), std::string::npos)
+      << answer.dump();
+  EXPECT_EQ(post("application/json").first, 201) << "the same body as JSON goes through";
+}
+
 TEST(ServiceApi, OversizedBodyIs413AndStoresNothing) {
   Server server(0, synthetic(), 4096);
   json big = small_sweep();
