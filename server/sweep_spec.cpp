@@ -268,6 +268,20 @@ SweepPlan plan_sweep(const json& spec, const SweepLimits& limits, const std::str
                                  std::to_string(limits.max_runs));
   }
 
+  // A sweep runs on a server, possibly from another folder and later: a file it starts from
+  // is named by an absolute path (granpack submit makes a sweep file's relative ones so),
+  // refused before the parser opens it, which would name the path resolved against the
+  // server's folder.
+  if (base.is_object() && base.contains("initial") && base["initial"].is_object()) {
+    const json& initial = base["initial"];
+    const json& given = initial.contains("path") ? initial["path"] : json();
+    if (initial.value("type", json()) == "file" && given.is_string() && !given.get<std::string>().empty() &&
+        !std::filesystem::path(given.get<std::string>()).is_absolute())
+      throw InputError("scene.initial.path", "'" + given.get<std::string>() +
+                                                 "' is relative; a sweep's file must be named by an absolute "
+                                                 "path (the server may run elsewhere; granpack submit resolves a "
+                                                 "sweep file's relative paths against its folder)");
+  }
   // The base scene alone first, so its own mistakes are reported as scene.* fields.
   Scene parsed_base;
   try {
@@ -277,18 +291,11 @@ SweepPlan plan_sweep(const json& spec, const SweepLimits& limits, const std::str
     const bool preset_field = e.field() == "preset" && spec.contains("preset");
     throw InputError(run_field && has_run ? e.field() : preset_field ? "preset" : "scene." + e.field(), e.detail());
   }
-  // A sweep runs on a server, possibly from another folder and later: a file it starts from
-  // is named by an absolute path (granpack submit makes a sweep file's relative ones so) and
-  // pinned by its digest. Its packing is the runs' whatever the grid's distribution or seed
-  // (the seed only places spheres), so more than one of either would repeat one run.
+  // A file a sweep starts from is pinned by its digest. Its packing is the runs' whatever
+  // the grid's distribution or seed (the seed only places spheres), so more than one of
+  // either would repeat one run.
   std::string initial_digest;
   if (parsed_base.initial.kind == InitialConfiguration::Kind::File) {
-    const json& initial = base["initial"];
-    const std::string given = initial.value("path", std::string());
-    if (!std::filesystem::path(given).is_absolute())
-      throw InputError("scene.initial.path", "'" + given + "' is relative; a sweep's file must be named by an absolute "
-                                             "path (the server may run elsewhere; granpack submit resolves a sweep "
-                                             "file's relative paths against its folder)");
     if (entries.size() > 1)
       throw InputError("grid.distributions", "the base scene starts from a file, whose spheres every run takes "
                                              "whatever the distribution: give one distribution");

@@ -227,10 +227,14 @@ TEST(ServiceSweep, AFileSceneIsPinnedByItsDigest) {
     const char* what;
     std::function<void(json&)> change;
     const char* field;
+    const char* says;
   } bad[] = {
-      {"relative path", [](json& s) { s["scene"]["initial"]["path"] = "bed.txt"; }, "scene.initial.path"},
-      {"two distributions", [](json& s) { s["grid"]["distributions"] = {"uniform", "gaussian"}; }, "grid.distributions"},
-      {"two realizations", [](json& s) { s["grid"]["realizations"] = 2; }, "grid.realizations"},
+      // Refused as relative whether or not the planner's own folder holds such a file (it
+      // would have opened it, or named the path it resolved against its folder).
+      {"relative path", [](json& s) { s["scene"]["initial"]["path"] = "bed.txt"; }, "scene.initial.path", "is relative"},
+      {"two distributions", [](json& s) { s["grid"]["distributions"] = {"uniform", "gaussian"}; }, "grid.distributions",
+       "give one distribution"},
+      {"two realizations", [](json& s) { s["grid"]["realizations"] = 2; }, "grid.realizations", "give 1"},
   };
   for (const auto& c : bad) {
     json b = spec;
@@ -240,6 +244,7 @@ TEST(ServiceSweep, AFileSceneIsPinnedByItsDigest) {
       ADD_FAILURE() << c.what << ": accepted";
     } catch (const InputError& e) {
       EXPECT_EQ(e.field(), c.field) << c.what << ": " << e.what();
+      EXPECT_NE(std::string(e.what()).find(c.says), std::string::npos) << c.what << ": " << e.what();
     }
   }
   std::filesystem::remove_all(dir);
