@@ -48,8 +48,15 @@ int cmd_analyze(const Args& args) {
                   "  OUT: a run's output folder: its final.xyz, in the scene of its result.json.\n"
                   "  Prints phi, z and counts as JSON.\n");
       return 0;
-    } else if (args[k] == "--scene" && k + 1 < args.size()) {
+    } else if (args[k] == "--scene") {
+      if (k + 1 >= args.size()) {
+        spdlog::error("--scene needs a value (a scene file)");
+        return 2;
+      }
       scene_path = args[++k];
+    } else if (args[k].size() > 1 && args[k][0] == '-') {
+      spdlog::error("unknown option {}", args[k]);
+      return 2;
     } else if (config.empty()) {
       config = args[k];
     } else {

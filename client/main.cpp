@@ -15,7 +15,8 @@ void usage(std::FILE* out) {
                "granpack %s — DEM packing of polydisperse cohesive spheres\n\n"
                "usage: granpack COMMAND [options]\n\n"
                "  run SCENE.json --out DIR [--json]   run one scene locally\n"
-               "  analyze CONFIG --scene SCENE.json   phi and z of a packing file (x y z r lines)\n"
+               "  analyze CONFIG --scene SCENE.json   phi and z of a packing file (x y z r lines, extended XYZ)\n"
+               "  analyze OUT                         the same of a run's output folder\n"
                "  demo [--db FILE]                    server + demo sweep + results table\n"
                "  serve --db FILE [--workers K]       HTTP/JSON API and local worker pool\n"
                "  worker --server URL                 remote worker\n"
@@ -23,7 +24,8 @@ void usage(std::FILE* out) {
                "  status ID [--watch]                 progress of a sweep\n"
                "  results ID [--format table|csv|json]\n"
                "  cancel ID\n\n"
-               "Run `granpack COMMAND --help` for the options of a command.\n",
+               "Run `granpack COMMAND --help` for the options of a command; `granpack --version` prints the\n"
+               "engine's version.\n",
                granpack::engine_version());
 }
 

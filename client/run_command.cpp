@@ -35,10 +35,10 @@ struct RunOptions {
 void run_usage(std::FILE* out) {
   std::fprintf(out,
                "usage: granpack run SCENE.json|PRESET --out DIR [options]\n\n"
-               "  --out DIR          output folder (result.json, series.csv, rdf.csv, final.xyz, final.data)\n"
+               "  --out, -o DIR      output folder (result.json, series.csv, rdf.csv, final.xyz, final.data)\n"
                "  --seed N           override the scene's seed (a whole number from 0 to 2^64 - 1)\n"
                "  --json             print the result summary (or the error) as JSON on stdout\n"
-               "  --quiet            no progress line\n"
+               "  --quiet, -q        no progress line\n"
                "  --force            replace an existing output folder\n"
                "  --resume FILE      continue from a checkpoint written by this scene (checkpoint_every),\n"
                "                     e.g. DIR.partial/checkpoint/checkpoint.bin (FILE.json is read too)\n"

@@ -393,6 +393,13 @@ TEST(CliRun, AnalyzeReadsARunsFinalXyzAndNamesItsFile) {
   const Outcome copy = run_cli("analyze " + (d / "copy").string() + " --scene " + scene, true);
   EXPECT_EQ(copy.code, 2) << copy.out;
   EXPECT_NE(copy.out.find((d / "copy" / "final.xyz").string() + ":1: "), std::string::npos) << copy.out;
+  // Options: --scene needs its value, and an unknown one is named as an option.
+  const Outcome bare = run_cli("analyze " + out + " --scene", true);
+  EXPECT_EQ(bare.code, 2) << bare.out;
+  EXPECT_NE(bare.out.find("--scene needs a value"), std::string::npos) << bare.out;
+  const Outcome unknown = run_cli("analyze " + out + " --sceen " + scene, true);
+  EXPECT_EQ(unknown.code, 2) << unknown.out;
+  EXPECT_NE(unknown.out.find("unknown option --sceen"), std::string::npos) << unknown.out;
   fs::remove_all(d);
 }
 
