@@ -406,7 +406,7 @@ json read_sweep_file(const std::string& path) {
     if (initial.contains("path") && initial["path"].is_string()) {
       const fs::path given = initial["path"].get<std::string>();
       if (!given.empty() && given.is_relative())
-        initial["path"] = fs::absolute(fs::path(path).parent_path() / given).lexically_normal().string();
+        initial["path"] = resolve_input_path(given.string(), fs::path(path).parent_path().string());
     }
   }
   return spec;

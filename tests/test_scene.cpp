@@ -1,6 +1,7 @@
 // Scene specification: units, strict validation, presets, merging, canonical JSON, the
 // configuration-file reader and the schema/parser agreement.
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
@@ -406,8 +407,23 @@ TEST(ConfigurationFile, ReadsPositionsRadiiVelocitiesAndSpinsInTheirUnits) {
 TEST(ConfigurationFile, RelativePathsResolveAgainstTheBaseDirectory) {
   const Scene s = parse_scene(file_scene("config_valid.txt"), kData);
   EXPECT_EQ(std::filesystem::path(s.initial.path),
-            std::filesystem::absolute(std::filesystem::path(kData) / "config_valid.txt").lexically_normal());
+            std::filesystem::weakly_canonical(std::filesystem::path(kData) / "config_valid.txt"));
   expect_rejected(file_scene("config_valid.txt"), "initial.path", {"cannot open"}, "/nonexistent-dir");
+}
+
+// "../bed.txt" from a folder reached through a symbolic link is the file beside the link's
+// target, as the shell opens it; by the letters ("link/.." dropped) it would be another.
+TEST(ConfigurationFile, RelativePathsResolveThroughSymbolicLinks) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::temp_directory_path() / ("granpack-links-" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir / "real" / "scenes");
+  fs::create_directory_symlink(dir / "real" / "scenes", dir / "link");
+  fs::copy_file(data("config_valid.txt"), dir / "real" / "config_valid.txt");
+  const Scene s = parse_scene(file_scene("../config_valid.txt"), (dir / "link").string());
+  EXPECT_EQ(fs::path(s.initial.path), fs::weakly_canonical(dir / "real" / "config_valid.txt"));
+  EXPECT_EQ(s.n, 5);
+  fs::remove_all(dir);
 }
 
 TEST(ConfigurationFile, OverlappingSpheresNameBothLines) {

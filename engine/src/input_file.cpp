@@ -27,6 +27,14 @@ std::ifstream open_input_file(const std::string& path, const std::string& field,
   return in;
 }
 
+std::string resolve_input_path(const std::string& path, const std::string& base_dir) {
+  std::filesystem::path p(path);
+  if (p.is_relative()) p = std::filesystem::path(base_dir.empty() ? "." : base_dir) / p;
+  std::error_code ec;
+  const std::filesystem::path resolved = std::filesystem::weakly_canonical(std::filesystem::absolute(p), ec);
+  return (ec ? std::filesystem::absolute(p).lexically_normal() : resolved).string();
+}
+
 std::string read_input_file(const std::string& path, const std::string& field) {
   std::ifstream in = open_input_file(path, field, std::ios::binary);
   std::string text;

@@ -12,6 +12,7 @@
 
 #include "granpack/configuration_file.hpp"
 #include "granpack/errors.hpp"
+#include "granpack/input_file.hpp"
 #include "granpack/size_distribution.hpp"
 #include "granpack/units.hpp"
 
@@ -478,9 +479,7 @@ Scene read_scene(const json& j, const std::string& base_dir, bool n_given) {
                                 " times the box's volume: lower n or enlarge the box");
   }
   if (s.initial.kind == InitialConfiguration::Kind::File) {
-    std::filesystem::path p(s.initial.path);
-    if (p.is_relative()) p = std::filesystem::path(base_dir) / p;
-    s.initial.path = std::filesystem::absolute(p).lexically_normal().string();
+    s.initial.path = resolve_input_path(s.initial.path, base_dir);
     const Packing packing = read_configuration_file(s.initial.path, s.box, s.initial.length_unit, s.initial.velocity_unit,
                                                     s.initial.sha256);
     const auto count = static_cast<std::int64_t>(packing.size());

@@ -19,6 +19,11 @@ std::ifstream open_input_file(const std::string& path, const std::string& field,
 // The whole file; also InputError when reading fails part way.
 std::string read_input_file(const std::string& path, const std::string& field);
 
+// `path` as an absolute path, a relative one taken from `base_dir` (a scene's or a sweep's
+// folder). Resolved as opening it would be: through symbolic links (link/../f is the f beside
+// the link's target, which dropping "link/.." by the letters would miss), then normalised.
+std::string resolve_input_path(const std::string& path, const std::string& base_dir);
+
 // The file parsed as JSON; invalid JSON is InputError(field, "PATH is not valid JSON: ...").
 nlohmann::json read_json_input_file(const std::string& path, const std::string& field);
 
