@@ -56,7 +56,8 @@ int fail(const RunOptions& o, int code, const std::string& kind, const std::stri
   spdlog::error("{}{}{}", field.empty() ? "" : field, field.empty() ? "" : ": ", detail);
   if (o.json) {
     nlohmann::json j = {{"error", kind}, {"field", field}, {"detail", detail}};
-    std::printf("%s\n", j.dump().c_str());
+    // A detail may quote a file's bytes, which need not be UTF-8.
+    std::printf("%s\n", j.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace).c_str());
   }
   return code;
 }

@@ -6,6 +6,7 @@
 #include <spdlog/spdlog.h>
 
 #include "granpack/errors.hpp"
+#include "granpack/input_file.hpp"
 #include "granpack/simulation.hpp"
 #include "result_codec.hpp"
 #include "service.hpp"
@@ -48,7 +49,8 @@ json error_body(const std::string& error, const std::string& field, const std::s
 
 void send(httplib::Response& res, int status, const json& body) {
   res.status = status;
-  res.set_content(body.dump(), "application/json");
+  // Details may quote what a client sent or a file held, which need not be UTF-8.
+  res.set_content(body.dump(-1, ' ', false, json::error_handler_t::replace), "application/json");
 }
 
 std::int64_t id_of(const httplib::Request& req) {
@@ -61,20 +63,7 @@ std::int64_t id_of(const httplib::Request& req) {
 
 json body_of(const httplib::Request& req) {
   if (req.body.empty()) throw InputError("", "the request body is empty; a JSON object is expected");
-  // Nesting is bounded: a deep document would be copied and destroyed recursively later on,
-  // and ~1e5 levels (a body well under the size limit) overflow the stack.
-  constexpr int kMaxDepth = 64;
-  const json::parser_callback_t shallow = [](int depth, json::parse_event_t event, json&) {
-    // `depth` is that of the container being opened's parent: the top level opens at 0.
-    if (depth >= kMaxDepth && (event == json::parse_event_t::object_start || event == json::parse_event_t::array_start))
-      throw InputError("", "the body nests objects or arrays deeper than " + std::to_string(kMaxDepth) + " levels");
-    return true;
-  };
-  try {
-    return json::parse(req.body, shallow);
-  } catch (const json::exception& e) {  // parse_error, and out_of_range for a number like 1e400
-    throw InputError("", std::string("the body cannot be read as JSON: ") + e.what());
-  }
+  return parse_json_text(req.body, "", "the body");
 }
 
 std::string worker_of(const json& body) {

@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <set>
 
+#include "granpack/display_text.hpp"
 #include "granpack/errors.hpp"
 #include "granpack/input_file.hpp"
 #include "granpack/rng.hpp"
@@ -30,26 +31,9 @@ std::string type_name(const json& j) {
   return "an object";
 }
 
-// A name or label as shown in tables and terminals: 1 to 200 characters (UTF-8 code points),
-// none of them a control character (C0, DEL, C1), a line or paragraph separator or a
-// bidirectional override (a newline would break a table's rows, an escape reach the
-// terminal, an override turn the text around).
-void check_display_text(const std::string& text, const std::string& field) {
-  std::size_t characters = 0;
-  const auto* bytes = reinterpret_cast<const unsigned char*>(text.data());
-  for (std::size_t k = 0; k < text.size(); ++k) {
-    const unsigned char c = bytes[k];
-    const unsigned char next = k + 1 < text.size() ? bytes[k + 1] : 0, after = k + 2 < text.size() ? bytes[k + 2] : 0;
-    const bool c1 = c == 0xC2 && next >= 0x80 && next <= 0x9F;                              // U+0080–U+009F
-    const bool separators = c == 0xE2 && next == 0x80 && after >= 0xA8 && after <= 0xAE;    // U+2028–U+202E
-    const bool isolates = c == 0xE2 && next == 0x81 && after >= 0xA6 && after <= 0xA9;      // U+2066–U+2069
-    if (c < 0x20 || c == 0x7f || c1 || separators || isolates)
-      throw InputError(field, "must not hold control characters (newlines, tabs, escapes, line separators, "
-                              "direction overrides)");
-    characters += (c & 0xC0) != 0x80 ? 1 : 0;
-  }
-  if (characters == 0 || characters > 200) throw InputError(field, "must be 1 to 200 characters");
-}
+// A sweep's name and a distribution's label: up to 200 characters (a run's scene name joins
+// them, within the scene's limit).
+constexpr std::size_t kMaxNameCharacters = 200;
 
 std::string join(const std::vector<std::string>& names) {
   std::string out;
@@ -110,7 +94,7 @@ DistributionEntry read_distribution(const json& j, int index) {
     throw InputError(field + ".label", "a distribution object needs a non-empty string label");
   }
   entry.label = j["label"].get<std::string>();
-  check_display_text(entry.label, field + ".label");
+  check_display_text(entry.label, field + ".label", kMaxNameCharacters);
   entry.size_distribution = j;
   entry.size_distribution.erase("label");
   if (!entry.size_distribution.contains("type")) {
@@ -167,7 +151,7 @@ SweepPlan plan_sweep(const json& spec, const SweepLimits& limits, const std::str
   if (spec.contains("name")) {
     if (!spec["name"].is_string()) throw InputError("name", "must be a string, got " + type_name(spec["name"]));
     plan.name = spec["name"].get<std::string>();
-    check_display_text(plan.name, "name");
+    check_display_text(plan.name, "name", kMaxNameCharacters);
   }
 
   json base;

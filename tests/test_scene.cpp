@@ -17,6 +17,7 @@
 
 #include "granpack/configuration_file.hpp"
 #include "granpack/errors.hpp"
+#include "granpack/input_file.hpp"
 #include "granpack/scene.hpp"
 #include "granpack/units.hpp"
 
@@ -122,7 +123,8 @@ TEST(Units, RejectsWrongDimensionUnknownUnitsAndNonNumbers) {
   expect_quantity_error("nan um", Dimension::Length, {"'nan um'", "not a finite number"});
   expect_quantity_error("inf um", Dimension::Length, {"'inf um'", "not a finite number"});
   expect_quantity_error("-infinity m", Dimension::Length, {"'-infinity m'", "not a finite number"});
-  expect_quantity_error("1e400 m", Dimension::Length, {"'1e400 m'", "not a finite number"});
+  expect_quantity_error("1e400 m", Dimension::Length, {"'1e400 m'", "beyond a double's range"});
+  expect_quantity_error("1e-400 um", Dimension::Length, {"'1e-400 um'", "beyond a double's range"});
   expect_quantity_error("5 MM", Dimension::Length, {"unknown unit"});  // units are case-sensitive
   expect_quantity_error(true, Dimension::Length, {"boolean"});
   expect_quantity_error(json::array({1, 2}), Dimension::Length, {"array"});
@@ -411,6 +413,34 @@ TEST(ConfigurationFile, RelativePathsResolveAgainstTheBaseDirectory) {
   expect_rejected(file_scene("config_valid.txt"), "initial.path", {"cannot open"}, "/nonexistent-dir");
 }
 
+// Scene files: too deep a nesting and numbers beyond a double are errors naming the file,
+// without the JSON library's tags; a name that would reach a terminal as control characters,
+// an empty run merged into a preset's and a path holding NUL are refused.
+TEST(SceneFiles, MalformedDocumentsAndValuesAreInputErrors) {
+  const std::string path = (std::filesystem::temp_directory_path() / ("granpack-deep-" + std::to_string(::getpid()))).string();
+  for (const auto& [text, fragment] : std::vector<std::pair<std::string, std::string>>{
+           {std::string(200000, '[') + std::string(200000, ']'), "deeper than 64 levels"},
+           {"{\"preset\": \"paper-fast\", \"name\": " + std::string(100, '[') + std::string(100, ']') + "}", "deeper than 64 levels"},
+           {R"({"n": 1e400})", "is not valid JSON: number overflow"},
+           {"{\"n\": ", "is not valid JSON: "}}) {
+    std::ofstream(path) << text;
+    try {
+      read_json_input_file(path, "scene");
+      ADD_FAILURE() << fragment << ": accepted";
+    } catch (const InputError& e) {
+      EXPECT_EQ(e.field(), "scene");
+      EXPECT_NE(std::string(e.what()).find(fragment), std::string::npos) << e.what();
+      EXPECT_EQ(std::string(e.what()).find("[json.exception"), std::string::npos) << e.what();
+    }
+  }
+  std::ofstream(path) << std::string(64, '[') + std::string(64, ']');
+  EXPECT_NO_THROW(read_json_input_file(path, "scene")) << "64 levels are read";
+  std::filesystem::remove(path);
+  expect_rejected({{"preset", "paper-fast"}, {"name", "a\nb\x1b[31mred"}}, "name", {"control characters"});
+  expect_rejected({{"preset", "paper-fast"}, {"run", json::object()}}, "run", {"got none"});
+  expect_rejected(file_scene(std::string("a\0b", 3)), "initial.path", {"NUL"});
+}
+
 // "../bed.txt" from a folder reached through a symbolic link is the file beside the link's
 // target, as the shell opens it; by the letters ("link/.." dropped) it would be another.
 TEST(ConfigurationFile, RelativePathsResolveThroughSymbolicLinks) {
@@ -440,6 +470,18 @@ TEST(ConfigurationFile, SphereOutsideTheBox) {
 TEST(ConfigurationFile, MalformedLineGivesItsLineNumber) {
   expect_rejected(file_scene(data("config_malformed.txt")), "initial.path:5", {"has 3 numbers", "expected 4"});
   expect_rejected(file_scene(data("config_not_a_number.txt")), "initial.path:2", {"'1O' is not a number"});
+  {
+    // A token is quoted short and as ASCII: a file's bytes need not be text.
+    const std::string path = (std::filesystem::temp_directory_path() / ("granpack-tokens-" + std::to_string(::getpid()))).string();
+    std::ofstream(path) << "10 10 10 2\n" << std::string(5000, 'x') << " 10 10 2\n";
+    const InputError e = expect_rejected(file_scene(path), "initial.path:2", {"'xxxxxxxxxx", "...' is not a number"});
+    EXPECT_LT(std::string(e.what()).size(), 200u) << e.what();
+    std::ofstream(path) << "10 10 10 2\n\xff\xfe 10 10 2\n20 20 20 1e-400\n";
+    expect_rejected(file_scene(path), "initial.path:2", {"'??' is not a number"});
+    std::ofstream(path) << "10 10 10 2\n20 20 20 1e-400\n";
+    expect_rejected(file_scene(path), "initial.path:2", {"'1e-400' is beyond a double's range"});
+    std::filesystem::remove(path);
+  }
   expect_rejected(file_scene(data("config_nan.txt")), "initial.path:3", {"'nan' is not finite"});
   expect_rejected(file_scene(data("config_bad_radius.txt")), "initial.path:2", {"radius -1.5 is not positive"});
   expect_rejected(file_scene(data("config_empty.txt")), "initial.path", {"holds no spheres"});

@@ -37,6 +37,15 @@ std::vector<std::string_view> split_tokens(std::string_view s) {
   return tokens;
 }
 
+// A token as an error quotes it: at most 40 characters, bytes that are not printable ASCII as
+// '?' (a file's bytes need not be text, and a message goes to terminals and JSON).
+std::string shown_token(std::string_view token) {
+  std::string out(token.substr(0, 40));
+  for (char& c : out)
+    if (static_cast<unsigned char>(c) < 0x20 || static_cast<unsigned char>(c) >= 0x7f) c = '?';
+  return token.size() > 40 ? out + "..." : out;
+}
+
 // Token `column` (1-based) of a line, times `factor` (see parse_scaled_number).
 double parse_token(std::string_view token, double factor, std::size_t line, int column) {
   if (const auto x = parse_scaled_number(token, factor)) return *x;
@@ -45,8 +54,10 @@ double parse_token(std::string_view token, double factor, std::size_t line, int 
   double raw = 0;
   const auto [end, ec] = std::from_chars(digits.data(), digits.data() + digits.size(), raw);
   const bool number = ec != std::errc::invalid_argument && end == digits.data() + digits.size();
-  throw InputError(line_field(line), "number " + std::to_string(column) + " '" + std::string(token) + "' is " +
-                                         (number ? "not finite" : "not a number"));
+  throw InputError(line_field(line), "number " + std::to_string(column) + " '" + shown_token(token) + "' is " +
+                                         (!number                                  ? "not a number"
+                                          : ec == std::errc::result_out_of_range ? "beyond a double's range"
+                                                                                 : "not finite"));
 }
 
 std::string vec_text(const Vec3& v) {
@@ -200,17 +211,17 @@ XyzColumns xyz_columns(const XyzComment& comment) {
   std::stringstream list(*properties);
   for (std::string part; std::getline(list, part, ':');) parts.push_back(part);
   if (parts.size() % 3 != 0)
-    throw InputError(line_field(2), "Properties=" + *properties + " is not a list of name:type:columns triples");
+    throw InputError(line_field(2), "Properties=" + shown_token(*properties) + " is not a list of name:type:columns triples");
   for (std::size_t k = 0; k < parts.size(); k += 3) {
     const std::string name = lowercase(parts[k]);
     int width = 0;
     const auto [end, ec] = std::from_chars(parts[k + 2].data(), parts[k + 2].data() + parts[k + 2].size(), width);
     if (ec != std::errc() || end != parts[k + 2].data() + parts[k + 2].size() || width < 1)
-      throw InputError(line_field(2), "Properties=" + *properties + ": '" + parts[k + 2] + "' is not a column count");
+      throw InputError(line_field(2), "Properties=" + shown_token(*properties) + ": '" + shown_token(parts[k + 2]) + "' is not a column count");
     const int first = static_cast<int>(c.tokens);
     auto take = [&](int& column, int wanted) {
       if (width != wanted || lowercase(parts[k + 1]) != "r")
-        throw InputError(line_field(2), "Properties=" + *properties + ": " + parts[k] + " should be R:" +
+        throw InputError(line_field(2), "Properties=" + shown_token(*properties) + ": " + shown_token(parts[k]) + " should be R:" +
                                             std::to_string(wanted));
       column = first;
     };
@@ -221,7 +232,7 @@ XyzColumns xyz_columns(const XyzComment& comment) {
     c.tokens += static_cast<std::size_t>(width);
   }
   if (c.pos < 0 || c.radius < 0)
-    throw InputError(line_field(2), "Properties=" + *properties + " names no " + (c.pos < 0 ? "pos:R:3" : "radius:R:1") +
+    throw InputError(line_field(2), "Properties=" + shown_token(*properties) + " names no " + (c.pos < 0 ? "pos:R:3" : "radius:R:1") +
                                         " column; granpack needs both");
   return c;
 }
@@ -247,7 +258,7 @@ std::optional<std::vector<double>> xyz_numbers(const XyzComment& comment, const 
   for (std::string_view t : tokens)
     if (const auto x = parse_scaled_number(t, length_unit)) values.push_back(*x);
   if (tokens.size() != count || values.size() != count)
-    throw InputError(line_field(2), std::string(name) + "=\"" + *text + "\" is not " + std::to_string(count) + " numbers");
+    throw InputError(line_field(2), std::string(name) + "=\"" + shown_token(*text) + "\" is not " + std::to_string(count) + " numbers");
   return values;
 }
 
@@ -264,7 +275,7 @@ Vec3 check_xyz_cell(const XyzComment& comment, const Box& box, double length_uni
   bool same = a[1] == 0 && a[2] == 0 && a[3] == 0 && a[5] == 0 && a[6] == 0 && a[7] == 0;
   for (int d = 0; d < 3; ++d) same = same && std::fabs(a[4 * static_cast<std::size_t>(d)] - sides[d]) <= 1e-9 * sides[d];
   if (!same)
-    throw InputError(line_field(2), "the file's box (Lattice=\"" + *xyz_value(comment, "lattice") +
+    throw InputError(line_field(2), "the file's box (Lattice=\"" + shown_token(*xyz_value(comment, "lattice")) +
                                         "\") is not the scene's, " + format_number(box.lx) + " x " +
                                         format_number(box.ly) + " x " + format_number(box.lz) +
                                         " m: use the scene that wrote it");
@@ -356,7 +367,7 @@ Packing read_configuration_file(const std::string& path, const Box& box, double 
     }
     const Vec3 x = Vec3(v[0], v[1], v[2]) - origin;
     const double r = v[3];
-    if (!(r > 0)) throw InputError(line_field(line), "radius " + std::string(tokens[3]) + " is not positive");
+    if (!(r > 0)) throw InputError(line_field(line), "radius " + shown_token(tokens[3]) + " is not positive");
     const double sides[3] = {box.lx, box.ly, box.lz};
     const char* axes[3] = {"x", "y", "z"};
     for (int a = 0; a < 3; ++a) {

@@ -48,13 +48,29 @@ std::string read_input_file(const std::string& path, const std::string& field) {
   return text;
 }
 
-nlohmann::json read_json_input_file(const std::string& path, const std::string& field) {
-  const std::string text = read_input_file(path, field);
+nlohmann::json parse_json_text(const std::string& text, const std::string& field, const std::string& what) {
+  using nlohmann::json;
+  const json::parser_callback_t shallow = [&](int depth, json::parse_event_t event, json&) {
+    // `depth` is that of the container being opened's parent: the top level opens at 0.
+    if (depth >= kMaxJsonDepth && (event == json::parse_event_t::object_start || event == json::parse_event_t::array_start))
+      throw InputError(field, what + " nests objects or arrays deeper than " + std::to_string(kMaxJsonDepth) + " levels");
+    return true;
+  };
   try {
-    return nlohmann::json::parse(text);
-  } catch (const nlohmann::json::parse_error& e) {
-    throw InputError(field, path + " is not valid JSON: " + e.what());
+    return json::parse(text, shallow);
+  } catch (const json::exception& e) {  // parse_error, and out_of_range for a number like 1e400
+    std::string reason = e.what();
+    if (reason.rfind("[json.exception.", 0) == 0 && reason.find("] ") != std::string::npos)
+      reason.erase(0, reason.find("] ") + 2);
+    // The library quotes the offending bytes, which need not be text.
+    for (char& c : reason)
+      if (static_cast<unsigned char>(c) >= 0x80 || static_cast<unsigned char>(c) < 0x20) c = '?';
+    throw InputError(field, what + " is not valid JSON: " + reason);
   }
+}
+
+nlohmann::json read_json_input_file(const std::string& path, const std::string& field) {
+  return parse_json_text(read_input_file(path, field), field, path);
 }
 
 }  // namespace granpack

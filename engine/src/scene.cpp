@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "granpack/configuration_file.hpp"
+#include "granpack/display_text.hpp"
 #include "granpack/errors.hpp"
 #include "granpack/input_file.hpp"
 #include "granpack/size_distribution.hpp"
@@ -354,6 +355,8 @@ void read_initial(const json& j, InitialConfiguration& init) {
   if (file) {
     if (!sec.string("path", init.path)) throw InputError(sec.field("path"), "is required for type 'file'");
     if (init.path.empty()) throw InputError(sec.field("path"), "is empty");
+    // The system's calls would stop reading the name at it, and open another file.
+    if (init.path.find('\0') != std::string::npos) throw InputError(sec.field("path"), "holds a NUL character");
     read_file_unit(sec, "length_unit", Dimension::Length, init.length_unit);
     read_file_unit(sec, "velocity_unit", Dimension::Velocity, init.velocity_unit);
     if (sec.string("sha256", init.sha256) &&
@@ -426,7 +429,9 @@ const std::vector<std::string> kSceneKeys{
 Scene read_scene(const json& j, const std::string& base_dir, bool n_given) {
   const Section sec(j, "", kSceneKeys);
   Scene s;
-  if (sec.string("name", s.name) && s.name.empty()) throw InputError("name", "is empty");
+  // A sweep names its runs' scenes "NAME/LABEL/epsK/rR", from a name and a label of up to
+  // 200 characters each.
+  if (sec.string("name", s.name)) check_display_text(s.name, "name", 500);
   if (sec.has("box")) read_box(sec.get("box"), s.box);
   sec.integer("n", 1, kMaxParticles, s.n);
   if (sec.has("size_distribution")) s.size_distribution = read_size_distribution(sec.get("size_distribution"));
@@ -517,6 +522,9 @@ Scene parse_scene(const json& j, const std::string& base_dir) {
   if (!j.contains("preset")) return read_scene(j, base_dir, j.contains("n"));
   const json& name = j.at("preset");
   if (!name.is_string()) throw InputError("preset", type_error("a preset name", name));
+  // An empty run would merge into the preset's and leave it as it is.
+  if (j.contains("run") && j["run"].is_object() && j["run"].empty())
+    throw InputError("run", "give exactly one of time, steps, until_settled (got none)");
   json merged = preset_json(name.get<std::string>());
   json overrides = j;
   overrides.erase("preset");

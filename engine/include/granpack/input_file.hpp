@@ -24,7 +24,15 @@ std::string read_input_file(const std::string& path, const std::string& field);
 // the link's target, which dropping "link/.." by the letters would miss), then normalised.
 std::string resolve_input_path(const std::string& path, const std::string& base_dir);
 
-// The file parsed as JSON; invalid JSON is InputError(field, "PATH is not valid JSON: ...").
+// JSON text (a file's, a request body's) as a document, or InputError(field, "WHAT is not
+// valid JSON: REASON") without the library's exception tag; a number beyond a double's range
+// (1e400) is such an error too. Nesting is bounded at kMaxJsonDepth levels: a deeper document
+// would be copied and destroyed recursively later on, and ~1e5 levels (a file or body of a
+// few hundred KB) overflow the stack.
+inline constexpr int kMaxJsonDepth = 64;
+nlohmann::json parse_json_text(const std::string& text, const std::string& field, const std::string& what);
+
+// The file parsed as JSON (parse_json_text, WHAT being the path).
 nlohmann::json read_json_input_file(const std::string& path, const std::string& field);
 
 }  // namespace granpack

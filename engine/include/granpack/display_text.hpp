@@ -1,0 +1,15 @@
+#pragma once
+// Names and labels as shown in tables and terminals (a scene's name, a sweep's name and its
+// distributions' labels).
+#include <cstddef>
+#include <string>
+
+namespace granpack {
+
+// InputError(field, ...) unless `text` has 1 to `max_characters` characters (UTF-8 code
+// points), none of them a control character (C0, DEL, C1), a line or paragraph separator or
+// a bidirectional override or isolate: a newline would break a table's rows, an escape reach
+// the terminal, an override turn the text around.
+void check_display_text(const std::string& text, const std::string& field, std::size_t max_characters);
+
+}  // namespace granpack
