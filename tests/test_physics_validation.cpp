@@ -12,6 +12,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <random>
 #include <string>
 #include <vector>
@@ -794,7 +795,7 @@ void expect_refused(const Scene& scene, const std::string& bad, const std::strin
   std::filesystem::remove(bad);
 }
 
-TEST(Reproducibility, ACheckpointWithListsOutOfOrderIsRefused) {
+TEST(Reproducibility, ACheckpointWithListsOutOfOrderOrImpossibleValuesIsRefused) {
   const Box box{14e-6, 14e-6, 14e-6};
   Packing lattice;
   for (int i = 0; i < 6; ++i)
@@ -839,6 +840,24 @@ TEST(Reproducibility, ACheckpointWithListsOutOfOrderIsRefused) {
     negative.replace(at, 8, reinterpret_cast<const char*>(&minus_one), 8);
     expect_refused(scene, path + ".negative", negative, "negative");
   }
+  // Values no run writes: a time step of 0, a negative radius, an id twice (the state is
+  // put back in id order), a position not finite or outside the scene's box; an array's
+  // length beyond the file's bytes, refused before memory is asked for it.
+  auto put = [&](std::size_t at, auto value, const std::string& why) {
+    std::string changed = bytes;
+    changed.replace(at, sizeof value, reinterpret_cast<const char*>(&value), sizeof value);
+    expect_refused(scene, path + ".changed", changed, why);
+  };
+  constexpr int kX = 0, kR = 4, kId = 5;
+  put(24, 0.0, "time step is not a positive number");
+  put(24, std::numeric_limits<double>::quiet_NaN(), "time step is not a positive number");
+  put(start[kR] + 3 * element[kR], -1e-6, "radius is not a positive number");
+  put(start[kId], std::uint32_t{1}, "ids are not each of 0..n-1 once");
+  put(start[kId], std::uint32_t{100000}, "ids are not each of 0..n-1 once");
+  put(start[kX] + 8, std::numeric_limits<double>::infinity(), "not finite");
+  put(start[kX] + 8, 1.0, "outside this scene's box");
+  put(start[kR] - 8, std::uint64_t{1} << 40, "truncated or corrupt");
+  put(start[kCheckpointWalls] - 8, std::uint64_t{1} << 60, "truncated or corrupt");
   EXPECT_EQ(Simulation::from_checkpoint(scene, path).step_count(), 5);  // the file as written
   std::filesystem::remove(path);
 }

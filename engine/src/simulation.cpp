@@ -1084,6 +1084,27 @@ class SimulationImpl {
     for (std::size_t len : {v.size(), w.size(), sums.size() / kernels::kSumsStride, r.size(), id.size(), x_ref.size()})
       if (len != n) refuse("per-sphere arrays of different lengths (corrupt)");
     if (sums.size() % kernels::kSumsStride != 0) refuse("per-sphere arrays of different lengths (corrupt)");
+    if (!(dt > 0) || !std::isfinite(dt)) refuse("its time step is not a positive number (corrupt)");
+    // The state's order is that of the ids (state(), slot_of_id): each of 0..n-1 once.
+    std::vector<bool> seen(n, false);
+    for (std::uint32_t k : id) {
+      if (k >= n || seen[k]) refuse("its sphere ids are not each of 0..n-1 once (corrupt)");
+      seen[k] = true;
+    }
+    const double sides[3] = {scene.box.lx, scene.box.ly, scene.box.lz};
+    for (std::size_t k = 0; k < n; ++k) {
+      if (!(r[k] > 0) || !std::isfinite(r[k])) refuse("a sphere's radius is not a positive number (corrupt)");
+      if (!x[k].allFinite() || !v[k].allFinite() || !w[k].allFinite() || !x_ref[k].allFinite())
+        refuse("a sphere's position or velocity is not finite (corrupt)");
+      for (int a = 0; a < 3; ++a)
+        if (x[k][a] < 0 || x[k][a] > sides[a])
+          refuse("a sphere's centre lies outside this scene's box: resume with the scene that wrote it");
+    }
+    for (double value : sums)
+      if (!std::isfinite(value)) refuse("a sphere's force is not finite (corrupt)");
+    for (const ContactEntry& e : contacts)
+      if (!e.history.allFinite() || !(e.sqrt_rbar > 0) || !std::isfinite(e.sqrt_rbar))
+        refuse("a contact's history is not finite (corrupt)");
     for (const ContactEntry& e : contacts)
       if (e.i >= n || e.j >= n) refuse("a contact names a sphere that does not exist (corrupt)");
     for (const WallEntry& e : walls)
@@ -1244,10 +1265,18 @@ struct Reader {
     if (!in) throw InputError("checkpoint", path + " is truncated or unreadable");
     return value;
   }
+  std::uint64_t bytes_left() {
+    const auto here = in.tellg();
+    in.seekg(0, std::ios::end);
+    const auto end = in.tellg();
+    in.seekg(here);
+    return here < 0 || end < here ? 0 : static_cast<std::uint64_t>(end - here);
+  }
   template <class T, class A>
   void vec(std::vector<T, A>& a) {
     const auto size = pod<std::uint64_t>();
-    if (size > (1ULL << 34)) throw InputError("checkpoint", path + " is corrupt");
+    // A length the file cannot hold is refused before memory is asked for it.
+    if (size > bytes_left() / sizeof(T)) throw InputError("checkpoint", path + " is truncated or corrupt");
     a.resize(size);
     in.read(reinterpret_cast<char*>(a.data()), static_cast<std::streamsize>(size * sizeof(T)));
     if (!in) throw InputError("checkpoint", path + " is truncated");
@@ -1308,7 +1337,9 @@ Simulation Simulation::from_checkpoint(const Scene& scene, const std::string& pa
   for (double* value : {&s.lim.hertz_collision_time, &s.lim.damping_limit, &s.lim.lj_limit, &s.lim.max_impact_speed,
                         &s.lim.dt_max, &s.lim.dt_chosen})
     *value = rd.pod<double>();
-  s.lim.limiting.resize(std::min<std::uint64_t>(rd.pod<std::uint64_t>(), 64));
+  const auto limiting_size = rd.pod<std::uint64_t>();
+  if (limiting_size > 64) throw InputError("checkpoint", path + " is corrupt");
+  s.lim.limiting.resize(limiting_size);
   rd.in.read(s.lim.limiting.data(), static_cast<std::streamsize>(s.lim.limiting.size()));
   rd.vec(s.x);
   rd.vec(s.v);
