@@ -111,6 +111,41 @@ TEST(RunScene, RequestedDtAboveLimitIsRefusedAndBelowIsTaken) {
   EXPECT_EQ(run_scene(scene, 1).dt, scene.dt.value);
 }
 
+// A scene whose gravity makes every limit zero has no step to take; a run of more steps than
+// 1e15 (past which an int64 step count wraps and the run was "done" at once) is refused
+// naming its field; a sampling interval longer than the run samples its ends only.
+TEST(RunScene, NoUsableStepOrTooManyStepsIsRefusedAndALongSamplingIntervalSamplesTheEnds) {
+  Scene scene = small_scene();
+  scene.gravity = Vec3(0, 0, -1e300);
+  try {
+    run_scene(scene, 1);
+    ADD_FAILURE() << "a scene with no usable dt ran";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.field(), "dt");
+    EXPECT_NE(std::string(e.what()).find("no usable time step"), std::string::npos) << e.what();
+  }
+  for (const RunLength::Kind kind : {RunLength::Kind::Time, RunLength::Kind::UntilSettled}) {
+    scene = small_scene();
+    scene.run.kind = kind;
+    scene.run.time = 1e9;  // ~1e18 steps of the auto dt
+    try {
+      run_scene(scene, 1);
+      ADD_FAILURE() << "a run of ~1e18 steps ran";
+    } catch (const InputError& e) {
+      EXPECT_EQ(e.field(), kind == RunLength::Kind::Time ? "run.time" : "run.until_settled.max_time");
+      EXPECT_NE(std::string(e.what()).find("more than 1e15"), std::string::npos) << e.what();
+    }
+  }
+  scene = small_scene();
+  scene.run.time = 1e-6;
+  scene.sample_interval = 1e300;
+  const RunResult ends = run_scene(scene, 1);
+  EXPECT_EQ(ends.steps, static_cast<std::int64_t>(std::ceil(1e-6 / ends.dt - 1e-9)));
+  ASSERT_EQ(ends.series.size(), 2u) << "t = 0 and the run's end";
+  EXPECT_EQ(ends.series.front().time, 0.0);
+  EXPECT_NEAR(ends.series.back().time, ends.steps * ends.dt, 1e-12);
+}
+
 TEST(RunScene, AllowUnstableRunsAndTheBlowUpIsCaughtNotWritten) {
   Scene scene = small_scene();
   scene.dt.automatic = false;

@@ -20,6 +20,9 @@ namespace granpack {
 
 namespace {
 
+// The longest run, in steps, as a scene's steps are bounded (scene.cpp).
+constexpr double kMaxRunSteps = 1e15;
+
 constexpr double kPi = 3.14159265358979323846;
 
 double whole_box_fraction(const Packing& p, const Box& box) {
@@ -150,12 +153,26 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
   const RunLength& length = scene.run;
   const double dt = sim.dt();
   std::int64_t end_step;
-  if (length.kind == RunLength::Kind::Steps) end_step = length.steps;
-  else end_step = static_cast<std::int64_t>(std::ceil(length.time / dt - 1e-9));
-  const std::int64_t sample_every = std::max<std::int64_t>(1, std::llround(scene.sample_interval / dt));
+  if (length.kind == RunLength::Kind::Steps) {
+    end_step = length.steps;
+  } else {
+    // Beyond a step count an int64 holds the run would be "done" at once; far below that it
+    // could not end anyway (1e15 steps are decades of any machine's time).
+    const double steps = std::ceil(length.time / dt - 1e-9);
+    if (!(steps <= kMaxRunSteps))
+      throw InputError(length.kind == RunLength::Kind::Time ? "run.time" : "run.until_settled.max_time",
+                       format_number(length.time) + " s is " + format_number(steps) + " steps of dt = " +
+                           format_number(dt) + " s, more than 1e15");
+    end_step = static_cast<std::int64_t>(steps);
+  }
+  // A sampling interval or settle window longer than any run is that of a run's ends only.
+  auto steps_of = [](double ratio) {
+    return std::max<std::int64_t>(1, std::llround(std::min(ratio, kMaxRunSteps)));
+  };
+  const std::int64_t sample_every = steps_of(scene.sample_interval / dt);
   const std::int64_t cancel_every = 256;
   const SettleCriterion& settle = length.settle;
-  const std::int64_t window_samples = std::max<std::int64_t>(1, std::llround(settle.window / (sample_every * dt)));
+  const std::int64_t window_samples = steps_of(settle.window / (static_cast<double>(sample_every) * dt));
 
   auto last_progress = clock::now();
   const auto stepping_start = clock::now();
