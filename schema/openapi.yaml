@@ -240,7 +240,10 @@ paths:
       summary: (workers) Hand in a result; idempotent
       description: |
         Stored in one transaction with its series and RDF. A repeated post answers
-        already_done; a result for a cancelled run is discarded.
+        already_done; a result for a cancelled run is discarded. A result holding figures
+        no run reports (not finite; φ outside [0, 1]; z, an energy, a time, a count or an
+        RDF value below zero; dt not above zero; series times that go back) is a 400
+        naming the field, and stores nothing.
       parameters: [{$ref: "#/components/parameters/Id"}]
       requestBody:
         required: true

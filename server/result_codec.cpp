@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "granpack/errors.hpp"
+#include "granpack/units.hpp"
 
 namespace granpack::service {
 
@@ -153,31 +154,49 @@ StoredResult stored_result_from_wire(const json& j) {
   if (r.rdf.g_paper.size() != r.rdf.r.size() || r.rdf.g_ideal.size() != r.rdf.r.size()) {
     throw InputError(p + "rdf", "columns differ in length");
   }
-  check_finite(r);
+  check_result_figures(r);
   return r;
 }
 
-void check_finite(const StoredResult& r) {
-  const std::pair<const char*, double> figures[] = {
-      {"phi_initial", r.phi_initial},   {"phi_initial_box", r.phi_initial_box},
-      {"phi_final", r.phi_final},       {"z_final", r.z_final},
-      {"ke_final_translational_J", r.ke_final_translational},
-      {"ke_final_rotational_J", r.ke_final_rotational},
-      {"sim_time_s", r.sim_time},       {"dt_s", r.dt},
-      {"wall_seconds", r.wall_seconds}, {"us_per_particle_step", r.us_per_particle_step}};
-  for (const auto& [name, value] : figures) {
-    if (!std::isfinite(value)) throw InputError(std::string("result.") + name, "is not finite");
-  }
-  for (const auto& s : r.series) {
-    if (!std::isfinite(s.time) || !std::isfinite(s.packing_fraction) || !std::isfinite(s.coordination_number) ||
-        !std::isfinite(s.ke_translational) || !std::isfinite(s.ke_rotational)) {
-      throw InputError("result.series", "holds a value that is not finite");
-    }
+void check_result_figures(const StoredResult& r) {
+  const auto bad = [](const std::string& field, const std::string& why) { throw InputError("result." + field, why); };
+  // What a run can report: fractions within [0, 1], counts and energies not negative, a
+  // time step above zero.
+  enum class Range { Fraction, NonNegative, Positive };
+  const auto check = [&](const std::string& field, double value, Range range) {
+    if (!std::isfinite(value)) bad(field, "is not finite");
+    if (range == Range::Fraction && !(value >= 0 && value <= 1)) bad(field, format_number(value) + " is not within [0, 1]");
+    if (range == Range::NonNegative && value < 0) bad(field, format_number(value) + " is negative");
+    if (range == Range::Positive && !(value > 0)) bad(field, format_number(value) + " is not positive");
+  };
+  check("phi_initial", r.phi_initial, Range::Fraction);
+  check("phi_initial_box", r.phi_initial_box, Range::Fraction);
+  check("phi_final", r.phi_final, Range::Fraction);
+  check("z_final", r.z_final, Range::NonNegative);
+  check("ke_final_translational_J", r.ke_final_translational, Range::NonNegative);
+  check("ke_final_rotational_J", r.ke_final_rotational, Range::NonNegative);
+  check("sim_time_s", r.sim_time, Range::NonNegative);
+  check("dt_s", r.dt, Range::Positive);
+  check("wall_seconds", r.wall_seconds, Range::NonNegative);
+  check("us_per_particle_step", r.us_per_particle_step, Range::NonNegative);
+  if (r.steps < 0) bad("steps", std::to_string(r.steps) + " is negative");
+  double last_time = 0;
+  for (std::size_t i = 0; i < r.series.size(); ++i) {
+    const SeriesSample& s = r.series[i];
+    const std::string at = "series[" + std::to_string(i) + "].";
+    check(at + "time_s", s.time, Range::NonNegative);
+    if (s.time < last_time) bad(at + "time_s", "is before the sample above it");
+    last_time = s.time;
+    check(at + "phi", s.packing_fraction, Range::Fraction);
+    check(at + "z", s.coordination_number, Range::NonNegative);
+    check(at + "ke_translational_J", s.ke_translational, Range::NonNegative);
+    check(at + "ke_rotational_J", s.ke_rotational, Range::NonNegative);
   }
   for (std::size_t i = 0; i < r.rdf.r.size(); ++i) {
-    if (!std::isfinite(r.rdf.r[i]) || !std::isfinite(r.rdf.g_paper[i]) || !std::isfinite(r.rdf.g_ideal[i])) {
-      throw InputError("result.rdf", "holds a value that is not finite");
-    }
+    const std::string at = "rdf[" + std::to_string(i) + "].";
+    check(at + "r_m", r.rdf.r[i], Range::NonNegative);
+    check(at + "g_paper", r.rdf.g_paper[i], Range::NonNegative);
+    check(at + "g_ideal", r.rdf.g_ideal[i], Range::NonNegative);
   }
 }
 

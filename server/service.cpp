@@ -383,7 +383,7 @@ HeartbeatOutcome Service::heartbeat(std::int64_t run_id, const std::string& owne
 }
 
 CompleteOutcome Service::complete(std::int64_t run_id, const std::string& owner, const StoredResult& result) {
-  check_finite(result);
+  check_result_figures(result);
   const CompleteOutcome outcome = store_.complete(run_id, owner, unix_now(), result);
   if (outcome == CompleteOutcome::Stored) {
     // The last result of a sweep fixes its fits; compute them now rather than on first read.

@@ -430,6 +430,30 @@ TEST(ServiceApi, WorkerEndpointsCheckTheirInput) {
   const ApiResponse broken = server.call("POST", run + "/result", json{{"worker", "w"}, {"result", {{"phi_final", 0.6}}}});
   EXPECT_EQ(broken.status, 400);
   EXPECT_EQ(server.client->get(run)["state"], "running") << "a malformed result stores nothing";
+  {
+    // Figures no run reports are refused naming the field, and store nothing either.
+    Scene scene;
+    const json good = to_wire(stored_result_from(synthetic_result(scene, 1, 10), "h", "w"));
+    auto with = [&](const json::json_pointer& at, const json& value) {
+      json r = good;
+      r[at] = value;
+      return r;
+    };
+    for (const auto& [bad, field] : std::vector<std::pair<json, std::string>>{
+             {with("/phi_final"_json_pointer, 7.5), "result.phi_final"},
+             {with("/z_final"_json_pointer, -4), "result.z_final"},
+             {with("/dt_s"_json_pointer, 0), "result.dt_s"},
+             {with("/steps"_json_pointer, -1), "result.steps"},
+             {with("/wall_seconds"_json_pointer, -1), "result.wall_seconds"},
+             {with("/series/phi/3"_json_pointer, -0.1), "result.series[3].phi"},
+             {with("/series/time_s/5"_json_pointer, 0.0), "result.series[5].time_s"},
+             {with("/rdf/g_paper/0"_json_pointer, -1), "result.rdf[0].g_paper"}}) {
+      const ApiResponse refused = server.call("POST", run + "/result", json{{"worker", "w"}, {"result", bad}});
+      EXPECT_EQ(refused.status, 400) << field;
+      EXPECT_EQ(refused.body["field"], field) << refused.body.dump();
+    }
+    EXPECT_EQ(server.client->get(run)["state"], "running") << "an impossible result stores nothing";
+  }
   const ApiResponse failed = server.call("POST", run + "/fail", json{{"worker", "w"}, {"error", "boom"}, {"retryable", true}});
   EXPECT_EQ(failed.body["outcome"], "requeued");
   EXPECT_EQ(server.client->get(run)["last_error"], "boom");
