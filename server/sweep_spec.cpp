@@ -51,9 +51,12 @@ void check_keys(const json& object, const std::vector<std::string>& allowed, con
 
 int read_int(const json& j, const std::string& field, int lo, int hi) {
   if (!j.is_number_integer()) throw InputError(field, "must be an integer, got " + type_name(j));
-  const auto v = j.get<std::int64_t>();
+  // An unsigned above 2^63 would read as a negative int64: its own text names it.
+  const auto v = j.is_number_unsigned() && j.get<std::uint64_t>() > static_cast<std::uint64_t>(hi)
+                     ? std::int64_t{hi} + 1
+                     : j.get<std::int64_t>();
   if (v < lo || v > hi) {
-    throw InputError(field, std::to_string(v) + " is outside [" + std::to_string(lo) + ", " + std::to_string(hi) + "]");
+    throw InputError(field, j.dump() + " is outside [" + std::to_string(lo) + ", " + std::to_string(hi) + "]");
   }
   return static_cast<int>(v);
 }

@@ -187,6 +187,17 @@ TEST(ServiceSweep, EveryBadSweepNamesItsField) {
     }
   }
   EXPECT_THROW(plan_sweep(json::array()), InputError);
+  // An integer above 2^63 is named as it was written, not as the int64 it wraps to.
+  for (const char* key : {"realizations", "max_attempts"}) {
+    json spec = tiny_sweep();
+    (std::string(key) == "realizations" ? spec["grid"][key] : spec[key]) = std::uint64_t{18446744073709551615u};
+    try {
+      plan_sweep(spec);
+      ADD_FAILURE() << key << " 2^64 - 1: accepted";
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find("18446744073709551615 is outside"), std::string::npos) << e.what();
+    }
+  }
 }
 
 // A sweep that starts from a file: named by an absolute path, one distribution and one
