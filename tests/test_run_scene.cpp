@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <functional>
 #include <fstream>
 #include <random>
 #include <unistd.h>
@@ -246,6 +247,55 @@ TEST_P(ResumedRun, EndsBitwiseIdentical) {
 }
 
 INSTANTIATE_TEST_SUITE_P(RunScene, ResumedRun, ::testing::Values(0.0, 5e-18));
+
+// A checkpoint goes on with the scene and seed that wrote it: another material, ε, gravity,
+// dt or seed is refused naming the first field that differs, while a longer run, other
+// outputs and another thread count are the same run continued.
+TEST(RunScene, AResumeByAnotherSceneOrSeedIsRefusedNamingTheField) {
+  Scene scene = small_scene();
+  scene.run.time = 2e-5;
+  const auto dir = std::filesystem::temp_directory_path() / ("granpack-other-scene-" + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  scene.checkpoint_every = 500;
+  RunControl first;
+  first.checkpoint_dir = dir.string();
+  first.cancelled = [&dir] { return std::filesystem::exists(dir / "checkpoint.bin"); };
+  EXPECT_THROW(run_scene(scene, 3, first), Cancelled);
+  scene.checkpoint_every = 0;
+  RunControl second;
+  second.resume_from = (dir / "checkpoint.bin").string();
+  const std::vector<std::pair<std::function<void(Scene&)>, std::string>> others = {
+      {[](Scene& s) { s.material.youngs_modulus *= 2; }, "its material.youngs_modulus is"},
+      {[](Scene& s) { s.cohesion.epsilon = 1e-18; }, "its cohesion.epsilon is 0.0, this one's 1e-18"},
+      {[](Scene& s) { s.gravity.z() = -1.0; }, "its gravity is [0.0,0.0,-9.81], this one's [0.0,0.0,-1.0]"},
+      {[](Scene& s) { s.dt.safety_factor = 0.5; }, "its dt_safety_factor is"},
+      {[](Scene& s) { s.box.lz = 50e-6; }, "its box.lz is"},
+  };
+  for (const auto& [change, says] : others) {
+    Scene other = scene;
+    change(other);
+    try {
+      run_scene(other, 3, second);
+      ADD_FAILURE() << says << ": resumed";
+    } catch (const InputError& e) {
+      EXPECT_EQ(e.field(), "checkpoint");
+      EXPECT_NE(std::string(e.what()).find(says), std::string::npos) << e.what();
+    }
+  }
+  try {
+    run_scene(scene, 4, second);
+    ADD_FAILURE() << "another seed resumed";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("its seed is 3, this one's 4"), std::string::npos) << e.what();
+  }
+  Scene longer = scene;
+  longer.run.time = 3e-5;
+  longer.threads = 2;
+  longer.outputs.rdf = false;
+  const RunResult resumed = run_scene(longer, 3, second);
+  EXPECT_NEAR(resumed.sim_time, 3e-5, resumed.dt);
+  std::filesystem::remove_all(dir);
+}
 
 // A run stopped between the checkpoint's two files: the driver state (written first) is ahead
 // of the engine's state. Here the second checkpoint's engine state cannot be written (a folder
@@ -496,7 +546,7 @@ TEST(RunScene, AnInitialFileThatChangedBeforeTheRunOrTheResumeIsNotTakenForTheRu
     ADD_FAILURE() << "no error";
   } catch (const InputError& e) {
     EXPECT_EQ(e.field(), "checkpoint");
-    EXPECT_NE(std::string(e.what()).find("holds 14 spheres and the scene 15"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("its n is 14, this one's 15"), std::string::npos) << e.what();
   }
   // The canonical scene, as a worker reads it, names n: the file's new count is refused.
   try {

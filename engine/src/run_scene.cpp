@@ -69,6 +69,50 @@ Packing initial_packing(const Scene& scene, std::uint64_t seed, double& phi_box)
   return std::move(placed.packing);
 }
 
+// What a resume must share with the run that wrote the checkpoint: the scene as to_json
+// gives it, and the seed, less what may change between the two: the name, the run's length
+// (a run may be extended), the outputs, the threads, the checkpoint interval, and the
+// initial configuration (a resumed run's spheres are the checkpoint's).
+nlohmann::json resumable_scene(const Scene& scene, std::uint64_t seed) {
+  nlohmann::json j = to_json(scene);
+  for (const char* key : {"name", "run", "outputs", "threads", "checkpoint_every", "initial"}) j.erase(key);
+  j["seed"] = seed;
+  return j;
+}
+
+// The first field (dotted path) where two scene documents differ, or "" when they do not.
+std::string first_difference(const nlohmann::json& a, const nlohmann::json& b, const std::string& at) {
+  if (a.is_object() && b.is_object()) {
+    for (const auto& [key, value] : a.items()) {
+      const std::string field = at.empty() ? key : at + "." + key;
+      if (!b.contains(key)) return field;
+      if (std::string d = first_difference(value, b[key], field); !d.empty()) return d;
+    }
+    for (const auto& [key, value] : b.items())
+      if (!a.contains(key)) return at.empty() ? key : at + "." + key;
+    return "";
+  }
+  return a == b ? "" : (at.empty() ? "scene" : at);
+}
+
+// A checkpoint continues the scene and seed that wrote it: another material, box, ε or dt
+// would go on from its state with other physics and no sign of it. (Driver states written
+// before they held their scene are taken as they are.)
+void check_same_scene(const nlohmann::json& driver, const Scene& scene, std::uint64_t seed, const std::string& path) {
+  if (!driver.is_object() || !driver.contains("scene")) return;
+  const nlohmann::json& theirs = driver["scene"];
+  const nlohmann::json ours = resumable_scene(scene, seed);
+  const std::string field = first_difference(theirs, ours, "");
+  if (field.empty()) return;
+  std::string pointer = "/" + field;  // scene keys hold no '.', '/' or '~'
+  std::replace(pointer.begin(), pointer.end(), '.', '/');
+  const nlohmann::json::json_pointer at(pointer);
+  auto shown = [&](const nlohmann::json& j) { return j.contains(at) ? j[at].dump() : std::string("absent"); };
+  throw InputError("checkpoint", path + " was written by another scene or seed: its " + field + " is " +
+                                     shown(theirs) + ", this one's " + shown(ours) +
+                                     " (resume with the scene and seed that wrote it)");
+}
+
 nlohmann::json sample_json(const SeriesSample& s) {
   return {s.time, s.packing_fraction, s.coordination_number, s.ke_translational, s.ke_rotational};
 }
@@ -99,6 +143,14 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
   // A resumed run's spheres are the checkpoint's: it is not placed again nor its file read
   // again, and an initial file that has changed since the run began gives the observables no
   // other radii and masses.
+  // The driver state beside the checkpoint: read first, as it says which scene wrote the pair.
+  const std::string driver_state = control.resume_from + ".json";
+  nlohmann::json driver;
+  if (resume) {
+    open_input_file(control.resume_from, "checkpoint", std::ios::binary);  // its errors come first
+    driver = read_json_input_file(driver_state, "checkpoint");
+    check_same_scene(driver, scene, seed, driver_state);
+  }
   Packing initial;
   if (!resume) initial = initial_packing(scene, seed, result.phi_initial_box);
   Simulation sim = resume ? Simulation::from_checkpoint(scene, control.resume_from) : Simulation(scene, initial);
@@ -125,8 +177,7 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
   // no series is written.
   const bool with_series_z = scene.outputs.series || until_settled;
   if (resume) {
-    const std::string driver_state = control.resume_from + ".json";
-    const nlohmann::json j = read_json_input_file(driver_state, "checkpoint");
+    const nlohmann::json& j = driver;
     try {
       // Written by write_checkpoint (below) before the engine's state: a run stopped between
       // the two files leaves it ahead of the state, never behind.
@@ -207,6 +258,7 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
     const std::string path = (std::filesystem::path(control.checkpoint_dir) / "checkpoint.bin").string();
     nlohmann::json j;
     j["step"] = sim.step_count();
+    j["scene"] = resumable_scene(scene, seed);
     j["phi_initial"] = result.phi_initial;
     j["series"] = nlohmann::json::array();
     for (const auto& s : result.series) j["series"].push_back(sample_json(s));
