@@ -422,7 +422,9 @@ TEST(SceneFiles, MalformedDocumentsAndValuesAreInputErrors) {
            {std::string(200000, '[') + std::string(200000, ']'), "deeper than 64 levels"},
            {"{\"preset\": \"paper-fast\", \"name\": " + std::string(100, '[') + std::string(100, ']') + "}", "deeper than 64 levels"},
            {R"({"n": 1e400})", "is not valid JSON: number overflow"},
-           {"{\"n\": ", "is not valid JSON: "}}) {
+           {"{\"n\": ", "is not valid JSON: "},
+           {R"({"n": 100, "box": {"lx": 1, "ly": 2, "lx": 3}})", "gives \"box.lx\" twice"},
+           {R"({"n": 100, "grid": [{"a": 1}, {"a": 2}], "n": 5000})", "gives \"n\" twice"}}) {
     std::ofstream(path) << text;
     try {
       read_json_input_file(path, "scene");

@@ -4,6 +4,9 @@
 #include <cerrno>
 #include <cstring>
 #include <filesystem>
+#include <unordered_set>
+#include <utility>
+#include <vector>
 
 #include "granpack/errors.hpp"
 
@@ -50,14 +53,30 @@ std::string read_input_file(const std::string& path, const std::string& field) {
 
 nlohmann::json parse_json_text(const std::string& text, const std::string& field, const std::string& what) {
   using nlohmann::json;
-  const json::parser_callback_t shallow = [&](int depth, json::parse_event_t event, json&) {
+  // Per open object the keys it has so far: the library keeps the last of a repeated key,
+  // so {"n": 100, ..., "n": 5000} would run 5000 spheres without a word.
+  std::vector<std::pair<std::unordered_set<std::string>, std::string>> open_objects;  // keys, the last key
+  const json::parser_callback_t checked = [&](int depth, json::parse_event_t event, json& parsed) {
     // `depth` is that of the container being opened's parent: the top level opens at 0.
     if (depth >= kMaxJsonDepth && (event == json::parse_event_t::object_start || event == json::parse_event_t::array_start))
       throw InputError(field, what + " nests objects or arrays deeper than " + std::to_string(kMaxJsonDepth) + " levels");
+    if (event == json::parse_event_t::object_start) open_objects.emplace_back();
+    if (event == json::parse_event_t::object_end && !open_objects.empty()) open_objects.pop_back();
+    if (event == json::parse_event_t::key && !open_objects.empty() && parsed.is_string()) {
+      auto& [keys, last] = open_objects.back();
+      last = parsed.get<std::string>();
+      if (!keys.insert(last).second) {
+        std::string at;
+        for (const auto& o : open_objects) at += (at.empty() ? "" : ".") + o.second;
+        for (char& c : at)
+          if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f) c = '?';
+        throw InputError(field, what + " gives \"" + at + "\" twice; a key may appear once in an object");
+      }
+    }
     return true;
   };
   try {
-    return json::parse(text, shallow);
+    return json::parse(text, checked);
   } catch (const json::exception& e) {  // parse_error, and out_of_range for a number like 1e400
     std::string reason = e.what();
     if (reason.rfind("[json.exception.", 0) == 0 && reason.find("] ") != std::string::npos)
