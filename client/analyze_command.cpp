@@ -18,20 +18,14 @@ namespace granpack::cli {
 namespace {
 
 // The configuration's errors name CONFIG, not the scene key a run's file would have
-// ("initial.path:LINE"), and say what to do with a LAMMPS data file.
+// ("initial.path:LINE").
 Packing read_config(const std::string& config, const Scene& scene) {
   try {
     return read_configuration_file(config, scene.box, scene.initial.length_unit, 1.0);
   } catch (const InputError& e) {
-    std::string field = e.field(), detail = e.detail();
+    std::string field = e.field();
     if (field.rfind("initial.path", 0) == 0) field = config + field.substr(std::string("initial.path").size());
-    const std::string ext = std::filesystem::path(config).extension().string();
-    if (detail.find("numbers; expected") != std::string::npos || detail.find("is not a number") != std::string::npos) {
-      if (ext == ".data")
-        detail += " (granpack's final.data is for LAMMPS; its Atoms lines are id type diameter density x y z; "
-                  "the run's final.xyz holds the same packing and is read as it is)";
-    }
-    throw InputError(field, detail);
+    throw InputError(field, e.detail());
   }
 }
 

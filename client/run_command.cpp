@@ -8,6 +8,7 @@
 #include <filesystem>
 
 #include "commands.hpp"
+#include "granpack/configuration_file.hpp"
 #include "granpack/cores.hpp"
 #include "granpack/errors.hpp"
 #include "granpack/input_file.hpp"
@@ -75,7 +76,11 @@ nlohmann::json load_scene_json(const std::string& arg, std::string& base_dir) {
   }
   base_dir = fs::path(arg).parent_path().string();
   if (base_dir.empty()) base_dir = ".";
-  return read_json_input_file(arg, "scene");
+  const std::string text = read_input_file(arg, "scene");
+  if (is_lammps_data(text))
+    throw InputError("scene", arg + " is a LAMMPS data file, not a scene; a scene starts from a packing by "
+                                    "\"initial\": {\"type\": \"file\", \"path\": ...}, and " + kLammpsDataHint);
+  return parse_json_text(text, "scene", arg);
 }
 
 // The API's rule for "seed". std::stoull would take "-3" as 2^64 − 3 and "5x" as 5.

@@ -374,9 +374,20 @@ TEST(CliRun, AnalyzeReadsARunsFinalXyzAndNamesItsFile) {
   EXPECT_GT(r["coordination_number"]["final"].get<double>(), 2.0);  // the spheres touch
   const Outcome data = run_cli("analyze " + out + "/final.data --scene " + scene, true);
   EXPECT_EQ(data.code, 2) << data.out;
-  EXPECT_NE(data.out.find(out + "/final.data:1: "), std::string::npos) << data.out;
+  EXPECT_NE(data.out.find(out + "/final.data: "), std::string::npos) << data.out;
   EXPECT_EQ(data.out.find("initial.path"), std::string::npos) << data.out;
-  EXPECT_NE(data.out.find("final.data is for LAMMPS"), std::string::npos) << data.out;
+  EXPECT_NE(data.out.find("is a LAMMPS data file"), std::string::npos) << data.out;
+  EXPECT_NE(data.out.find("final.xyz holds the same packing"), std::string::npos) << data.out;
+  // So is it as a run's initial file, and as the scene itself.
+  write(d / "from_data.json", R"({"preset": "paper-fast", "box": {"lx": "20 um", "ly": "20 um", "lz": "30 um"},
+    "initial": {"type": "file", "path": "out/final.data"}, "run": {"steps": 10}})");
+  const Outcome initial = run_cli("run " + (d / "from_data.json").string() + " --out " + (d / "o1").string() + " --quiet", true);
+  EXPECT_EQ(initial.code, 2) << initial.out;
+  EXPECT_NE(initial.out.find("initial.path: "), std::string::npos) << initial.out;
+  EXPECT_NE(initial.out.find("is a LAMMPS data file"), std::string::npos) << initial.out;
+  const Outcome as_scene = run_cli("run " + out + "/final.data --out " + (d / "o2").string() + " --quiet", true);
+  EXPECT_EQ(as_scene.code, 2) << as_scene.out;
+  EXPECT_NE(as_scene.out.find("is a LAMMPS data file, not a scene"), std::string::npos) << as_scene.out;
   // A folder without a final packing, and one that is no run's.
   fs::remove(out + "/final.xyz");
   const Outcome none = run_cli("analyze " + out, true);
@@ -392,7 +403,8 @@ TEST(CliRun, AnalyzeReadsARunsFinalXyzAndNamesItsFile) {
   fs::copy_file(out + "/final.data", d / "copy" / "final.xyz");  // not XYZ: its error names the copy
   const Outcome copy = run_cli("analyze " + (d / "copy").string() + " --scene " + scene, true);
   EXPECT_EQ(copy.code, 2) << copy.out;
-  EXPECT_NE(copy.out.find((d / "copy" / "final.xyz").string() + ":1: "), std::string::npos) << copy.out;
+  EXPECT_NE(copy.out.find((d / "copy" / "final.xyz").string() + ": "), std::string::npos) << copy.out;
+  EXPECT_NE(copy.out.find("is a LAMMPS data file"), std::string::npos) << copy.out;
   // Options: --scene needs its value, and an unknown one is named as an option.
   const Outcome bare = run_cli("analyze " + out + " --scene", true);
   EXPECT_EQ(bare.code, 2) << bare.out;

@@ -284,6 +284,20 @@ Vec3 check_xyz_cell(const XyzComment& comment, const Box& box, double length_uni
 
 }  // namespace
 
+bool is_lammps_data(const std::string& contents) {
+  // The header is the first lines; a configuration's first line is a sphere or an XYZ count.
+  std::istringstream in(contents.substr(0, 4096));
+  bool atoms = false, x_bounds = false;
+  for (std::string line; std::getline(in, line);) {
+    const auto tokens = split_tokens(line);
+    if (tokens.size() == 2 && tokens[1] == "atoms" &&
+        std::all_of(tokens[0].begin(), tokens[0].end(), [](char c) { return c >= '0' && c <= '9'; }))
+      atoms = true;
+    if (tokens.size() == 4 && tokens[2] == "xlo" && tokens[3] == "xhi") x_bounds = true;
+  }
+  return atoms && x_bounds;
+}
+
 Packing read_configuration_file(const std::string& path, const Box& box, double length_unit, double velocity_unit,
                                 const std::string& sha256) {
   if (!(length_unit > 0 && std::isfinite(length_unit)))
@@ -300,6 +314,7 @@ Packing read_configuration_file(const std::string& path, const Box& box, double 
                                              "again to run the new file");
   }
   if (contents.rfind("\xEF\xBB\xBF", 0) == 0) contents.erase(0, 3);  // a UTF-8 byte-order mark
+  if (is_lammps_data(contents)) throw InputError("initial.path", "'" + path + "' is a LAMMPS data file; " + kLammpsDataHint);
   std::istringstream in(contents);
 
   Packing p;

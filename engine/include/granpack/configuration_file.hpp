@@ -29,7 +29,17 @@ inline constexpr double kConfigurationOverlapTolerance = 0.10;
 // "initial.path:2"), as is an atom count other than its first line's (one frame is read).
 // With `sha256` given, the contents must have that SHA-256 (InputError "initial.sha256"
 // otherwise: the file has changed since a scene pinned it).
+// A LAMMPS data file (granpack writes one, final.data, for the peers) is refused as such,
+// naming the file to give instead.
 Packing read_configuration_file(const std::string& path, const Box& box, double length_unit = 1.0,
                                 double velocity_unit = 1.0, const std::string& sha256 = "");
+
+// Whether `contents` is a LAMMPS data file: a header line "N atoms" and one ending "xlo xhi".
+bool is_lammps_data(const std::string& contents);
+
+// What to give instead of a LAMMPS data file, for messages.
+inline constexpr const char* kLammpsDataHint =
+    "granpack writes LAMMPS data files (final.data) for LAMMPS and LIGGGHTS but reads x y z r lines or "
+    "extended XYZ: a run's final.xyz holds the same packing";
 
 }  // namespace granpack
