@@ -1,6 +1,8 @@
 #include "result_codec.hpp"
 
 #include <cmath>
+#include <cstdint>
+#include <limits>
 
 #include "granpack/errors.hpp"
 #include "granpack/units.hpp"
@@ -127,6 +129,8 @@ StoredResult stored_result_from_wire(const json& j) {
   if (!j.contains("settled") || !j["settled"].is_boolean()) throw InputError(p + "settled", "must be a boolean");
   r.settled = j["settled"].get<bool>();
   if (!j.contains("steps") || !j["steps"].is_number_integer()) throw InputError(p + "steps", "must be an integer");
+  if (j["steps"].is_number_unsigned() && j["steps"].get<std::uint64_t>() > static_cast<std::uint64_t>(std::numeric_limits<std::int64_t>::max()))
+    throw InputError(p + "steps", j["steps"].dump() + " is beyond a step count (2^63 - 1)");
   r.steps = j["steps"].get<std::int64_t>();
   r.dt = number_at(j, "dt_s", p);
   r.wall_seconds = number_at(j, "wall_seconds", p);
@@ -182,21 +186,22 @@ void check_result_figures(const StoredResult& r) {
   if (r.steps < 0) bad("steps", std::to_string(r.steps) + " is negative");
   double last_time = 0;
   for (std::size_t i = 0; i < r.series.size(); ++i) {
+    // Named as the wire's columns are: result.series.phi[3].
     const SeriesSample& s = r.series[i];
-    const std::string at = "series[" + std::to_string(i) + "].";
-    check(at + "time_s", s.time, Range::NonNegative);
-    if (s.time < last_time) bad(at + "time_s", "is before the sample above it");
+    const auto at = [i](const char* column) { return std::string("series.") + column + "[" + std::to_string(i) + "]"; };
+    check(at("time_s"), s.time, Range::NonNegative);
+    if (s.time < last_time) bad(at("time_s"), "is before the sample above it");
     last_time = s.time;
-    check(at + "phi", s.packing_fraction, Range::Fraction);
-    check(at + "z", s.coordination_number, Range::NonNegative);
-    check(at + "ke_translational_J", s.ke_translational, Range::NonNegative);
-    check(at + "ke_rotational_J", s.ke_rotational, Range::NonNegative);
+    check(at("phi"), s.packing_fraction, Range::Fraction);
+    check(at("z"), s.coordination_number, Range::NonNegative);
+    check(at("ke_translational_J"), s.ke_translational, Range::NonNegative);
+    check(at("ke_rotational_J"), s.ke_rotational, Range::NonNegative);
   }
   for (std::size_t i = 0; i < r.rdf.r.size(); ++i) {
-    const std::string at = "rdf[" + std::to_string(i) + "].";
-    check(at + "r_m", r.rdf.r[i], Range::NonNegative);
-    check(at + "g_paper", r.rdf.g_paper[i], Range::NonNegative);
-    check(at + "g_ideal", r.rdf.g_ideal[i], Range::NonNegative);
+    const auto at = [i](const char* column) { return std::string("rdf.") + column + "[" + std::to_string(i) + "]"; };
+    check(at("r_m"), r.rdf.r[i], Range::NonNegative);
+    check(at("g_paper"), r.rdf.g_paper[i], Range::NonNegative);
+    check(at("g_ideal"), r.rdf.g_ideal[i], Range::NonNegative);
   }
 }
 

@@ -118,12 +118,17 @@ TEST(RunScene, RequestedDtAboveLimitIsRefusedAndBelowIsTaken) {
 TEST(RunScene, NoUsableStepOrTooManyStepsIsRefusedAndALongSamplingIntervalSamplesTheEnds) {
   Scene scene = small_scene();
   scene.gravity = Vec3(0, 0, -1e300);
-  try {
-    run_scene(scene, 1);
-    ADD_FAILURE() << "a scene with no usable dt ran";
-  } catch (const InputError& e) {
-    EXPECT_EQ(e.field(), "dt");
-    EXPECT_NE(std::string(e.what()).find("no usable time step"), std::string::npos) << e.what();
+  for (const bool by_hand : {false, true}) {  // a dt given by hand is measured against those limits
+    scene.dt.automatic = !by_hand;
+    scene.dt.value = 1e-9;
+    scene.dt.allow_unstable = by_hand;
+    try {
+      run_scene(scene, 1);
+      ADD_FAILURE() << "a scene with no usable dt ran";
+    } catch (const InputError& e) {
+      EXPECT_EQ(e.field(), "dt");
+      EXPECT_NE(std::string(e.what()).find("no usable time step"), std::string::npos) << e.what();
+    }
   }
   for (const RunLength::Kind kind : {RunLength::Kind::Time, RunLength::Kind::UntilSettled}) {
     scene = small_scene();

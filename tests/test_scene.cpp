@@ -424,7 +424,9 @@ TEST(SceneFiles, MalformedDocumentsAndValuesAreInputErrors) {
            {R"({"n": 1e400})", "is not valid JSON: number overflow"},
            {"{\"n\": ", "is not valid JSON: "},
            {R"({"n": 100, "box": {"lx": 1, "ly": 2, "lx": 3}})", "gives \"box.lx\" twice"},
-           {R"({"n": 100, "grid": [{"a": 1}, {"a": 2}], "n": 5000})", "gives \"n\" twice"}}) {
+           {R"({"n": 100, "grid": [{"a": 1}, {"a": 2}], "n": 5000})", "gives \"n\" twice"},
+           {R"({"grid": {"d": [1, [2], {"label": "a"}, {"type": "x", "label": "b", "label": "c"}]}})",
+            "gives \"grid.d[3].label\" twice"}}) {
     std::ofstream(path) << text;
     try {
       read_json_input_file(path, "scene");

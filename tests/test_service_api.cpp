@@ -404,6 +404,31 @@ TEST(ServiceApi, RemoteWorkersClaimRenewAndHandInOverHttp) {
   EXPECT_EQ(server.client->get("/v1/runs/" + std::to_string(run))["result"], detail["result"]);
 }
 
+// A result the server refuses fails its run with the server's reason, on a remote worker as
+// on a local one: left to its lease, it was computed again (the same seed, the same refused
+// result) until its attempts ran out, its last error a lease's expiry.
+TEST(ServiceApi, ARemoteWorkersRefusedResultFailsTheRunSayingWhy) {
+  Server server(0);
+  json sweep = small_sweep();
+  sweep["grid"]["epsilon"] = {"0 aJ"};
+  const std::int64_t id = server.client->post("/v1/sweeps", sweep)["id"];
+  HttpQueue queue(server.app->url());
+  const RunExecutor impossible = [](const Scene& s, std::uint64_t seed, const RunControl&) {
+    RunResult r = synthetic_result(s, seed);
+    r.phi_final = 7.5;
+    return r;
+  };
+  WorkerPool remote(queue, impossible, WorkerPoolOptions{1, "remote-refused", 0.1, 0.05});
+  remote.start();
+  ASSERT_TRUE(wait_until([&] { return server.finished(id); }, 20.0));
+  remote.stop();
+  const json run = server.client->get("/v1/sweeps/" + std::to_string(id) + "/runs")["runs"][0];
+  EXPECT_EQ(run["state"], "failed") << run.dump();
+  EXPECT_EQ(run["attempts"], 1) << run.dump();
+  const std::string error = server.client->get("/v1/runs/" + std::to_string(run["id"].get<std::int64_t>()))["last_error"];
+  EXPECT_NE(error.find("result refused: result.phi_final: 7.5 is not within [0, 1]"), std::string::npos) << error;
+}
+
 TEST(ServiceApi, WorkerEndpointsCheckTheirInput) {
   Server server(0);
   server.client->post("/v1/sweeps", small_sweep());
@@ -444,10 +469,11 @@ TEST(ServiceApi, WorkerEndpointsCheckTheirInput) {
              {with("/z_final"_json_pointer, -4), "result.z_final"},
              {with("/dt_s"_json_pointer, 0), "result.dt_s"},
              {with("/steps"_json_pointer, -1), "result.steps"},
+             {with("/steps"_json_pointer, std::uint64_t{1} << 63), "result.steps"},
              {with("/wall_seconds"_json_pointer, -1), "result.wall_seconds"},
-             {with("/series/phi/3"_json_pointer, -0.1), "result.series[3].phi"},
-             {with("/series/time_s/5"_json_pointer, 0.0), "result.series[5].time_s"},
-             {with("/rdf/g_paper/0"_json_pointer, -1), "result.rdf[0].g_paper"}}) {
+             {with("/series/phi/3"_json_pointer, -0.1), "result.series.phi[3]"},
+             {with("/series/time_s/5"_json_pointer, 0.0), "result.series.time_s[5]"},
+             {with("/rdf/g_paper/0"_json_pointer, -1), "result.rdf.g_paper[0]"}}) {
       const ApiResponse refused = server.call("POST", run + "/result", json{{"worker", "w"}, {"result", bad}});
       EXPECT_EQ(refused.status, 400) << field;
       EXPECT_EQ(refused.body["field"], field) << refused.body.dump();

@@ -53,21 +53,32 @@ std::string read_input_file(const std::string& path, const std::string& field) {
 
 nlohmann::json parse_json_text(const std::string& text, const std::string& field, const std::string& what) {
   using nlohmann::json;
-  // Per open object the keys it has so far: the library keeps the last of a repeated key,
-  // so {"n": 100, ..., "n": 5000} would run 5000 spheres without a word.
-  std::vector<std::pair<std::unordered_set<std::string>, std::string>> open_objects;  // keys, the last key
+  // Per open container: an object's keys so far and its last, an array's elements so far.
+  // The library keeps the last of a repeated key, so {"n": 100, ..., "n": 5000} would run
+  // 5000 spheres without a word.
+  struct Open {
+    bool array = false;
+    std::unordered_set<std::string> keys;
+    std::string last;
+    std::size_t elements = 0;
+  };
+  std::vector<Open> open;
   const json::parser_callback_t checked = [&](int depth, json::parse_event_t event, json& parsed) {
+    using E = json::parse_event_t;
     // `depth` is that of the container being opened's parent: the top level opens at 0.
-    if (depth >= kMaxJsonDepth && (event == json::parse_event_t::object_start || event == json::parse_event_t::array_start))
+    if (depth >= kMaxJsonDepth && (event == E::object_start || event == E::array_start))
       throw InputError(field, what + " nests objects or arrays deeper than " + std::to_string(kMaxJsonDepth) + " levels");
-    if (event == json::parse_event_t::object_start) open_objects.emplace_back();
-    if (event == json::parse_event_t::object_end && !open_objects.empty()) open_objects.pop_back();
-    if (event == json::parse_event_t::key && !open_objects.empty() && parsed.is_string()) {
-      auto& [keys, last] = open_objects.back();
-      last = parsed.get<std::string>();
-      if (!keys.insert(last).second) {
-        std::string at;
-        for (const auto& o : open_objects) at += (at.empty() ? "" : ".") + o.second;
+    if ((event == E::object_start || event == E::array_start || event == E::value) && !open.empty() && open.back().array)
+      ++open.back().elements;
+    if (event == E::object_start || event == E::array_start) open.push_back(Open{event == E::array_start, {}, {}, 0});
+    if ((event == E::object_end || event == E::array_end) && !open.empty()) open.pop_back();
+    if (event == E::key && !open.empty() && parsed.is_string()) {
+      Open& o = open.back();
+      o.last = parsed.get<std::string>();
+      if (!o.keys.insert(o.last).second) {
+        std::string at;  // as grid.distributions[1].label
+        for (const Open& c : open)
+          at += c.array ? "[" + std::to_string(c.elements - 1) + "]" : (at.empty() ? "" : ".") + c.last;
         for (char& c : at)
           if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f) c = '?';
         throw InputError(field, what + " gives \"" + at + "\" twice; a key may appear once in an object");

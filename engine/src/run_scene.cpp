@@ -5,6 +5,8 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <string>
+#include <vector>
 
 #include "granpack/configuration_file.hpp"
 #include "granpack/errors.hpp"
@@ -80,19 +82,21 @@ nlohmann::json resumable_scene(const Scene& scene, std::uint64_t seed) {
   return j;
 }
 
-// The first field (dotted path) where two scene documents differ, or "" when they do not.
-std::string first_difference(const nlohmann::json& a, const nlohmann::json& b, const std::string& at) {
+// The keys down to the first place where two scene documents differ; empty when they do not.
+std::vector<std::string> first_difference(const nlohmann::json& a, const nlohmann::json& b) {
   if (a.is_object() && b.is_object()) {
     for (const auto& [key, value] : a.items()) {
-      const std::string field = at.empty() ? key : at + "." + key;
-      if (!b.contains(key)) return field;
-      if (std::string d = first_difference(value, b[key], field); !d.empty()) return d;
+      if (!b.contains(key)) return {key};
+      if (std::vector<std::string> d = first_difference(value, b[key]); !d.empty()) {
+        d.insert(d.begin(), key);
+        return d;
+      }
     }
     for (const auto& [key, value] : b.items())
-      if (!a.contains(key)) return at.empty() ? key : at + "." + key;
-    return "";
+      if (!a.contains(key)) return {key};
+    return {};
   }
-  return a == b ? "" : (at.empty() ? "scene" : at);
+  return a == b ? std::vector<std::string>{} : std::vector<std::string>{""};
 }
 
 // A checkpoint continues the scene and seed that wrote it: another material, box, ε or dt
@@ -101,16 +105,23 @@ std::string first_difference(const nlohmann::json& a, const nlohmann::json& b, c
 void check_same_scene(const nlohmann::json& driver, const Scene& scene, std::uint64_t seed, const std::string& path) {
   if (!driver.is_object() || !driver.contains("scene")) return;
   const nlohmann::json& theirs = driver["scene"];
+  if (!theirs.is_object()) throw InputError("checkpoint", path + " holds a scene that is not an object (corrupt)");
   const nlohmann::json ours = resumable_scene(scene, seed);
-  const std::string field = first_difference(theirs, ours, "");
-  if (field.empty()) return;
-  std::string pointer = "/" + field;  // scene keys hold no '.', '/' or '~'
-  std::replace(pointer.begin(), pointer.end(), '.', '/');
-  const nlohmann::json::json_pointer at(pointer);
+  std::vector<std::string> keys = first_difference(theirs, ours);
+  if (keys.empty()) return;
+  if (keys.back().empty()) keys.pop_back();  // the values at these keys differ
+  std::string field;
+  nlohmann::json::json_pointer at;
+  for (const std::string& key : keys) {
+    field += (field.empty() ? "" : ".") + key;
+    at /= key;
+  }
   auto shown = [&](const nlohmann::json& j) { return j.contains(at) ? j[at].dump() : std::string("absent"); };
-  throw InputError("checkpoint", path + " was written by another scene or seed: its " + field + " is " +
-                                     shown(theirs) + ", this one's " + shown(ours) +
-                                     " (resume with the scene and seed that wrote it)");
+  std::string why = path + " was written by another scene or seed: its " + field + " is " + shown(theirs) +
+                    ", this one's " + shown(ours);
+  if (field == "n" && scene.initial.kind == InitialConfiguration::Kind::File)
+    why += " (the spheres of its initial file)";
+  throw InputError("checkpoint", why + " (resume with the scene and seed that wrote it)");
 }
 
 nlohmann::json sample_json(const SeriesSample& s) {

@@ -153,8 +153,9 @@ namespace {
 void check_requested_dt(const Scene& scene, const StabilityLimits& lim, double hertz_limit) {
   // Gravity or initial speeds near a double's range make the fastest impact infinite and the
   // limits zero: there is no step to take.
-  if (!(lim.dt_chosen > 0) || !std::isfinite(lim.dt_chosen))
-    throw InputError("dt", "this scene gives no usable time step (" + fmt_g(lim.dt_chosen) +
+  // (A dt given by hand is measured against these limits too, so they are what is tested.)
+  if (!(lim.dt_max > 0) || !std::isfinite(lim.dt_max) || !(lim.dt_chosen > 0) || !std::isfinite(lim.dt_chosen))
+    throw InputError("dt", "this scene gives no usable time step (its stability limit is " + fmt_g(lim.dt_max) +
                                " s): its fastest impact, from gravity over the box's height and the initial "
                                "speeds, is " + fmt_g(lim.max_impact_speed) + " m/s");
   if (scene.dt.automatic || scene.dt.allow_unstable) return;

@@ -214,8 +214,8 @@ double parse_quantity_text(std::string_view text, Dimension d, const std::string
   double value = 0;
   const auto [end, ec] = std::from_chars(number_part.data(), number_part.data() + number_part.size(), value);
   if (ec == std::errc::result_out_of_range)
-    throw InputError(field, quoted(text) + " is beyond a double's range (a magnitude above ~1.8e308 or below "
-                                           "~2.2e-308); expected " + expected);
+    throw InputError(field, quoted(text) + " is beyond a double's range (a magnitude above ~1.8e308, or not zero and "
+                                           "below ~4.9e-324); expected " + expected);
   if (ec != std::errc() || end == number_part.data())
     throw InputError(field, quoted(text) + " does not start with a number; expected " + expected);
   if (!std::isfinite(value))
