@@ -151,9 +151,6 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
     check_time_step(scene, probe);
   }
   const bool resume = !control.resume_from.empty();
-  // A resumed run's spheres are the checkpoint's: it is not placed again nor its file read
-  // again, and an initial file that has changed since the run began gives the observables no
-  // other radii and masses.
   // The driver state beside the checkpoint: read first, as it says which scene wrote the pair.
   const std::string driver_state = control.resume_from + ".json";
   nlohmann::json driver;
@@ -162,6 +159,9 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
     driver = read_json_input_file(driver_state, "checkpoint");
     check_same_scene(driver, scene, seed, driver_state);
   }
+  // A resumed run's spheres are the checkpoint's: it is not placed again nor its file read
+  // again, and an initial file that has changed since the run began gives the observables no
+  // other radii and masses.
   Packing initial;
   if (!resume) initial = initial_packing(scene, seed, result.phi_initial_box);
   Simulation sim = resume ? Simulation::from_checkpoint(scene, control.resume_from) : Simulation(scene, initial);
