@@ -7,7 +7,9 @@
 #include <chrono>
 #include <csignal>
 #include <cmath>
+#include <cerrno>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -438,13 +440,28 @@ void set_log_level(const ParsedArgs& p, const char* fallback) {
   spdlog::set_level(parsed);
 }
 
-void write_port_file(const std::string& path, int port) {
+// The port, written aside and renamed over FILE (a reader never sees half a number); with
+// `probe` the file aside is only made and removed, to find out before serving whether it can
+// be. Throws std::runtime_error saying why it cannot be written.
+void write_port_file(const std::string& path, int port, bool probe = false) {
   const std::string tmp = path + ".tmp";
+  std::error_code ec;
+  if (fs::is_directory(path, ec)) throw std::runtime_error("--port-file " + path + " is a directory");
   {
     std::ofstream out(tmp);
     out << port << "\n";
+    out.close();
+    if (!out) throw std::runtime_error("--port-file: cannot write " + tmp + ": " + std::strerror(errno));
   }
-  fs::rename(tmp, path);
+  if (probe) {
+    fs::remove(tmp, ec);
+    return;
+  }
+  fs::rename(tmp, path, ec);
+  if (ec) {
+    fs::remove(tmp, ec);
+    throw std::runtime_error("--port-file: cannot move " + tmp + " to " + path + ": " + ec.message());
+  }
 }
 
 int default_workers() { return usable_cores(); }
@@ -493,16 +510,28 @@ int cmd_serve(const Args& args) {
     return usage_error(name, e.what());
   }
 
+  // Where the port goes is tried before anything is served.
+  if (p.has("--port-file")) {
+    try {
+      write_port_file(p.value("--port-file", ""), 0, true);
+    } catch (const std::exception& e) {
+      return usage_error(name, e.what());
+    }
+  }
+  if (o.workers > 4 * usable_cores())
+    spdlog::warn("{} local workers on {} usable CPUs: each idle worker asks the database for work every second",
+                 o.workers, usable_cores());
   const sigset_t signals = block_stop_signals();
   service::ServerApp app(o);
   int port = 0;
   try {
     port = app.start();
+    if (p.has("--port-file")) write_port_file(p.value("--port-file", ""), port);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "granpack serve: %s\n", e.what());
+    app.stop();
     return 1;
   }
-  if (p.has("--port-file")) write_port_file(p.value("--port-file", ""), port);
   std::printf("granpack %s serving %s on %s with %d local worker%s\n", engine_version(), o.db_path.c_str(),
               app.url().c_str(), o.workers, o.workers == 1 ? "" : "s");
   if (o.workers > 0) spdlog::info("a run gets up to {} of its scene's threads", app.threads_per_run());

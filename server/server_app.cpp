@@ -8,6 +8,7 @@
 #include <cerrno>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
 #include <stdexcept>
 #include <spdlog/spdlog.h>
 
@@ -26,6 +27,22 @@ constexpr const char* kLocalWorkerPrefix = "local-";
 // file itself: closing any descriptor of that file would drop SQLite's own fcntl locks, and
 // on NFS flock is emulated by fcntl locks.
 ServerApp::DatabaseLock::DatabaseLock(const std::string& db_path) {
+  // SQLite's special names would give each pooled connection a database of its own (an
+  // empty one to the next request): the store needs one file.
+  if (db_path.empty() || db_path == ":memory:" || db_path.rfind("file:", 0) == 0)
+    throw std::runtime_error("the database must be a file's path, not " +
+                             (db_path.empty() ? std::string("empty") : "'" + db_path + "'") +
+                             " (SQLite gives each connection its own temporary or in-memory database)");
+  // Refused before a lock file is made beside it: a folder, or a file that is not SQLite's.
+  std::error_code exists_error;
+  if (std::filesystem::is_directory(db_path, exists_error))
+    throw std::runtime_error("database " + db_path + " is a directory; give a file's path");
+  if (std::ifstream head(db_path, std::ios::binary); head) {
+    char magic[16] = {};
+    head.read(magic, sizeof magic);
+    if (head.gcount() > 0 && (head.gcount() < 16 || std::memcmp(magic, "SQLite format 3", 16) != 0))
+      throw std::runtime_error(db_path + " is not an SQLite database (nor empty); give a new file's path or a granpack database");
+  }
   // A hard-linked database has names no lock file can join, and SQLite keeps its journal
   // (DB-wal) beside the name it was opened by: two servers by two names would write two
   // journals of one database.

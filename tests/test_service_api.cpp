@@ -540,6 +540,21 @@ TEST(ServiceApi, ASecondServerOnTheSamePortOrDatabaseIsRefused) {
   expect_refused(through_hard_link, "has 2 hard links");
   std::filesystem::remove(hard);
   EXPECT_EQ(server->client->get("/v1/health")["status"], "ok");
+  // SQLite's special names (a database per connection) and what is not a database are
+  // refused, and no lock file is made beside them.
+  const std::string text = server->dir.file("notes.txt"), folder = server->dir.file("folder");
+  std::ofstream(text) << "not a database\n";
+  std::filesystem::create_directories(folder);
+  for (const auto& [path, says] : std::vector<std::pair<std::string, std::string>>{
+           {":memory:", "must be a file's path, not ':memory:'"},
+           {"", "must be a file's path, not empty"},
+           {"file:x.db?mode=memory", "must be a file's path"},
+           {text, "is not an SQLite database"},
+           {folder, "is a directory"}}) {
+    ServerApp refused(options(path, 0));
+    expect_refused(refused, says);
+    if (!path.empty() && path[0] == '/') EXPECT_FALSE(std::filesystem::exists(path + "-lock")) << path;
+  }
 
   // Stopped, the first one lets the next start on its database and its port.
   server->app->stop();

@@ -541,6 +541,19 @@ TEST(ServiceIntegration, ClientErrorsAreOneLineAndNonZero) {
   EXPECT_EQ(missing.code, 2);
   EXPECT_TRUE(one_line(missing.err)) << missing.err;
   EXPECT_TRUE(server.api().get("/v1/sweeps")["sweeps"].empty());
+
+  // A port file that cannot be written is refused before anything is served (it aborted the
+  // server once it was listening); so is a database name that is no file.
+  for (const std::vector<std::string>& args :
+       {std::vector<std::string>{"serve", "--db", dir.file("p.db"), "--port", "0", "--workers", "0", "--port-file",
+                                 dir.file("no/such/folder/port")},
+        std::vector<std::string>{"serve", "--db", ":memory:", "--port", "0", "--workers", "0"}}) {
+    const Output refused = run_client(dir, args, 20.0);
+    EXPECT_NE(refused.code, 0) << args.back();
+    EXPECT_TRUE(one_line(refused.err)) << refused.err;
+    EXPECT_EQ(refused.err.find("terminate"), std::string::npos) << refused.err;
+  }
+  EXPECT_FALSE(std::filesystem::exists(dir.file("p.db"))) << "nothing was opened";
 }
 
 TEST(ServiceIntegration, EmbeddedDemoSweepIsTheExampleFile) {
