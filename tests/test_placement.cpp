@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <functional>
 #include <numbers>
 #include <string>
 #include <vector>
@@ -183,6 +184,17 @@ TEST(Placement, ImpossibleCountThrowsInputErrorNamingN) {
     EXPECT_NE(e.detail().find("100000 tries"), std::string::npos) << e.detail();
     EXPECT_NE(e.detail().find("(placed "), std::string::npos) << e.detail();
   }
+}
+
+// A crowded box's placement stops when asked to, as the time loop does: after the poll
+// that says so (every 65 536 tries), not at the end of its max_tries.
+TEST(Placement, ACancelledPlacementStopsAtItsNextPoll) {
+  const SizeDistribution dist(named_distribution("uniform", 6.99e-6, 7e-6));
+  Rng rng(3);
+  int polls = 0;
+  const std::function<bool()> cancelled = [&polls] { return ++polls == 3; };
+  EXPECT_THROW(place_spheres(Box{}, 5000, dist, rng, 4'000'000'000, cancelled), Cancelled);
+  EXPECT_EQ(polls, 3);
 }
 
 TEST(Placement, TrivialAndInvalidArguments) {

@@ -86,7 +86,7 @@ void require_side(double side, const char* field) {
 }  // namespace
 
 PlacementResult place_spheres(const Box& box, int n, const SizeDistribution& dist, Rng& rng,
-                              std::uint64_t max_tries) {
+                              std::uint64_t max_tries, const std::function<bool()>& cancelled) {
   require_side(box.lx, "box.lx");
   require_side(box.ly, "box.ly");
   require_side(box.lz, "box.lz");
@@ -106,6 +106,7 @@ PlacementResult place_spheres(const Box& box, int n, const SizeDistribution& dis
                                 std::to_string(result.packing.size()) +
                                 "); lower n, enlarge the box or raise initial.max_tries");
     ++result.tries;
+    if (cancelled && result.tries % 65536 == 0 && cancelled()) throw Cancelled();
     const double r = dist.sample(rng);
     // The centre is drawn where this sphere clears the walls. Drawing it in the whole box
     // and rejecting wall overlaps would reject large spheres more often and give φ0 ≈ 0.351

@@ -55,7 +55,7 @@ Observation observe(const Scene& scene, const Packing& state, const std::vector<
   return o;
 }
 
-Packing initial_packing(const Scene& scene, std::uint64_t seed, double& phi_box) {
+Packing initial_packing(const Scene& scene, std::uint64_t seed, const RunControl& control, double& phi_box) {
   if (scene.initial.kind == InitialConfiguration::Kind::File) {
     // The run's own read is checked against a pinned digest too: the file may change after
     // the scene was read.
@@ -66,7 +66,7 @@ Packing initial_packing(const Scene& scene, std::uint64_t seed, double& phi_box)
   }
   Rng rng(seed);
   const SizeDistribution dist(scene.size_distribution);
-  PlacementResult placed = place_spheres(scene.box, scene.n, dist, rng, scene.initial.max_tries);
+  PlacementResult placed = place_spheres(scene.box, scene.n, dist, rng, scene.initial.max_tries, control.cancelled);
   phi_box = placed.phi_box;
   return std::move(placed.packing);
 }
@@ -163,7 +163,7 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
   // again, and an initial file that has changed since the run began gives the observables no
   // other radii and masses.
   Packing initial;
-  if (!resume) initial = initial_packing(scene, seed, result.phi_initial_box);
+  if (!resume) initial = initial_packing(scene, seed, control, result.phi_initial_box);
   Simulation sim = resume ? Simulation::from_checkpoint(scene, control.resume_from) : Simulation(scene, initial);
   if (resume) {
     const Packing state = sim.state();

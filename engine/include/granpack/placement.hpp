@@ -1,6 +1,7 @@
 #pragma once
 // Random sequential placement of the initial packing (design.md §5.7).
 #include <cstdint>
+#include <functional>
 
 #include "granpack/packing.hpp"
 #include "granpack/rng.hpp"
@@ -22,7 +23,9 @@ struct PlacementResult {
 // overlaps a placed sphere (touching is allowed), and then both are drawn again. The result depends only on
 // the rng's state. Throws InputError("n", ...) for n < 0 or when n spheres are not placed
 // within max_tries tries, and InputError("box.l*", ...) for a non-positive box side.
+// `cancelled`, where given, is polled every 65 536 tries (a crowded box can take minutes of
+// them); Cancelled is thrown when it says so.
 PlacementResult place_spheres(const Box& box, int n, const SizeDistribution& dist, Rng& rng,
-                              std::uint64_t max_tries);
+                              std::uint64_t max_tries, const std::function<bool()>& cancelled = {});
 
 }  // namespace granpack
