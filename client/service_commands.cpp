@@ -318,7 +318,11 @@ std::string results_table(const json& r) {
   const EnergyUnit unit = energy_unit_for(cells);
   out << "sweep " << r.value("sweep_id", 0) << " \"" << r.value("name", std::string()) << "\": "
       << r.value("state", std::string()) << ", " << r.value("done_runs", 0) << "/" << r.value("total_runs", 0)
-      << " runs done" << (r.value("complete", false) ? "" : " (partial results)") << "\n\n";
+      << " runs done"
+      << (r.value("complete", false) ? ""
+          : r.value("final", false)  ? " (partial results: the sweep ended without the other runs)"
+                                     : " (partial results)")
+      << "\n\n";
   // Columns padded by characters (labels are any string); a long label widens its row only.
   char numbers[64];
   std::snprintf(numbers, sizeof numbers, "%10s %3s %7s", (std::string("eps [") + unit.name + "]").c_str(), "n",
@@ -347,7 +351,10 @@ std::string results_table(const json& r) {
         << " runs until settled stopped at their max_time before meeting the settle criterion:\n"
            "their phi and z are those at their end\n";
   out << "\nfit phi(eps) = phi_max - A exp(B eps), per distribution"
-      << (r.value("complete", false) ? "" : " (on the runs done so far)") << ":\n";
+      << (r.value("complete", false) ? ""
+          : r.value("final", false)  ? " (on the runs done)"
+                                     : " (on the runs done so far)")
+      << ":\n";
   for (const auto& f : r["fits"]) {
     const std::string name = f.value("distribution", std::string());
     if (!f.value("ok", false)) {

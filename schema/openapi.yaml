@@ -82,7 +82,9 @@ paths:
     get:
       summary: Per distribution × ε mean ± standard error of final φ and z; φ(ε) fit per distribution
       description: |
-        Computed from the done runs (partial while the sweep runs: complete = false). The fit
+        Computed from the done runs. final: the sweep has ended, no more results will come (its
+        fits are stored, and final too); complete: it has ended with every run done (a cancelled
+        sweep, or one with failed runs, is final and not complete). The fit
         φ(ε) = φmax − A·exp(B·ε) is least squares over every done realization (unweighted, so
         parameter errors come from the realizations' scatter); it needs 4 distinct ε.
         A finished sweep's fits are stored and returned from then on.
@@ -492,7 +494,8 @@ components:
         sweep_id: {type: integer}
         name: {type: string}
         state: {type: string}
-        complete: {type: boolean}
+        final: {type: boolean, description: the sweep has ended; no more results will come}
+        complete: {type: boolean, description: final, with every run done}
         total_runs: {type: integer}
         done_runs: {type: integer}
         units: {type: object}

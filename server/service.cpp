@@ -246,7 +246,10 @@ json Service::sweep_results(std::int64_t id) {
   return {{"sweep_id", id},
           {"name", s.name},
           {"state", sweep_state(s)},
-          {"complete", final},
+          // final: no more results will come; complete: and every run is done (a cancelled or
+          // partly failed sweep is final with some of its runs).
+          {"final", final},
+          {"complete", final && s.counts.done == s.counts.total()},
           {"total_runs", s.counts.total()},
           {"done_runs", s.counts.done},
           {"units", {{"epsilon_J", "J"}, {"phi", "1"}, {"z", "1"}, {"B_per_J", "1/J"}}},

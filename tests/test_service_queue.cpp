@@ -75,6 +75,7 @@ TEST(ServiceQueue, SweepRunsToTheEndWithAggregatesAndFit) {
 
   const json r = h.service.sweep_results(id);
   EXPECT_TRUE(r["complete"].get<bool>());
+  EXPECT_TRUE(r["final"].get<bool>());
   ASSERT_EQ(r["cells"].size(), 10u);
   for (const auto& c : r["cells"]) {
     EXPECT_EQ(c["n"], 3);
@@ -169,6 +170,10 @@ TEST(ServiceQueue, CancelStopsRunningRunsWithinSeconds) {
   EXPECT_EQ(s["counts"]["cancelled"], 5);
   EXPECT_EQ(started.load(), 2) << "queued runs never start";
   EXPECT_TRUE(h.store.done_points(id).empty());
+  // Its results are final (no more will come) but not complete (its runs were not all done).
+  const json r = h.service.sweep_results(id);
+  EXPECT_TRUE(r["final"].get<bool>());
+  EXPECT_FALSE(r["complete"].get<bool>());
 }
 
 TEST(ServiceQueue, RunOfAWorkerThatDiedIsLeasedAgain) {
