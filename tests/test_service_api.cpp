@@ -223,6 +223,19 @@ TEST(ServiceApi, BadSweepsAre400WithFieldAndStoreNothing) {
     EXPECT_EQ(status, 400) << depth;
     EXPECT_NE(answer.value("detail", std::string()).find("deeper than 64 levels"), std::string::npos) << answer.dump();
   }
+  // A sweep declared larger than the limit is answered before its body is sent (here it
+  // never is), and a Range header does not cut a document short.
+  {
+    const auto [status, answer] =
+        raw_http(server.app->url(), "POST /v1/sweeps HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+                                    "Content-Length: 200000000\r\n\r\n");
+    EXPECT_EQ(status, 413) << answer.dump();
+    EXPECT_EQ(answer["error"], "payload too large");
+    const auto [whole, health] =
+        raw_http(server.app->url(), "GET /v1/health HTTP/1.1\r\nHost: x\r\nRange: bytes=0-10\r\nConnection: close\r\n\r\n");
+    EXPECT_EQ(whole, 200);
+    EXPECT_EQ(health["status"], "ok") << "the whole document, parsed";
+  }
   EXPECT_TRUE(server.client->get("/v1/sweeps")["sweeps"].empty()) << "nothing was stored";
   EXPECT_EQ(server.client->get("/v1/health")["queue"]["queued"], 0);
 }
