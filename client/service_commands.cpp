@@ -508,6 +508,7 @@ int cmd_serve(const Args& args) {
     o.db_path = p.value("--db", "granpack.db");
     o.workers = int_option(p, "--workers", default_workers(), 0, 4096);
     o.http.host = p.value("--host", "127.0.0.1");
+    if (o.http.host.empty()) throw UsageError("--host needs an address (127.0.0.1, 0.0.0.0, ::1, a host name)");
     o.http.port = int_option(p, "--port", service::kDefaultPort, 0, 65535);
     o.lease_seconds = seconds_option(p, "--lease", 30.0, 0.5, 86400.0);
     o.heartbeat_interval = seconds_option(p, "--heartbeat", std::min(2.0, o.lease_seconds / 4), 0.05, 3600.0);

@@ -11,11 +11,32 @@ using nlohmann::json;
 namespace {
 
 std::string normalise_url(std::string url) {
-  while (!url.empty() && url.back() == '/') url.pop_back();
+  while (!url.empty() && url.back() == '/' && !(url.size() >= 3 && url.compare(url.size() - 3, 3, "://") == 0))
+    url.pop_back();
   if (url.find("://") == std::string::npos) url = std::string("http://").append(url);
+  // The port's colon: after an IPv6 address's closing bracket ([::1]:8750).
   const auto host_start = url.find("://") + 3;
-  if (url.find(':', host_start) == std::string::npos) url.append(":").append(std::to_string(kDefaultPort));
+  const auto after_host = url.compare(host_start, 1, "[") == 0 ? url.find(']', host_start) : host_start;
+  if (after_host != std::string::npos && url.find(':', after_host) == std::string::npos)
+    url.append(":").append(std::to_string(kDefaultPort));
   return url;
+}
+
+// What is wrong with a normalised address as a server's (http://HOST:PORT and nothing
+// after), or "" when nothing is: a path, an empty host or a port out of range would
+// otherwise read as a server that cannot be reached.
+std::string address_problem(const std::string& url) {
+  if (url.rfind("http://", 0) != 0) return "an http:// address is expected";
+  const std::string rest = url.substr(7);
+  const auto colon = rest.rfind(':');
+  const std::string host = rest.substr(0, colon), port = rest.substr(colon + 1);
+  if (host.empty()) return "it names no host";
+  if (host.find('/') != std::string::npos || port.find('/') != std::string::npos)
+    return "give the server's address alone, without a path: the API's paths are added to it";
+  if (port.empty() || port.size() > 5 || port.find_first_not_of("0123456789") != std::string::npos ||
+      std::stoi(port) < 1 || std::stoi(port) > 65535)
+    return "its port is not a number from 1 to 65535";
+  return "";
 }
 
 }  // namespace
@@ -30,6 +51,8 @@ ApiClient::ApiClient(std::string base_url, double timeout_seconds)
 
 ApiResponse ApiClient::request(const std::string& method, const std::string& path, const std::optional<json>& body) {
   // A fresh connection per request keeps the client safe to share between threads.
+  if (const std::string why = address_problem(url_); !why.empty())
+    throw ApiError(ApiError::Kind::BadAddress, 0, "", "", "not a usable server address: " + url_ + " (" + why + ")");
   std::optional<httplib::Client> made;
   try {
     made.emplace(url_);

@@ -195,7 +195,10 @@ void ServerApp::stop() {
 }
 
 std::string ServerApp::url() const {
-  const std::string host = options_.http.host == "0.0.0.0" ? "127.0.0.1" : options_.http.host;
+  // The wildcard addresses are reached through their loopback ones; an IPv6 address goes in
+  // brackets.
+  std::string host = options_.http.host == "0.0.0.0" ? "127.0.0.1" : options_.http.host == "::" ? "::1" : options_.http.host;
+  if (host.find(':') != std::string::npos) host = "[" + host + "]";
   return "http://" + host + ":" + std::to_string(port_);
 }
 

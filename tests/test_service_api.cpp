@@ -241,15 +241,28 @@ TEST(ServiceApi, BadSweepsAre400WithFieldAndStoreNothing) {
 }
 
 // An address of a scheme cpp-httplib does not speak is a bad address (no retry), not a crash.
+// So are one with a path, with no host or with a port out of range, which read as a server
+// that cannot be reached; an IPv6 address in brackets gets the default port.
 TEST(ServiceApi, AServerAddressOfAnotherSchemeIsABadAddress) {
-  ApiClient client("ftp://127.0.0.1:1", 1.0);
-  try {
-    client.get("/v1/health");
-    ADD_FAILURE() << "no error";
-  } catch (const ApiError& e) {
-    EXPECT_EQ(e.kind(), ApiError::Kind::BadAddress);
-    EXPECT_NE(std::string(e.what()).find("not a usable server address"), std::string::npos) << e.what();
+  for (const auto& [url, says] : std::vector<std::pair<std::string, std::string>>{
+           {"ftp://127.0.0.1:1", "an http:// address is expected"},
+           {"http://127.0.0.1:8750/v1", "without a path"},
+           {"", "it names no host"},
+           {"http://", "it names no host"},
+           {"http://127.0.0.1:99999", "its port is not a number from 1 to 65535"},
+           {"http://127.0.0.1:0", "its port is not a number from 1 to 65535"}}) {
+    ApiClient client(url, 1.0);
+    try {
+      client.get("/v1/health");
+      ADD_FAILURE() << url << ": no error";
+    } catch (const ApiError& e) {
+      EXPECT_EQ(e.kind(), ApiError::Kind::BadAddress) << url;
+      EXPECT_NE(std::string(e.what()).find("not a usable server address"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find(says), std::string::npos) << e.what();
+    }
   }
+  EXPECT_EQ(ApiClient("http://[::1]", 1.0).url(), "http://[::1]:" + std::to_string(kDefaultPort));
+  EXPECT_EQ(ApiClient("127.0.0.1/", 1.0).url(), "http://127.0.0.1:" + std::to_string(kDefaultPort));
 }
 
 // `curl -X POST URL` sends neither Content-Length nor Transfer-Encoding: the body is empty.
