@@ -7,7 +7,9 @@ info:
     realizations, follow its progress, read per-cell ensemble figures and φ(ε) fits.
     SI units everywhere; key names carry the unit where one applies (epsilon_J, time_s).
     Times are Unix seconds. Every error is an Error object. The server binds 127.0.0.1 unless
-    started with --host.
+    started with --host. Any route may answer 503 (error "store unavailable", the database's
+    own message in detail) when the database stays locked past its 10 s wait or fails; nothing
+    was changed, and the request may be sent again.
 servers:
   - url: http://127.0.0.1:8750
 paths:
@@ -41,6 +43,7 @@ paths:
               schema: {$ref: "#/components/schemas/SweepCreated"}
         "400": {$ref: "#/components/responses/BadRequest"}
         "413": {$ref: "#/components/responses/TooLarge"}
+        "503": {$ref: "#/components/responses/Unavailable"}
     get:
       summary: All sweeps, oldest first
       responses:
@@ -339,6 +342,11 @@ components:
           schema: {$ref: "#/components/schemas/Error"}
     Conflict:
       description: Not in a state that allows it (e.g. the series of a run not done yet)
+      content:
+        application/json:
+          schema: {$ref: "#/components/schemas/Error"}
+    Unavailable:
+      description: The database stayed locked or failed; nothing was changed, and the request may be sent again
       content:
         application/json:
           schema: {$ref: "#/components/schemas/Error"}

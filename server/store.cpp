@@ -308,6 +308,15 @@ std::optional<RunRow> Store::run(std::int64_t id) {
 std::optional<ClaimedRun> Store::claim(const std::string& owner, const std::string& host, double now,
                                        double lease_seconds) {
   return with_db([&](Database& db) -> std::optional<ClaimedRun> {
+    // Idle workers ask every second or so: with nothing queued and no lease to reap, the
+    // answer needs no write lock (which each such ask took from the API's writes).
+    {
+      auto work = db.prepare(
+          "SELECT EXISTS (SELECT 1 FROM runs WHERE state = 'queued') "
+          "    OR EXISTS (SELECT 1 FROM runs WHERE state = 'running' AND lease_expires_at < ?1)");
+      work.bind(1, now);
+      if (work.step() && work.column_int(0) == 0) return std::nullopt;
+    }
     WriteTransaction transaction(db);
     reap(db, now);
     std::optional<ClaimedRun> claimed;
