@@ -9,7 +9,8 @@ info:
     Times are Unix seconds. Every error is an Error object. The server binds 127.0.0.1 unless
     started with --host. Any route may answer 503 (error "store unavailable", the database's
     own message in detail) when the database stays locked past its 10 s wait or fails; nothing
-    was changed, and the request may be sent again.
+    was changed, and the request may be sent again. A route asked with a method it does not
+    take answers 405 (error "method not allowed", with an Allow header); an unknown path 404.
 servers:
   - url: http://127.0.0.1:8750
 paths:

@@ -246,6 +246,7 @@ void ApiServer::install_routes() {
     auto it = handlers.find(route.method + " " + route.path);
     if (it == handlers.end()) throw std::logic_error("no handler for " + route.method + " " + route.path);
     const std::string pattern = route_regex(route.path);
+    route_methods_.emplace_back(std::regex(pattern), route.method);
     if (route.method == "GET") {
       server_->Get(pattern, it->second);
     } else {
@@ -313,7 +314,17 @@ void ApiServer::install_routes() {
                                        "Content-Type: application/json"
                                      : "the body exceeds " + std::to_string(limit) + " bytes"));
     } else if (res.status == 404) {
-      send(res, 404, error_body("not found", "path", "no route " + req.method + " " + req.path));
+      // A path the API has, asked with another method: 405 with the methods it takes.
+      std::string allowed;
+      for (const auto& [pattern, method] : route_methods_)
+        if (std::regex_match(req.path, pattern) && allowed.find(method) == std::string::npos)
+          allowed += (allowed.empty() ? "" : ", ") + method;
+      if (!allowed.empty() && req.method != "HEAD") {
+        send(res, 405, error_body("method not allowed", "method", req.path + " takes " + allowed + ", not " + req.method));
+        res.set_header("Allow", allowed);
+      } else {
+        send(res, 404, error_body("not found", "path", "no route " + req.method + " " + req.path));
+      }
     } else {
       send(res, res.status,
            error_body("HTTP " + std::to_string(res.status), "",

@@ -285,8 +285,8 @@ TEST(ServiceApi, APostWithoutABodyLengthHasAnEmptyBody) {
   EXPECT_EQ(missing["field"], "path");
   const auto [put_status, put] =
       raw_http(server.app->url(), "PUT /v1/sweeps/1/cancel HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
-  EXPECT_EQ(put_status, 404);
-  EXPECT_EQ(put["error"], "not found");
+  EXPECT_EQ(put_status, 405);  // the path takes POST
+  EXPECT_EQ(put["error"], "method not allowed");
   // The connection stays usable after such a request.
   const auto answers = raw_http(server.app->url(), {"POST /v1/sweeps/" + std::to_string(id) + "/cancel HTTP/1.1\r\nHost: x\r\n\r\n",
                                                     "GET /v1/health HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n"});
@@ -352,6 +352,16 @@ TEST(ServiceApi, UnknownIdsAre404AndUnfinishedRunsAre409) {
     EXPECT_EQ(r.body["field"], "id") << path;
   }
   EXPECT_EQ(server.call("POST", "/v1/sweeps/77/cancel", json::object()).status, 404);
+  // A path the API has, asked with a method it does not take there: 405 saying which it takes.
+  const ApiResponse wrong_method = server.call("GET", "/v1/sweeps/77/cancel");
+  EXPECT_EQ(wrong_method.status, 405) << wrong_method.body.dump();
+  EXPECT_EQ(wrong_method.body["field"], "method");
+  EXPECT_NE(wrong_method.body["detail"].get<std::string>().find("takes POST, not GET"), std::string::npos)
+      << wrong_method.body.dump();
+  const auto [put_status, put_answer] =
+      raw_http(server.app->url(), "PUT /v1/sweeps HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
+  EXPECT_EQ(put_status, 405) << put_answer.dump();
+  EXPECT_EQ(server.call("GET", "/v1/nothing").status, 404);
   const std::int64_t id = server.client->post("/v1/sweeps", small_sweep())["id"];
   const std::int64_t run = server.client->get("/v1/sweeps/" + std::to_string(id) + "/runs")["runs"][0]["id"];
   const ApiResponse series = server.call("GET", "/v1/runs/" + std::to_string(run) + "/series");
