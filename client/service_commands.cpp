@@ -29,6 +29,7 @@
 #include "granpack/errors.hpp"
 #include "granpack/input_file.hpp"
 #include "granpack/simulation.hpp"
+#include "granpack/units.hpp"
 #include "server_app.hpp"
 #include "worker.hpp"
 
@@ -116,7 +117,7 @@ double seconds_option(const ParsedArgs& p, const std::string& name, double fallb
   if (!p.values.count(name)) return fallback;
   const std::string& text = p.values.at(name);
   if (const auto v = number_in_range(text, lo, hi)) return *v;
-  throw UsageError(name + " must be a number of seconds from " + std::to_string(lo) + " to " + std::to_string(hi) +
+  throw UsageError(name + " must be a number of seconds from " + format_number(lo) + " to " + format_number(hi) +
                    ", got '" + text + "'");
 }
 
@@ -219,6 +220,17 @@ std::string status_line(const json& s) {
               : "elapsed " + format_duration(s.value("elapsed_seconds", 0.0)));
 }
 
+// The failed runs' lines of a status block, for a sweep's end.
+std::vector<std::string> failed_lines(const json& s) {
+  std::vector<std::string> lines;
+  const json& failed = s.contains("failed") ? s["failed"] : json::array();
+  for (const auto& f : failed) {
+    lines.push_back("  run " + std::to_string(f.value("id", 0)) + " failed: " +
+                    (f["error"].is_string() ? f["error"].get<std::string>() : std::string("?")));
+  }
+  return lines;
+}
+
 std::vector<std::string> status_block(const json& s) {
   std::vector<std::string> lines;
   lines.push_back("sweep " + std::to_string(s.value("id", 0)) + " \"" + s.value("name", std::string()) + "\"  " +
@@ -238,11 +250,7 @@ std::vector<std::string> status_block(const json& s) {
                   r["worker"].is_string() ? r["worker"].get<std::string>().c_str() : "");
     lines.push_back(line);
   }
-  const json& failed = s.contains("failed") ? s["failed"] : json::array();
-  for (const auto& f : failed) {
-    lines.push_back("  run " + std::to_string(f.value("id", 0)) + " failed: " +
-                    (f["error"].is_string() ? f["error"].get<std::string>() : std::string("?")));
-  }
+  for (std::string& line : failed_lines(s)) lines.push_back(std::move(line));
   return lines;
 }
 
@@ -251,11 +259,19 @@ bool finished(const json& s) {
   return state == "done" || state == "failed" || state == "cancelled";
 }
 
-// Follows a sweep until it finishes. A terminal gets a block redrawn in place (or one
-// progress line when `one_line`); a pipe gets a line whenever something changed. A server
-// that stops answering is waited for up to `patience` seconds (it may be restarting).
-json watch(ApiClient& client, std::int64_t id, double interval, bool one_line, double patience = 60.0) {
-  const bool tty = stdout_is_tty();
+// How `watch` shows a sweep as it goes.
+enum class WatchOutput {
+  Block,      // a terminal: the status block redrawn in place; a pipe: a line when something changed
+  OneLine,    // a terminal: one progress line redrawn; a pipe: as Block
+  JsonLines,  // the API's status document, one line each time it changed (ETA and elapsed aside)
+  Silent,     // nothing
+};
+
+// Follows a sweep until it finishes, showing it as `output` says. A server that stops
+// answering is waited for up to `patience` seconds (it may be restarting).
+json watch(ApiClient& client, std::int64_t id, double interval, WatchOutput output, double patience = 60.0) {
+  const bool one_line = output == WatchOutput::OneLine;
+  const bool tty = stdout_is_tty() && (output == WatchOutput::Block || one_line);
   std::size_t drawn = 0;
   std::string last;
   auto unreachable_since = std::optional<std::chrono::steady_clock::time_point>();
@@ -287,12 +303,11 @@ json watch(ApiClient& client, std::int64_t id, double interval, bool one_line, d
         if (drawn > lines.size()) std::printf("\033[%zuA", drawn - lines.size());
         drawn = lines.size();
       }
-    } else {
-      const std::string line = status_line(s);
+    } else if (output != WatchOutput::Silent) {
       // ETA and elapsed change every time; print when the progress or counts do.
       const std::string key = counts_line(s) + number(s["progress"], "%.2f") + s.value("state", std::string());
       if (key != last) {
-        std::printf("%s\n", line.c_str());
+        std::printf("%s\n", output == WatchOutput::JsonLines ? s.dump().c_str() : status_line(s).c_str());
         last = key;
       }
     }
@@ -644,7 +659,7 @@ int cmd_submit(const Args& args) {
           "usage: granpack submit SWEEP.json [--wait] [--server URL]\n\n"
           "  --wait        follow the sweep to its end, then print the results table\n"
           "  --interval S  seconds between status polls with --wait (default 1)\n"
-          "  --quiet       print only the sweep id\n"
+          "  --quiet       print only the sweep id (with --wait: the outcome is the exit code)\n"
           "  --server URL  default $GRANPACK_SERVER or http://127.0.0.1:%d\n\n"
           "Exit codes: 0 submitted (with --wait: every run done), 2 bad input, 1 failure.\n",
           service::kDefaultPort);
@@ -674,9 +689,16 @@ int cmd_submit(const Args& args) {
     }
     std::fflush(stdout);
     if (!p.has("--wait")) return 0;
-    const json final_status = watch(client, id, interval, false);
-    const json results = client.get("/v1/sweeps/" + std::to_string(id) + "/results");
-    std::printf("\n%s", results_table(results).c_str());
+    // --quiet: the id only, the outcome in the exit code.
+    const bool quiet = p.has("--quiet");
+    const json final_status = watch(client, id, interval, quiet ? WatchOutput::Silent : WatchOutput::Block);
+    if (!quiet) {
+      const json results = client.get("/v1/sweeps/" + std::to_string(id) + "/results");
+      std::printf("\n%s", results_table(results).c_str());
+      const std::vector<std::string> failures = failed_lines(final_status);
+      if (!failures.empty()) std::printf("\n");
+      for (const auto& line : failures) std::printf("%s\n", line.c_str());
+    }
     return exit_code_for_final(final_status);
   } catch (const ApiError& e) {
     return api_error(name, e);
@@ -695,7 +717,7 @@ int cmd_status(const Args& args) {
           "usage: granpack status ID [--watch] [--json] [--server URL]\n\n"
           "  --watch       redraw until the sweep ends (exit 0 when every run is done, else 1)\n"
           "  --interval S  seconds between polls with --watch (default 1)\n"
-          "  --json        print the API's status document\n"
+          "  --json        print the API's status document (with --watch: one line each time it changes)\n"
           "  --server URL  default $GRANPACK_SERVER or http://127.0.0.1:%d\n",
           service::kDefaultPort);
       return 0;
@@ -707,7 +729,9 @@ int cmd_status(const Args& args) {
   }
   ApiClient client(p.value("--server", service::default_server_url()));
   try {
-    if (p.has("--watch")) return exit_code_for_final(watch(client, id, interval, false));
+    if (p.has("--watch"))
+      return exit_code_for_final(
+          watch(client, id, interval, p.has("--json") ? WatchOutput::JsonLines : WatchOutput::Block));
     const json s = client.get("/v1/sweeps/" + std::to_string(id));
     if (p.has("--json")) {
       std::printf("%s\n", s.dump(2).c_str());
@@ -865,7 +889,7 @@ int cmd_demo(const Args& args) {
                   static_cast<int>(created["distributions"].size()), created["epsilon_J"].size(),
                   created.value("realizations", 0), created.value("runs", 0));
       std::fflush(stdout);
-      const json final_status = watch(client, id, 0.5, true);
+      const json final_status = watch(client, id, 0.5, WatchOutput::OneLine);
       const json results = client.get("/v1/sweeps/" + std::to_string(id) + "/results");
       std::printf("\n%s", results_table(results).c_str());
       if (!p.has("--sweep"))

@@ -208,6 +208,20 @@ TEST(ServiceIntegration, SubmitFollowWithTheClientAndReadResults) {
   EXPECT_EQ(watched.code, 0) << watched.out << watched.err;
   EXPECT_NE(watched.out.find("16/16 done"), std::string::npos) << watched.out;
   EXPECT_NE(watched.out.find("sweep " + std::to_string(id) + " done"), std::string::npos) << watched.out;
+  // With --json the watch prints the status document, a line each time it changes.
+  const Output watched_json =
+      run_client(dir, {"status", std::to_string(id), "--watch", "--json", "--interval", "0.3", "--server", server.url()});
+  EXPECT_EQ(watched_json.code, 0) << watched_json.err;
+  std::istringstream json_lines(watched_json.out);
+  std::string last_line;
+  for (std::string line; std::getline(json_lines, line); last_line = line)
+    EXPECT_TRUE(json::accept(line)) << line;
+  ASSERT_TRUE(json::accept(last_line)) << watched_json.out;
+  EXPECT_EQ(json::parse(last_line)["state"], "done");
+  // --quiet --wait: the id only, the outcome in the exit code.
+  const Output quiet_wait = run_client(dir, {"submit", sweep, "--quiet", "--wait", "--interval", "0.3", "--server", server.url()});
+  EXPECT_EQ(quiet_wait.code, 0) << quiet_wait.err;
+  EXPECT_EQ(quiet_wait.out, std::to_string(id + 1) + "\n");
 
   const Output as_json = run_client(dir, {"results", std::to_string(id), "--format", "json", "--server", server.url()});
   ASSERT_EQ(as_json.code, 0) << as_json.err;
