@@ -468,6 +468,7 @@ void set_log_level(const ParsedArgs& p, const char* fallback) {
 void write_port_file(const std::string& path, int port, bool probe = false) {
   const std::string tmp = path + ".tmp";
   std::error_code ec;
+  if (path.empty()) throw std::runtime_error("--port-file needs a file's path");
   if (fs::is_directory(path, ec)) throw std::runtime_error("--port-file " + path + " is a directory");
   {
     std::ofstream out(tmp);

@@ -22,12 +22,13 @@ std::string normalise_url(std::string url) {
   return url;
 }
 
-// What is wrong with a normalised address as a server's (http://HOST:PORT and nothing
-// after), or "" when nothing is: a path, an empty host or a port out of range would
+// What is wrong with a normalised address as a server's (http://HOST:PORT or https://...,
+// nothing after), or "" when nothing is: a path, an empty host or a port out of range would
 // otherwise read as a server that cannot be reached.
 std::string address_problem(const std::string& url) {
-  if (url.rfind("http://", 0) != 0) return "an http:// address is expected";
-  const std::string rest = url.substr(7);
+  const bool http = url.rfind("http://", 0) == 0, https = url.rfind("https://", 0) == 0;
+  if (!http && !https) return "an http:// address is expected";
+  const std::string rest = url.substr(http ? 7 : 8);
   const auto colon = rest.rfind(':');
   const std::string host = rest.substr(0, colon), port = rest.substr(colon + 1);
   if (host.empty()) return "it names no host";
@@ -55,7 +56,17 @@ ApiResponse ApiClient::request(const std::string& method, const std::string& pat
     throw ApiError(ApiError::Kind::BadAddress, 0, "", "", "not a usable server address: " + url_ + " (" + why + ")");
   std::optional<httplib::Client> made;
   try {
-    made.emplace(url_);
+    if (url_.rfind("http://", 0) == 0) {
+      // By host and port: httplib's own reading of a URL takes an IPv6 address in brackets
+      // only when it is all digits ([::1], not [fd00::2]).
+      const std::string rest = url_.substr(7);
+      const auto colon = rest.rfind(':');
+      std::string host = rest.substr(0, colon);
+      if (host.size() > 2 && host.front() == '[' && host.back() == ']') host = host.substr(1, host.size() - 2);
+      made.emplace(host, std::stoi(rest.substr(colon + 1)));
+    } else {
+      made.emplace(url_);
+    }
   } catch (const std::exception&) {  // a scheme cpp-httplib does not speak throws here
     made.reset();
   }

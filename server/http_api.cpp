@@ -1,7 +1,6 @@
 #include "http_api.hpp"
 
 #include <algorithm>
-#include <charconv>
 #include <map>
 #include <regex>
 #include <spdlog/spdlog.h>
@@ -264,23 +263,9 @@ void ApiServer::install_routes() {
   // The same for PUT and PATCH, which no route takes: their 404 (the error handler's) rather
   // than that 400.
   server_->set_pre_routing_handler([this](const httplib::Request& req, httplib::Response& res) {
-    // httplib answers a Range header by cutting the body it is given, with status 200: a
-    // document cut short. Every answer here is whole (the series have max_points).
+    // httplib answers a (well-formed) Range header by cutting the body it is given, with
+    // status 200: a document cut short. Every answer here is whole (the series have max_points).
     const_cast<httplib::Request&>(req).ranges.clear();
-    // A sweep declared larger than its limit is refused before its body is read (httplib
-    // would buffer up to the results' limit first); the connection closes, as the body is
-    // left unread.
-    if (req.method == "POST" && req.path == "/v1/sweeps" && req.has_header("Content-Length")) {
-      const std::string declared = req.get_header_value("Content-Length");
-      std::size_t length = 0;
-      const auto [end, ec] = std::from_chars(declared.data(), declared.data() + declared.size(), length);
-      if ((ec == std::errc() && end == declared.data() + declared.size() && length > options_.max_body_bytes) ||
-          ec == std::errc::result_out_of_range) {
-        send(res, 413, error_body("payload too large", "", "the body exceeds " + std::to_string(options_.max_body_bytes) + " bytes"));
-        res.set_header("Connection", "close");
-        return httplib::Server::HandlerResponse::Handled;
-      }
-    }
     const bool reads_a_body = req.method == "POST" || req.method == "PUT" || req.method == "PATCH";
     if (!reads_a_body || req.has_header("Content-Length") || req.has_header("Transfer-Encoding")) {
       return httplib::Server::HandlerResponse::Unhandled;

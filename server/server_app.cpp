@@ -29,14 +29,18 @@ constexpr const char* kLocalWorkerPrefix = "local-";
 ServerApp::DatabaseLock::DatabaseLock(const std::string& db_path) {
   // SQLite's special names would give each pooled connection a database of its own (an
   // empty one to the next request): the store needs one file.
-  if (db_path.empty() || db_path == ":memory:" || db_path.rfind("file:", 0) == 0)
+  if (db_path.empty() || db_path == ":memory:")
     throw std::runtime_error("the database must be a file's path, not " +
                              (db_path.empty() ? std::string("empty") : "'" + db_path + "'") +
                              " (SQLite gives each connection its own temporary or in-memory database)");
-  // Refused before a lock file is made beside it: a folder, or a file that is not SQLite's.
-  std::error_code exists_error;
-  if (std::filesystem::is_directory(db_path, exists_error))
-    throw std::runtime_error("database " + db_path + " is a directory; give a file's path");
+  if (db_path.rfind("file:", 0) == 0)
+    throw std::runtime_error("the database must be a file's path, not a URI ('" + db_path + "')");
+  // Refused before a lock file is made beside it: a folder, a device or pipe (opening a FIFO
+  // to look at it would wait for a writer), or a file that is not SQLite's.
+  struct stat kind {};
+  if (::stat(db_path.c_str(), &kind) == 0 && !S_ISREG(kind.st_mode))
+    throw std::runtime_error("database " + db_path +
+                             (S_ISDIR(kind.st_mode) ? " is a directory; give a file's path" : " is not a regular file"));
   if (std::ifstream head(db_path, std::ios::binary); head) {
     char magic[16] = {};
     head.read(magic, sizeof magic);

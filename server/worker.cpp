@@ -96,13 +96,15 @@ void HttpQueue::complete(std::int64_t run_id, const std::string& worker, const S
                    "handing in the result answered HTTP " + std::to_string(response.status));
   // Refused as input: the run fails with the server's reason, as it does on a local queue
   // (recomputed, the same seed would give the same result, refused again).
-  if (response.status == 400) {
-    auto text = [&](const char* key) {
-      const json& b = response.body;
-      return b.is_object() && b.contains(key) && b[key].is_string() ? b[key].get<std::string>() : std::string();
-    };
-    throw InputError(text("field"), text("detail").empty() ? "the server refused it (HTTP 400)" : text("detail"));
-  }
+  // (Only the API's own refusal: a 400 of the transport's, a body it could not read, is tried
+  // again like an unreachable server.)
+  auto text = [&](const char* key) {
+    const json& b = response.body;
+    return b.is_object() && b.contains(key) && b[key].is_string() ? b[key].get<std::string>() : std::string();
+  };
+  if (response.status == 400 && text("error") == "invalid result") throw InputError(text("field"), text("detail"));
+  if (response.status == 400)
+    throw ApiError(ApiError::Kind::Http, response.status, "", "", "handing in the result answered HTTP 400");
   if (response.status >= 400) {
     spdlog::warn("run {}: the server refused the result (HTTP {}): {}", run_id, response.status,
                  response.body.is_null() ? std::string() : response.body.dump());

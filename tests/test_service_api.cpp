@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 #include <netinet/in.h>
 #include <sys/socket.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <filesystem>
@@ -223,14 +224,8 @@ TEST(ServiceApi, BadSweepsAre400WithFieldAndStoreNothing) {
     EXPECT_EQ(status, 400) << depth;
     EXPECT_NE(answer.value("detail", std::string()).find("deeper than 64 levels"), std::string::npos) << answer.dump();
   }
-  // A sweep declared larger than the limit is answered before its body is sent (here it
-  // never is), and a Range header does not cut a document short.
+  // A Range header does not cut a document short.
   {
-    const auto [status, answer] =
-        raw_http(server.app->url(), "POST /v1/sweeps HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
-                                    "Content-Length: 200000000\r\n\r\n");
-    EXPECT_EQ(status, 413) << answer.dump();
-    EXPECT_EQ(answer["error"], "payload too large");
     const auto [whole, health] =
         raw_http(server.app->url(), "GET /v1/health HTTP/1.1\r\nHost: x\r\nRange: bytes=0-10\r\nConnection: close\r\n\r\n");
     EXPECT_EQ(whole, 200);
@@ -263,6 +258,12 @@ TEST(ServiceApi, AServerAddressOfAnotherSchemeIsABadAddress) {
   }
   EXPECT_EQ(ApiClient("http://[::1]", 1.0).url(), "http://[::1]:" + std::to_string(kDefaultPort));
   EXPECT_EQ(ApiClient("127.0.0.1/", 1.0).url(), "http://127.0.0.1:" + std::to_string(kDefaultPort));
+  // An IPv6 address with letters in it is reached (httplib's own URL reading takes only
+  // digits in brackets): the IPv4-mapped form of the server's address.
+  Server server(0);
+  const std::string url = server.app->url();
+  ApiClient mapped("http://[::ffff:127.0.0.1]:" + url.substr(url.rfind(':') + 1), 5.0);
+  EXPECT_EQ(mapped.get("/v1/health")["status"], "ok");
 }
 
 // `curl -X POST URL` sends neither Content-Length nor Transfer-Encoding: the body is empty.
@@ -326,6 +327,13 @@ TEST(ServiceApi, OversizedBodyIs413AndStoresNothing) {
   EXPECT_TRUE(r.body.contains("detail"));
   EXPECT_TRUE(server.client->get("/v1/sweeps")["sweeps"].empty());
   EXPECT_EQ(server.call("POST", "/v1/sweeps", small_sweep()).status, 201) << "a small body still goes through";
+  // A body of megabytes, past what a socket's buffers hold: the client still reads the 413.
+  Server default_limit(0);
+  json huge = small_sweep();
+  huge["name"] = std::string(3 << 20, 'x');
+  const ApiResponse refused = default_limit.call("POST", "/v1/sweeps", huge);
+  EXPECT_EQ(refused.status, 413) << refused.body.dump();
+  EXPECT_EQ(default_limit.call("POST", "/v1/sweeps", small_sweep()).status, 201);
 }
 
 TEST(ServiceApi, ResultsLargerThanTheSweepLimitAreAccepted) {
@@ -581,12 +589,15 @@ TEST(ServiceApi, ASecondServerOnTheSamePortOrDatabaseIsRefused) {
   const std::string text = server->dir.file("notes.txt"), folder = server->dir.file("folder");
   std::ofstream(text) << "not a database\n";
   std::filesystem::create_directories(folder);
+  const std::string fifo = server->dir.file("fifo.db");  // opening it to look would wait for a writer
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
   for (const auto& [path, says] : std::vector<std::pair<std::string, std::string>>{
            {":memory:", "must be a file's path, not ':memory:'"},
            {"", "must be a file's path, not empty"},
-           {"file:x.db?mode=memory", "must be a file's path"},
+           {"file:x.db?mode=memory", "not a URI"},
            {text, "is not an SQLite database"},
-           {folder, "is a directory"}}) {
+           {folder, "is a directory"},
+           {fifo, "is not a regular file"}}) {
     ServerApp refused(options(path, 0));
     expect_refused(refused, says);
     if (!path.empty() && path[0] == '/') EXPECT_FALSE(std::filesystem::exists(path + "-lock")) << path;
