@@ -103,6 +103,9 @@ void HttpQueue::complete(std::int64_t run_id, const std::string& worker, const S
     return b.is_object() && b.contains(key) && b[key].is_string() ? b[key].get<std::string>() : std::string();
   };
   if (response.status == 400 && text("error") == "invalid result") throw InputError(text("field"), text("detail"));
+  if (response.status == 413)
+    throw InputError("result", "larger than the server takes (HTTP 413" +
+                                   (text("detail").empty() ? std::string() : ": " + text("detail")) + ")");
   if (response.status == 400)
     throw ApiError(ApiError::Kind::Http, response.status, "", "", "handing in the result answered HTTP 400");
   if (response.status >= 400) {

@@ -81,12 +81,15 @@ std::pair<int, json> raw_http(const std::string& url, const std::string& request
 }
 
 struct Server {
-  explicit Server(int workers, RunExecutor executor = synthetic(), std::size_t max_body = 1 << 20) : dir("api") {
+  explicit Server(int workers, RunExecutor executor = synthetic(), std::size_t max_body = 1 << 20,
+                  std::size_t max_result = 256u << 20)
+      : dir("api") {
     ServerOptions o;
     o.db_path = dir.file("api.db");
     o.workers = workers;
     o.http.port = 0;
     o.http.max_body_bytes = max_body;
+    o.http.max_result_bytes = max_result;
     o.heartbeat_interval = 0.1;
     o.lease_seconds = 5;
     o.maintenance_interval = 0.1;
@@ -471,6 +474,24 @@ TEST(ServiceApi, ARemoteWorkersRefusedResultFailsTheRunSayingWhy) {
   EXPECT_EQ(run["attempts"], 1) << run.dump();
   const std::string error = server.client->get("/v1/runs/" + std::to_string(run["id"].get<std::int64_t>()))["last_error"];
   EXPECT_NE(error.find("result refused: result.phi_final: 7.5 is not within [0, 1]"), std::string::npos) << error;
+}
+
+// So does one larger than the server takes (413): computed again, it would be as large.
+TEST(ServiceApi, ARemoteWorkersResultTooLargeForTheServerFailsTheRun) {
+  Server server(0, synthetic(), 2048, 4096);
+  json sweep = small_sweep();
+  sweep["grid"]["epsilon"] = {"0 aJ"};
+  const std::int64_t id = server.client->post("/v1/sweeps", sweep)["id"];
+  HttpQueue queue(server.app->url());
+  WorkerPool remote(queue, synthetic(), WorkerPoolOptions{1, "remote-large", 0.1, 0.05});
+  remote.start();
+  ASSERT_TRUE(wait_until([&] { return server.finished(id); }, 20.0));
+  remote.stop();
+  const json run = server.client->get("/v1/sweeps/" + std::to_string(id) + "/runs")["runs"][0];
+  EXPECT_EQ(run["state"], "failed") << run.dump();
+  EXPECT_EQ(run["attempts"], 1) << run.dump();
+  const std::string error = server.client->get("/v1/runs/" + std::to_string(run["id"].get<std::int64_t>()))["last_error"];
+  EXPECT_NE(error.find("larger than the server takes (HTTP 413"), std::string::npos) << error;
 }
 
 TEST(ServiceApi, WorkerEndpointsCheckTheirInput) {
