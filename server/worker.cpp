@@ -193,9 +193,13 @@ int WorkerPool::busy() const {
   return n;
 }
 
-bool WorkerPool::sleep_for(double seconds) {
+std::uint64_t WorkerPool::wake_generation() {
+  std::lock_guard lock(wake_mutex_);
+  return wake_generation_;
+}
+
+bool WorkerPool::sleep_for(double seconds, std::uint64_t generation) {
   std::unique_lock lock(wake_mutex_);
-  const std::uint64_t generation = wake_generation_;
   wake_cv_.wait_for(lock, std::chrono::duration<double>(seconds),
                     [&] { return stopping_.load() || wake_generation_ != generation; });
   return !stopping_.load();
@@ -203,6 +207,8 @@ bool WorkerPool::sleep_for(double seconds) {
 
 void WorkerPool::work(Slot& slot) {
   while (!stopping_) {
+    // Taken before the claim: work queued while the claim found none wakes the sleep below.
+    const std::uint64_t generation = wake_generation();
     std::optional<ClaimedRun> claimed;
     try {
       claimed = queue_.claim(slot.name);
@@ -210,7 +216,7 @@ void WorkerPool::work(Slot& slot) {
       spdlog::warn("{}: claiming a run failed: {}", slot.name, e.what());
     }
     if (!claimed) {
-      sleep_for(options_.idle_poll);
+      sleep_for(options_.idle_poll, generation);
       continue;
     }
     execute(slot, *claimed);

@@ -120,7 +120,11 @@ class WorkerPool {
   void work(Slot& slot);
   void execute(Slot& slot, const ClaimedRun& claimed);
   void renew_leases();
-  bool sleep_for(double seconds);  // false when stopping
+  // Sleeps until `seconds` pass, a stop, or a wake() after `generation` was read (false when
+  // stopping); without it, after now.
+  bool sleep_for(double seconds, std::uint64_t generation);
+  bool sleep_for(double seconds) { return sleep_for(seconds, wake_generation()); }
+  std::uint64_t wake_generation();
 
   QueueClient& queue_;
   RunExecutor executor_;
