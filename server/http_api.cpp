@@ -304,7 +304,7 @@ void ApiServer::install_routes() {
       for (const auto& [pattern, method] : route_methods_)
         if (std::regex_match(req.path, pattern) && allowed.find(method) == std::string::npos)
           allowed += (allowed.empty() ? "" : ", ") + method;
-      if (!allowed.empty() && req.method != "HEAD") {
+      if (!allowed.empty()) {
         send(res, 405, error_body("method not allowed", "method", req.path + " takes " + allowed + ", not " + req.method));
         res.set_header("Allow", allowed);
       } else {

@@ -372,6 +372,8 @@ TEST(ServiceApi, UnknownIdsAre404AndUnfinishedRunsAre409) {
   const auto [put_status, put_answer] =
       raw_http(server.app->url(), "PUT /v1/sweeps HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
   EXPECT_EQ(put_status, 405) << put_answer.dump();
+  const int head = raw_http(server.app->url(), "HEAD /v1/workers/claim HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n").first;
+  EXPECT_EQ(head, 405) << "a HEAD of a route that takes POST";
   EXPECT_EQ(server.call("GET", "/v1/nothing").status, 404);
   const std::int64_t id = server.client->post("/v1/sweeps", small_sweep())["id"];
   const std::int64_t run = server.client->get("/v1/sweeps/" + std::to_string(id) + "/runs")["runs"][0]["id"];
