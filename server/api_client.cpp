@@ -2,6 +2,7 @@
 
 #include <cstdlib>
 #include <optional>
+#include <utility>
 #include <httplib.h>
 
 namespace granpack::service {
@@ -25,12 +26,16 @@ std::string normalise_url(std::string url) {
 // What is wrong with a normalised address as a server's (http://HOST:PORT or https://...,
 // nothing after), or "" when nothing is: a path, an empty host or a port out of range would
 // otherwise read as a server that cannot be reached.
-std::string address_problem(const std::string& url) {
-  const bool http = url.rfind("http://", 0) == 0, https = url.rfind("https://", 0) == 0;
-  if (!http && !https) return "an http:// address is expected";
-  const std::string rest = url.substr(http ? 7 : 8);
+// A normalised address's host (as written, an IPv6 one in brackets) and port text.
+std::pair<std::string, std::string> host_and_port(const std::string& url) {
+  const std::string rest = url.substr(url.find("://") + 3);
   const auto colon = rest.rfind(':');
-  const std::string host = rest.substr(0, colon), port = rest.substr(colon + 1);
+  return {rest.substr(0, colon), rest.substr(colon + 1)};
+}
+
+std::string address_problem(const std::string& url) {
+  if (url.rfind("http://", 0) != 0 && url.rfind("https://", 0) != 0) return "an http:// address is expected";
+  const auto [host, port] = host_and_port(url);
   if (host.empty()) return "it names no host";
   if (host.find('/') != std::string::npos || port.find('/') != std::string::npos)
     return "give the server's address alone, without a path: the API's paths are added to it";
@@ -59,11 +64,9 @@ ApiResponse ApiClient::request(const std::string& method, const std::string& pat
     if (url_.rfind("http://", 0) == 0) {
       // By host and port: httplib's own reading of a URL takes an IPv6 address in brackets
       // only when it is all digits ([::1], not [fd00::2]).
-      const std::string rest = url_.substr(7);
-      const auto colon = rest.rfind(':');
-      std::string host = rest.substr(0, colon);
+      auto [host, port] = host_and_port(url_);
       if (host.size() > 2 && host.front() == '[' && host.back() == ']') host = host.substr(1, host.size() - 2);
-      made.emplace(host, std::stoi(rest.substr(colon + 1)));
+      made.emplace(host, std::stoi(port));
     } else {
       made.emplace(url_);
     }

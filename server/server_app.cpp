@@ -37,11 +37,12 @@ ServerApp::DatabaseLock::DatabaseLock(const std::string& db_path) {
     throw std::runtime_error("the database must be a file's path, not a URI ('" + db_path + "')");
   // Refused before a lock file is made beside it: a folder, a device or pipe (opening a FIFO
   // to look at it would wait for a writer), or a file that is not SQLite's.
-  struct stat kind {};
-  if (::stat(db_path.c_str(), &kind) == 0 && !S_ISREG(kind.st_mode))
+  struct stat st {};
+  const bool exists = ::stat(db_path.c_str(), &st) == 0;
+  if (exists && !S_ISREG(st.st_mode))
     throw std::runtime_error("database " + db_path +
-                             (S_ISDIR(kind.st_mode) ? " is a directory; give a file's path" : " is not a regular file"));
-  if (std::ifstream head(db_path, std::ios::binary); head) {
+                             (S_ISDIR(st.st_mode) ? " is a directory; give a file's path" : " is not a regular file"));
+  if (std::ifstream head(db_path, std::ios::binary); exists && head) {
     char magic[16] = {};
     head.read(magic, sizeof magic);
     if (head.gcount() > 0 && (head.gcount() < 16 || std::memcmp(magic, "SQLite format 3", 16) != 0))
@@ -50,8 +51,7 @@ ServerApp::DatabaseLock::DatabaseLock(const std::string& db_path) {
   // A hard-linked database has names no lock file can join, and SQLite keeps its journal
   // (DB-wal) beside the name it was opened by: two servers by two names would write two
   // journals of one database.
-  struct stat st {};
-  if (::stat(db_path.c_str(), &st) == 0 && S_ISREG(st.st_mode) && st.st_nlink > 1)
+  if (exists && st.st_nlink > 1)
     throw std::runtime_error("database " + db_path + " has " + std::to_string(st.st_nlink) +
                              " hard links; SQLite's journal follows the name a database is opened by, so a "
                              "database must have one name (copy it, or remove the other links)");

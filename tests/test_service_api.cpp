@@ -453,46 +453,41 @@ TEST(ServiceApi, RemoteWorkersClaimRenewAndHandInOverHttp) {
   EXPECT_EQ(server.client->get("/v1/runs/" + std::to_string(run))["result"], detail["result"]);
 }
 
+// A one-run sweep computed by one remote worker running `executor`: the run, which is
+// expected to fail at its first attempt, and its last error.
+std::string last_error_of_a_failed_remote_run(Server& server, const RunExecutor& executor) {
+  json sweep = small_sweep();
+  sweep["grid"]["epsilon"] = {"0 aJ"};
+  const std::int64_t id = server.client->post("/v1/sweeps", sweep)["id"];
+  HttpQueue queue(server.app->url());
+  WorkerPool remote(queue, executor, WorkerPoolOptions{1, "remote-refused", 0.1, 0.05});
+  remote.start();
+  EXPECT_TRUE(wait_until([&] { return server.finished(id); }, 20.0));
+  remote.stop();
+  const json run = server.client->get("/v1/sweeps/" + std::to_string(id) + "/runs")["runs"][0];
+  EXPECT_EQ(run["state"], "failed") << run.dump();
+  EXPECT_EQ(run["attempts"], 1) << run.dump();
+  const json detail = server.client->get("/v1/runs/" + std::to_string(run["id"].get<std::int64_t>()));
+  return detail["last_error"].is_string() ? detail["last_error"].get<std::string>() : std::string();
+}
+
 // A result the server refuses fails its run with the server's reason, on a remote worker as
 // on a local one: left to its lease, it was computed again (the same seed, the same refused
 // result) until its attempts ran out, its last error a lease's expiry.
 TEST(ServiceApi, ARemoteWorkersRefusedResultFailsTheRunSayingWhy) {
   Server server(0);
-  json sweep = small_sweep();
-  sweep["grid"]["epsilon"] = {"0 aJ"};
-  const std::int64_t id = server.client->post("/v1/sweeps", sweep)["id"];
-  HttpQueue queue(server.app->url());
-  const RunExecutor impossible = [](const Scene& s, std::uint64_t seed, const RunControl&) {
+  const std::string error = last_error_of_a_failed_remote_run(server, [](const Scene& s, std::uint64_t seed, const RunControl&) {
     RunResult r = synthetic_result(s, seed);
     r.phi_final = 7.5;
     return r;
-  };
-  WorkerPool remote(queue, impossible, WorkerPoolOptions{1, "remote-refused", 0.1, 0.05});
-  remote.start();
-  ASSERT_TRUE(wait_until([&] { return server.finished(id); }, 20.0));
-  remote.stop();
-  const json run = server.client->get("/v1/sweeps/" + std::to_string(id) + "/runs")["runs"][0];
-  EXPECT_EQ(run["state"], "failed") << run.dump();
-  EXPECT_EQ(run["attempts"], 1) << run.dump();
-  const std::string error = server.client->get("/v1/runs/" + std::to_string(run["id"].get<std::int64_t>()))["last_error"];
+  });
   EXPECT_NE(error.find("result refused: result.phi_final: 7.5 is not within [0, 1]"), std::string::npos) << error;
 }
 
 // So does one larger than the server takes (413): computed again, it would be as large.
 TEST(ServiceApi, ARemoteWorkersResultTooLargeForTheServerFailsTheRun) {
   Server server(0, synthetic(), 2048, 4096);
-  json sweep = small_sweep();
-  sweep["grid"]["epsilon"] = {"0 aJ"};
-  const std::int64_t id = server.client->post("/v1/sweeps", sweep)["id"];
-  HttpQueue queue(server.app->url());
-  WorkerPool remote(queue, synthetic(), WorkerPoolOptions{1, "remote-large", 0.1, 0.05});
-  remote.start();
-  ASSERT_TRUE(wait_until([&] { return server.finished(id); }, 20.0));
-  remote.stop();
-  const json run = server.client->get("/v1/sweeps/" + std::to_string(id) + "/runs")["runs"][0];
-  EXPECT_EQ(run["state"], "failed") << run.dump();
-  EXPECT_EQ(run["attempts"], 1) << run.dump();
-  const std::string error = server.client->get("/v1/runs/" + std::to_string(run["id"].get<std::int64_t>()))["last_error"];
+  const std::string error = last_error_of_a_failed_remote_run(server, synthetic());
   EXPECT_NE(error.find("larger than the server takes (HTTP 413"), std::string::npos) << error;
 }
 

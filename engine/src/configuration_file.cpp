@@ -13,6 +13,7 @@
 #include <string_view>
 #include <vector>
 
+#include "granpack/display_text.hpp"
 #include "granpack/errors.hpp"
 #include "granpack/input_file.hpp"
 #include "granpack/sha256.hpp"
@@ -37,14 +38,8 @@ std::vector<std::string_view> split_tokens(std::string_view s) {
   return tokens;
 }
 
-// A token as an error quotes it: at most 40 characters, bytes that are not printable ASCII as
-// '?' (a file's bytes need not be text, and a message goes to terminals and JSON).
-std::string shown_token(std::string_view token) {
-  std::string out(token.substr(0, 40));
-  for (char& c : out)
-    if (static_cast<unsigned char>(c) < 0x20 || static_cast<unsigned char>(c) >= 0x7f) c = '?';
-  return token.size() > 40 ? out + "..." : out;
-}
+// A token as an error quotes it: at most 40 bytes, as printable ASCII.
+std::string shown_token(std::string_view token) { return printable_ascii(token, 40); }
 
 // Token `column` (1-based) of a line, times `factor` (see parse_scaled_number).
 double parse_token(std::string_view token, double factor, std::size_t line, int column) {

@@ -22,4 +22,11 @@ void check_display_text(const std::string& text, const std::string& field, std::
     throw InputError(field, "must be 1 to " + std::to_string(max_characters) + " characters");
 }
 
+std::string printable_ascii(std::string_view text, std::size_t max_bytes) {
+  std::string out(text.substr(0, max_bytes));
+  for (char& c : out)
+    if (static_cast<unsigned char>(c) < 0x20 || static_cast<unsigned char>(c) >= 0x7f) c = '?';
+  return text.size() > out.size() ? out + "..." : out;
+}
+
 }  // namespace granpack

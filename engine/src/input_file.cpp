@@ -8,6 +8,7 @@
 #include <utility>
 #include <vector>
 
+#include "granpack/display_text.hpp"
 #include "granpack/errors.hpp"
 
 namespace granpack {
@@ -79,9 +80,7 @@ nlohmann::json parse_json_text(const std::string& text, const std::string& field
         std::string at;  // as grid.distributions[1].label
         for (const Open& c : open)
           at += c.array ? "[" + std::to_string(c.elements - 1) + "]" : (at.empty() ? "" : ".") + c.last;
-        for (char& c : at)
-          if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f) c = '?';
-        throw InputError(field, what + " gives \"" + at + "\" twice; a key may appear once in an object");
+        throw InputError(field, what + " gives \"" + printable_ascii(at) + "\" twice; a key may appear once in an object");
       }
     }
     return true;
@@ -93,9 +92,7 @@ nlohmann::json parse_json_text(const std::string& text, const std::string& field
     if (reason.rfind("[json.exception.", 0) == 0 && reason.find("] ") != std::string::npos)
       reason.erase(0, reason.find("] ") + 2);
     // The library quotes the offending bytes, which need not be text.
-    for (char& c : reason)
-      if (static_cast<unsigned char>(c) >= 0x80 || static_cast<unsigned char>(c) < 0x20) c = '?';
-    throw InputError(field, what + " is not valid JSON: " + reason);
+    throw InputError(field, what + " is not valid JSON: " + printable_ascii(reason));
   }
 }
 
