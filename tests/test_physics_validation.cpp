@@ -749,8 +749,8 @@ TEST(Reproducibility, OneCallOfManyStepsEqualsManyCallsOfOne) {
 // A checkpoint file as the engine writes it (native layout): the header (magic, step,
 // rebuilds, dt, six limits, the limiting term's name), then each array as a 64-bit length
 // and its elements: x v w sums r id x_ref, the contacts (i j, history, √R̄), the cohesion
-// list's start and partner, the walls. Where each array's elements start, how many there
-// are, and where the last one ends.
+// list's start and partner, the walls; last the checksum of all the bytes before it. Where
+// each array's elements start, how many there are, and where the last one ends.
 constexpr std::size_t kCheckpointElement[11] = {24, 24, 24, 8, 8, 4, 24, 40, 4, 4, 32};
 constexpr int kCheckpointContacts = 7, kCheckpointCohesionPartners = 9, kCheckpointWalls = 10;
 struct CheckpointArrays {
@@ -784,8 +784,16 @@ CheckpointArrays checkpoint_arrays(const std::string& bytes) {
 // elements). So is one whose header holds a negative step or rebuild count.
 // Writes `bytes` as a checkpoint at `bad` and expects a restore to refuse it as input, with
 // `why` in the message.
+// A checkpoint's bytes changed on purpose, with the checksum at its end made to fit them
+// again (as a file that was written so would have it).
+std::string resealed(std::string bytes) {
+  const std::uint64_t sum = checkpoint_checksum(bytes.data(), bytes.size() - 8);
+  bytes.replace(bytes.size() - 8, 8, reinterpret_cast<const char*>(&sum), 8);
+  return bytes;
+}
+// The checks on what a checkpoint holds, past its checksum (resealed).
 void expect_refused(const Scene& scene, const std::string& bad, const std::string& bytes, const std::string& why) {
-  std::ofstream(bad, std::ios::binary) << bytes;
+  std::ofstream(bad, std::ios::binary) << resealed(bytes);
   try {
     Simulation::from_checkpoint(scene, bad);
     ADD_FAILURE() << "a corrupt checkpoint (" << why << ") was resumed";
@@ -814,7 +822,7 @@ TEST(Reproducibility, ACheckpointWithListsOutOfOrderOrImpossibleValuesIsRefused)
   const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   in.close();
   const CheckpointArrays arrays = checkpoint_arrays(bytes);
-  ASSERT_EQ(arrays.end, bytes.size()) << "the file is not laid out as this test reads it";
+  ASSERT_EQ(arrays.end + 8, bytes.size()) << "the file is not laid out as this test reads it";
   const std::size_t *start = arrays.start, *count = arrays.count, *element = kCheckpointElement;
   ASSERT_EQ(count[0], lattice.size());
   for (const auto& [list, why] :
@@ -860,6 +868,67 @@ TEST(Reproducibility, ACheckpointWithListsOutOfOrderOrImpossibleValuesIsRefused)
   put(start[kCheckpointWalls] - 8, std::uint64_t{1} << 60, "truncated or corrupt");
   EXPECT_EQ(Simulation::from_checkpoint(scene, path).step_count(), 5);  // the file as written
   std::filesystem::remove(path);
+}
+
+Packing squeezed_lattice_2048(Box& box);  // below
+
+// A checkpoint ends in a checksum of its bytes: one bit flipped anywhere (here in a velocity,
+// a value no other check can tell from a good one, and in the magic's format digits' neighbour,
+// the step count), a byte cut off or one added is refused before any value is used. Format
+// 03 (the same bytes without the checksum) is still resumed, bit for bit as the same state.
+TEST(Reproducibility, ACheckpointWhoseBytesDoNotMatchItsChecksumIsRefused) {
+  Box box;
+  const Packing lattice = squeezed_lattice_2048(box);
+  Material m;
+  m.friction = 0.5;
+  const Scene scene = make_scene(box, m, kGravity, lattice.size(), 0.0);
+  Simulation sim(scene, lattice);
+  sim.step(10);
+  const std::string path = (std::filesystem::temp_directory_path() /
+                            ("granpack_checksum_" + std::to_string(::getpid()) + ".checkpoint")).string();
+  sim.write_checkpoint(path);
+  std::ifstream in(path, std::ios::binary);
+  const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  in.close();
+  const CheckpointArrays arrays = checkpoint_arrays(bytes);
+  ASSERT_EQ(arrays.end + 8, bytes.size()) << "the file is not laid out as this test reads it";
+  std::uint64_t stored;
+  std::memcpy(&stored, bytes.data() + bytes.size() - 8, 8);
+  EXPECT_EQ(stored, checkpoint_checksum(bytes.data(), bytes.size() - 8));
+  const std::string bad = path + ".bad";
+  auto expect_corrupt = [&](const std::string& changed, const std::string& why) {
+    std::ofstream(bad, std::ios::binary | std::ios::trunc) << changed;
+    try {
+      Simulation::from_checkpoint(scene, bad);
+      ADD_FAILURE() << "a checkpoint with " << why << " was resumed";
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find(why), std::string::npos) << e.what();
+    }
+  };
+  constexpr int kV = 1;
+  for (const std::size_t at : {arrays.start[kV] + 24 * 100 + 8, std::size_t{9}, bytes.size() - 3}) {
+    SCOPED_TRACE("a bit flipped at byte " + std::to_string(at));
+    std::string flipped = bytes;
+    flipped[at] = static_cast<char>(flipped[at] ^ 0x10);
+    expect_corrupt(flipped, "checksum does not match");
+  }
+  expect_corrupt(bytes.substr(0, bytes.size() - 1), "truncated");
+  expect_corrupt(bytes + std::string(1, '\0'), "bytes follow its checksum");
+  std::string format02 = bytes;
+  format02[7] = '2';
+  expect_corrupt(format02, "has checkpoint format 02; this engine reads formats 03 and 04");
+
+  std::string format03 = bytes.substr(0, bytes.size() - 8);
+  format03[7] = '3';
+  std::ofstream(bad, std::ios::binary | std::ios::trunc) << format03;
+  Simulation unchecked = Simulation::from_checkpoint(scene, bad);
+  Simulation checked = Simulation::from_checkpoint(scene, path);
+  std::filesystem::remove(bad);
+  std::filesystem::remove(path);
+  EXPECT_EQ(state_bit_mismatches(unchecked, checked), 0) << "vectors that differ in some bit";
+  unchecked.step(10);
+  checked.step(10);
+  EXPECT_EQ(state_bit_mismatches(unchecked, checked), 0) << "vectors that differ in some bit, 10 steps on";
 }
 
 // Checkpoints of the same format written before each entry was owned by its pair's higher
@@ -950,7 +1019,7 @@ TEST(Reproducibility, ACheckpointWithEntriesOwnedByTheLowerIndexResumesBitForBit
   std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   in.close();
   const CheckpointArrays arrays = checkpoint_arrays(bytes);
-  ASSERT_EQ(arrays.end, bytes.size()) << "the file is not laid out as this test reads it";
+  ASSERT_EQ(arrays.end + 8, bytes.size()) << "the file is not laid out as this test reads it";
   const std::size_t entries = arrays.count[kCheckpointContacts], first = arrays.start[kCheckpointContacts];
   struct Entry {
     std::uint32_t i, j;
@@ -970,7 +1039,7 @@ TEST(Reproducibility, ACheckpointWithEntriesOwnedByTheLowerIndexResumesBitForBit
   std::sort(list.begin(), list.end(), [](const Entry& a, const Entry& b) { return a.i != b.i ? a.i < b.i : a.j < b.j; });
   std::memcpy(bytes.data() + first, list.data(), entries * sizeof(Entry));
   const std::string lower = path + ".lower";
-  std::ofstream(lower, std::ios::binary) << bytes;
+  std::ofstream(lower, std::ios::binary) << resealed(bytes);
   Simulation as_written = Simulation::from_checkpoint(scene, path);
   Scene two = scene;
   two.threads = 2;

@@ -1247,29 +1247,89 @@ EnergyBreakdown Simulation::energy() const {
 // Binary, native endianness (a checkpoint continues a run on the same kind of machine).
 namespace {
 
-constexpr char kMagic[8] = {'G', 'P', 'C', 'K', 'P', 'T', '0', '3'};
+// Format 04 is 03 followed by the checksum of every byte before it; 03 is still read.
+constexpr char kMagic[8] = {'G', 'P', 'C', 'K', 'P', 'T', '0', '4'};
+constexpr char kUncheckedFormat[2] = {'0', '3'};
+
+// checkpoint_checksum over bytes given in pieces of any size: four lanes of 8-byte words
+// (32-byte blocks; a piece's bytes past its last whole block wait in `carry`), so that the
+// hash keeps up with the disk.
+class ChecksumStream {
+ public:
+  void update(const char* p, std::size_t n) {
+    total_ += n;
+    if (carried_ > 0) {
+      const std::size_t take = std::min(n, kBlock - carried_);
+      std::memcpy(carry_ + carried_, p, take);
+      carried_ += take;
+      p += take;
+      n -= take;
+      if (carried_ < kBlock) return;
+      block(carry_);
+      carried_ = 0;
+    }
+    for (; n >= kBlock; p += kBlock, n -= kBlock) block(p);
+    std::memcpy(carry_, p, n);
+    carried_ = n;
+  }
+  std::uint64_t digest() const {
+    std::uint64_t lane[4] = {lane_[0], lane_[1], lane_[2], lane_[3]};
+    for (std::size_t k = 0; k < carried_; ++k) mix(lane[k / 8 % 4], static_cast<unsigned char>(carry_[k]));
+    std::uint64_t h = total_;
+    for (std::uint64_t l : lane) mix(h, l);
+    return h;
+  }
+
+ private:
+  static constexpr std::size_t kBlock = 32;
+  static void mix(std::uint64_t& h, std::uint64_t word) {
+    h = (h ^ word) * 0x9E3779B97F4A7C15ULL;
+    h ^= h >> 29;
+  }
+  void block(const char* p) {
+    for (int l = 0; l < 4; ++l) {
+      std::uint64_t word;
+      std::memcpy(&word, p + 8 * l, 8);
+      mix(lane_[l], word);
+    }
+  }
+  std::uint64_t lane_[4] = {0x243F6A8885A308D3ULL, 0x13198A2E03707344ULL, 0xA4093822299F31D0ULL, 0x082EFA98EC4E6C89ULL};
+  char carry_[kBlock] = {};
+  std::size_t carried_ = 0;
+  std::uint64_t total_ = 0;
+};
 
 struct Writer {
   std::ofstream out;
+  ChecksumStream sum;
+  void bytes(const char* p, std::size_t n) {
+    out.write(p, static_cast<std::streamsize>(n));
+    sum.update(p, n);
+  }
   template <class T>
   void pod(const T& value) {
-    out.write(reinterpret_cast<const char*>(&value), sizeof(T));
+    bytes(reinterpret_cast<const char*>(&value), sizeof(T));
   }
   template <class T, class A>
   void vec(const std::vector<T, A>& a) {
     pod<std::uint64_t>(a.size());
-    out.write(reinterpret_cast<const char*>(a.data()), static_cast<std::streamsize>(a.size() * sizeof(T)));
+    bytes(reinterpret_cast<const char*>(a.data()), a.size() * sizeof(T));
   }
 };
 
 struct Reader {
   std::ifstream in;
   std::string path;
+  ChecksumStream sum;
+  void bytes(char* p, std::size_t n, const char* unless) {
+    in.read(p, static_cast<std::streamsize>(n));
+    if (!in) throw InputError("checkpoint", path + unless);
+    sum.update(p, n);
+  }
   template <class T>
   T pod() {
     T value;
-    in.read(reinterpret_cast<char*>(&value), sizeof(T));
-    if (!in) throw InputError("checkpoint", path + " is truncated or unreadable");
+    bytes(reinterpret_cast<char*>(&value), sizeof(T), " is truncated or unreadable");
     return value;
   }
   std::uint64_t bytes_left() {
@@ -1285,12 +1345,17 @@ struct Reader {
     // A length the file cannot hold is refused before memory is asked for it.
     if (size > bytes_left() / sizeof(T)) throw InputError("checkpoint", path + " is truncated or corrupt");
     a.resize(size);
-    in.read(reinterpret_cast<char*>(a.data()), static_cast<std::streamsize>(size * sizeof(T)));
-    if (!in) throw InputError("checkpoint", path + " is truncated");
+    bytes(reinterpret_cast<char*>(a.data()), size * sizeof(T), " is truncated");
   }
 };
 
 }  // namespace
+
+std::uint64_t checkpoint_checksum(const char* bytes, std::size_t size) {
+  ChecksumStream sum;
+  sum.update(bytes, size);
+  return sum.digest();
+}
 
 void Simulation::write_checkpoint(const std::string& path) const {
   const SimulationImpl& s = *impl_;
@@ -1298,7 +1363,7 @@ void Simulation::write_checkpoint(const std::string& path) const {
   {
     Writer w{std::ofstream(tmp, std::ios::binary | std::ios::trunc)};
     if (!w.out) throw SimulationError("cannot write checkpoint " + tmp);
-    w.out.write(kMagic, sizeof kMagic);
+    w.bytes(kMagic, sizeof kMagic);
     w.pod(s.steps);
     w.pod(s.rebuilds);
     w.pod(s.dt);
@@ -1306,7 +1371,7 @@ void Simulation::write_checkpoint(const std::string& path) const {
                          s.lim.dt_max, s.lim.dt_chosen})
       w.pod(value);
     w.pod<std::uint64_t>(s.lim.limiting.size());
-    w.out.write(s.lim.limiting.data(), static_cast<std::streamsize>(s.lim.limiting.size()));
+    w.bytes(s.lim.limiting.data(), s.lim.limiting.size());
     w.vec(s.x);
     w.vec(s.v);
     w.vec(s.w);
@@ -1318,6 +1383,8 @@ void Simulation::write_checkpoint(const std::string& path) const {
     w.vec(s.cohesion.start);
     w.vec(s.cohesion.partner);
     w.vec(s.walls);
+    const std::uint64_t checksum = w.sum.digest();
+    w.out.write(reinterpret_cast<const char*>(&checksum), sizeof checksum);
     w.out.close();  // the last buffered bytes too: a full disk shows here
     if (!w.out) throw SimulationError("cannot write checkpoint " + tmp);
   }
@@ -1330,10 +1397,13 @@ Simulation Simulation::from_checkpoint(const Scene& scene, const std::string& pa
   rd.in.read(magic, sizeof magic);
   if (!rd.in || std::memcmp(magic, kMagic, 6) != 0)
     throw InputError("checkpoint", path + " is not a granpack checkpoint");
-  if (std::memcmp(magic, kMagic, sizeof magic) != 0)
+  const bool checked = std::memcmp(magic + 6, kMagic + 6, 2) == 0;
+  if (!checked && std::memcmp(magic + 6, kUncheckedFormat, 2) != 0)
     throw InputError("checkpoint", path + " has checkpoint format " + std::string(magic + 6, 2) +
-                                       "; this engine reads format " + std::string(kMagic + 6, 2) +
+                                       "; this engine reads formats " + std::string(kUncheckedFormat, 2) + " and " +
+                                       std::string(kMagic + 6, 2) +
                                        " (rerun from the start, or resume with the engine that wrote it)");
+  rd.sum.update(magic, sizeof magic);
   auto impl = std::make_unique<SimulationImpl>();
   SimulationImpl& s = *impl;
   s.scene = scene;
@@ -1347,7 +1417,7 @@ Simulation Simulation::from_checkpoint(const Scene& scene, const std::string& pa
   const auto limiting_size = rd.pod<std::uint64_t>();
   if (limiting_size > 64) throw InputError("checkpoint", path + " is corrupt");
   s.lim.limiting.resize(limiting_size);
-  rd.in.read(s.lim.limiting.data(), static_cast<std::streamsize>(s.lim.limiting.size()));
+  rd.bytes(s.lim.limiting.data(), s.lim.limiting.size(), " is truncated or unreadable");
   rd.vec(s.x);
   rd.vec(s.v);
   rd.vec(s.w);
@@ -1359,6 +1429,17 @@ Simulation Simulation::from_checkpoint(const Scene& scene, const std::string& pa
   rd.vec(s.cohesion.start);
   rd.vec(s.cohesion.partner);
   rd.vec(s.walls);
+  if (checked) {
+    // Before any value is looked at: a changed byte is corruption, whatever it changed.
+    const std::uint64_t computed = rd.sum.digest();
+    std::uint64_t stored = 0;
+    rd.in.read(reinterpret_cast<char*>(&stored), sizeof stored);
+    if (!rd.in) throw InputError("checkpoint", path + " is truncated (no checksum at its end)");
+    if (stored != computed)
+      throw InputError("checkpoint", path + " is corrupt: its checksum does not match its contents");
+    if (rd.in.peek() != std::char_traits<char>::eof())
+      throw InputError("checkpoint", path + " is corrupt: bytes follow its checksum");
+  }
   s.check_restored(path);
   s.own_restored_by_higher_index();
   s.far_entries = s.put_far_entries_first();  // a no-op for a checkpoint this engine wrote

@@ -99,6 +99,11 @@ struct EnergyBreakdown {  // whole system [J]
 // The stepping engine. Particle i's state after n steps: position at t_n, velocity and spin
 // at t_n (leapfrog half-step velocities are kept internally and synchronised on read).
 class SimulationImpl;
+// A checkpoint's checksum: a 64-bit hash of bytes [0, size) (8-byte words, little-endian
+// order of the file's bytes, then the tail bytes; each word multiplied in and folded). Not
+// cryptographic: it is there to catch a flipped bit or a torn copy, at memory speed.
+std::uint64_t checkpoint_checksum(const char* bytes, std::size_t size);
+
 class Simulation {
  public:
   // Validates the scene against the stability governor (throws InputError when a requested
@@ -135,6 +140,8 @@ class Simulation {
 
   // Exact restart: the full state (positions, half-step velocities, spins, contact
   // histories, step, time) to a file; from_checkpoint continues bitwise identically.
+  // The file ends in a checksum of every byte before it (checkpoint_checksum), so that a
+  // changed byte is refused as corruption instead of being resumed as a value.
   void write_checkpoint(const std::string& path) const;
   static Simulation from_checkpoint(const Scene& scene, const std::string& path);
 
