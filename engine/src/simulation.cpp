@@ -1430,7 +1430,7 @@ Simulation Simulation::from_checkpoint(const Scene& scene, const std::string& pa
   rd.vec(s.cohesion.partner);
   rd.vec(s.walls);
   if (checked) {
-    // Before any value is looked at: a changed byte is corruption, whatever it changed.
+    // Before the state's values are checked: a changed byte is corruption, whatever it changed.
     const std::uint64_t computed = rd.sum.digest();
     std::uint64_t stored = 0;
     rd.in.read(reinterpret_cast<char*>(&stored), sizeof stored);
