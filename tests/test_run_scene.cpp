@@ -255,7 +255,8 @@ INSTANTIATE_TEST_SUITE_P(RunScene, ResumedRun, ::testing::Values(0.0, 5e-18));
 
 // A checkpoint goes on with the scene and seed that wrote it: another material, ε, gravity,
 // dt or seed is refused naming the first field that differs, while a longer run, other
-// outputs and another thread count are the same run continued.
+// outputs, other RDF shells (taken at the end only) and another thread count are the same run
+// continued.
 TEST(RunScene, AResumeByAnotherSceneOrSeedIsRefusedNamingTheField) {
   Scene scene = small_scene();
   scene.run.time = 2e-5;
@@ -296,9 +297,11 @@ TEST(RunScene, AResumeByAnotherSceneOrSeedIsRefusedNamingTheField) {
   Scene longer = scene;
   longer.run.time = 3e-5;
   longer.threads = 2;
-  longer.outputs.rdf = false;
+  longer.rdf_shells = scene.rdf_shells / 2;
+  longer.rdf_shell_width = 2 * scene.rdf_shell_width;
   const RunResult resumed = run_scene(longer, 3, second);
   EXPECT_NEAR(resumed.sim_time, 3e-5, resumed.dt);
+  EXPECT_EQ(resumed.rdf.r.size(), static_cast<std::size_t>(longer.rdf_shells)) << "the resumed run's shells";
   std::filesystem::remove_all(dir);
 }
 

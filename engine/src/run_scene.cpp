@@ -73,11 +73,12 @@ Packing initial_packing(const Scene& scene, std::uint64_t seed, const RunControl
 
 // What a resume must share with the run that wrote the checkpoint: the scene as to_json
 // gives it, and the seed, less what may change between the two: the name, the run's length
-// (a run may be extended), the outputs, the threads, the checkpoint interval, and the
-// initial configuration (a resumed run's spheres are the checkpoint's).
+// (a run may be extended), the outputs, the RDF's shells (the RDF is taken at the end only),
+// the threads, the checkpoint interval, and the initial configuration (a resumed run's
+// spheres are the checkpoint's).
 nlohmann::json resumable_scene(const Scene& scene, std::uint64_t seed) {
   nlohmann::json j = to_json(scene);
-  for (const char* key : {"name", "run", "outputs", "threads", "checkpoint_every", "initial"}) j.erase(key);
+  for (const char* key : {"name", "run", "outputs", "rdf", "threads", "checkpoint_every", "initial"}) j.erase(key);
   j["seed"] = seed;
   return j;
 }
