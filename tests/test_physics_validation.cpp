@@ -782,8 +782,6 @@ CheckpointArrays checkpoint_arrays(const std::string& bytes) {
 // contact entries, wall entries or cohesion partners swapped, the file read as the engine
 // writes it (native layout: the header, then each array as a 64-bit length and its
 // elements). So is one whose header holds a negative step or rebuild count.
-// Writes `bytes` as a checkpoint at `bad` and expects a restore to refuse it as input, with
-// `why` in the message.
 // A checkpoint's bytes changed on purpose, with the checksum at its end made to fit them
 // again (as a file that was written so would have it).
 std::string resealed(std::string bytes) {
@@ -791,7 +789,8 @@ std::string resealed(std::string bytes) {
   bytes.replace(bytes.size() - 8, 8, reinterpret_cast<const char*>(&sum), 8);
   return bytes;
 }
-// The checks on what a checkpoint holds, past its checksum (resealed).
+// Writes `bytes`, resealed, as a checkpoint at `bad` and expects a restore to refuse it as
+// input, with `why` in the message: the checks on what a checkpoint holds, past its checksum.
 void expect_refused(const Scene& scene, const std::string& bad, const std::string& bytes, const std::string& why) {
   std::ofstream(bad, std::ios::binary) << resealed(bytes);
   try {
@@ -872,10 +871,13 @@ TEST(Reproducibility, ACheckpointWithListsOutOfOrderOrImpossibleValuesIsRefused)
 
 Packing squeezed_lattice_2048(Box& box);  // below
 
-// A checkpoint ends in a checksum of its bytes: one bit flipped anywhere (here in a velocity,
-// a value no other check can tell from a good one, and in the magic's format digits' neighbour,
-// the step count), a byte cut off or one added is refused before any value is used. Format
-// 03 (the same bytes without the checksum) is still resumed, bit for bit as the same state.
+// A checkpoint ends in a checksum of its bytes: a bit flipped (in a velocity, a value no other
+// check can tell from a good one; in the step count; in the checksum itself), three bits
+// flipped in two words of one lane 32 bytes apart (bit 63 of one, bits 63 and 34 of the next:
+// a change that a hash without a rotation in its rounds lets cancel), a byte cut off or one
+// added is refused before the state's values are checked. Format 03 (the same bytes without
+// the checksum) is still resumed, bit for bit as the same state; with bytes after its data it
+// is refused.
 TEST(Reproducibility, ACheckpointWhoseBytesDoNotMatchItsChecksumIsRefused) {
   Box box;
   const Packing lattice = squeezed_lattice_2048(box);
@@ -912,6 +914,15 @@ TEST(Reproducibility, ACheckpointWhoseBytesDoNotMatchItsChecksumIsRefused) {
     flipped[at] = static_cast<char>(flipped[at] ^ 0x10);
     expect_corrupt(flipped, "checksum does not match");
   }
+  {
+    // An 8-byte word of the hash's (counted from the file's start) among the velocities.
+    const std::size_t word = (arrays.start[kV] + 24 * 100 + 7) / 8 * 8;
+    std::string three = bytes;
+    three[word + 7] = static_cast<char>(three[word + 7] ^ 0x80);            // bit 63
+    three[word + 32 + 7] = static_cast<char>(three[word + 32 + 7] ^ 0x80);  // bit 63
+    three[word + 32 + 4] = static_cast<char>(three[word + 32 + 4] ^ 0x04);  // bit 34
+    expect_corrupt(three, "checksum does not match");
+  }
   expect_corrupt(bytes.substr(0, bytes.size() - 1), "truncated");
   expect_corrupt(bytes + std::string(1, '\0'), "bytes follow its checksum");
   std::string format02 = bytes;
@@ -920,6 +931,7 @@ TEST(Reproducibility, ACheckpointWhoseBytesDoNotMatchItsChecksumIsRefused) {
 
   std::string format03 = bytes.substr(0, bytes.size() - 8);
   format03[7] = '3';
+  expect_corrupt(format03 + bytes.substr(bytes.size() - 8), "bytes follow its data");
   std::ofstream(bad, std::ios::binary | std::ios::trunc) << format03;
   Simulation unchecked = Simulation::from_checkpoint(scene, bad);
   Simulation checked = Simulation::from_checkpoint(scene, path);

@@ -618,7 +618,9 @@ TEST(ServiceApi, ASecondServerOnTheSamePortOrDatabaseIsRefused) {
            {fifo, "is not a regular file"}}) {
     ServerApp refused(options(path, 0));
     expect_refused(refused, says);
-    if (!path.empty() && path[0] == '/') EXPECT_FALSE(std::filesystem::exists(path + "-lock")) << path;
+    if (!path.empty() && path[0] == '/') {
+      EXPECT_FALSE(std::filesystem::exists(path + "-lock")) << path;
+    }
   }
 
   // Stopped, the first one lets the next start on its database and its port.

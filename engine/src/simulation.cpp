@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <bit>
 #include <cmath>
 #include <cstring>
 #include <fstream>
@@ -17,6 +18,7 @@
 
 #include "granpack/configuration_file.hpp"
 #include "granpack/contact_law.hpp"
+#include "granpack/display_text.hpp"
 #include "granpack/errors.hpp"
 #include "granpack/input_file.hpp"
 #include "granpack/neighbor_list.hpp"
@@ -1251,12 +1253,16 @@ namespace {
 constexpr char kMagic[8] = {'G', 'P', 'C', 'K', 'P', 'T', '0', '4'};
 constexpr char kUncheckedFormat[2] = {'0', '3'};
 
-// checkpoint_checksum over bytes given in pieces of any size: four lanes of 8-byte words
-// (32-byte blocks; a piece's bytes past its last whole block wait in `carry`), so that the
-// hash keeps up with the disk.
+// checkpoint_checksum over bytes given in pieces of any size. Four lanes of native 8-byte
+// words, 32-byte blocks (a piece's bytes past its last whole block wait in `carry`), each word
+// taken in by XXH64's round (multiply, rotate, multiply: a change in any bit of a word spreads
+// over the lane, so that no few-bit change cancels in the next block); then the lanes, the
+// length and the tail words and bytes are merged and the result avalanched as XXH64 does.
+// Not XXH64's values (the tail is taken differently); fast enough to keep up with a disk.
 class ChecksumStream {
  public:
   void update(const char* p, std::size_t n) {
+    if (n == 0) return;  // (an empty array's data() may be null)
     total_ += n;
     if (carried_ > 0) {
       const std::size_t take = std::min(n, kBlock - carried_);
@@ -1269,31 +1275,41 @@ class ChecksumStream {
       carried_ = 0;
     }
     for (; n >= kBlock; p += kBlock, n -= kBlock) block(p);
-    std::memcpy(carry_, p, n);
+    if (n > 0) std::memcpy(carry_, p, n);
     carried_ = n;
   }
   std::uint64_t digest() const {
-    std::uint64_t lane[4] = {lane_[0], lane_[1], lane_[2], lane_[3]};
-    for (std::size_t k = 0; k < carried_; ++k) mix(lane[k / 8 % 4], static_cast<unsigned char>(carry_[k]));
-    std::uint64_t h = total_;
-    for (std::uint64_t l : lane) mix(h, l);
+    std::uint64_t h = std::rotl(lane_[0], 1) + std::rotl(lane_[1], 7) + std::rotl(lane_[2], 12) + std::rotl(lane_[3], 18);
+    for (std::uint64_t l : lane_) h = (h ^ round(0, l)) * kP1 + kP4;
+    h += total_;
+    std::size_t k = 0;
+    for (; k + 8 <= carried_; k += 8) {
+      std::uint64_t word;
+      std::memcpy(&word, carry_ + k, 8);
+      h = std::rotl(h ^ round(0, word), 27) * kP1 + kP4;
+    }
+    for (; k < carried_; ++k) h = std::rotl(h ^ (static_cast<unsigned char>(carry_[k]) * kP5), 11) * kP1;
+    h ^= h >> 33;
+    h *= kP2;
+    h ^= h >> 29;
+    h *= kP3;
+    h ^= h >> 32;
     return h;
   }
 
  private:
   static constexpr std::size_t kBlock = 32;
-  static void mix(std::uint64_t& h, std::uint64_t word) {
-    h = (h ^ word) * 0x9E3779B97F4A7C15ULL;
-    h ^= h >> 29;
-  }
+  static constexpr std::uint64_t kP1 = 0x9E3779B185EBCA87ULL, kP2 = 0xC2B2AE3D27D4EB4FULL, kP3 = 0x165667B19E3779F9ULL,
+                                 kP4 = 0x85EBCA77C2B2AE63ULL, kP5 = 0x27D4EB2F165667C5ULL;
+  static std::uint64_t round(std::uint64_t acc, std::uint64_t word) { return std::rotl(acc + word * kP2, 31) * kP1; }
   void block(const char* p) {
     for (int l = 0; l < 4; ++l) {
       std::uint64_t word;
       std::memcpy(&word, p + 8 * l, 8);
-      mix(lane_[l], word);
+      lane_[l] = round(lane_[l], word);
     }
   }
-  std::uint64_t lane_[4] = {0x243F6A8885A308D3ULL, 0x13198A2E03707344ULL, 0xA4093822299F31D0ULL, 0x082EFA98EC4E6C89ULL};
+  std::uint64_t lane_[4] = {kP1 + kP2, kP2, 0, 0 - kP1};
   char carry_[kBlock] = {};
   std::size_t carried_ = 0;
   std::uint64_t total_ = 0;
@@ -1361,7 +1377,7 @@ void Simulation::write_checkpoint(const std::string& path) const {
   const SimulationImpl& s = *impl_;
   const std::string tmp = path + ".tmp";
   {
-    Writer w{std::ofstream(tmp, std::ios::binary | std::ios::trunc)};
+    Writer w{std::ofstream(tmp, std::ios::binary | std::ios::trunc), ChecksumStream{}};
     if (!w.out) throw SimulationError("cannot write checkpoint " + tmp);
     w.bytes(kMagic, sizeof kMagic);
     w.pod(s.steps);
@@ -1392,14 +1408,14 @@ void Simulation::write_checkpoint(const std::string& path) const {
 }
 
 Simulation Simulation::from_checkpoint(const Scene& scene, const std::string& path) {
-  Reader rd{open_input_file(path, "checkpoint", std::ios::binary), path};
+  Reader rd{open_input_file(path, "checkpoint", std::ios::binary), path, ChecksumStream{}};
   char magic[8];
   rd.in.read(magic, sizeof magic);
   if (!rd.in || std::memcmp(magic, kMagic, 6) != 0)
     throw InputError("checkpoint", path + " is not a granpack checkpoint");
   const bool checked = std::memcmp(magic + 6, kMagic + 6, 2) == 0;
   if (!checked && std::memcmp(magic + 6, kUncheckedFormat, 2) != 0)
-    throw InputError("checkpoint", path + " has checkpoint format " + std::string(magic + 6, 2) +
+    throw InputError("checkpoint", path + " has checkpoint format " + printable_ascii(std::string_view(magic + 6, 2)) +
                                        "; this engine reads formats " + std::string(kUncheckedFormat, 2) + " and " +
                                        std::string(kMagic + 6, 2) +
                                        " (rerun from the start, or resume with the engine that wrote it)");
@@ -1437,9 +1453,9 @@ Simulation Simulation::from_checkpoint(const Scene& scene, const std::string& pa
     if (!rd.in) throw InputError("checkpoint", path + " is truncated (no checksum at its end)");
     if (stored != computed)
       throw InputError("checkpoint", path + " is corrupt: its checksum does not match its contents");
-    if (rd.in.peek() != std::char_traits<char>::eof())
-      throw InputError("checkpoint", path + " is corrupt: bytes follow its checksum");
   }
+  if (rd.in.peek() != std::char_traits<char>::eof())
+    throw InputError("checkpoint", path + " is corrupt: bytes follow its " + (checked ? "checksum" : "data"));
   s.check_restored(path);
   s.own_restored_by_higher_index();
   s.far_entries = s.put_far_entries_first();  // a no-op for a checkpoint this engine wrote

@@ -99,9 +99,10 @@ struct EnergyBreakdown {  // whole system [J]
 // The stepping engine. Particle i's state after n steps: position at t_n, velocity and spin
 // at t_n (leapfrog half-step velocities are kept internally and synchronised on read).
 class SimulationImpl;
-// A checkpoint's checksum: a 64-bit hash of bytes [0, size) (8-byte words, little-endian
-// order of the file's bytes, then the tail bytes; each word multiplied in and folded). Not
-// cryptographic: it is there to catch a flipped bit or a torn copy, at memory speed.
+// A checkpoint's checksum: a 64-bit hash of bytes [0, size) (the machine's 8-byte words in
+// four lanes, as XXH64 takes them in, with the length and the tail bytes merged and the
+// result avalanched). Not cryptographic: it is there to catch flipped bits or a torn copy,
+// at memory speed.
 std::uint64_t checkpoint_checksum(const char* bytes, std::size_t size);
 
 class Simulation {
