@@ -782,6 +782,16 @@ CheckpointArrays checkpoint_arrays(const std::string& bytes) {
 // contact entries, wall entries or cohesion partners swapped, the file read as the engine
 // writes it (native layout: the header, then each array as a 64-bit length and its
 // elements). So is one whose header holds a negative step or rebuild count.
+// `sim`'s checkpoint written to `path` (a file under the temporary folder named by `tag`
+// and the process id), and its bytes.
+std::string checkpoint_bytes(const Simulation& sim, const std::string& tag, std::string& path) {
+  path = (std::filesystem::temp_directory_path() / ("granpack_" + tag + "_" + std::to_string(::getpid()) + ".checkpoint"))
+             .string();
+  sim.write_checkpoint(path);
+  std::ifstream in(path, std::ios::binary);
+  return {(std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>()};
+}
+
 // A checkpoint's bytes changed on purpose, with the checksum at its end made to fit them
 // again (as a file that was written so would have it).
 std::string resealed(std::string bytes) {
@@ -814,12 +824,8 @@ TEST(Reproducibility, ACheckpointWithListsOutOfOrderOrImpossibleValuesIsRefused)
   const Scene scene = make_scene(box, Material{}, kGravity, lattice.size(), 5e-18);
   Simulation sim(scene, lattice);
   sim.step(5);
-  const std::string path = (std::filesystem::temp_directory_path() /
-                            ("granpack_order_" + std::to_string(::getpid()) + ".checkpoint")).string();
-  sim.write_checkpoint(path);
-  std::ifstream in(path, std::ios::binary);
-  const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  in.close();
+  std::string path;
+  const std::string bytes = checkpoint_bytes(sim, "order", path);
   const CheckpointArrays arrays = checkpoint_arrays(bytes);
   ASSERT_EQ(arrays.end + 8, bytes.size()) << "the file is not laid out as this test reads it";
   const std::size_t *start = arrays.start, *count = arrays.count, *element = kCheckpointElement;
@@ -886,12 +892,8 @@ TEST(Reproducibility, ACheckpointWhoseBytesDoNotMatchItsChecksumIsRefused) {
   const Scene scene = make_scene(box, m, kGravity, lattice.size(), 0.0);
   Simulation sim(scene, lattice);
   sim.step(10);
-  const std::string path = (std::filesystem::temp_directory_path() /
-                            ("granpack_checksum_" + std::to_string(::getpid()) + ".checkpoint")).string();
-  sim.write_checkpoint(path);
-  std::ifstream in(path, std::ios::binary);
-  const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  in.close();
+  std::string path;
+  const std::string bytes = checkpoint_bytes(sim, "checksum", path);
   const CheckpointArrays arrays = checkpoint_arrays(bytes);
   ASSERT_EQ(arrays.end + 8, bytes.size()) << "the file is not laid out as this test reads it";
   std::uint64_t stored;
@@ -1024,12 +1026,8 @@ TEST(Reproducibility, ACheckpointWithEntriesOwnedByTheLowerIndexResumesBitForBit
   Simulation sim(scene, lattice);
   sim.step(20);
   ASSERT_GT(sim.contact_count(), 2 * lattice.size()) << "the lattice should be squeezed";
-  const std::string path = (std::filesystem::temp_directory_path() /
-                            ("granpack_lower_" + std::to_string(::getpid()) + ".checkpoint")).string();
-  sim.write_checkpoint(path);
-  std::ifstream in(path, std::ios::binary);
-  std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  in.close();
+  std::string path;
+  std::string bytes = checkpoint_bytes(sim, "lower", path);
   const CheckpointArrays arrays = checkpoint_arrays(bytes);
   ASSERT_EQ(arrays.end + 8, bytes.size()) << "the file is not laid out as this test reads it";
   const std::size_t entries = arrays.count[kCheckpointContacts], first = arrays.start[kCheckpointContacts];
