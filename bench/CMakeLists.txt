@@ -1,2 +1,4 @@
 add_executable(bench_engine bench_engine.cpp)
 target_link_libraries(bench_engine PRIVATE granpack_engine benchmark::benchmark)
+add_executable(checkpoint_cost checkpoint_cost.cpp)
+target_link_libraries(checkpoint_cost PRIVATE granpack_engine)
