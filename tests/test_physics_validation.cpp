@@ -799,10 +799,12 @@ std::string resealed(std::string bytes) {
   bytes.replace(bytes.size() - 8, 8, reinterpret_cast<const char*>(&sum), 8);
   return bytes;
 }
-// Writes `bytes`, resealed, as a checkpoint at `bad` and expects a restore to refuse it as
-// input, with `why` in the message: the checks on what a checkpoint holds, past its checksum.
-void expect_refused(const Scene& scene, const std::string& bad, const std::string& bytes, const std::string& why) {
-  std::ofstream(bad, std::ios::binary) << resealed(bytes);
+// Writes `bytes` as a checkpoint at `bad` (resealed unless `reseal` is false: the checks on
+// what a checkpoint holds are past its checksum) and expects a restore to refuse it as input,
+// with `why` in the message.
+void expect_refused(const Scene& scene, const std::string& bad, const std::string& bytes, const std::string& why,
+                    bool reseal = true) {
+  std::ofstream(bad, std::ios::binary | std::ios::trunc) << (reseal ? resealed(bytes) : bytes);
   try {
     Simulation::from_checkpoint(scene, bad);
     ADD_FAILURE() << "a corrupt checkpoint (" << why << ") was resumed";
@@ -875,7 +877,37 @@ TEST(Reproducibility, ACheckpointWithListsOutOfOrderOrImpossibleValuesIsRefused)
   std::filesystem::remove(path);
 }
 
-Packing squeezed_lattice_2048(Box& box);  // below
+// Checkpoints of the same format written before each entry was owned by its pair's higher
+// index list a pair of equal spheres by its lower index. The two-thread split without
+// cohesion needs every partner below its owner (else its halves would write each other's
+// sums), so a restore turns such entries around, histories negated, and sorts the list as a
+// rebuild does. Here a 2048-sphere squeezed lattice's checkpoint, sliding contacts and all,
+// is rewritten so that every entry is owned by its lower index (history negated, sorted by
+// that owner): resumed on two threads, it must give the bits of the checkpoint as written,
+// resumed on one. Without the turn, the order of terms differs on any thread count and two
+// threads race.
+// nx × ny × nz spheres of 1 µm (with `jitter`, 0.99–1 µm), 1.985 µm apart, so that all
+// neighbours overlap, with random velocities (±1 mm/s) and spins (±1000 /s) from `seed`.
+Packing squeezed_lattice(int nx, int ny, int nz, bool jitter, std::uint64_t seed) {
+  Packing lattice;
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> unit(-1.0, 1.0);
+  const double r = 1e-6, spacing = 1.985e-6;
+  for (int i = 0; i < nx; ++i)
+    for (int j = 0; j < ny; ++j)
+      for (int k = 0; k < nz; ++k) {
+        lattice.position.emplace_back(r + i * spacing, r + j * spacing, r + k * spacing);
+        lattice.radius.push_back(jitter ? r * (0.995 + 0.005 * unit(rng)) : r);
+        lattice.velocity.emplace_back(1e-3 * unit(rng), 1e-3 * unit(rng), 1e-3 * unit(rng));
+        lattice.spin.emplace_back(1e3 * unit(rng), 1e3 * unit(rng), 1e3 * unit(rng));
+      }
+  return lattice;
+}
+// The 2048-sphere one, in a box that fits it.
+Packing squeezed_lattice_2048(Box& box) {
+  box = Box{34e-6, 34e-6, 18e-6};
+  return squeezed_lattice(16, 16, 8, false, 11);
+}
 
 // A checkpoint ends in a checksum of its bytes: a bit flipped (in a velocity, a value no other
 // check can tell from a good one; in the step count; in the checksum itself), three bits
@@ -901,13 +933,7 @@ TEST(Reproducibility, ACheckpointWhoseBytesDoNotMatchItsChecksumIsRefused) {
   EXPECT_EQ(stored, checkpoint_checksum(bytes.data(), bytes.size() - 8));
   const std::string bad = path + ".bad";
   auto expect_corrupt = [&](const std::string& changed, const std::string& why) {
-    std::ofstream(bad, std::ios::binary | std::ios::trunc) << changed;
-    try {
-      Simulation::from_checkpoint(scene, bad);
-      ADD_FAILURE() << "a checkpoint with " << why << " was resumed";
-    } catch (const InputError& e) {
-      EXPECT_NE(std::string(e.what()).find(why), std::string::npos) << e.what();
-    }
+    expect_refused(scene, bad, changed, why, false);
   };
   constexpr int kV = 1;
   for (const std::size_t at : {arrays.start[kV] + 24 * 100 + 8, std::size_t{9}, bytes.size() - 3}) {
@@ -943,38 +969,6 @@ TEST(Reproducibility, ACheckpointWhoseBytesDoNotMatchItsChecksumIsRefused) {
   unchecked.step(10);
   checked.step(10);
   EXPECT_EQ(state_bit_mismatches(unchecked, checked), 0) << "vectors that differ in some bit, 10 steps on";
-}
-
-// Checkpoints of the same format written before each entry was owned by its pair's higher
-// index list a pair of equal spheres by its lower index. The two-thread split without
-// cohesion needs every partner below its owner (else its halves would write each other's
-// sums), so a restore turns such entries around, histories negated, and sorts the list as a
-// rebuild does. Here a 2048-sphere squeezed lattice's checkpoint, sliding contacts and all,
-// is rewritten so that every entry is owned by its lower index (history negated, sorted by
-// that owner): resumed on two threads, it must give the bits of the checkpoint as written,
-// resumed on one. Without the turn, the order of terms differs on any thread count and two
-// threads race.
-// nx × ny × nz spheres of 1 µm (with `jitter`, 0.99–1 µm), 1.985 µm apart, so that all
-// neighbours overlap, with random velocities (±1 mm/s) and spins (±1000 /s) from `seed`.
-Packing squeezed_lattice(int nx, int ny, int nz, bool jitter, std::uint64_t seed) {
-  Packing lattice;
-  std::mt19937_64 rng(seed);
-  std::uniform_real_distribution<double> unit(-1.0, 1.0);
-  const double r = 1e-6, spacing = 1.985e-6;
-  for (int i = 0; i < nx; ++i)
-    for (int j = 0; j < ny; ++j)
-      for (int k = 0; k < nz; ++k) {
-        lattice.position.emplace_back(r + i * spacing, r + j * spacing, r + k * spacing);
-        lattice.radius.push_back(jitter ? r * (0.995 + 0.005 * unit(rng)) : r);
-        lattice.velocity.emplace_back(1e-3 * unit(rng), 1e-3 * unit(rng), 1e-3 * unit(rng));
-        lattice.spin.emplace_back(1e3 * unit(rng), 1e3 * unit(rng), 1e3 * unit(rng));
-      }
-  return lattice;
-}
-// The 2048-sphere one, in a box that fits it.
-Packing squeezed_lattice_2048(Box& box) {
-  box = Box{34e-6, 34e-6, 18e-6};
-  return squeezed_lattice(16, 16, 8, false, 11);
 }
 
 // Two threads split the one-thread pass at a sphere H near the middle (here ~1024) and hold
