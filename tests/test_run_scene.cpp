@@ -366,6 +366,63 @@ TEST(RunScene, AStopBetweenTheCheckpointFilesLeavesTheSeriesAheadAndTheResumeTri
   fs::remove_all(root);
 }
 
+// The driver state beside a checkpoint carries a checksum of its contents: a state changed
+// after it was written (here one sample of the series, still valid JSON) is refused as
+// corrupt, as is a checksum that is not the state's; one without a checksum (as engines before
+// it wrote them) is resumed as before, to the same end as the run not stopped.
+TEST(RunScene, ADriverStateChangedAfterItWasWrittenIsRefusedAsCorrupt) {
+  namespace fs = std::filesystem;
+  Scene scene = small_scene();
+  scene.run.time = 2e-5;
+  const RunResult whole = run_scene(scene, 3);
+  const auto dir = fs::temp_directory_path() / ("granpack-driver-sum-" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  Scene checkpointed = scene;
+  checkpointed.checkpoint_every = 500;
+  RunControl first;
+  first.checkpoint_dir = dir.string();
+  first.cancelled = [&dir] { return fs::exists(dir / "checkpoint.bin"); };
+  EXPECT_THROW(run_scene(checkpointed, 3, first), Cancelled);
+  const fs::path state = dir / "checkpoint.bin.json";
+  const nlohmann::json written = nlohmann::json::parse(std::ifstream(state));
+  ASSERT_TRUE(written.contains("checksum") && written["checksum"].is_string()) << written.dump();
+  ASSERT_GE(written["series"].size(), 1u);
+  RunControl resume;
+  resume.resume_from = (dir / "checkpoint.bin").string();
+  auto refused = [&](const nlohmann::json& j, const std::string& what) {
+    std::ofstream(state, std::ios::trunc) << j.dump();
+    try {
+      run_scene(scene, 3, resume);
+      ADD_FAILURE() << what << ": resumed";
+    } catch (const InputError& e) {
+      EXPECT_EQ(e.field(), "checkpoint") << what;
+      EXPECT_NE(std::string(e.what()).find("is corrupt: its checksum does not match its contents"), std::string::npos)
+          << what << ": " << e.what();
+    }
+  };
+  nlohmann::json changed = written;
+  changed["series"][0][1] = changed["series"][0][1].get<double>() + 0.125;  // phi at t = 0
+  refused(changed, "a changed sample");
+  nlohmann::json wrong = written;
+  wrong["checksum"] = "0000000000000000";
+  refused(wrong, "another checksum");
+  wrong["checksum"] = 42;
+  refused(wrong, "a checksum that is not a string");
+
+  nlohmann::json unchecked = written;
+  unchecked.erase("checksum");
+  std::ofstream(state, std::ios::trunc) << unchecked.dump(2);  // indented: read as JSON, not as text
+  const RunResult resumed = run_scene(scene, 3, resume);
+  ASSERT_EQ(resumed.steps, whole.steps);
+  ASSERT_EQ(resumed.series.size(), whole.series.size());
+  EXPECT_EQ(resumed.series.front().packing_fraction, whole.series.front().packing_fraction);
+  for (std::size_t i = 0; i < whole.final_packing.size(); ++i)
+    ASSERT_EQ(whole.final_packing.position[i], resumed.final_packing.position[i]) << i;
+  std::ofstream(state, std::ios::trunc) << written.dump(2);
+  EXPECT_EQ(run_scene(scene, 3, resume).steps, whole.steps) << "the state as written, indented, resumes";
+  fs::remove_all(dir);
+}
+
 TEST(RunScene, ResultsDoNotDependOnTheThreadCount) {
   // One thread scatters each pair's result onto both spheres; two split that pass in halves
   // (with one half empty at this size: test_physics_validation splits larger beds), each

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -125,6 +126,27 @@ void check_same_scene(const nlohmann::json& driver, const Scene& scene, std::uin
   throw InputError("checkpoint", why + " (resume with the scene and seed that wrote it)");
 }
 
+// The driver state's checksum: checkpoint_checksum of the state's JSON text without its
+// "checksum" field, as nlohmann dumps it (keys sorted, numbers in their shortest round-trip
+// form, so the text read back and dumped again is the text written), in 16 hex digits.
+std::string driver_state_checksum(nlohmann::json j) {
+  j.erase("checksum");
+  const std::string text = j.dump();
+  char hex[17];
+  std::snprintf(hex, sizeof hex, "%016llx",
+                static_cast<unsigned long long>(checkpoint_checksum(text.data(), text.size())));
+  return hex;
+}
+
+// A driver state with a checksum that does not match is corrupt (flipped bits, an edit); one
+// without (written before driver states had one) is checked as JSON only, as it was.
+void check_driver_state_checksum(const nlohmann::json& driver, const std::string& path) {
+  if (!driver.is_object() || !driver.contains("checksum")) return;
+  const nlohmann::json& stored = driver["checksum"];
+  if (!stored.is_string() || stored.get<std::string>() != driver_state_checksum(driver))
+    throw InputError("checkpoint", path + " is corrupt: its checksum does not match its contents");
+}
+
 nlohmann::json sample_json(const SeriesSample& s) {
   return {s.time, s.packing_fraction, s.coordination_number, s.ke_translational, s.ke_rotational};
 }
@@ -158,6 +180,7 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
   if (resume) {
     open_input_file(control.resume_from, "checkpoint", std::ios::binary);  // its errors come first
     driver = read_json_input_file(driver_state, "checkpoint");
+    check_driver_state_checksum(driver, driver_state);
     check_same_scene(driver, scene, seed, driver_state);
   }
   // A resumed run's spheres are the checkpoint's: it is not placed again nor its file read
@@ -274,6 +297,7 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
     j["phi_initial"] = result.phi_initial;
     j["series"] = nlohmann::json::array();
     for (const auto& s : result.series) j["series"].push_back(sample_json(s));
+    j["checksum"] = driver_state_checksum(j);
     const std::string tmp = path + ".json.tmp";
     {
       std::ofstream out(tmp);
