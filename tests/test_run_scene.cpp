@@ -37,6 +37,16 @@ bool all_finite(const RunResult& r) {
   return std::isfinite(r.phi_final) && std::isfinite(r.z_final);
 }
 
+// Runs `scene` (seed `seed`) with a checkpoint every `every` steps into `dir` and stops it
+// right after the first one is written: the files a resume starts from.
+void stop_after_first_checkpoint(Scene scene, std::int64_t every, const std::filesystem::path& dir, std::uint64_t seed) {
+  scene.checkpoint_every = every;
+  RunControl first;
+  first.checkpoint_dir = dir.string();
+  first.cancelled = [&dir] { return std::filesystem::exists(dir / "checkpoint.bin"); };
+  EXPECT_THROW(run_scene(scene, seed, first), Cancelled);
+}
+
 }  // namespace
 
 TEST(RunScene, SmallBedFallsAndPacks) {
@@ -230,15 +240,9 @@ TEST_P(ResumedRun, EndsBitwiseIdentical) {
   const RunResult whole = run_scene(scene, 3);
   const auto dir = std::filesystem::temp_directory_path() / ("granpack-resume-" + std::to_string(::getpid()));
   std::filesystem::remove_all(dir);
-  scene.checkpoint_every = 2000;
-  RunControl first;
-  first.checkpoint_dir = dir.string();
-  // Stop the first attempt right after its first checkpoint.
-  first.cancelled = [&dir] { return std::filesystem::exists(dir / "checkpoint.bin"); };
-  EXPECT_THROW(run_scene(scene, 3, first), Cancelled);
+  stop_after_first_checkpoint(scene, 2000, dir, 3);
   RunControl second;
   second.resume_from = (dir / "checkpoint.bin").string();
-  scene.checkpoint_every = 0;
   const RunResult resumed = run_scene(scene, 3, second);
   ASSERT_EQ(resumed.steps, whole.steps);
   for (std::size_t i = 0; i < whole.final_packing.size(); ++i) {
@@ -262,12 +266,7 @@ TEST(RunScene, AResumeByAnotherSceneOrSeedIsRefusedNamingTheField) {
   scene.run.time = 2e-5;
   const auto dir = std::filesystem::temp_directory_path() / ("granpack-other-scene-" + std::to_string(::getpid()));
   std::filesystem::remove_all(dir);
-  scene.checkpoint_every = 500;
-  RunControl first;
-  first.checkpoint_dir = dir.string();
-  first.cancelled = [&dir] { return std::filesystem::exists(dir / "checkpoint.bin"); };
-  EXPECT_THROW(run_scene(scene, 3, first), Cancelled);
-  scene.checkpoint_every = 0;
+  stop_after_first_checkpoint(scene, 500, dir, 3);
   RunControl second;
   second.resume_from = (dir / "checkpoint.bin").string();
   const std::vector<std::pair<std::function<void(Scene&)>, std::string>> others = {
@@ -345,12 +344,7 @@ TEST(RunScene, AStopBetweenTheCheckpointFilesLeavesTheSeriesAheadAndTheResumeTri
 
   // The state of step 2000 with the series of step 1000.
   fs::remove_all(dir / "checkpoint.bin.tmp");
-  Scene every_2000 = scene;
-  every_2000.checkpoint_every = 2000;
-  RunControl second;
-  second.checkpoint_dir = (root / "b").string();
-  second.cancelled = [&] { return fs::exists(root / "b" / "checkpoint.bin"); };
-  EXPECT_THROW(run_scene(every_2000, 3, second), Cancelled);
+  stop_after_first_checkpoint(scene, 2000, root / "b", 3);
   fs::copy_file(root / "early.json", root / "b" / "checkpoint.bin.json", fs::copy_options::overwrite_existing);
   resume.resume_from = (root / "b" / "checkpoint.bin").string();
   try {
@@ -377,12 +371,7 @@ TEST(RunScene, ADriverStateChangedAfterItWasWrittenIsRefusedAsCorrupt) {
   const RunResult whole = run_scene(scene, 3);
   const auto dir = fs::temp_directory_path() / ("granpack-driver-sum-" + std::to_string(::getpid()));
   fs::remove_all(dir);
-  Scene checkpointed = scene;
-  checkpointed.checkpoint_every = 500;
-  RunControl first;
-  first.checkpoint_dir = dir.string();
-  first.cancelled = [&dir] { return fs::exists(dir / "checkpoint.bin"); };
-  EXPECT_THROW(run_scene(checkpointed, 3, first), Cancelled);
+  stop_after_first_checkpoint(scene, 500, dir, 3);
   const fs::path state = dir / "checkpoint.bin.json";
   const nlohmann::json written = nlohmann::json::parse(std::ifstream(state));
   ASSERT_TRUE(written.contains("checksum") && written["checksum"].is_string()) << written.dump();
@@ -589,12 +578,7 @@ TEST(RunScene, AnInitialFileThatChangedBeforeTheRunOrTheResumeIsNotTakenForTheRu
   ASSERT_EQ(scene.n, 14);
   const RunResult whole = run_scene(scene, 1);
 
-  scene.checkpoint_every = 1000;
-  RunControl first;
-  first.checkpoint_dir = (dir / "checkpoint").string();
-  first.cancelled = [&] { return std::filesystem::exists(dir / "checkpoint" / "checkpoint.bin"); };
-  EXPECT_THROW(run_scene(scene, 1, first), Cancelled);
-  scene.checkpoint_every = 0;
+  stop_after_first_checkpoint(scene, 1000, dir / "checkpoint", 1);
   RunControl second;
   second.resume_from = (dir / "checkpoint" / "checkpoint.bin").string();
 
