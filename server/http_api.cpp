@@ -1,6 +1,7 @@
 #include "http_api.hpp"
 
 #include <algorithm>
+#include <cstdlib>
 #include <map>
 #include <regex>
 #include <spdlog/spdlog.h>
@@ -74,6 +75,60 @@ std::string worker_of(const json& body) {
   return body["worker"].get<std::string>();
 }
 
+json too_large(std::size_t limit) {
+  return error_body("payload too large", "", "the body exceeds " + std::to_string(limit) + " bytes");
+}
+
+// A POST route's body, read through httplib's content reader and kept up to the route's own
+// limit. A longer one is read to its end and dropped: memory stays bounded by the route's
+// limit, not the transport's (the largest of all routes'), and a client still sending reads
+// the 413 rather than a reset connection. Read this way, a form-encoded body (curl --data's
+// default type) is taken as it is, where httplib's own reading stops it at 8 KiB.
+httplib::Server::HandlerWithContentReader with_bounded_body(std::size_t limit, httplib::Server::Handler handler) {
+  return [limit, handler = std::move(handler)](const httplib::Request& req, httplib::Response& res,
+                                               const httplib::ContentReader& read) {
+    std::string body;
+    bool over = false;
+    const auto keep = [&](const char* data, std::size_t n) {
+      if (!over && body.size() + n > limit) {
+        over = true;
+        std::string().swap(body);
+      }
+      if (!over) body.append(data, n);
+      return true;
+    };
+    const bool multipart = req.is_multipart_form_data();
+    const bool whole = multipart ? read([](const httplib::MultipartFormData&) { return true; }, keep) : read(keep);
+    if (!whole && res.status == 413) over = true;  // past the transport's limit: httplib skipped it
+    if (over) {
+      send(res, 413, too_large(limit));
+    } else if (!whole) {
+      send(res, 400, error_body("HTTP 400", "", "the request body could not be read to its end"));
+    } else if (multipart) {
+      send(res, 400, error_body("invalid request", "", "multipart form data is not taken; send the JSON document as the body"));
+    } else {
+      // httplib hands a handler a const Request it owns; the body is ours to fill.
+      const_cast<httplib::Request&>(req).body = std::move(body);
+      handler(req, res);
+    }
+  };
+}
+
+// A body sent with a method or to a path the API does not have: read to its end and dropped
+// (as with_bounded_body does past a limit), then 404, which the error handler turns into 405
+// where the path takes other methods.
+httplib::Server::HandlerWithContentReader drained_not_found() {
+  return [](const httplib::Request& req, httplib::Response& res, const httplib::ContentReader& read) {
+    const auto drop = [](const char*, std::size_t) { return true; };
+    if (req.is_multipart_form_data()) {
+      read([](const httplib::MultipartFormData&) { return true; }, drop);
+    } else {
+      read(drop);
+    }
+    res.status = 404;
+  };
+}
+
 // Runs a handler and turns the service's exceptions into the API's error documents.
 template <class F>
 httplib::Server::Handler guarded(const char* what, F&& f) {
@@ -137,10 +192,6 @@ void ApiServer::install_routes() {
     send(res, 200, doc);
   });
   on("POST", "/v1/sweeps", "sweep", [this](const httplib::Request& req, httplib::Response& res) {
-    if (req.body.size() > options_.max_body_bytes) {
-      send(res, 413, error_body("payload too large", "", "the body exceeds " + std::to_string(options_.max_body_bytes) + " bytes"));
-      return;
-    }
     const json created = service_.submit(body_of(req));
     res.set_header("Location", created["href"].get<std::string>());
     send(res, 201, created);
@@ -249,11 +300,32 @@ void ApiServer::install_routes() {
     if (route.method == "GET") {
       server_->Get(pattern, it->second);
     } else {
-      server_->Post(pattern, it->second);
+      const std::size_t limit = route.path == "/v1/runs/{id}/result" ? options_.max_result_bytes : options_.max_body_bytes;
+      server_->Post(pattern, with_bounded_body(limit, it->second));
+      post_limits_.emplace_back(std::regex(pattern), limit);
       bodiless_posts_.emplace_back(std::regex(pattern), it->second);
     }
     handlers.erase(it);
   }
+  // After the routes: httplib takes the first pattern that matches.
+  server_->Post(".*", drained_not_found());
+  server_->Put(".*", drained_not_found());
+  server_->Patch(".*", drained_not_found());
+  server_->Delete(".*", drained_not_found());
+  // A client that asks before sending (curl does for bodies over 1 MiB) is told 413 at once.
+  server_->set_expect_100_continue_handler([this](const httplib::Request& req, httplib::Response& res) {
+    const std::string length = req.get_header_value("Content-Length");
+    if (req.method != "POST" || length.empty()) return 100;
+    for (const auto& [pattern, limit] : post_limits_) {
+      if (!std::regex_match(req.path, pattern)) continue;
+      if (std::strtoull(length.c_str(), nullptr, 10) <= limit) return 100;
+      send(res, 413, too_large(limit));
+      // httplib writes this answer without the length of its body.
+      res.set_header("Content-Length", std::to_string(res.body.size()));
+      return 413;
+    }
+    return 100;
+  });
   if (!handlers.empty()) throw std::logic_error("handler without a route: " + handlers.begin()->first);
 
   // A request with neither Content-Length nor Transfer-Encoding has an empty body (RFC 9112
@@ -288,16 +360,7 @@ void ApiServer::install_routes() {
                                                                      httplib::Response& res) {
     if (!res.body.empty()) return httplib::Server::HandlerResponse::Unhandled;
     if (res.status == 413) {
-      // httplib (as Debian builds it) reads a form-encoded body, what curl's --data sends
-      // unless told otherwise, only up to 8192 bytes, below every limit of the API's own.
-      const bool form = req.get_header_value("Content-Type").rfind("application/x-www-form-urlencoded", 0) == 0;
-      const std::size_t limit =
-          req.path == "/v1/sweeps" ? options_.max_body_bytes : std::max(options_.max_body_bytes, options_.max_result_bytes);
-      send(res, 413, error_body("payload too large", "",
-                                form ? "a body sent as application/x-www-form-urlencoded (curl --data's default) is "
-                                       "read only up to 8192 bytes; the API takes JSON: send it with the header "
-                                       "Content-Type: application/json"
-                                     : "the body exceeds " + std::to_string(limit) + " bytes"));
+      send(res, 413, too_large(std::max(options_.max_body_bytes, options_.max_result_bytes)));
     } else if (res.status == 404) {
       // A path the API has, asked with another method: 405 with the methods it takes.
       std::string allowed;

@@ -301,22 +301,71 @@ TEST(ServiceApi, APostWithoutABodyLengthHasAnEmptyBody) {
   EXPECT_EQ(answers[1].second["status"], "ok");
 }
 
-TEST(ServiceApi, AFormEncodedBodyOverHttplibsLimitIs413SayingToSendJson) {
+// What curl --data sends unless told otherwise: the body is still the JSON document, read
+// as such at any length up to the route's limit (httplib's own reading stops such a body at
+// 8 KiB).
+TEST(ServiceApi, AFormEncodedBodyIsReadAsJsonAtAnyLengthUnderTheLimit) {
   Server server(0);
   const std::string body = small_sweep().dump() + std::string(9000, ' ');  // JSON may end in blanks
   ASSERT_GT(body.size(), 8192u);
   ASSERT_LT(body.size(), std::size_t{1} << 20) << "under the API's own limit";
-  const auto post = [&](const std::string& type) {
-    return raw_http(server.app->url(), "POST /v1/sweeps HTTP/1.1\r\nHost: x\r\nContent-Type: " + type +
-                                           "\r\nConnection: close\r\nContent-Length: " + std::to_string(body.size()) +
-                                           "\r\n\r\n" + body);
+  const auto [status, answer] =
+      raw_http(server.app->url(), "POST /v1/sweeps HTTP/1.1\r\nHost: x\r\nContent-Type: application/x-www-form-urlencoded"
+                                  "\r\nConnection: close\r\nContent-Length: " +
+                                      std::to_string(body.size()) + "\r\n\r\n" + body);
+  EXPECT_EQ(status, 201) << answer.dump();
+  EXPECT_EQ(server.client->get("/v1/sweeps")["sweeps"].size(), 1u);
+}
+
+// Bodies the API does not take (another method, an unknown path, multipart form data) are
+// read to their end and dropped: the next request on the same connection is answered as
+// itself, not taken from the leftover body.
+TEST(ServiceApi, ABodyTheApiDoesNotTakeIsReadToItsEndBeforeTheNextRequest) {
+  Server server(0);
+  const auto with_body = [](const std::string& head, const std::string& type, const std::string& body) {
+    return head + " HTTP/1.1\r\nHost: x\r\nContent-Type: " + type + "\r\nContent-Length: " + std::to_string(body.size()) +
+           "\r\n\r\n" + body;
   };
-  // What curl --data sends unless told otherwise.
-  const auto [status, answer] = post("application/x-www-form-urlencoded");
+  const std::string part = "--b\r\nContent-Disposition: form-data; name=\"sweep\"\r\n\r\n" + small_sweep().dump() + "\r\n--b--\r\n";
+  const auto answers = raw_http(server.app->url(), {with_body("PUT /v1/sweeps", "application/json", "{\"a\": 1}"),
+                                                    with_body("POST /v1/nowhere", "application/json", "{\"a\": 1}"),
+                                                    with_body("DELETE /v1/sweeps/1", "text/plain", "GET /v1/health"),
+                                                    with_body("POST /v1/sweeps", "multipart/form-data; boundary=b", part),
+                                                    "GET /v1/health HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n"});
+  ASSERT_EQ(answers.size(), 5u);
+  EXPECT_EQ(answers[0].first, 405) << answers[0].second.dump();
+  EXPECT_EQ(answers[0].second["error"], "method not allowed");
+  EXPECT_EQ(answers[1].first, 404) << answers[1].second.dump();
+  EXPECT_EQ(answers[1].second["field"], "path");
+  EXPECT_EQ(answers[2].first, 405) << answers[2].second.dump();
+  EXPECT_EQ(answers[3].first, 400) << answers[3].second.dump();
+  EXPECT_NE(answers[3].second["detail"].get<std::string>().find("multipart"), std::string::npos);
+  EXPECT_EQ(answers[4].first, 200);
+  EXPECT_EQ(answers[4].second["status"], "ok");
+  EXPECT_TRUE(server.client->get("/v1/sweeps")["sweeps"].empty()) << "the multipart sweep was not stored";
+}
+
+// A client that sends `Expect: 100-continue` (curl does for bodies over 1 MiB) with a length
+// over the route's limit gets the 413 before it sends the body; under the limit it is told to
+// go on, and the body is taken.
+TEST(ServiceApi, AnOversizedBodyAnnouncedWithExpectIsRefusedBeforeItIsSent) {
+  Server server(0, synthetic(), 4096);
+  const auto head = [](std::size_t length) {
+    return "POST /v1/sweeps HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nExpect: 100-continue\r\n"
+           "Content-Length: " +
+           std::to_string(length) + "\r\n\r\n";
+  };
+  // Only the head is sent; a server waiting for the body would leave raw_http without an answer.
+  const auto [status, answer] = raw_http(server.app->url(), head(std::size_t{1} << 30));
   EXPECT_EQ(status, 413) << answer.dump();
-  EXPECT_NE(answer["detail"].get<std::string>().find("Content-Type: application/json"), std::string::npos)
-      << answer.dump();
-  EXPECT_EQ(post("application/json").first, 201) << "the same body as JSON goes through";
+  EXPECT_EQ(answer["error"], "payload too large");
+  EXPECT_NE(answer["detail"].get<std::string>().find("4096"), std::string::npos) << answer.dump();
+  const std::string body = small_sweep().dump();
+  ASSERT_LT(body.size(), 4096u);
+  const auto answers = raw_http(server.app->url(), {head(body.size()), body});
+  ASSERT_EQ(answers.size(), 2u);
+  EXPECT_EQ(answers[0].first, 100);
+  EXPECT_EQ(answers[1].first, 201) << answers[1].second.dump();
 }
 
 TEST(ServiceApi, OversizedBodyIs413AndStoresNothing) {
