@@ -226,7 +226,7 @@ paths:
               required: [worker]
               properties:
                 worker: {type: string}
-                progress: {type: number, minimum: 0, maximum: 1, description: "clamped to [0, 1]"}
+                progress: {type: number, minimum: 0, maximum: 1, description: "clamped to [0, 1]; left out (or not a number), the progress reported before stays"}
                 eta_seconds: {type: number, minimum: 0, nullable: true, description: "a negative or non-finite one is dropped"}
       responses:
         "200":
@@ -410,7 +410,7 @@ components:
         total: {type: integer}
         counts: {$ref: "#/components/schemas/Counts"}
         reused: {type: integer}
-        progress: {type: number, description: "0..1, running runs counted by their own progress"}
+        progress: {type: number, description: "0..1: done and failed runs, running runs by their own progress, over all runs (cancelled ones count as not carried out)"}
     SweepStatus:
       allOf:
         - {$ref: "#/components/schemas/SweepSummary"}

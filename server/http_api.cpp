@@ -255,7 +255,8 @@ void ApiServer::install_routes() {
   on("POST", "/v1/runs/{id}/heartbeat", "heartbeat", [this](const httplib::Request& req, httplib::Response& res) {
     const json body = body_of(req);
     const std::string worker = worker_of(body);
-    const double progress = body.contains("progress") && body["progress"].is_number() ? body["progress"].get<double>() : 0.0;
+    std::optional<double> progress;
+    if (body.contains("progress") && body["progress"].is_number()) progress = body["progress"].get<double>();
     std::optional<double> eta;
     if (body.contains("eta_seconds") && body["eta_seconds"].is_number()) eta = body["eta_seconds"].get<double>();
     const auto outcome = service_.heartbeat(id_of(req), worker, progress, eta);

@@ -28,10 +28,12 @@ json counts_json(const StateCounts& c) {
   return {{"queued", c.queued}, {"running", c.running}, {"done", c.done}, {"failed", c.failed}, {"cancelled", c.cancelled}};
 }
 
+// The share of the sweep's work that was carried out: a cancelled run's was not, so a
+// cancelled sweep's bar stops where the cancel found it.
 double sweep_progress(const SweepRow& s) {
   const int total = s.counts.total();
   if (total == 0) return 1.0;
-  const double finished = s.counts.done + s.counts.failed + s.counts.cancelled;
+  const double finished = s.counts.done + s.counts.failed;
   return std::clamp((finished + s.running_progress) / total, 0.0, 1.0);
 }
 
@@ -177,10 +179,11 @@ json Service::sweep_status(std::int64_t id) {
       }
       if (n > 0) per_run = sum / n;
     }
-    if (per_run) {
+    // No worker busy with the sweep (all taken by other sweeps, or none at all): no pace to go by.
+    if (per_run && s.distinct_running_workers > 0) {
       double remaining = s.counts.queued;
       for (const auto& r : running) remaining += 1.0 - std::clamp(r.progress, 0.0, 1.0);
-      eta = *per_run * remaining / std::max(1, s.distinct_running_workers);
+      eta = *per_run * remaining / s.distinct_running_workers;
     }
   }
   doc["eta_seconds"] = eta;
@@ -375,14 +378,14 @@ std::optional<ClaimedRun> Service::claim(const std::string& owner, const std::st
   return store_.claim(owner, host, unix_now(), options_.lease_seconds);
 }
 
-HeartbeatOutcome Service::heartbeat(std::int64_t run_id, const std::string& owner, double progress,
+HeartbeatOutcome Service::heartbeat(std::int64_t run_id, const std::string& owner, std::optional<double> progress,
                                     std::optional<double> eta_seconds) {
   // A heartbeat renews the lease whatever its figures say: they are mended or dropped, not
   // refused, as a refused heartbeat would cost the worker its run.
-  if (!std::isfinite(progress)) progress = 0;
+  if (progress && !std::isfinite(*progress)) progress.reset();
+  if (progress) progress = std::clamp(*progress, 0.0, 1.0);
   if (eta_seconds && !(std::isfinite(*eta_seconds) && *eta_seconds >= 0)) eta_seconds.reset();
-  return store_.heartbeat(run_id, owner, unix_now(), options_.lease_seconds, std::clamp(progress, 0.0, 1.0),
-                          eta_seconds);
+  return store_.heartbeat(run_id, owner, unix_now(), options_.lease_seconds, progress, eta_seconds);
 }
 
 CompleteOutcome Service::complete(std::int64_t run_id, const std::string& owner, const StoredResult& result) {

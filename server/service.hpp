@@ -65,7 +65,9 @@ class Service {
 
   // ---- the queue, for local and remote workers
   std::optional<ClaimedRun> claim(const std::string& owner, const std::string& host);
-  HeartbeatOutcome heartbeat(std::int64_t run_id, const std::string& owner, double progress,
+  // A progress left out (or not a usable figure) keeps the one stored before; an ETA left out
+  // is unknown.
+  HeartbeatOutcome heartbeat(std::int64_t run_id, const std::string& owner, std::optional<double> progress,
                              std::optional<double> eta_seconds);
   CompleteOutcome complete(std::int64_t run_id, const std::string& owner, const StoredResult& result);
   FailOutcome fail(std::int64_t run_id, const std::string& owner, const std::string& error, bool retryable);

@@ -369,11 +369,11 @@ int Store::expire_leases_with_prefix(const std::string& prefix, double now) {
 }
 
 HeartbeatOutcome Store::heartbeat(std::int64_t run_id, const std::string& owner, double now, double lease_seconds,
-                                  double progress, std::optional<double> eta_seconds) {
+                                  std::optional<double> progress, std::optional<double> eta_seconds) {
   return with_db([&](Database& db) {
     WriteTransaction transaction(db);
     db.prepare(
-          "UPDATE runs SET lease_expires_at = ?3, progress = ?4, eta_seconds = ?5 "
+          "UPDATE runs SET lease_expires_at = ?3, progress = COALESCE(?4, progress), eta_seconds = ?5 "
           "WHERE id = ?1 AND state = 'running' AND lease_owner = ?2")
         .bind(1, run_id)
         .bind(2, owner)

@@ -184,7 +184,7 @@ class Store {
   int expire_leases_with_prefix(const std::string& prefix, double now);
 
   HeartbeatOutcome heartbeat(std::int64_t run_id, const std::string& owner, double now, double lease_seconds,
-                             double progress, std::optional<double> eta_seconds);
+                             std::optional<double> progress, std::optional<double> eta_seconds);
   // Stores the result with its series and RDF in one transaction, marks the run done and any
   // queued run with the same parameters as reused.
   CompleteOutcome complete(std::int64_t run_id, const std::string& owner, double now, const StoredResult& result);

@@ -560,6 +560,12 @@ TEST(ServiceApi, WorkerEndpointsCheckTheirInput) {
   EXPECT_TRUE(odd.body["continue"].get<bool>());
   EXPECT_DOUBLE_EQ(server.client->get(run)["progress"].get<double>(), 1.0);
   EXPECT_TRUE(server.client->get(run)["eta_seconds"].is_null()) << server.client->get(run).dump();
+  // A heartbeat with no usable progress keeps the one reported before.
+  EXPECT_EQ(server.call("POST", run + "/heartbeat", json{{"worker", "w"}, {"progress", 0.5}}).status, 200);
+  for (const json& beat : {json{{"worker", "w"}}, json{{"worker", "w"}, {"progress", "0.9"}}, json{{"worker", "w"}, {"progress", nullptr}}}) {
+    EXPECT_EQ(server.call("POST", run + "/heartbeat", beat).status, 200);
+    EXPECT_DOUBLE_EQ(server.client->get(run)["progress"].get<double>(), 0.5) << beat.dump();
+  }
   const ApiResponse other = server.call("POST", run + "/heartbeat", json{{"worker", "someone-else"}});
   EXPECT_FALSE(other.body["continue"].get<bool>());
   EXPECT_EQ(server.call("POST", "/v1/runs/999/heartbeat", json{{"worker", "w"}}).status, 404);

@@ -170,6 +170,7 @@ TEST(ServiceQueue, CancelStopsRunningRunsWithinSeconds) {
   EXPECT_EQ(s["counts"]["cancelled"], 5);
   EXPECT_EQ(started.load(), 2) << "queued runs never start";
   EXPECT_TRUE(h.store.done_points(id).empty());
+  EXPECT_DOUBLE_EQ(s["progress"].get<double>(), 0.0) << "no run was carried out";
   // Its results are final (no more will come) but not complete (its runs were not all done).
   const json r = h.service.sweep_results(id);
   EXPECT_TRUE(r["final"].get<bool>());
@@ -384,6 +385,29 @@ TEST(ServiceQueue, ProgressAndEtaWhileRunning) {
   EXPECT_TRUE(s["eta_seconds"].is_number());
   release = true;
   ASSERT_TRUE(wait_until([&] { return h.finished(id); }, 10.0));
+}
+
+// The pace of the runs done says nothing of when the rest will be: with no worker busy with
+// the sweep, its ETA is unknown, not 0.
+TEST(ServiceQueue, NoEtaWhileNoWorkerIsBusyWithTheSweep) {
+  std::atomic<int> started{0};
+  Harness h(
+      [&](const Scene& s, std::uint64_t seed, const RunControl& control) -> RunResult {
+        if (++started == 1) return synthetic_result(s, seed);
+        while (!control.cancelled()) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+        throw Cancelled();
+      },
+      1);
+  h.pool.start();
+  const std::int64_t id = h.service.submit(sweep(1, 1, 3))["id"];
+  ASSERT_TRUE(wait_until([&] { return started == 2 && h.status(id)["counts"]["done"] == 1; }, 10.0));
+  EXPECT_TRUE(h.status(id)["eta_seconds"].is_number()) << "one worker busy with the sweep";
+  h.pool.stop();  // gives its run back to the queue
+  const json s = h.status(id);
+  EXPECT_EQ(s["counts"]["running"], 0);
+  EXPECT_EQ(s["counts"]["queued"], 2);
+  EXPECT_TRUE(s["eta_seconds"].is_null()) << s.dump();
+  EXPECT_NEAR(s["progress"].get<double>(), 1.0 / 3.0, 1e-9);
 }
 
 TEST(ServiceQueue, RepeatedSweepReusesResultsAndSaysSo) {
