@@ -268,8 +268,11 @@ enum class WatchOutput {
 };
 
 // Follows a sweep until it finishes, showing it as `output` says. A server that stops
-// answering is waited for up to `patience` seconds (it may be restarting).
-json watch(ApiClient& client, std::int64_t id, double interval, WatchOutput output, double patience = 60.0) {
+// answering is waited for up to `patience` seconds (it may be restarting); one that has not
+// answered yet (`answered`: the caller has heard from it) is more likely a wrong address, and
+// is reported at once.
+json watch(ApiClient& client, std::int64_t id, double interval, WatchOutput output, bool answered,
+           double patience = 60.0) {
   const bool one_line = output == WatchOutput::OneLine;
   const bool tty = stdout_is_tty() && (output == WatchOutput::Block || one_line);
   std::size_t drawn = 0;
@@ -280,8 +283,9 @@ json watch(ApiClient& client, std::int64_t id, double interval, WatchOutput outp
     try {
       s = client.get("/v1/sweeps/" + std::to_string(id));
       unreachable_since.reset();
+      answered = true;
     } catch (const ApiError& e) {
-      if (e.kind() != ApiError::Kind::Unreachable) throw;
+      if (e.kind() != ApiError::Kind::Unreachable || !answered) throw;
       const auto now = std::chrono::steady_clock::now();
       if (!unreachable_since) {
         unreachable_since = now;
@@ -692,7 +696,7 @@ int cmd_submit(const Args& args) {
     if (!p.has("--wait")) return 0;
     // --quiet: the id only, the outcome in the exit code.
     const bool quiet = p.has("--quiet");
-    const json final_status = watch(client, id, interval, quiet ? WatchOutput::Silent : WatchOutput::Block);
+    const json final_status = watch(client, id, interval, quiet ? WatchOutput::Silent : WatchOutput::Block, true);
     if (!quiet) {
       const json results = client.get("/v1/sweeps/" + std::to_string(id) + "/results");
       std::printf("\n%s", results_table(results).c_str());
@@ -732,7 +736,7 @@ int cmd_status(const Args& args) {
   try {
     if (p.has("--watch"))
       return exit_code_for_final(
-          watch(client, id, interval, p.has("--json") ? WatchOutput::JsonLines : WatchOutput::Block));
+          watch(client, id, interval, p.has("--json") ? WatchOutput::JsonLines : WatchOutput::Block, false));
     const json s = client.get("/v1/sweeps/" + std::to_string(id));
     if (p.has("--json")) {
       std::printf("%s\n", s.dump(2).c_str());
@@ -890,7 +894,7 @@ int cmd_demo(const Args& args) {
                   static_cast<int>(created["distributions"].size()), created["epsilon_J"].size(),
                   created.value("realizations", 0), created.value("runs", 0));
       std::fflush(stdout);
-      const json final_status = watch(client, id, 0.5, WatchOutput::OneLine);
+      const json final_status = watch(client, id, 0.5, WatchOutput::OneLine, true);
       const json results = client.get("/v1/sweeps/" + std::to_string(id) + "/results");
       std::printf("\n%s", results_table(results).c_str());
       if (!p.has("--sweep"))

@@ -534,6 +534,14 @@ TEST(ServiceIntegration, ClientErrorsAreOneLineAndNonZero) {
   EXPECT_EQ(unreachable.code, 1);
   EXPECT_TRUE(one_line(unreachable.err)) << unreachable.err;
   EXPECT_NE(unreachable.err.find("cannot reach"), std::string::npos) << unreachable.err;
+  // Following a sweep on a server that never answered: the same line at once, no 60 s wait
+  // (that is for a server that answered and then stopped, e.g. restarting).
+  const auto watch_started = std::chrono::steady_clock::now();
+  const Output watched = run_client(dir, {"status", "1", "--watch", "--server", "http://127.0.0.1:1"});
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - watch_started).count(), 30.0);
+  EXPECT_EQ(watched.code, 1);
+  EXPECT_TRUE(one_line(watched.err)) << watched.err;
+  EXPECT_NE(watched.err.find("cannot reach"), std::string::npos) << watched.err;
 
   ServerProcess server(dir, dir.file("e.db"), {"--workers", "0"});
   const Output unknown = run_client(dir, {"results", "999", "--server", server.url()});
