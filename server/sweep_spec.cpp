@@ -139,8 +139,13 @@ std::uint64_t run_seed(std::uint64_t sweep_seed, const std::string& distribution
 }
 
 std::string parameter_hash(const json& canonical_scene, std::uint64_t seed, const std::string& engine_version) {
+  // Left out: what changes no stored figure. The thread count changes no bit of a result, a
+  // checkpoint resumes to the same bits, and the final configuration file is not stored.
   json scene = canonical_scene;
   scene.erase("name");
+  scene.erase("threads");
+  scene.erase("checkpoint_every");
+  if (scene.contains("outputs") && scene["outputs"].is_object()) scene["outputs"].erase("configuration");
   const json key = {{"engine_version", engine_version}, {"scene", scene}, {"seed", seed}};
   return sha256_hex(key.dump());
 }

@@ -96,6 +96,24 @@ TEST(ServiceSweep, HashNamesTheParametersNotTheSweep) {
   EXPECT_NE(parameter_hash(scene, 1, "0.1.0"), parameter_hash(scene, 1, "0.2.0"));
 }
 
+// Settings that change no stored figure name the same run: the thread count (bitwise the same
+// results), checkpoints (resumed to the same bits) and the final configuration file (not
+// stored). Those that do change one (the series and RDF are stored) name another.
+TEST(ServiceSweep, HashLeavesOutWhatChangesNoStoredFigure) {
+  const std::string base = plan_sweep(tiny_sweep()).runs[0].param_hash;
+  const auto hash_with = [](const char* key, const json& value) {
+    json spec = tiny_sweep();
+    spec["scene"][key] = value;
+    return plan_sweep(spec).runs[0].param_hash;
+  };
+  EXPECT_EQ(hash_with("threads", 2), base);
+  EXPECT_EQ(hash_with("checkpoint_every", 1000), base);
+  EXPECT_EQ(hash_with("outputs", {{"configuration", false}}), base);
+  EXPECT_NE(hash_with("outputs", {{"rdf", false}}), base);
+  EXPECT_NE(hash_with("outputs", {{"series", false}}), base);
+  EXPECT_NE(hash_with("skin", "0.4 um"), base);
+}
+
 TEST(ServiceSweep, PresetShorthandAndDistributionObjects) {
   json spec = {{"preset", "paper-fast"},
                {"grid",
