@@ -329,6 +329,20 @@ SweepPlan plan_sweep(const json& spec, const SweepLimits& limits, const std::str
     }
   }
 
+  // A dt the engine would refuse (paper-literal's 1 µs, or a fixed dt past the LJ limit of a
+  // large ε) is refused here, before anything is stored, rather than failing every run.
+  for (std::size_t d = 0; d < entries.size(); ++d) {
+    for (std::size_t k = 0; k < plan.epsilon.size(); ++k) {
+      if (scenes[d][k].initial.kind != InitialConfiguration::Kind::Placement) continue;
+      try {
+        check_time_step_before_placement(scenes[d][k]);
+      } catch (const InputError& e) {
+        throw InputError("scene.dt", "distribution '" + entries[d].label + "' at ε = " + format_number(plan.epsilon[k]) +
+                                         " J: " + e.detail());
+      }
+    }
+  }
+
   const std::string version = engine_version();
   for (int r = 0; r < plan.realizations; ++r) {
     for (std::size_t d = 0; d < entries.size(); ++d) {

@@ -189,6 +189,15 @@ TEST(ServiceSweep, EveryBadSweepNamesItsField) {
        "grid.distributions[1]"},
       {"an invalid run length in the scene, which the sweep's replaces",
        [](json& s) { s["scene"]["run"] = {{"time", "-1 ms"}}; }, "scene.run.time"},
+      // Every run would fail at once: the engine refuses a dt above its stability limits.
+      {"a preset whose dt the engine refuses (paper-literal's 1 µs)",
+       [](json& s) { s["scene"]["preset"] = "paper-literal"; }, "scene.dt"},
+      {"a fixed dt over the LJ limit of the largest ε only",
+       [](json& s) {
+         s["scene"]["dt"] = "2e-9 s";
+         s["grid"]["epsilon"] = {0, "1e-9 J"};
+       },
+       "scene.dt"},
       {"a label with an escape",
        [](json& s) { s["grid"]["distributions"][0] = {{"label", "g\x1b[31m"}, {"type", "gaussian"}}; },
        "grid.distributions[0].label"},

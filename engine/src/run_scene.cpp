@@ -166,12 +166,7 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
   result.seed = seed;
 
   if (scene.initial.kind == InitialConfiguration::Kind::Placement && control.resume_from.empty()) {
-    // Refuse a bad dt before placing anything: the smallest possible sphere at rest is the
-    // stiffest case placement can produce.
-    Packing probe;
-    probe.radius = {scene.size_distribution.r_min};
-    probe.position = {Vec3::Zero()};
-    check_time_step(scene, probe);
+    check_time_step_before_placement(scene);  // a bad dt is refused before anything is placed
   }
   const bool resume = !control.resume_from.empty();
   // The driver state beside the checkpoint: read first, as it says which scene wrote the pair.

@@ -191,6 +191,13 @@ double hertz_stability_limit(const Scene& scene, const Packing& initial) {
 
 }  // namespace
 
+void check_time_step_before_placement(const Scene& scene) {
+  Packing probe;
+  probe.radius = {scene.size_distribution.r_min};
+  probe.position = {Vec3::Zero()};
+  check_time_step(scene, probe);
+}
+
 void check_time_step(const Scene& scene, const Packing& initial) {
   check_requested_dt(scene, stability_limits(scene, initial), hertz_stability_limit(scene, initial));
 }

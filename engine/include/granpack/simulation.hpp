@@ -156,6 +156,9 @@ StabilityLimits stability_limits(const Scene& scene, const Packing& initial);
 // Throws InputError when the scene asks for a dt above one of those limits (and does not set
 // allow_unstable), naming each violated limit and the factor.
 void check_time_step(const Scene& scene, const Packing& initial);
+// The same check before any sphere is placed, for a scene that places its spheres: the
+// smallest sphere its distribution allows, at rest, is the stiffest case placement can produce.
+void check_time_step_before_placement(const Scene& scene);
 
 // Runs one scene. Throws InputError before any work for bad input (including a dt the
 // stability governor refuses), SimulationError on a blow-up, Cancelled when asked to stop.
