@@ -1,11 +1,16 @@
 // `granpack run SCENE.json --out DIR`: one scene, locally, no server.
+#include <fcntl.h>
 #include <spdlog/spdlog.h>
+#include <sys/file.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <charconv>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
+#include <optional>
 
 #include "commands.hpp"
 #include "granpack/configuration_file.hpp"
@@ -20,6 +25,55 @@ namespace granpack::cli {
 namespace fs = std::filesystem;
 
 namespace {
+
+// A file in DIR.partial, flock-ed while a run writes the folder (the kernel drops the lock
+// when the process ends, however it ends): a second run to the same --out is refused instead
+// of deleting the first one's folder under it. A leftover folder of a run that ended holds no
+// lock and is deleted as before.
+constexpr const char* kStagingLock = ".run.lock";
+
+bool written_by_another_run(const fs::path& staging) {
+  const int fd = ::open((staging / kStagingLock).c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return false;
+  const bool held = ::flock(fd, LOCK_SH | LOCK_NB) != 0 && errno == EWOULDBLOCK;
+  ::close(fd);
+  return held;
+}
+
+class StagingLock {
+ public:
+  StagingLock() = default;
+  StagingLock(const StagingLock&) = delete;
+  StagingLock& operator=(const StagingLock&) = delete;
+  ~StagingLock() {
+    if (fd_ >= 0) ::close(fd_);
+  }
+  // Takes the lock of `staging`; the reason when the file cannot be made there (no write
+  // permission: found before any work) or another run holds it.
+  std::optional<std::string> take(const fs::path& staging) {
+    fd_ = ::open((staging / kStagingLock).c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+    if (fd_ < 0) return "cannot write in " + staging.string() + ": " + std::strerror(errno);
+    if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) return staging.string() + " is being written by another run";
+    return std::nullopt;
+  }
+
+ private:
+  int fd_ = -1;
+};
+
+// Why the existing `out` may not be replaced by a finished run, if it may not: a file; a
+// folder with something in it, without --force; with --force, a folder that is not a run's
+// output (no result.json), which --force was not meant for.
+std::optional<std::string> why_not_replaceable(const fs::path& out, const std::string& name, bool force) {
+  std::error_code ec;
+  if (!fs::exists(out, ec)) return std::nullopt;
+  if (!fs::is_directory(out, ec)) return name + " is a file, not a folder";
+  if (fs::is_empty(out, ec)) return std::nullopt;
+  if (!force) return name + " exists and is not empty (use --force to replace it)";
+  if (!fs::exists(out / "result.json", ec))
+    return name + " is not a run's output folder (it has no result.json): --force replaces only those";
+  return std::nullopt;
+}
 
 struct RunOptions {
   std::string scene_arg;
@@ -40,7 +94,7 @@ void run_usage(std::FILE* out) {
                "  --seed N           override the scene's seed (a whole number from 0 to 2^64 - 1)\n"
                "  --json             print the result summary (or the error) as JSON on stdout\n"
                "  --quiet, -q        no progress line\n"
-               "  --force            replace an existing output folder\n"
+               "  --force            replace an earlier run's output folder (one with a result.json)\n"
                "  --resume FILE      continue from a checkpoint written by this scene (checkpoint_every),\n"
                "                     e.g. DIR.partial/checkpoint/checkpoint.bin (FILE.json is read too)\n"
                "  --progress-every S seconds between progress lines, 0.05 to 86400 (default 1)\n\n"
@@ -180,10 +234,9 @@ int cmd_run(const Args& args) {
     const auto [mismatch, rest] = std::mismatch(target.begin(), target.end(), here.begin(), here.end());
     if (name.empty() || name == "." || name == ".." || (!ec_here && mismatch == target.end()))
       return fail(o, 2, "bad_input", "--out", o.out_dir + " is the working folder or one above it; name a folder of its own");
-    const bool exists = fs::exists(out, ec);
+    (void)fs::exists(out, ec);
     if (ec) return fail(o, 2, "bad_input", "--out", "cannot look at " + o.out_dir + ": " + ec.message());
-    if (exists && !fs::is_empty(out, ec) && !o.force)
-      return fail(o, 2, "bad_input", "--out", o.out_dir + " exists and is not empty (use --force to replace it)");
+    if (const auto why = why_not_replaceable(out, o.out_dir, o.force)) return fail(o, 2, "bad_input", "--out", *why);
   }
 
   // Everything is written to a sibling folder first and moved into place only when the run
@@ -198,14 +251,25 @@ int cmd_run(const Args& args) {
 
   RunResult result;
   bool made_staging = false;
+  StagingLock lock;
   try {
     std::error_code ec;
-    if (o.resume.empty()) fs::remove_all(staging, ec);
+    if (written_by_another_run(staging))
+      return fail(o, 2, "bad_input", "--out",
+                  staging.string() + " is being written by another run to the same --out: wait for it, or name another folder");
+    if (o.resume.empty()) {
+      fs::remove_all(staging, ec);
+      if (ec) return fail(o, 2, "bad_input", "--out", "cannot delete the leftover " + staging.string() + ": " + ec.message());
+    }
     made_staging = !fs::exists(staging, ec);
-    // A folder that cannot be made (a file on the way, no permission) is bad input, found
-    // before any work.
+    // A folder that cannot be made or written in (a file on the way, no permission) is bad
+    // input, found before any work.
     if (fs::create_directories(staging, ec); ec)
       return fail(o, 2, "bad_input", "--out", "cannot make " + staging.string() + ": " + ec.message());
+    if (const auto why = lock.take(staging)) {
+      if (made_staging) fs::remove_all(staging, ec);
+      return fail(o, 2, "bad_input", "--out", *why);
+    }
     if (!o.quiet)
       spdlog::info("{}: {} spheres, seed {}", scene.name, scene.initial.kind == InitialConfiguration::Kind::File
                                                               ? std::string("from file")
@@ -221,8 +285,12 @@ int cmd_run(const Args& args) {
     for (const std::string& w : result.warnings) spdlog::warn("{}", w);
     write_run_outputs(staging, scene, result);
     fs::remove_all(staging / "checkpoint", ec);
+    // Checked again: another run may have finished into `out` meanwhile.
+    if (const auto why = why_not_replaceable(out, o.out_dir, o.force))
+      return fail(o, 1, "failed", "--out", *why + " now; this run's outputs are left in " + staging.string());
     if (fs::exists(out)) fs::remove_all(out);
     fs::rename(staging, out);
+    fs::remove(out / kStagingLock, ec);
   } catch (const InputError& e) {
     if (!o.quiet && tty) std::fprintf(stderr, "\n");
     std::error_code ec;

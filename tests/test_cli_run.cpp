@@ -1,8 +1,10 @@
 // `granpack run` as a user meets it: exit codes, error messages, and that bad input or a
 // failed run never leaves an output folder that looks complete; interrupted runs and
 // --resume; the other commands' input files.
+#include <fcntl.h>
 #include <gtest/gtest.h>
 #include <signal.h>
+#include <sys/file.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -190,6 +192,57 @@ TEST(CliRun, TheWorkingFolderOrOneAboveItIsNoOutputFolder) {
   EXPECT_EQ(in_a_file.code, 2) << in_a_file.out;
   EXPECT_TRUE(fs::exists(d / "work" / "notes.txt"));
   EXPECT_TRUE(fs::exists(d / "notes.txt"));
+  fs::remove_all(d);
+}
+
+// What --out may replace: an empty folder; with --force a run's earlier output (it has a
+// result.json); never a file, nor with --force a folder of something else. A run to an
+// --out whose DIR.partial another live run is writing is refused and deletes nothing of it.
+TEST(CliRun, AnOutputFolderReplacesOnlyWhatARunWrote) {
+  const fs::path d = temp_dir("replace");
+  const std::string scene = tiny_scene(d);
+  const auto run_to = [&](const fs::path& out, const std::string& flags = "") {
+    return run_cli("run " + scene + " --out " + out.string() + " --quiet --json " + flags);
+  };
+  const auto detail = [](const Outcome& o) {
+    return nlohmann::json::accept(o.out) ? nlohmann::json::parse(o.out).value("detail", std::string()) : o.out;
+  };
+  write(d / "empty_file", "");
+  const Outcome file = run_to(d / "empty_file", "--force");
+  EXPECT_EQ(file.code, 2) << file.out;
+  EXPECT_NE(detail(file).find("is a file, not a folder"), std::string::npos) << file.out;
+  EXPECT_TRUE(fs::is_regular_file(d / "empty_file"));
+
+  fs::create_directories(d / "thesis");
+  write(d / "thesis" / "chapter.tex", "keep");
+  const Outcome other = run_to(d / "thesis", "--force");
+  EXPECT_EQ(other.code, 2) << other.out;
+  EXPECT_NE(detail(other).find("no result.json"), std::string::npos) << other.out;
+  EXPECT_TRUE(fs::exists(d / "thesis" / "chapter.tex"));
+
+  fs::create_directories(d / "empty_dir");
+  EXPECT_EQ(run_to(d / "empty_dir").code, 0);
+  EXPECT_TRUE(fs::exists(d / "empty_dir" / "result.json"));
+  EXPECT_EQ(run_to(d / "empty_dir").code, 2) << "not empty now";
+  EXPECT_EQ(run_to(d / "empty_dir", "--force").code, 0) << "a run's output, with --force";
+  EXPECT_FALSE(fs::exists(d / "empty_dir" / ".run.lock")) << "the staging lock does not end up in the output";
+
+  // Another run writing d/busy.partial: its lock file held, as that run holds it.
+  fs::create_directories(d / "busy.partial");
+  write(d / "busy.partial" / "checkpoint.bin", "theirs");
+  const int fd = ::open((d / "busy.partial" / ".run.lock").c_str(), O_RDWR | O_CREAT, 0644);
+  ASSERT_GE(fd, 0);
+  ASSERT_EQ(::flock(fd, LOCK_EX | LOCK_NB), 0);
+  const Outcome busy = run_to(d / "busy");
+  EXPECT_EQ(busy.code, 2) << busy.out;
+  EXPECT_NE(detail(busy).find("being written by another run"), std::string::npos) << busy.out;
+  EXPECT_TRUE(fs::exists(d / "busy.partial" / "checkpoint.bin")) << "the other run's folder is untouched";
+  EXPECT_FALSE(fs::exists(d / "busy"));
+  ::close(fd);
+  // Its run gone (the lock dropped), the folder is a leftover like any other: deleted and run.
+  EXPECT_EQ(run_to(d / "busy").code, 0);
+  EXPECT_TRUE(fs::exists(d / "busy" / "result.json"));
+  EXPECT_FALSE(fs::exists(d / "busy.partial"));
   fs::remove_all(d);
 }
 
