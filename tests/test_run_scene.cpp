@@ -293,6 +293,23 @@ TEST(RunScene, AResumeByAnotherSceneOrSeedIsRefusedNamingTheField) {
   } catch (const InputError& e) {
     EXPECT_NE(std::string(e.what()).find("its seed is 3, this one's 4"), std::string::npos) << e.what();
   }
+  // A run that would end before the checkpoint's step: refused, naming its length.
+  for (const bool by_steps : {false, true}) {
+    Scene shorter = scene;
+    if (by_steps) {
+      shorter.run.kind = RunLength::Kind::Steps;
+      shorter.run.steps = 100;
+    } else {
+      shorter.run.time = 1e-6;
+    }
+    try {
+      run_scene(shorter, 3, second);
+      ADD_FAILURE() << "a shorter run resumed";
+    } catch (const InputError& e) {
+      EXPECT_EQ(e.field(), by_steps ? "run.steps" : "run.time");
+      EXPECT_NE(std::string(e.what()).find("before the checkpoint's step 500"), std::string::npos) << e.what();
+    }
+  }
   Scene longer = scene;
   longer.run.time = 3e-5;
   longer.threads = 2;

@@ -246,6 +246,14 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
                            format_number(dt) + " s, more than 1e15");
     end_step = static_cast<std::int64_t>(steps);
   }
+  if (resume && end_step < sim.step_count()) {
+    const char* field = length.kind == RunLength::Kind::Steps  ? "run.steps"
+                        : length.kind == RunLength::Kind::Time ? "run.time"
+                                                               : "run.until_settled.max_time";
+    throw InputError(field, "ends at step " + std::to_string(end_step) + ", before the checkpoint's step " +
+                                std::to_string(sim.step_count()) + ": a resumed run may be longer than the one "
+                                "that wrote the checkpoint, not shorter");
+  }
   // A sampling interval or settle window longer than any run is that of a run's ends only.
   auto steps_of = [](double ratio) {
     return std::max<std::int64_t>(1, std::llround(std::min(ratio, kMaxRunSteps)));
