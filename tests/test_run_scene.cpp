@@ -321,6 +321,31 @@ TEST(RunScene, AResumeByAnotherSceneOrSeedIsRefusedNamingTheField) {
   std::filesystem::remove_all(dir);
 }
 
+// A run without the series measures no z between its ends: resumed with the series, its
+// samples would show z = 0 where none was measured. Refused; resumed as it was, it goes on.
+TEST(RunScene, ACheckpointWithoutTheSeriesIsNotResumedWithIt) {
+  Scene scene = small_scene();
+  scene.run.time = 2e-5;
+  scene.outputs.series = false;
+  const auto dir = std::filesystem::temp_directory_path() / ("granpack-no-series-" + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  stop_after_first_checkpoint(scene, 500, dir, 3);
+  RunControl second;
+  second.resume_from = (dir / "checkpoint.bin").string();
+  Scene with_series = scene;
+  with_series.outputs.series = true;
+  try {
+    run_scene(with_series, 3, second);
+    ADD_FAILURE() << "resumed with the series";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.field(), "outputs.series");
+    EXPECT_NE(std::string(e.what()).find("samples have no z"), std::string::npos) << e.what();
+  }
+  const RunResult resumed = run_scene(scene, 3, second);
+  EXPECT_NEAR(resumed.sim_time, 2e-5, resumed.dt);
+  std::filesystem::remove_all(dir);
+}
+
 // A run stopped between the checkpoint's two files: the driver state (written first) is ahead
 // of the engine's state. Here the second checkpoint's engine state cannot be written (a folder
 // stands where its temporary file goes), so the run fails with the series of step 2000 beside

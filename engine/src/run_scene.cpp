@@ -215,6 +215,12 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
         throw InputError("checkpoint", driver_state + " is of step " + std::to_string(j.at("step").get<std::int64_t>()) +
                                            ", behind its checkpoint's step " + std::to_string(sim.step_count()) +
                                            " (not the pair one run wrote)");
+      // A run without the series measured no z between its ends: those samples cannot become
+      // a series. (A driver state of an older engine does not say; it is taken as it is.)
+      if (with_series_z && j.contains("samples_have_z") && !j.at("samples_have_z").get<bool>())
+        throw InputError("outputs.series", driver_state + " was written by a run without the series (outputs.series "
+                                           "false), whose samples have no z: resume it without the series, or run "
+                                           "the scene again from the start");
       result.phi_initial = j.at("phi_initial").get<double>();
       for (const auto& s : j.at("series")) result.series.push_back(sample_from_json(s));
     } catch (const nlohmann::json::exception& e) {
@@ -298,6 +304,7 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
     j["step"] = sim.step_count();
     j["scene"] = resumable_scene(scene, seed);
     j["phi_initial"] = result.phi_initial;
+    j["samples_have_z"] = with_series_z;
     j["series"] = nlohmann::json::array();
     for (const auto& s : result.series) j["series"].push_back(sample_json(s));
     j["checksum"] = driver_state_checksum(j);
