@@ -19,13 +19,17 @@ namespace {
 
 // The configuration's errors name CONFIG, not the scene key a run's file would have
 // ("initial.path:LINE").
+InputError naming_config(const InputError& e, const std::string& config) {
+  std::string field = e.field();
+  if (field.rfind("initial.path", 0) == 0) field = config + field.substr(std::string("initial.path").size());
+  return InputError(field, e.detail());
+}
+
 Packing read_config(const std::string& config, const Scene& scene) {
   try {
     return read_configuration_file(config, scene.box, scene.initial.length_unit, 1.0);
   } catch (const InputError& e) {
-    std::string field = e.field();
-    if (field.rfind("initial.path", 0) == 0) field = config + field.substr(std::string("initial.path").size());
-    throw InputError(field, e.detail());
+    throw naming_config(e, config);
   }
 }
 
@@ -90,9 +94,20 @@ int cmd_analyze(const Args& args) {
                                               "output folder");
     }
     if (!scene_path.empty()) {
-      const nlohmann::json j = read_json_input_file(scene_path, "--scene");
+      nlohmann::json j = read_json_input_file(scene_path, "--scene");
+      // A scene that starts from a file gives CONFIG its length unit, and its n comes from
+      // CONFIG: the file it names otherwise (perhaps gone, or another packing) is not read.
+      if (j.is_object() && j.contains("initial") && j["initial"].is_object() && j["initial"].value("type", "") == "file") {
+        j["initial"]["path"] = std::filesystem::absolute(config).string();
+        j["initial"].erase("sha256");
+        j.erase("n");
+      }
       std::string base = std::filesystem::path(scene_path).parent_path().string();
-      scene = parse_scene(j, base.empty() ? "." : base);
+      try {
+        scene = parse_scene(j, base.empty() ? "." : base);
+      } catch (const InputError& e) {
+        throw naming_config(e, config);
+      }
     }
     const Packing p = read_config(config, scene);
     const InnerBox inner = inner_measurement_box(scene.box, p.position, p.radius, scene.inner_box_margin);
@@ -105,7 +120,10 @@ int cmd_analyze(const Args& args) {
                           {"rattlers", z.rattlers},
                           {"wall_contacts_per_particle", z.wall_contacts_per_particle},
                           {"inner_box_m", {{"lo", {inner.lo.x(), inner.lo.y(), inner.lo.z()}},
-                                           {"hi", {inner.hi.x(), inner.hi.y(), inner.hi.z()}}}}};
+                                           {"hi", {inner.hi.x(), inner.hi.y(), inner.hi.z()}},
+                                           {"empty", inner.empty()}}},
+                          {"warnings", inner_box_warnings(inner, static_cast<std::size_t>(z.particles),
+                                                          scene.inner_box_margin)}};
     std::printf("%s\n", out.dump(2).c_str());
     return 0;
   } catch (const InputError& e) {

@@ -423,7 +423,15 @@ TEST(CliRun, AnalyzeReadsARunsFinalXyzAndNamesItsFile) {
     EXPECT_EQ(a["packing_fraction"].get<double>(), r["packing_fraction"]["final"].get<double>()) << args;
     EXPECT_EQ(a["coordination_number"].get<double>(), r["coordination_number"]["final"].get<double>()) << args;
     EXPECT_EQ(a["particles"].get<int>(), r["scene"]["n"].get<int>()) << args;
+    EXPECT_FALSE(a["inner_box_m"]["empty"].get<bool>()) << args;
+    EXPECT_TRUE(a["warnings"].empty()) << args;
   }
+  // The scene's own initial file is not read: CONFIG is the packing (here the scene's file is gone).
+  write(d / "gone.json", R"({"preset": "paper-fast", "box": {"lx": "20 um", "ly": "20 um", "lz": "30 um"},
+    "initial": {"type": "file", "path": "gone.txt", "sha256": "00"}, "n": 7, "inner_box_margin": "2 um"})");
+  const Outcome gone = run_cli("analyze " + out + "/final.xyz --scene " + (d / "gone.json").string(), true);
+  ASSERT_EQ(gone.code, 0) << gone.out;
+  EXPECT_EQ(nlohmann::json::parse(gone.out)["packing_fraction"].get<double>(), r["packing_fraction"]["final"].get<double>());
   EXPECT_GT(r["coordination_number"]["final"].get<double>(), 2.0);  // the spheres touch
   const Outcome data = run_cli("analyze " + out + "/final.data --scene " + scene, true);
   EXPECT_EQ(data.code, 2) << data.out;

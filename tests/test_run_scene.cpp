@@ -170,6 +170,13 @@ TEST(RunScene, AllowUnstableRunsAndTheBlowUpIsCaughtNotWritten) {
   probe.radius = {1e-6};
   probe.position = {Vec3(5e-6, 5e-6, 5e-6)};
   scene.dt.value = 40 * stability_limits(scene, probe).dt_max;
+  // A few steps, before anything can go wrong: the result says what it was run with.
+  Scene few = scene;
+  few.run.time = 3 * scene.dt.value;
+  const RunResult short_run = run_scene(few, 1);
+  ASSERT_EQ(short_run.warnings.size(), 1u);
+  EXPECT_NE(short_run.warnings[0].find("times the stability limit"), std::string::npos) << short_run.warnings[0];
+  EXPECT_NE(short_run.warnings[0].find("allow_unstable"), std::string::npos) << short_run.warnings[0];
   scene.run.time = 2000 * scene.dt.value;
   try {
     run_scene(scene, 1);

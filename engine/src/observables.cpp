@@ -9,6 +9,7 @@
 #include <string>
 
 #include "granpack/neighbor_list.hpp"
+#include "granpack/units.hpp"
 
 namespace granpack {
 namespace {
@@ -264,6 +265,14 @@ InnerBox inner_measurement_box(const Box& box, const Vec3List& x, const std::vec
   b.hi = Vec3(box.lx - margin, box.ly - margin, std::min(top, box.lz) - margin);
   if (!((b.hi.array() > b.lo.array()).all())) b.hi = b.lo;
   return b;
+}
+
+std::vector<std::string> inner_box_warnings(const InnerBox& inner, std::size_t particles, double margin) {
+  if (inner.empty())
+    return {"the final inner box is empty (the packing is not higher than twice inner_box_margin, " +
+            format_number(margin) + " m): phi and z are 0 by convention, not measurements"};
+  if (particles == 0) return {"no sphere centre lies in the final inner box: z is 0 by convention"};
+  return {};
 }
 
 double packing_top(const Vec3List& x, const std::vector<double>& r) {

@@ -376,12 +376,13 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
   result.inner_box_particles = by_tolerance.front().particles;
   result.rattlers = by_tolerance.front().rattlers;
   result.wall_contacts_per_particle = by_tolerance.front().wall_contacts_per_particle;
-  if (last.inner.empty())
-    result.warnings.push_back("the final inner box is empty (the packing is not higher than twice inner_box_margin, " +
-                              format_number(scene.inner_box_margin) +
-                              " m): phi and z are 0 by convention, not measurements");
-  else if (result.inner_box_particles == 0)
-    result.warnings.push_back("no sphere centre lies in the final inner box: z is 0 by convention");
+  for (std::string& w : inner_box_warnings(last.inner, static_cast<std::size_t>(result.inner_box_particles),
+                                           scene.inner_box_margin))
+    result.warnings.push_back(std::move(w));
+  if (scene.dt.allow_unstable && result.dt > result.limits.dt_max)
+    result.warnings.push_back("dt " + format_number(result.dt) + " s is " + format_number(result.dt / result.limits.dt_max) +
+                              " times the stability limit " + format_number(result.limits.dt_max) +
+                              " s (allow_unstable): these figures are not those of the scene's physics");
   for (std::size_t k = 0; k < tolerances.size(); ++k)
     result.z_by_tolerance.emplace_back(tolerances[k], by_tolerance[k].mean);
   result.ke_final_translational = last.sample.ke_translational;

@@ -3,6 +3,7 @@
 // functions of the positions and radii, no state kept between calls. Pair searches use a
 // cell grid, so every function here is O(N) for a packing of bounded density.
 // Lists that belong together must have equal sizes, else std::invalid_argument.
+#include <string>
 #include <vector>
 #include "granpack/packing.hpp"
 #include "granpack/scene.hpp"
@@ -40,6 +41,9 @@ struct InnerBox {
 };
 InnerBox inner_measurement_box(const Box& box, const Vec3List& x, const std::vector<double>& r,
                                double margin);
+// What a reader of φ and z must know of the inner box they were measured in (`particles`: the
+// sphere centres in it): empty, or holding no sphere centre, where both are 0 by convention.
+std::vector<std::string> inner_box_warnings(const InnerBox& inner, std::size_t particles, double margin);
 // That top of the packing (not yet capped at the lid); 0 for no spheres.
 double packing_top(const Vec3List& x, const std::vector<double>& r);
 
