@@ -495,6 +495,46 @@ TEST(HardCases, ImpactAtTenTimesFreeFallSpeed) {
   }
 }
 
+// Two 2 µm spheres overlapping by 7.5 % of a radius (a configuration file may hold up to
+// 10 %), no gravity, at rest: the squeeze is released as speed, √(4 k δ^{5/2} / (5 M̄)) between
+// them, which the governor must see, as it sees an initial speed. Without it the auto dt
+// (taken from a speed of ~0) was 2e-5 s and the pair flew out of the box at step 1.
+TEST(HardCases, AnInitialOverlapIsReleasedAsSpeedTheGovernorSees) {
+  const Box box{30e-6, 30e-6, 40e-6};
+  Scene scene = make_scene(box, Material{}, Vec3::Zero(), 2);
+  const double r = 2e-6, delta = 0.075 * r;
+  Simulation sim(scene, make_packing({Vec3(10e-6, 15e-6, 20e-6), Vec3(10e-6 + 2 * r - delta, 15e-6, 20e-6)}, {r, r}));
+  const Material m;
+  const double k = (2.0 / 3.0) * m.youngs_modulus / (1 - m.poisson_ratio * m.poisson_ratio) * std::sqrt(r / 2);
+  const double mbar = 0.5 * (4.0 / 3.0) * kPi * r * r * r * m.density;
+  const double release = std::sqrt(0.8 * k * std::pow(delta, 2.5) / mbar);
+  EXPECT_GE(sim.limits().max_impact_speed, release) << "the governor did not see the squeeze";
+  double separation_speed = 0;
+  for (int n = 0; n < 20'000; ++n) {
+    sim.step(1);
+    if (!state_is_sane(sim, box, 0.08, "released pair")) return;  // it starts at 0.075
+    separation_speed = std::max(separation_speed, sim.velocity(1).x() - sim.velocity(0).x());
+  }
+  std::printf("[measured] released pair: dt %.4g s, separation speed %.4g m/s (undamped bound %.4g)\n", sim.dt(),
+              separation_speed, release);
+  EXPECT_GT(separation_speed, 0.0);
+  EXPECT_LE(separation_speed, release * 1.001) << "more speed than the squeeze held";
+}
+
+// The same fall along x and along z (a box turned on its side, gravity turned with it):
+// the governor takes gravity's work across the box, Σ|g_i| L_i, so both get the same speed
+// and the same dt. It took |g| lz, the box's height, whatever gravity's direction.
+TEST(HardCases, TheGovernorTakesTheFallAlongGravity) {
+  Material m;
+  const Packing one = make_packing({Vec3(10e-6, 10e-6, 10e-6)}, {1e-6});
+  const Scene along_z = make_scene(Box{20e-6, 20e-6, 1e-3}, m, Vec3(0, 0, -100), 1);
+  const Scene along_x = make_scene(Box{1e-3, 20e-6, 20e-6}, m, Vec3(-100, 0, 0), 1);
+  const StabilityLimits z = stability_limits(along_z, one), x = stability_limits(along_x, one);
+  EXPECT_NEAR(x.max_impact_speed, z.max_impact_speed, 1e-12 * z.max_impact_speed);
+  EXPECT_NEAR(x.dt_max, z.dt_max, 1e-12 * z.dt_max);
+  EXPECT_NEAR(z.max_impact_speed, 2 * std::sqrt(2 * 100 * 1e-3), 1e-9) << "a pair meets at twice the fall speed";
+}
+
 // The strongest cohesion of the paper's range, ε = 25 aJ, between two 1 µm spheres released at
 // rest at r = 1.5(Ri+Rj): they reach contact at √(2·0.832ε/M̄) ≈ 0.16 m/s (U(1.5d) − U(d) =
 // 0.832 ε), peak overlap ratio ≈ 0.004, and the paper-preset damping (e ≈ 0.16 at that speed)
@@ -995,6 +1035,7 @@ TEST(Reproducibility, TwoThreadsGiveTheBitsOfOne) {
     m.rolling_friction = c.mu_r;
     Scene scene = make_scene(box, m, kGravity, lattice.size(), c.eps);
     scene.skin = 10e-9;
+    use_fixed_dt(scene, 2.4e-9);  // as in KicksBehindTheForceFront…: 40 steps cross list rebuilds
     Simulation one(scene, lattice);
     scene.threads = 2;
     Simulation two(scene, lattice);
@@ -1129,6 +1170,9 @@ TEST(Reproducibility, KicksBehindTheForceFrontMatchSeparatePassesAndTwoThreads) 
     SCOPED_TRACE("epsilon " + std::to_string(eps));
     Scene scene = make_scene(box, Material{}, kGravity, lattice.size(), eps);
     scene.skin = 10e-9;
+    // The dt the governor chose before it counted the lattice's squeeze as released speed
+    // (now 4× smaller): 40 steps of it cross list rebuilds, which this test is about.
+    use_fixed_dt(scene, 2.4e-9);
     Scene streamed = scene;
     streamed.streaming_stores = Scene::StreamingStores::always;
     Simulation fused(streamed, lattice), separate(scene, lattice), first_half(scene, lattice);

@@ -122,12 +122,14 @@ TEST(RunScene, RequestedDtAboveLimitIsRefusedAndBelowIsTaken) {
   EXPECT_EQ(run_scene(scene, 1).dt, scene.dt.value);
 }
 
-// A scene whose gravity makes every limit zero has no step to take; a run of more steps than
+// A scene whose fall makes every limit zero has no step to take (gravity's work across its
+// box, 1e300 m/s² over 1e10 m, past a double's range); a run of more steps than
 // 1e15 (past which an int64 step count wraps and the run was "done" at once) is refused
 // naming its field; a sampling interval longer than the run samples its ends only.
 TEST(RunScene, NoUsableStepOrTooManyStepsIsRefusedAndALongSamplingIntervalSamplesTheEnds) {
   Scene scene = small_scene();
   scene.gravity = Vec3(0, 0, -1e300);
+  scene.box.lz = 1e10;
   for (const bool by_hand : {false, true}) {  // a dt given by hand is measured against those limits
     scene.dt.automatic = !by_hand;
     scene.dt.value = 1e-9;

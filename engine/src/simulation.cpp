@@ -91,10 +91,51 @@ StabilityLimits stability_limits(const Scene& scene, const Packing& initial) {
   double v0 = 0;
   for (const Vec3& v : initial.velocity) v0 = std::max(v0, v.norm());
   const double m = sphere_mass(mat.density, r_min);
-  // Free fall over the whole box height on top of the fastest initial speed; two such
-  // spheres can meet head-on, so a pair's relative speed is twice that.
-  const double g = scene.gravity.norm();
-  const double v_fall = std::sqrt(v0 * v0 + 2.0 * g * scene.box.lz);
+
+  lim.damping_limit = std::numeric_limits<double>::infinity();
+  double hertz_limit = std::numeric_limits<double>::infinity();
+  // The Hertz and damping limits of a contact (M̄, R̄) at overlap δ. Leapfrog is stable for
+  // ω dt < 2, with ω² = (dF/dδ)/M̄ at the deepest overlap.
+  const auto limit_at_depth = [&](double mbar, double rbar, double delta) {
+    const double k = (2.0 / 3.0) * E * std::sqrt(rbar);  // F = k δ^{3/2}
+    const double omega = std::sqrt(1.5 * k * std::sqrt(delta) / mbar);
+    hertz_limit = std::min(hertz_limit, 2.0 / omega);
+    double damping = 0;
+    if (mat.damping_model == Material::Damping::Restitution) {
+      damping = restitution_damping_factor(mat.restitution) * std::sqrt(E * std::sqrt(rbar) * std::sqrt(delta) * mbar);
+    } else {
+      damping = mat.damping_time * E * std::sqrt(rbar) * std::sqrt(delta);
+    }
+    if (damping > 0) lim.damping_limit = std::min(lim.damping_limit, 2.0 * mbar / damping);
+  };
+  // Overlaps the initial packing already holds (a file may, up to 10 % of the smaller radius):
+  // each is a contact at that depth, and its elastic energy (2/5) k δ^{5/2} is released as
+  // speed, up to √(4 k δ^{5/2} / (5 M̄)) between the two, which the fall then adds to.
+  double release2 = 0;
+  const auto initial_overlap = [&](double mbar, double rbar, double delta) {
+    limit_at_depth(mbar, rbar, delta);
+    const double k = (2.0 / 3.0) * E * std::sqrt(rbar);
+    release2 = std::max(release2, 0.8 * k * std::pow(delta, 2.5) / mbar);
+  };
+  for_each_overlapping_pair(initial, scene.box, [&](std::size_t i, std::size_t j, double dist) {
+    const double ri = initial.radius[i], rj = initial.radius[j];
+    const double mi = sphere_mass(mat.density, ri), mj = sphere_mass(mat.density, rj);
+    initial_overlap(mi * mj / (mi + mj), ri * rj / (ri + rj), ri + rj - dist);
+  });
+  for (std::size_t i = 0; i < initial.size(); ++i) {
+    const Vec3& x = initial.position[i];
+    const double r = initial.radius[i];
+    const double gap = std::min({x.x(), scene.box.lx - x.x(), x.y(), scene.box.ly - x.y(), x.z(), scene.box.lz - x.z()});
+    if (gap < r) initial_overlap(sphere_mass(mat.density, r), r, r - gap);
+  }
+
+  // Free fall across the box along gravity on top of the fastest initial speed and what the
+  // initial overlaps release (gravity's work over the longest path in the box, Σ|g_i| L_i:
+  // |g| lz for a box's height); two such spheres can meet head-on, so a pair's relative speed
+  // is twice that.
+  const Vec3& g = scene.gravity;
+  const double fall_work = std::abs(g.x()) * scene.box.lx + std::abs(g.y()) * scene.box.ly + std::abs(g.z()) * scene.box.lz;
+  const double v_fall = std::sqrt(v0 * v0 + release2 + 2.0 * fall_work);
 
   struct Case {
     double mbar, rbar, v;
@@ -108,25 +149,13 @@ StabilityLimits stability_limits(const Scene& scene, const Packing& initial) {
   lim.max_impact_speed = pair.v;
 
   lim.hertz_collision_time = std::numeric_limits<double>::infinity();
-  lim.damping_limit = std::numeric_limits<double>::infinity();
-  double hertz_limit = std::numeric_limits<double>::infinity();
   for (const Case& c : {pair, wall}) {
     const double k = (2.0 / 3.0) * E * std::sqrt(c.rbar);  // F = k δ^{3/2}
     const double v = std::max(c.v, 1e-12);
     const double delta_max = std::pow(5.0 * c.mbar * v * v / (4.0 * k), 0.4);
     const double tc = 3.218 * std::pow(c.mbar / k, 0.4) * std::pow(v, -0.2);
-    // Leapfrog is stable for ω dt < 2, with ω² = (dF/dδ)/M̄ at the deepest overlap.
-    const double omega = std::sqrt(1.5 * k * std::sqrt(delta_max) / c.mbar);
     lim.hertz_collision_time = std::min(lim.hertz_collision_time, tc);
-    hertz_limit = std::min(hertz_limit, 2.0 / omega);
-    double damping = 0;
-    if (mat.damping_model == Material::Damping::Restitution) {
-      damping = restitution_damping_factor(mat.restitution) *
-                std::sqrt(E * std::sqrt(c.rbar) * std::sqrt(delta_max) * c.mbar);
-    } else {
-      damping = mat.damping_time * E * std::sqrt(c.rbar) * std::sqrt(delta_max);
-    }
-    if (damping > 0) lim.damping_limit = std::min(lim.damping_limit, 2.0 * c.mbar / damping);
+    limit_at_depth(c.mbar, c.rbar, delta_max);
   }
   lim.lj_limit = std::numeric_limits<double>::infinity();
   if (cohesive) {
@@ -194,7 +223,8 @@ double hertz_stability_limit(const Scene& scene, const Packing& initial) {
 void check_time_step_before_placement(const Scene& scene) {
   Packing probe;
   probe.radius = {scene.size_distribution.r_min};
-  probe.position = {Vec3::Zero()};
+  // At the box's centre, clear of the walls (an overlap with one would count as a contact).
+  probe.position = {Vec3(scene.box.lx, scene.box.ly, scene.box.lz) / 2.0};
   check_time_step(scene, probe);
 }
 
