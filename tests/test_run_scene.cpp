@@ -164,6 +164,23 @@ TEST(RunScene, NoUsableStepOrTooManyStepsIsRefusedAndALongSamplingIntervalSample
   EXPECT_NEAR(ends.series.back().time, ends.steps * ends.dt, 1e-12);
 }
 
+// The inner box and the settle test assume a bed on the floor: gravity off −z is run, and said.
+TEST(RunScene, GravityOffMinusZIsWarnedOf) {
+  for (const Vec3& g : {Vec3(-9.81, 0, 0), Vec3(0, 0, 9.81), Vec3(0, 1e-3, -9.81)}) {
+    Scene scene = small_scene();
+    scene.gravity = g;
+    scene.run.kind = RunLength::Kind::Steps;
+    scene.run.steps = 2;
+    const RunResult r = run_scene(scene, 1);
+    ASSERT_EQ(r.warnings.size(), 1u) << g.transpose();
+    EXPECT_NE(r.warnings[0].find("gravity is not along -z"), std::string::npos) << r.warnings[0];
+  }
+  Scene down = small_scene();
+  down.run.kind = RunLength::Kind::Steps;
+  down.run.steps = 2;
+  EXPECT_TRUE(run_scene(down, 1).warnings.empty());
+}
+
 TEST(RunScene, AllowUnstableRunsAndTheBlowUpIsCaughtNotWritten) {
   Scene scene = small_scene();
   scene.dt.automatic = false;
