@@ -86,9 +86,12 @@ paths:
     get:
       summary: Per distribution × ε mean ± standard error of final φ and z; φ(ε) fit per distribution
       description: |
-        Computed from the done runs. final: the sweep has ended, no more results will come (its
-        fits are stored, and final too); complete: it has ended with every run done (a cancelled
-        sweep, or one with failed runs, is final and not complete). The fit
+        Computed from the done runs. final: the sweep has ended, no run is queued or running (its
+        fits are stored, and final too). One case still changes a final sweep: a run that failed
+        because its worker's lease ran out, whose worker was alive after all and hands in its
+        result; the run is then done, the sweep's figures and fits are computed again, and
+        finished_at moves. complete: it has ended with every run done (a cancelled sweep, or one
+        with failed runs, is final and not complete). The fit
         φ(ε) = φmax − A·exp(B·ε) is least squares over every done realization (unweighted, so
         parameter errors come from the realizations' scatter); it needs 4 distinct ε.
         A finished sweep's fits are stored and returned from then on.
