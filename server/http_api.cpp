@@ -2,6 +2,9 @@
 
 #include <algorithm>
 #include <cstdlib>
+#include <netdb.h>
+#include <sys/socket.h>
+#include <unistd.h>
 #include <map>
 #include <regex>
 #include <spdlog/spdlog.h>
@@ -394,6 +397,37 @@ void ApiServer::install_routes() {
   });
 }
 
+namespace {
+
+std::string cannot_listen(const HttpOptions& options) {
+  return "cannot listen on " + options.host + ":" + std::to_string(options.port) +
+         " (in use, or not an address of this machine)";
+}
+
+}  // namespace
+
+void ApiServer::check_address(const HttpOptions& options) {
+  if (options.port == 0) return;
+  addrinfo hints{};
+  hints.ai_family = AF_UNSPEC;
+  hints.ai_socktype = SOCK_STREAM;
+  hints.ai_flags = AI_PASSIVE | AI_NUMERICSERV;
+  addrinfo* found = nullptr;
+  if (::getaddrinfo(options.host.c_str(), std::to_string(options.port).c_str(), &hints, &found) != 0 || !found)
+    throw std::runtime_error(cannot_listen(options));
+  bool bound = false;
+  for (addrinfo* a = found; a && !bound; a = a->ai_next) {
+    const int fd = ::socket(a->ai_family, a->ai_socktype, a->ai_protocol);
+    if (fd < 0) continue;
+    int yes = 1;
+    setsockopt(fd, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof yes);  // as bind() sets it
+    bound = ::bind(fd, a->ai_addr, a->ai_addrlen) == 0 && ::listen(fd, 1) == 0;
+    ::close(fd);
+  }
+  ::freeaddrinfo(found);
+  if (!bound) throw std::runtime_error(cannot_listen(options));
+}
+
 int ApiServer::bind() {
   // httplib's default sets SO_REUSEPORT, with which a second server binds the same port and
   // the kernel splits the connections between the two. SO_REUSEADDR alone still lets a
@@ -406,10 +440,7 @@ int ApiServer::bind() {
     port_ = server_->bind_to_any_port(options_.host);
     if (port_ < 0) throw std::runtime_error("cannot bind " + options_.host + " to any port");
   } else {
-    if (!server_->bind_to_port(options_.host, options_.port)) {
-      throw std::runtime_error("cannot listen on " + options_.host + ":" + std::to_string(options_.port) +
-                               " (in use, or not an address of this machine)");
-    }
+    if (!server_->bind_to_port(options_.host, options_.port)) throw std::runtime_error(cannot_listen(options_));
     port_ = options_.port;
   }
   return port_;

@@ -44,6 +44,9 @@ class ApiServer {
   ApiServer& operator=(const ApiServer&) = delete;
 
   int bind();     // the port bound; throws std::runtime_error when the address is not available
+  // Throws what bind() would when `options` names a port that cannot be bound now (tried and
+  // let go at once), so that a server can find out before it opens anything else.
+  static void check_address(const HttpOptions& options);
   void listen();  // serves until stop()
   void stop();
   int port() const { return port_; }

@@ -128,6 +128,9 @@ void ServerApp::close() {
 }
 
 void ServerApp::open() {
+  // A port in use is found before the database is made or migrated by a server that would
+  // never serve it.
+  ApiServer::check_address(options_.http);
   db_lock_ = DatabaseLock(options_.db_path);
   store_ = std::make_unique<Store>(options_.db_path);
   ServiceOptions service_options;

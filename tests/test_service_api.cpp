@@ -639,6 +639,8 @@ TEST(ServiceApi, ASecondServerOnTheSamePortOrDatabaseIsRefused) {
     ServerApp same_port(options(server->dir.file("other.db"), port));
     expect_refused(same_port, listen_error);
     expect_refused(same_port, listen_error);
+    EXPECT_FALSE(std::filesystem::exists(server->dir.file("other.db"))) << "made by a server that never served";
+    EXPECT_FALSE(std::filesystem::exists(server->dir.file("other.db") + "-lock"));
     ServerApp other_port(options(server->dir.file("other.db"), 0));
     EXPECT_GT(other_port.start(), 0);
   }
