@@ -85,7 +85,8 @@ ParsedArgs parse_args(const Args& args, const std::set<std::string>& with_value,
         if (has_inline) {
           p.values[name] = inline_value;
         } else {
-          if (i + 1 >= args.size()) throw UsageError(name + " needs a value");
+          // The next option is not this one's value (`--format --server URL`).
+          if (i + 1 >= args.size() || args[i + 1].rfind("--", 0) == 0) throw UsageError(name + " needs a value");
           p.values[name] = args[++i];
         }
       } else if (flags.count(name) && !has_inline) {

@@ -380,7 +380,10 @@ void ApiServer::install_routes() {
     } else {
       send(res, res.status,
            error_body("HTTP " + std::to_string(res.status), "",
-                      res.status == 400 ? "the request could not be read (its request line, headers or body)" : ""));
+                      res.status == 400   ? "the request could not be read (its request line, headers or body)"
+                      : res.status == 416 ? "the Range header could not be read; every answer is whole: send the "
+                                            "request without one"
+                                          : ""));
     }
     return httplib::Server::HandlerResponse::Handled;
   };

@@ -233,6 +233,11 @@ TEST(ServiceApi, BadSweepsAre400WithFieldAndStoreNothing) {
         raw_http(server.app->url(), "GET /v1/health HTTP/1.1\r\nHost: x\r\nRange: bytes=0-10\r\nConnection: close\r\n\r\n");
     EXPECT_EQ(whole, 200);
     EXPECT_EQ(health["status"], "ok") << "the whole document, parsed";
+    // One httplib cannot read is refused before any route: the answer says what to do.
+    const auto [refused, why] =
+        raw_http(server.app->url(), "GET /v1/health HTTP/1.1\r\nHost: x\r\nRange: bytes=abc\r\nConnection: close\r\n\r\n");
+    EXPECT_EQ(refused, 416);
+    EXPECT_NE(why.value("detail", std::string()).find("without one"), std::string::npos) << why.dump();
   }
   EXPECT_TRUE(server.client->get("/v1/sweeps")["sweeps"].empty()) << "nothing was stored";
   EXPECT_EQ(server.client->get("/v1/health")["queue"]["queued"], 0);

@@ -534,6 +534,10 @@ TEST(ServiceIntegration, ClientErrorsAreOneLineAndNonZero) {
   EXPECT_EQ(unreachable.code, 1);
   EXPECT_TRUE(one_line(unreachable.err)) << unreachable.err;
   EXPECT_NE(unreachable.err.find("cannot reach"), std::string::npos) << unreachable.err;
+  // An option's value missing before the next option is a bad argument, not a value.
+  const Output swallowed = run_client(dir, {"results", "1", "--format", "--server", "http://127.0.0.1:1"});
+  EXPECT_EQ(swallowed.code, 2);
+  EXPECT_NE(swallowed.err.find("--format needs a value"), std::string::npos) << swallowed.err;
   // Following a sweep on a server that never answered: the same line at once, no 60 s wait
   // (that is for a server that answered and then stopped, e.g. restarting).
   const auto watch_started = std::chrono::steady_clock::now();

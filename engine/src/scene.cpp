@@ -40,15 +40,8 @@ std::string join_names(const std::vector<std::string>& names) {
   return out;
 }
 
-// The JSON text of a value for messages, cut short when long.
-std::string shown(const json& v) {
-  std::string text = v.dump();
-  if (text.size() > 80) text = text.substr(0, 77) + "...";
-  return text;
-}
-
 std::string type_error(const char* expected, const json& v) {
-  return std::string("expected ") + expected + ", got " + v.type_name() + " " + shown(v);
+  return std::string("expected ") + expected + ", got " + described_value(v);
 }
 
 // An interval of allowed values, printed as "(0, inf)", "[0, inf)", "(-1, 0.5)", "(0, 1]".

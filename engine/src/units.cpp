@@ -204,9 +204,21 @@ std::optional<Dimension> unit_dimension(std::string_view unit) {
   return e->dimension;
 }
 
+// "a length", "an energy".
+std::string with_article(const char* noun) {
+  return std::string(std::string_view("aeiou").find(noun[0]) != std::string_view::npos ? "an " : "a ") + noun;
+}
+
+std::string described_value(const nlohmann::json& value) {
+  if (value.is_null()) return "null";
+  std::string text = value.dump();
+  if (text.size() > 80) text = text.substr(0, 77) + "...";
+  return std::string(value.type_name()) + " " + text;
+}
+
 double parse_quantity_text(std::string_view text, Dimension d, const std::string& field) {
   const std::string_view body = trim(text);
-  const std::string expected = std::string("a ") + dimension_name(d) + " such as '1.5 " +
+  const std::string expected = with_article(dimension_name(d)) + " such as '1.5 " +
                                unit_names(d).front() + "' (units: " + unit_list(d) +
                                "), or a plain number in " + si_unit(d);
   std::string_view number_part = body;
@@ -240,9 +252,9 @@ double parse_quantity(const nlohmann::json& value, Dimension d, const std::strin
     if (!std::isfinite(x)) throw InputError(field, format_number(x) + " is not a finite number");
     return x;
   }
-  throw InputError(field, "expected a " + std::string(dimension_name(d)) + " (a number in " + si_unit(d) +
+  throw InputError(field, "expected " + with_article(dimension_name(d)) + " (a number in " + si_unit(d) +
                               " or a string such as '1.5 " + unit_names(d).front() + "'), got " +
-                              std::string(value.type_name()) + " " + value.dump());
+                              described_value(value));
 }
 
 double parse_number(const nlohmann::json& value, const std::string& field) {
@@ -251,7 +263,7 @@ double parse_number(const nlohmann::json& value, const std::string& field) {
     if (!std::isfinite(x)) throw InputError(field, format_number(x) + " is not a finite number");
     return x;
   }
-  throw InputError(field, "expected a plain number, got " + std::string(value.type_name()) + " " + value.dump());
+  throw InputError(field, "expected a plain number, got " + described_value(value));
 }
 
 std::optional<double> parse_scaled_number(std::string_view text, double factor) {

@@ -46,6 +46,8 @@ double parse_quantity(const nlohmann::json& value, Dimension d, const std::strin
 
 // A dimensionless finite JSON number; a string is an InputError (it would need a unit).
 double parse_number(const nlohmann::json& value, const std::string& field);
+// A value as error messages show it: "null", or its type and JSON text (cut short when long).
+std::string described_value(const nlohmann::json& value);
 
 // A plain decimal number (as std::from_chars reads it, an optional leading '+') times
 // `factor`. When factor is a power of ten the decimal exponent is shifted instead, so "33"
