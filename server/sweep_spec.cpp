@@ -173,6 +173,11 @@ SweepPlan plan_sweep(const json& spec, const SweepLimits& limits, const std::str
   } else {
     if (!spec["scene"].is_object()) throw InputError("scene", "must be a scene object, got " + type_name(spec["scene"]));
     base = spec["scene"];
+    // Each run's seed comes from the sweep's (design.md §5.13): one in the scene would be
+    // replaced in every run, silently.
+    if (base.contains("seed"))
+      throw InputError("scene.seed", "a sweep seeds each run from its own \"seed\" (the realizations differ by it): "
+                                     "give the seed there, not in the scene");
   }
 
   if (!spec.contains("grid")) throw InputError("grid", "is required: {distributions, epsilon, realizations}");

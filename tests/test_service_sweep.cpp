@@ -189,6 +189,7 @@ TEST(ServiceSweep, EveryBadSweepNamesItsField) {
        "grid.distributions[1]"},
       {"an invalid run length in the scene, which the sweep's replaces",
        [](json& s) { s["scene"]["run"] = {{"time", "-1 ms"}}; }, "scene.run.time"},
+      {"a seed in the scene, which every run's would replace", [](json& s) { s["scene"]["seed"] = 5; }, "scene.seed"},
       // Every run would fail at once: the engine refuses a dt above its stability limits.
       {"a preset whose dt the engine refuses (paper-literal's 1 µs)",
        [](json& s) { s["scene"]["preset"] = "paper-literal"; }, "scene.dt"},
