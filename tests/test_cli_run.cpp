@@ -246,6 +246,29 @@ TEST(CliRun, AnOutputFolderReplacesOnlyWhatARunWrote) {
   fs::remove_all(d);
 }
 
+// `"steps": 0` writes a packing without stepping: read back from a run's final.xyz (spins
+// and velocities of a bed with rolling friction, some of them slow enough for the rolling
+// resistance to stop in the half kick that starts a run), it writes the same atom lines.
+TEST(CliRun, AnExportWithNoStepWritesThePackingItWasGiven) {
+  const fs::path d = temp_dir("export");
+  write(d / "fall.json", R"({"preset": "paper-fast", "n": 60, "box": {"lx": "20 um", "ly": "20 um", "lz": "30 um"},
+    "run": {"time": "6 ms"}, "seed": 3, "inner_box_margin": "2 um"})");
+  ASSERT_EQ(run_cli("run " + (d / "fall.json").string() + " --out " + (d / "fall").string() + " --quiet").code, 0);
+  write(d / "export.json", R"({"preset": "paper-fast", "box": {"lx": "20 um", "ly": "20 um", "lz": "30 um"},
+    "run": {"steps": 0}, "initial": {"type": "file", "path": "fall/final.xyz"}, "inner_box_margin": "2 um"})");
+  ASSERT_EQ(run_cli("run " + (d / "export.json").string() + " --out " + (d / "export").string() + " --quiet").code, 0);
+  const auto atom_lines = [](const fs::path& xyz) {
+    std::ifstream in(xyz);
+    std::vector<std::string> lines;
+    for (std::string line; std::getline(in, line);) lines.push_back(line);
+    return std::vector<std::string>(lines.begin() + std::min<std::size_t>(2, lines.size()), lines.end());
+  };
+  const auto given = atom_lines(d / "fall" / "final.xyz"), written = atom_lines(d / "export" / "final.xyz");
+  ASSERT_EQ(given.size(), 60u);
+  EXPECT_EQ(written, given);
+  fs::remove_all(d);
+}
+
 TEST(CliRun, BadInputExitsTwoWithAnErrorObjectAndNoOutput) {
   const fs::path d = temp_dir("bad");
   write(d / "scene.json", R"({"preset": "paper-fast", "material": {"poisson_ratio": 0.7}})");

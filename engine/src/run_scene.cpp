@@ -353,7 +353,13 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
   // The time loop ends here: what follows is the end-of-run analysis, a cost per run rather
   // than per step (as LAMMPS's "Loop time" leaves out its statistics after the run).
   const auto stepping_end = clock::now();
-  const Packing final_state = sim.state();
+  Packing final_state = sim.state();
+  if (!resume && sim.step_count() == 0) {
+    // No step taken (an export): the velocities and spins as given, not as recovered from the
+    // half kick that starts a run (the rolling resistance may have stopped a slow spin in it).
+    final_state.velocity = initial.velocity.empty() ? Vec3List(n, Vec3::Zero()) : initial.velocity;
+    final_state.spin = initial.spin.empty() ? Vec3List(n, Vec3::Zero()) : initial.spin;
+  }
   // z at the scene's tolerance and three wider ones, from one neighbour search; the first is
   // the final sample's z.
   Observation last = observe(scene, final_state, mass, sim.time(), false);

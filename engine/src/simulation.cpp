@@ -1193,7 +1193,20 @@ class SimulationImpl {
     return {nr * arms[0], nr * arms[1], nr * arms[2]};
   }
   Vec3 sync_velocity(std::size_t k) const { return v[k] - (0.5 * dt * inv_m[k]) * force_of(k); }
-  Vec3 sync_spin(std::size_t k) const { return tangential ? Vec3(w[k] - (0.5 * dt * inv_i[k]) * torque_of(k)) : w[k]; }
+  // The kick shrinks |ω| by the rolling resistance after the torque's push: the second half
+  // of that shrinking is undone (where ω did not stop), then the torque's half kick, so that
+  // the half kick that starts a run is undone exactly and a packing written with no step
+  // taken has the spins it was given.
+  Vec3 sync_spin(std::size_t k) const {
+    Vec3 s = w[k];
+    if (rolling) {
+      const double fn = sums[kernels::kSumsStride * k + kernels::kSumFn];
+      const double dw = 0.5 * dt * rolling_resistance_torque(cc.mu_r, r[k], fn) * inv_i[k];
+      const double wn = s.norm();
+      if (wn > 0.0) s *= (wn + dw) / wn;
+    }
+    return tangential ? Vec3(s - (0.5 * dt * inv_i[k]) * torque_of(k)) : s;
+  }
 
   std::vector<std::size_t> slot_of_id() const {
     std::vector<std::size_t> slot(id.size());
