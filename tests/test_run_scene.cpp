@@ -181,6 +181,18 @@ TEST(RunScene, GravityOffMinusZIsWarnedOf) {
   EXPECT_TRUE(run_scene(down, 1).warnings.empty());
 }
 
+// `"lx": 80` is 80 m: spheres of micrometres fill ~1e-19 of such a box, which is said.
+TEST(RunScene, ABoxFarTooLargeForItsSpheresIsWarnedOf) {
+  Scene scene = small_scene();
+  scene.box = Box{30, 30, 40};
+  scene.run.kind = RunLength::Kind::Steps;
+  scene.run.steps = 2;
+  const RunResult r = run_scene(scene, 1);
+  ASSERT_FALSE(r.warnings.empty());
+  EXPECT_NE(r.warnings[0].find("bare numbers, which are metres"), std::string::npos) << r.warnings[0];
+  EXPECT_LT(r.phi_initial_box, 1e-15);
+}
+
 TEST(RunScene, AllowUnstableRunsAndTheBlowUpIsCaughtNotWritten) {
   Scene scene = small_scene();
   scene.dt.automatic = false;

@@ -194,6 +194,11 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
     result.phi_initial_box = whole_box_fraction(initial, scene.box);
   }
   result.radii = radius_stats(initial.radius);
+  // Lengths are SI: `"lx": 80` is 80 m. A packing a millionth of its box is most likely that.
+  if (result.phi_initial_box < 1e-6)
+    result.warnings.push_back("the spheres fill " + format_number(result.phi_initial_box) +
+                              " of the box (whole-box phi at the start): a box far too large for them, perhaps "
+                              "lengths given as bare numbers, which are metres");
   std::vector<double> mass(initial.size());
   for (std::size_t i = 0; i < initial.size(); ++i)
     mass[i] = scene.material.density * (4.0 / 3.0) * kPi * std::pow(initial.radius[i], 3);

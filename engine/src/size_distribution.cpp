@@ -1,4 +1,5 @@
 #include "granpack/size_distribution.hpp"
+#include "granpack/units.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -66,7 +67,7 @@ double approximate_inverse_erf(double x, double one_minus_x2) {
   return std::copysign(std::sqrt(std::sqrt(t * t - ln / a) - t), x);
 }
 
-std::string micrometres(double x) { return std::to_string(x * 1e6) + " um"; }
+std::string micrometres(double x) { return format_number(x * 1e6) + " um"; }
 
 }  // namespace
 
@@ -139,10 +140,14 @@ SizeDistribution::SizeDistribution(const SizeDistributionSpec& spec) : spec_(spe
     primitive_min_ = raw_primitive(a);
     mass_ = raw_primitive(b) - primitive_min_;
     // Below ~1e-290 the primitives are subnormal and the truncated CDF loses its precision.
-    require(std::isfinite(mass_) && mass_ > 1e-290,
-            spec_.kind == DistributionKind::Gaussian ? "mean" : "scale",
-            "the distribution has no usable probability mass in [" + micrometres(a) + ", " +
-                micrometres(b) + "]");
+    const bool gaussian = spec_.kind == DistributionKind::Gaussian;
+    require(std::isfinite(mass_) && mass_ > 1e-290, gaussian ? "mean" : "scale",
+            std::string(gaussian ? "the Gaussian of mean " + micrometres(spec_.mean) + " and std_dev " +
+                                       micrometres(spec_.std_dev)
+                                 : "the Levy distribution of scale " + micrometres(spec_.scale) + " and location " +
+                                       micrometres(spec_.location)) +
+                " has no usable probability mass in [r_min, r_max] = [" + micrometres(a) + ", " + micrometres(b) +
+                "]: move the range or the distribution (radii in a bare number are metres)");
   }
 
   mean_ = expectation([](double r) { return r; });
