@@ -169,6 +169,10 @@ ApiServer::ApiServer(Service& service, HttpOptions options, std::function<json()
   // The transport takes the largest body any route accepts; POST /v1/sweeps applies its own.
   server_->set_payload_max_length(std::max(options_.max_body_bytes, options_.max_result_bytes));
   server_->set_keep_alive_timeout(2);
+  // httplib's default pool is 8 threads (on this many cores): a few large sweeps submitted at
+  // once, each waiting for the store's write lock, took them all, and a health check or a
+  // worker's heartbeat waited behind them (10 s with 16 submissions of 20 000 runs).
+  server_->new_task_queue = [] { return new httplib::ThreadPool(kHttpThreads); };
   install_routes();
 }
 

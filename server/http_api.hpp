@@ -28,6 +28,9 @@ struct Route {
 // Every route the server answers; a test checks it against schema/openapi.yaml.
 const std::vector<Route>& api_routes();
 
+// Connections served at once: reads and heartbeats go on while submissions wait for the store.
+inline constexpr std::size_t kHttpThreads = 32;
+
 struct HttpOptions {
   std::string host = "127.0.0.1";
   int port = 8750;  // 0: any free port

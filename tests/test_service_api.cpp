@@ -616,6 +616,33 @@ TEST(ServiceApi, CancelOverHttp) {
   EXPECT_EQ(server.call("POST", "/v1/workers/claim", json{{"worker", "w"}}).status, 204);
 }
 
+// Requests that hold a connection (here 12 bodies half sent, as a submission waiting for the
+// store's write lock holds one) leave connections over for others: a health check is answered
+// while they wait. With httplib's default of 8 it waited for the body reads to time out.
+TEST(ServiceApi, RequestsThatWaitDoNotHoldUpTheOthers) {
+  Server server(0);
+  const int port = std::stoi(server.app->url().substr(server.app->url().rfind(':') + 1));
+  std::vector<int> held;
+  for (int k = 0; k < 12; ++k) {
+    const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+    sockaddr_in address{};
+    address.sin_family = AF_INET;
+    address.sin_port = htons(static_cast<std::uint16_t>(port));
+    address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    ASSERT_EQ(::connect(fd, reinterpret_cast<const sockaddr*>(&address), sizeof address), 0);
+    const std::string part = "POST /v1/sweeps HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+                             "Content-Length: 1000\r\n\r\n{\"name\": ";
+    ASSERT_EQ(::send(fd, part.data(), part.size(), 0), static_cast<ssize_t>(part.size()));
+    held.push_back(fd);
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));  // their reads have begun
+  const auto started = std::chrono::steady_clock::now();
+  ApiClient quick(server.app->url(), 3.0);
+  EXPECT_EQ(quick.get("/v1/health")["status"], "ok");
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count(), 3.0);
+  for (int fd : held) ::close(fd);
+}
+
 // A second server on a port in use would share its connections with the first (the kernel
 // splits them under SO_REUSEPORT), and one on a database in use would take back the first
 // one's live runs as if their workers were gone.
