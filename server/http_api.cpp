@@ -78,6 +78,9 @@ std::string worker_of(const json& body) {
   return body["worker"].get<std::string>();
 }
 
+// The Content-Type a multipart body is read under (the pre-routing handler sets it).
+constexpr const char* kMultipartNotTaken = "application/x-granpack-multipart";
+
 json too_large(std::size_t limit) {
   return error_body("payload too large", "", "the body exceeds " + std::to_string(limit) + " bytes");
 }
@@ -100,8 +103,8 @@ httplib::Server::HandlerWithContentReader with_bounded_body(std::size_t limit, h
       if (!over) body.append(data, n);
       return true;
     };
-    const bool multipart = req.is_multipart_form_data();
-    const bool whole = multipart ? read([](const httplib::MultipartFormData&) { return true; }, keep) : read(keep);
+    const bool multipart = req.get_header_value("Content-Type") == kMultipartNotTaken;
+    const bool whole = read(keep);
     if (!whole && res.status == 413) over = true;  // past the transport's limit: httplib skipped it
     if (over) {
       send(res, 413, too_large(limit));
@@ -121,13 +124,8 @@ httplib::Server::HandlerWithContentReader with_bounded_body(std::size_t limit, h
 // (as with_bounded_body does past a limit), then 404, which the error handler turns into 405
 // where the path takes other methods.
 httplib::Server::HandlerWithContentReader drained_not_found() {
-  return [](const httplib::Request& req, httplib::Response& res, const httplib::ContentReader& read) {
-    const auto drop = [](const char*, std::size_t) { return true; };
-    if (req.is_multipart_form_data()) {
-      read([](const httplib::MultipartFormData&) { return true; }, drop);
-    } else {
-      read(drop);
-    }
+  return [](const httplib::Request&, httplib::Response& res, const httplib::ContentReader& read) {
+    read([](const char*, std::size_t) { return true; });
     res.status = 404;
   };
 }
@@ -310,7 +308,6 @@ void ApiServer::install_routes() {
     } else {
       const std::size_t limit = route.path == "/v1/runs/{id}/result" ? options_.max_result_bytes : options_.max_body_bytes;
       server_->Post(pattern, with_bounded_body(limit, it->second));
-      post_limits_.emplace_back(std::regex(pattern), limit);
       bodiless_posts_.emplace_back(std::regex(pattern), it->second);
     }
     handlers.erase(it);
@@ -320,20 +317,6 @@ void ApiServer::install_routes() {
   server_->Put(".*", drained_not_found());
   server_->Patch(".*", drained_not_found());
   server_->Delete(".*", drained_not_found());
-  // A client that asks before sending (curl does for bodies over 1 MiB) is told 413 at once.
-  server_->set_expect_100_continue_handler([this](const httplib::Request& req, httplib::Response& res) {
-    const std::string length = req.get_header_value("Content-Length");
-    if (req.method != "POST" || length.empty()) return 100;
-    for (const auto& [pattern, limit] : post_limits_) {
-      if (!std::regex_match(req.path, pattern)) continue;
-      if (std::strtoull(length.c_str(), nullptr, 10) <= limit) return 100;
-      send(res, 413, too_large(limit));
-      // httplib writes this answer without the length of its body.
-      res.set_header("Content-Length", std::to_string(res.body.size()));
-      return 413;
-    }
-    return 100;
-  });
   if (!handlers.empty()) throw std::logic_error("handler without a route: " + handlers.begin()->first);
 
   // A request with neither Content-Length nor Transfer-Encoding has an empty body (RFC 9112
@@ -346,6 +329,14 @@ void ApiServer::install_routes() {
     // httplib answers a (well-formed) Range header by cutting the body it is given, with
     // status 200: a document cut short. Every answer here is whole (the series have max_points).
     const_cast<httplib::Request&>(req).ranges.clear();
+    // httplib reads a multipart body part by part, and one it cannot parse (no boundary) is
+    // left unread on the connection, where its bytes would be taken for the next request:
+    // under a type of its own it is read to its end by length like any other, then refused.
+    if (req.is_multipart_form_data()) {
+      auto& headers = const_cast<httplib::Request&>(req).headers;
+      headers.erase("Content-Type");
+      headers.emplace("Content-Type", kMultipartNotTaken);
+    }
     const bool reads_a_body = req.method == "POST" || req.method == "PUT" || req.method == "PATCH";
     if (!reads_a_body || req.has_header("Content-Length") || req.has_header("Transfer-Encoding")) {
       return httplib::Server::HandlerResponse::Unhandled;

@@ -322,55 +322,56 @@ TEST(ServiceApi, AFormEncodedBodyIsReadAsJsonAtAnyLengthUnderTheLimit) {
   EXPECT_EQ(server.client->get("/v1/sweeps")["sweeps"].size(), 1u);
 }
 
-// Bodies the API does not take (another method, an unknown path, multipart form data) are
-// read to their end and dropped: the next request on the same connection is answered as
-// itself, not taken from the leftover body.
+// Bodies the API does not take (another method, an unknown path, multipart form data with or
+// without its boundary, one over the route's limit, announced with Expect or not) are read to
+// their end and dropped: the next request on the same connection is answered as itself, not
+// taken from the leftover body. Each body carries a request past its first 4 KiB (past what
+// httplib drops with its read buffer) that would cancel the sweep if it were run.
 TEST(ServiceApi, ABodyTheApiDoesNotTakeIsReadToItsEndBeforeTheNextRequest) {
-  Server server(0);
-  const auto with_body = [](const std::string& head, const std::string& type, const std::string& body) {
-    return head + " HTTP/1.1\r\nHost: x\r\nContent-Type: " + type + "\r\nContent-Length: " + std::to_string(body.size()) +
-           "\r\n\r\n" + body;
+  Server server(0, synthetic(), 16384);
+  const std::int64_t id = server.client->post("/v1/sweeps", small_sweep())["id"];
+  const std::string smuggled = "POST /v1/sweeps/" + std::to_string(id) + "/cancel HTTP/1.1\r\nHost: x\r\n\r\n";
+  const auto body_of_size = [&](std::size_t size) {
+    std::string body(size, ' ');
+    body.replace(5000, smuggled.size(), smuggled);
+    return body;
   };
-  const std::string part = "--b\r\nContent-Disposition: form-data; name=\"sweep\"\r\n\r\n" + small_sweep().dump() + "\r\n--b--\r\n";
-  const auto answers = raw_http(server.app->url(), {with_body("PUT /v1/sweeps", "application/json", "{\"a\": 1}"),
-                                                    with_body("POST /v1/nowhere", "application/json", "{\"a\": 1}"),
-                                                    with_body("DELETE /v1/sweeps/1", "text/plain", "GET /v1/health"),
-                                                    with_body("POST /v1/sweeps", "multipart/form-data; boundary=b", part),
-                                                    "GET /v1/health HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n"});
-  ASSERT_EQ(answers.size(), 5u);
-  EXPECT_EQ(answers[0].first, 405) << answers[0].second.dump();
-  EXPECT_EQ(answers[0].second["error"], "method not allowed");
-  EXPECT_EQ(answers[1].first, 404) << answers[1].second.dump();
-  EXPECT_EQ(answers[1].second["field"], "path");
-  EXPECT_EQ(answers[2].first, 405) << answers[2].second.dump();
-  EXPECT_EQ(answers[3].first, 400) << answers[3].second.dump();
-  EXPECT_NE(answers[3].second["detail"].get<std::string>().find("multipart"), std::string::npos);
-  EXPECT_EQ(answers[4].first, 200);
-  EXPECT_EQ(answers[4].second["status"], "ok");
-  EXPECT_TRUE(server.client->get("/v1/sweeps")["sweeps"].empty()) << "the multipart sweep was not stored";
-}
-
-// A client that sends `Expect: 100-continue` (curl does for bodies over 1 MiB) with a length
-// over the route's limit gets the 413 before it sends the body; under the limit it is told to
-// go on, and the body is taken.
-TEST(ServiceApi, AnOversizedBodyAnnouncedWithExpectIsRefusedBeforeItIsSent) {
-  Server server(0, synthetic(), 4096);
-  const auto head = [](std::size_t length) {
-    return "POST /v1/sweeps HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nExpect: 100-continue\r\n"
-           "Content-Length: " +
-           std::to_string(length) + "\r\n\r\n";
+  const auto head = [](const std::string& line, const std::string& type, std::size_t length, bool expect = false) {
+    return line + " HTTP/1.1\r\nHost: x\r\nContent-Type: " + type + (expect ? "\r\nExpect: 100-continue" : "") +
+           "\r\nContent-Length: " + std::to_string(length) + "\r\n\r\n";
   };
-  // Only the head is sent; a server waiting for the body would leave raw_http without an answer.
-  const auto [status, answer] = raw_http(server.app->url(), head(std::size_t{1} << 30));
-  EXPECT_EQ(status, 413) << answer.dump();
-  EXPECT_EQ(answer["error"], "payload too large");
-  EXPECT_NE(answer["detail"].get<std::string>().find("4096"), std::string::npos) << answer.dump();
-  const std::string body = small_sweep().dump();
-  ASSERT_LT(body.size(), 4096u);
-  const auto answers = raw_http(server.app->url(), {head(body.size()), body});
-  ASSERT_EQ(answers.size(), 2u);
-  EXPECT_EQ(answers[0].first, 100);
-  EXPECT_EQ(answers[1].first, 201) << answers[1].second.dump();
+  const std::string small = body_of_size(9000), large = body_of_size(20000);
+  const std::string health = "GET /v1/health HTTP/1.1\r\nHost: x\r\n\r\n";
+  // One connection each (httplib serves at most 5 requests on one): the request, then a health check.
+  struct Case {
+    std::string what;
+    std::vector<std::string> sent;
+    std::vector<int> statuses;
+  };
+  const std::vector<Case> cases = {
+      {"a PUT", {head("PUT /v1/sweeps", "application/json", small.size()) + small}, {405}},
+      {"an unknown path", {head("POST /v1/nowhere", "application/json", small.size()) + small}, {404}},
+      {"multipart", {head("POST /v1/sweeps", "multipart/form-data; boundary=b", small.size()) + small}, {400}},
+      {"multipart without a boundary", {head("POST /v1/sweeps", "multipart/form-data", small.size()) + small}, {400}},
+      {"over the limit", {head("POST /v1/sweeps", "application/json", large.size()) + large}, {413}},
+      {"over the limit, announced with Expect", {head("POST /v1/sweeps", "application/json", large.size(), true), large},
+       {100, 413}},
+  };
+  for (const Case& c : cases) {
+    std::vector<std::string> sent = c.sent;
+    sent.push_back(health);
+    const auto answers = raw_http(server.app->url(), sent);
+    ASSERT_EQ(answers.size(), sent.size()) << c.what;
+    for (std::size_t k = 0; k < c.statuses.size(); ++k)
+      EXPECT_EQ(answers[k].first, c.statuses[k]) << c.what << ": " << answers[k].second.dump();
+    EXPECT_EQ(answers.back().first, 200) << c.what << ": the health check after it";
+    EXPECT_EQ(answers.back().second["status"], "ok") << c.what;
+    if (c.what.rfind("multipart", 0) == 0) {
+      EXPECT_NE(answers[0].second["detail"].get<std::string>().find("multipart"), std::string::npos) << c.what;
+    }
+  }
+  EXPECT_EQ(server.client->get("/v1/sweeps/" + std::to_string(id))["state"], "queued") << "no leftover body was run";
+  EXPECT_EQ(server.client->get("/v1/sweeps")["sweeps"].size(), 1u) << "no multipart sweep was stored";
 }
 
 TEST(ServiceApi, OversizedBodyIs413AndStoresNothing) {
