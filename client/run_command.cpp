@@ -29,7 +29,8 @@ namespace {
 // A file in DIR.partial, flock-ed while a run writes the folder (the kernel drops the lock
 // when the process ends, however it ends): a second run to the same --out is refused instead
 // of deleting the first one's folder under it. A leftover folder of a run that ended holds no
-// lock and is deleted as before.
+// lock and is deleted as before. Where the file system has no flock (ENOLCK on NFS without
+// its lock daemon, ENOSYS on Lustre without flock), runs go on without the lock.
 constexpr const char* kStagingLock = ".run.lock";
 
 bool written_by_another_run(const fs::path& staging) {
@@ -39,6 +40,28 @@ bool written_by_another_run(const fs::path& staging) {
   ::close(fd);
   return held;
 }
+
+// The folder DIR.partial is made in, flock-ed while a run looks at, deletes, makes and locks
+// its DIR.partial: without it two runs starting together could both find no lock, and one
+// delete the folder the other has just made and locked. Held for those steps only.
+class ParentLock {
+ public:
+  explicit ParentLock(const fs::path& folder) {
+    fd_ = ::open(folder.empty() ? "." : folder.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+    if (fd_ >= 0 && ::flock(fd_, LOCK_EX) != 0) {
+      ::close(fd_);
+      fd_ = -1;
+    }
+  }
+  ParentLock(const ParentLock&) = delete;
+  ParentLock& operator=(const ParentLock&) = delete;
+  ~ParentLock() {
+    if (fd_ >= 0) ::close(fd_);
+  }
+
+ private:
+  int fd_ = -1;
+};
 
 class StagingLock {
  public:
@@ -53,7 +76,8 @@ class StagingLock {
   std::optional<std::string> take(const fs::path& staging) {
     fd_ = ::open((staging / kStagingLock).c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
     if (fd_ < 0) return "cannot write in " + staging.string() + ": " + std::strerror(errno);
-    if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) return staging.string() + " is being written by another run";
+    if (::flock(fd_, LOCK_EX | LOCK_NB) != 0 && errno == EWOULDBLOCK)
+      return staging.string() + " is being written by another run";
     return std::nullopt;
   }
 
@@ -254,21 +278,26 @@ int cmd_run(const Args& args) {
   StagingLock lock;
   try {
     std::error_code ec;
-    if (written_by_another_run(staging))
-      return fail(o, 2, "bad_input", "--out",
-                  staging.string() + " is being written by another run to the same --out: wait for it, or name another folder");
-    if (o.resume.empty()) {
-      fs::remove_all(staging, ec);
-      if (ec) return fail(o, 2, "bad_input", "--out", "cannot delete the leftover " + staging.string() + ": " + ec.message());
-    }
-    made_staging = !fs::exists(staging, ec);
-    // A folder that cannot be made or written in (a file on the way, no permission) is bad
-    // input, found before any work.
-    if (fs::create_directories(staging, ec); ec)
-      return fail(o, 2, "bad_input", "--out", "cannot make " + staging.string() + ": " + ec.message());
-    if (const auto why = lock.take(staging)) {
-      if (made_staging) fs::remove_all(staging, ec);
-      return fail(o, 2, "bad_input", "--out", *why);
+    {
+      fs::create_directories(staging.parent_path(), ec);  // its errors: those of the staging folder's, below
+      const ParentLock parent(staging.parent_path());
+      if (written_by_another_run(staging))
+        return fail(o, 2, "bad_input", "--out",
+                    staging.string() + " is being written by another run to the same --out: wait for it, or name another "
+                                       "folder");
+      if (o.resume.empty()) {
+        fs::remove_all(staging, ec);
+        if (ec) return fail(o, 2, "bad_input", "--out", "cannot delete the leftover " + staging.string() + ": " + ec.message());
+      }
+      made_staging = !fs::exists(staging, ec);
+      // A folder that cannot be made or written in (a file on the way, no permission) is bad
+      // input, found before any work.
+      if (fs::create_directories(staging, ec); ec)
+        return fail(o, 2, "bad_input", "--out", "cannot make " + staging.string() + ": " + ec.message());
+      if (const auto why = lock.take(staging)) {
+        if (made_staging) fs::remove_all(staging, ec);
+        return fail(o, 2, "bad_input", "--out", *why);
+      }
     }
     if (!o.quiet)
       spdlog::info("{}: {} spheres, seed {}", scene.name, scene.initial.kind == InitialConfiguration::Kind::File
