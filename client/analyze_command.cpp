@@ -94,20 +94,11 @@ int cmd_analyze(const Args& args) {
                                               "output folder");
     }
     if (!scene_path.empty()) {
-      nlohmann::json j = read_json_input_file(scene_path, "--scene");
-      // A scene that starts from a file gives CONFIG its length unit, and its n comes from
-      // CONFIG: the file it names otherwise (perhaps gone, or another packing) is not read.
-      if (j.is_object() && j.contains("initial") && j["initial"].is_object() && j["initial"].value("type", "") == "file") {
-        j["initial"]["path"] = std::filesystem::absolute(config).string();
-        j["initial"].erase("sha256");
-        j.erase("n");
-      }
+      const nlohmann::json j = read_json_input_file(scene_path, "--scene");
       std::string base = std::filesystem::path(scene_path).parent_path().string();
-      try {
-        scene = parse_scene(j, base.empty() ? "." : base);
-      } catch (const InputError& e) {
-        throw naming_config(e, config);
-      }
+      // The scene's box, margins, tolerances and the length unit of its initial file; the
+      // packing is CONFIG's, so the file the scene names (perhaps gone) is not read.
+      scene = parse_scene(j, base.empty() ? "." : base, InitialFile::NotRead);
     }
     const Packing p = read_config(config, scene);
     const InnerBox inner = inner_measurement_box(scene.box, p.position, p.radius, scene.inner_box_margin);

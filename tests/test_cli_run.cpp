@@ -449,9 +449,11 @@ TEST(CliRun, AnalyzeReadsARunsFinalXyzAndNamesItsFile) {
     EXPECT_FALSE(a["inner_box_m"]["empty"].get<bool>()) << args;
     EXPECT_TRUE(a["warnings"].empty()) << args;
   }
-  // The scene's own initial file is not read: CONFIG is the packing (here the scene's file is gone).
+  // The scene's own initial file is not read: CONFIG is the packing (here the scene's file is
+  // gone, and its size distribution, 1–1.5 µm, would not hold CONFIG's 2 µm spheres).
   write(d / "gone.json", R"({"preset": "paper-fast", "box": {"lx": "20 um", "ly": "20 um", "lz": "30 um"},
-    "initial": {"type": "file", "path": "gone.txt", "sha256": "00"}, "n": 7, "inner_box_margin": "2 um"})");
+    "initial": {"type": "file", "path": "gone.txt", "sha256": ")" + std::string(64, '0') + R"("}, "n": 7,
+    "size_distribution": {"type": "uniform", "r_min": "1 um", "r_max": "1.5 um"}, "inner_box_margin": "2 um"})");
   const Outcome gone = run_cli("analyze " + out + "/final.xyz --scene " + (d / "gone.json").string(), true);
   ASSERT_EQ(gone.code, 0) << gone.out;
   EXPECT_EQ(nlohmann::json::parse(gone.out)["packing_fraction"].get<double>(), r["packing_fraction"]["final"].get<double>());

@@ -419,7 +419,7 @@ const std::vector<std::string> kSceneKeys{
     "run",      "sample_interval", "skin",        "inner_box_margin", "contact_tolerance", "rdf",
     "checkpoint_every", "threads", "seed",        "outputs"};
 
-Scene read_scene(const json& j, const std::string& base_dir, bool n_given) {
+Scene read_scene(const json& j, const std::string& base_dir, bool n_given, InitialFile initial_file) {
   const Section sec(j, "", kSceneKeys);
   Scene s;
   // A sweep names its runs' scenes "NAME/LABEL/epsK/rR", from a name and a label of up to
@@ -478,6 +478,7 @@ Scene read_scene(const json& j, const std::string& base_dir, bool n_given) {
   }
   if (s.initial.kind == InitialConfiguration::Kind::File) {
     s.initial.path = resolve_input_path(s.initial.path, base_dir);
+    if (initial_file == InitialFile::NotRead) return s;
     const Packing packing = read_configuration_file(s.initial.path, s.box, s.initial.length_unit, s.initial.velocity_unit,
                                                     s.initial.sha256);
     const auto count = static_cast<std::int64_t>(packing.size());
@@ -510,9 +511,9 @@ Scene read_scene(const json& j, const std::string& base_dir, bool n_given) {
 
 }  // namespace
 
-Scene parse_scene(const json& j, const std::string& base_dir) {
+Scene parse_scene(const json& j, const std::string& base_dir, InitialFile initial_file) {
   if (!j.is_object()) throw InputError("scene", type_error("a JSON object", j));
-  if (!j.contains("preset")) return read_scene(j, base_dir, j.contains("n"));
+  if (!j.contains("preset")) return read_scene(j, base_dir, j.contains("n"), initial_file);
   const json& name = j.at("preset");
   if (!name.is_string()) throw InputError("preset", type_error("a preset name", name));
   // An empty run would merge into the preset's and leave it as it is.
@@ -522,7 +523,7 @@ Scene parse_scene(const json& j, const std::string& base_dir) {
   json overrides = j;
   overrides.erase("preset");
   merge_scene(merged, overrides);
-  return read_scene(merged, base_dir, j.contains("n"));
+  return read_scene(merged, base_dir, j.contains("n"), initial_file);
 }
 
 json to_json(const Scene& s) {

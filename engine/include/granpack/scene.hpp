@@ -145,7 +145,10 @@ nlohmann::json preset_json(const std::string& name);
 // replaces the preset's object. An initial file is read and checked here (initial.path is
 // stored absolute); n is then taken from the file unless the scene itself (not its preset)
 // gives n, which must match, and the file's radii must lie in [r_min, r_max].
-Scene parse_scene(const nlohmann::json& j, const std::string& base_dir = ".");
+// InitialFile::NotRead: a scene's settings without its packing (granpack analyze measures
+// another): the file's path is resolved, not read, and n is as the scene says.
+enum class InitialFile { Read, NotRead };
+Scene parse_scene(const nlohmann::json& j, const std::string& base_dir = ".", InitialFile initial_file = InitialFile::Read);
 
 // The canonical JSON of a parsed scene: every field explicit, SI numbers. parse_scene of it
 // gives the same scene; its dump is what run hashes are made from.
