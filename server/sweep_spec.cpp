@@ -3,8 +3,10 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <optional>
 #include <set>
 
+#include "granpack/configuration_file.hpp"
 #include "granpack/display_text.hpp"
 #include "granpack/errors.hpp"
 #include "granpack/input_file.hpp"
@@ -336,11 +338,19 @@ SweepPlan plan_sweep(const json& spec, const SweepLimits& limits, const std::str
 
   // A dt the engine would refuse (paper-literal's 1 µs, or a fixed dt past the LJ limit of a
   // large ε) is refused here, before anything is stored, rather than failing every run.
+  std::optional<Packing> file_packing;  // a sweep from a file has one: read once for every ε
   for (std::size_t d = 0; d < entries.size(); ++d) {
     for (std::size_t k = 0; k < plan.epsilon.size(); ++k) {
-      if (scenes[d][k].initial.kind != InitialConfiguration::Kind::Placement) continue;
+      const Scene& scene = scenes[d][k];
       try {
-        check_time_step_before_placement(scenes[d][k]);
+        if (scene.initial.kind == InitialConfiguration::Kind::Placement) {
+          check_time_step_before_placement(scene);
+        } else {
+          if (!file_packing)
+            file_packing = read_configuration_file(scene.initial.path, scene.box, scene.initial.length_unit,
+                                                   scene.initial.velocity_unit);
+          check_time_step(scene, *file_packing);
+        }
       } catch (const InputError& e) {
         throw InputError("scene.dt", "distribution '" + entries[d].label + "' at ε = " + format_number(plan.epsilon[k]) +
                                          " J: " + e.detail());

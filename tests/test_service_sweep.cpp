@@ -252,6 +252,17 @@ TEST(ServiceSweep, AFileSceneIsPinnedByItsDigest) {
   EXPECT_EQ(scene["initial"]["sha256"].get<std::string>().size(), 64u);
   EXPECT_EQ(parse_scene(scene).initial.sha256, scene["initial"]["sha256"]);  // the file as planned
 
+  // A dt the engine refuses for the file's packing is refused at submission, as for placement.
+  json too_coarse = spec;
+  too_coarse["scene"]["dt"] = "1 us";
+  try {
+    plan_sweep(too_coarse);
+    ADD_FAILURE() << "a dt over the limits accepted";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.field(), "scene.dt");
+    EXPECT_NE(std::string(e.what()).find("exceeds the stability limits"), std::string::npos) << e.what();
+  }
+
   write_bed(12e-6);  // the same count, other positions
   EXPECT_NE(plan_sweep(spec).runs[0].param_hash, plan.runs[0].param_hash);
   try {
