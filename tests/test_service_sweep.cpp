@@ -254,7 +254,7 @@ TEST(ServiceSweep, AFileSceneIsPinnedByItsDigest) {
 
   // A dt the engine refuses for the file's packing is refused at submission, as for placement.
   json too_coarse = spec;
-  too_coarse["scene"]["dt"] = "1 us";
+  too_coarse["scene"]["dt"] = "10 us";  // the limits of these 2 µm spheres are ~1.3 µs
   try {
     plan_sweep(too_coarse);
     ADD_FAILURE() << "a dt over the limits accepted";
