@@ -521,6 +521,30 @@ TEST(HardCases, AnInitialOverlapIsReleasedAsSpeedTheGovernorSees) {
   EXPECT_LE(separation_speed, release * 1.001) << "more speed than the squeeze held";
 }
 
+// The synchronised spin at t_0, right after the half kick that starts a run, is the spin given:
+// the kick adds half a step of torque and then shrinks |ω| by half a step of rolling
+// resistance, and spin() undoes both. A row of 1 µm spheres pressed into the floor by 0.5 % of
+// a radius (normal forces, so rolling resistance, from the first step), spinning at 1e4 rad/s
+// (past what half a step of resistance can stop), with friction and rolling friction on.
+TEST(Reproducibility, TheSpinAtTheStartIsTheSpinGiven) {
+  const Box box{40e-6, 20e-6, 20e-6};
+  Material m;
+  m.friction = 0.3;
+  m.rolling_friction = 0.02;
+  const Scene scene = make_scene(box, m, kGravity, 8);
+  Vec3List x, w;
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> unit(-1.0, 1.0);
+  for (int k = 0; k < 8; ++k) {
+    x.emplace_back(3e-6 + k * 4e-6, 10e-6, 0.995e-6);
+    w.emplace_back(1e4 * unit(rng), 1e4 * unit(rng), 1e4 * unit(rng));
+  }
+  Simulation sim(scene, make_packing(x, std::vector<double>(8, 1e-6), {}, w));
+  ASSERT_EQ(sim.wall_contact_count(), 8u) << "every sphere pressed into the floor";
+  for (std::size_t i = 0; i < 8; ++i)
+    EXPECT_LT((sim.spin(i) - w[i]).norm(), 1e-12 * w[i].norm()) << "sphere " << i << ": " << sim.spin(i).transpose();
+}
+
 // The same fall along x and along z (a box turned on its side, gravity turned with it):
 // the governor takes gravity's work across the box, Σ|g_i| L_i, so both get the same speed
 // and the same dt. It took |g| lz, the box's height, whatever gravity's direction.
