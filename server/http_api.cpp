@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cstdlib>
+#include <optional>
 #include <netdb.h>
 #include <sys/socket.h>
 #include <unistd.h>
@@ -78,40 +79,47 @@ std::string worker_of(const json& body) {
   return body["worker"].get<std::string>();
 }
 
-// The Content-Type a multipart body is read under (the pre-routing handler sets it).
-constexpr const char* kMultipartNotTaken = "application/x-granpack-multipart";
+// Answers and closes the connection after the answer: for a request whose body is not read
+// to its end, whose bytes would otherwise be read as the next request. (httplib 0.11 closes a
+// connection when a response's content provider fails; this one fails once it has written
+// the whole document.)
+void send_and_close(httplib::Response& res, int status, const json& body) {
+  res.status = status;
+  res.set_header("Connection", "close");
+  auto text = std::make_shared<std::string>(body.dump(-1, ' ', false, json::error_handler_t::replace));
+  res.set_content_provider(text->size(), "application/json",
+                           [text](std::size_t offset, std::size_t length, httplib::DataSink& sink) {
+                             sink.write(text->data() + offset, length);
+                             return false;
+                           });
+}
 
 json too_large(std::size_t limit) {
   return error_body("payload too large", "", "the body exceeds " + std::to_string(limit) + " bytes");
 }
 
 // A POST route's body, read through httplib's content reader and kept up to the route's own
-// limit. A longer one is read to its end and dropped: memory stays bounded by the route's
-// limit, not the transport's (the largest of all routes'), and a client still sending reads
-// the 413 rather than a reset connection. Read this way, a form-encoded body (curl --data's
-// default type) is taken as it is, where httplib's own reading stops it at 8 KiB.
+// limit: memory stays bounded by the route's limit, not the transport's (the largest of all
+// routes'). A longer one is read no further: the 413 closes the connection. Read this way, a
+// form-encoded body (curl --data's default type) is taken as it is, where httplib's own
+// reading stops it at 8 KiB.
 httplib::Server::HandlerWithContentReader with_bounded_body(std::size_t limit, httplib::Server::Handler handler) {
   return [limit, handler = std::move(handler)](const httplib::Request& req, httplib::Response& res,
                                                const httplib::ContentReader& read) {
     std::string body;
     bool over = false;
-    const auto keep = [&](const char* data, std::size_t n) {
-      if (!over && body.size() + n > limit) {
+    const bool whole = read([&](const char* data, std::size_t n) {
+      if (body.size() + n > limit) {
         over = true;
-        std::string().swap(body);
+        return false;
       }
-      if (!over) body.append(data, n);
+      body.append(data, n);
       return true;
-    };
-    const bool multipart = req.get_header_value("Content-Type") == kMultipartNotTaken;
-    const bool whole = read(keep);
-    if (!whole && res.status == 413) over = true;  // past the transport's limit: httplib skipped it
-    if (over) {
-      send(res, 413, too_large(limit));
+    });
+    if (over || (!whole && res.status == 413)) {  // the latter past the transport's limit
+      send_and_close(res, 413, too_large(limit));
     } else if (!whole) {
-      send(res, 400, error_body("HTTP 400", "", "the request body could not be read to its end"));
-    } else if (multipart) {
-      send(res, 400, error_body("invalid request", "", "multipart form data is not taken; send the JSON document as the body"));
+      send_and_close(res, 400, error_body("HTTP 400", "", "the request body could not be read to its end"));
     } else {
       // httplib hands a handler a const Request it owns; the body is ours to fill.
       const_cast<httplib::Request&>(req).body = std::move(body);
@@ -120,12 +128,14 @@ httplib::Server::HandlerWithContentReader with_bounded_body(std::size_t limit, h
   };
 }
 
-// A body sent with a method or to a path the API does not have: read to its end and dropped
-// (as with_bounded_body does past a limit), then 404, which the error handler turns into 405
-// where the path takes other methods.
+// A body sent with a method or to a path the API does not have: read to its end and dropped,
+// then 404, which the error handler turns into 405 where the path takes other methods.
 httplib::Server::HandlerWithContentReader drained_not_found() {
   return [](const httplib::Request&, httplib::Response& res, const httplib::ContentReader& read) {
-    read([](const char*, std::size_t) { return true; });
+    if (!read([](const char*, std::size_t) { return true; })) {
+      send_and_close(res, 400, error_body("HTTP 400", "", "the request body could not be read to its end"));
+      return;
+    }
     res.status = 404;
   };
 }
@@ -308,6 +318,7 @@ void ApiServer::install_routes() {
     } else {
       const std::size_t limit = route.path == "/v1/runs/{id}/result" ? options_.max_result_bytes : options_.max_body_bytes;
       server_->Post(pattern, with_bounded_body(limit, it->second));
+      post_limits_.emplace_back(std::regex(pattern), limit);
       bodiless_posts_.emplace_back(std::regex(pattern), it->second);
     }
     handlers.erase(it);
@@ -317,6 +328,20 @@ void ApiServer::install_routes() {
   server_->Put(".*", drained_not_found());
   server_->Patch(".*", drained_not_found());
   server_->Delete(".*", drained_not_found());
+  // A client that asks before sending (curl does for bodies over 1 MiB) is told 413 at once,
+  // and the connection closed (it may send the body all the same).
+  server_->set_expect_100_continue_handler([this](const httplib::Request& req, httplib::Response& res) {
+    if (req.method != "POST" || !req.has_header("Content-Length")) return 100;
+    for (const auto& [pattern, limit] : post_limits_) {
+      if (!std::regex_match(req.path, pattern)) continue;
+      if (std::strtoull(req.get_header_value("Content-Length").c_str(), nullptr, 10) <= limit) return 100;
+      send_and_close(res, 413, too_large(limit));
+      // httplib writes this answer without the length of its body.
+      res.set_header("Content-Length", std::to_string(res.content_length_));
+      return 413;
+    }
+    return 100;
+  });
   if (!handlers.empty()) throw std::logic_error("handler without a route: " + handlers.begin()->first);
 
   // A request with neither Content-Length nor Transfer-Encoding has an empty body (RFC 9112
@@ -329,18 +354,38 @@ void ApiServer::install_routes() {
     // httplib answers a (well-formed) Range header by cutting the body it is given, with
     // status 200: a document cut short. Every answer here is whole (the series have max_points).
     const_cast<httplib::Request&>(req).ranges.clear();
-    // httplib reads a multipart body part by part, and one it cannot parse (no boundary) is
-    // left unread on the connection, where its bytes would be taken for the next request:
-    // under a type of its own it is read to its end by length like any other, then refused.
-    if (req.is_multipart_form_data()) {
-      auto& headers = const_cast<httplib::Request&>(req).headers;
-      headers.erase("Content-Type");
-      headers.emplace("Content-Type", kMultipartNotTaken);
+    // A body that will not be read to its end is refused here, and the connection closed after
+    // the answer: its bytes would be read as the next request. httplib reads none for GET,
+    // HEAD, OPTIONS and the like, nor for a DELETE without a length; it takes a malformed
+    // length for 0; it cannot undo a Content-Encoding (built without zlib); it reads
+    // multipart bodies part by part, and stops at one it cannot parse.
+    const bool has_length = req.has_header("Content-Length"), chunked = req.has_header("Transfer-Encoding");
+    const std::string length = req.get_header_value("Content-Length");
+    if (has_length && (req.get_header_value_count("Content-Length") != 1 || length.empty() ||
+                       length.find_first_not_of("0123456789") != std::string::npos || length.size() > 18)) {
+      send_and_close(res, 400, error_body("HTTP 400", "Content-Length", "'" + length + "' is not a body length"));
+      return httplib::Server::HandlerResponse::Handled;
     }
-    const bool reads_a_body = req.method == "POST" || req.method == "PUT" || req.method == "PATCH";
-    if (!reads_a_body || req.has_header("Content-Length") || req.has_header("Transfer-Encoding")) {
-      return httplib::Server::HandlerResponse::Unhandled;
+    const bool has_body = chunked || (has_length && std::stoull(length) > 0);
+    const bool reads_a_body =
+        req.method == "POST" || req.method == "PUT" || req.method == "PATCH" || (req.method == "DELETE" && has_length);
+    if (has_body) {
+      std::optional<std::pair<int, json>> refusal;
+      const std::string encoding = req.get_header_value("Content-Encoding");
+      if (!reads_a_body) {
+        refusal = {400, error_body("HTTP 400", "", "a " + req.method + " request takes no body here; send it without one")};
+      } else if (!encoding.empty() && encoding != "identity") {
+        refusal = {415, error_body("unsupported media type", "Content-Encoding",
+                                   "'" + encoding + "' is not taken; send the body as it is")};
+      } else if (req.is_multipart_form_data()) {
+        refusal = {400, error_body("invalid request", "", "multipart form data is not taken; send the JSON document as the body")};
+      }
+      if (refusal) {
+        send_and_close(res, refusal->first, refusal->second);
+        return httplib::Server::HandlerResponse::Handled;
+      }
     }
+    if (!reads_a_body || has_length || chunked) return httplib::Server::HandlerResponse::Unhandled;
     if (req.method == "POST") {
       httplib::Request bodiless = req;
       for (const auto& [pattern, handler] : bodiless_posts_) {
@@ -357,7 +402,7 @@ void ApiServer::install_routes() {
   // Statuses httplib sets itself (unknown route, body too large) get the API's error shape.
   const httplib::Server::HandlerWithResponse error_handler = [this](const httplib::Request& req,
                                                                      httplib::Response& res) {
-    if (!res.body.empty()) return httplib::Server::HandlerResponse::Unhandled;
+    if (!res.body.empty() || res.content_provider_) return httplib::Server::HandlerResponse::Unhandled;
     if (res.status == 413) {
       send(res, 413, too_large(std::max(options_.max_body_bytes, options_.max_result_bytes)));
     } else if (res.status == 404) {

@@ -64,6 +64,7 @@ class ApiServer {
   std::unique_ptr<httplib::Server> server_;
   // The POST routes, for requests that come without a body length (install_routes).
   std::vector<std::pair<std::regex, std::function<void(const httplib::Request&, httplib::Response&)>>> bodiless_posts_;
+  std::vector<std::pair<std::regex, std::size_t>> post_limits_;  // each POST route's body limit
   std::vector<std::pair<std::regex, std::string>> route_methods_;  // each route's path pattern and method
   int port_ = 0;
   double started_at_ = 0;

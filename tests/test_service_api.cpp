@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <fstream>
 #include <set>
+#include <tuple>
 
 #include "api_client.hpp"
 #include "http_api.hpp"
@@ -322,12 +323,46 @@ TEST(ServiceApi, AFormEncodedBodyIsReadAsJsonAtAnyLengthUnderTheLimit) {
   EXPECT_EQ(server.client->get("/v1/sweeps")["sweeps"].size(), 1u);
 }
 
-// Bodies the API does not take (another method, an unknown path, multipart form data with or
-// without its boundary, one over the route's limit, announced with Expect or not) are read to
-// their end and dropped: the next request on the same connection is answered as itself, not
-// taken from the leftover body. Each body carries a request past its first 4 KiB (past what
-// httplib drops with its read buffer) that would cancel the sweep if it were run.
-TEST(ServiceApi, ABodyTheApiDoesNotTakeIsReadToItsEndBeforeTheNextRequest) {
+// Sends `request` on a connection of its own and reads until the server closes it (5 s at
+// most): the first answer's status and body, and whether the server closed the connection.
+struct ClosingAnswer {
+  int status = 0;
+  json body;
+  bool closed = false;
+};
+ClosingAnswer answer_and_close(const std::string& url, const std::string& request) {
+  const int port = std::stoi(url.substr(url.rfind(':') + 1));
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in address{};
+  address.sin_family = AF_INET;
+  address.sin_port = htons(static_cast<std::uint16_t>(port));
+  address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  ClosingAnswer out;
+  if (::connect(fd, reinterpret_cast<const sockaddr*>(&address), sizeof address) != 0) return out;
+  timeval patience{5, 0};
+  setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &patience, sizeof patience);
+  ::send(fd, request.data(), request.size(), MSG_NOSIGNAL);
+  std::string got;
+  char buffer[4096];
+  ssize_t n = 0;
+  while ((n = ::recv(fd, buffer, sizeof buffer, 0)) > 0) got.append(buffer, static_cast<std::size_t>(n));
+  out.closed = n == 0;
+  ::close(fd);
+  const std::size_t body_at = got.find("\r\n\r\n");
+  if (got.rfind("HTTP/1.1 ", 0) != 0 || body_at == std::string::npos) return out;
+  out.status = std::stoi(got.substr(9, 3));
+  out.body = json::parse(got.substr(body_at + 4), nullptr, false);
+  return out;
+}
+
+// A body the API does not take is never left on the connection, where its bytes would be
+// read as the next request. Read to its end and dropped, the connection kept: another method,
+// an unknown path. Not read (httplib reads none for a GET or a DELETE without a length, takes a
+// malformed length for 0, cannot undo a Content-Encoding, stops at multipart it cannot parse),
+// or read no further than the limit: answered, and the connection closed. Each body carries a
+// request past its first 4 KiB (past what httplib drops with its read buffer) that would
+// cancel the sweep if it were run.
+TEST(ServiceApi, ABodyTheApiDoesNotTakeIsNeverReadAsTheNextRequest) {
   Server server(0, synthetic(), 16384);
   const std::int64_t id = server.client->post("/v1/sweeps", small_sweep())["id"];
   const std::string smuggled = "POST /v1/sweeps/" + std::to_string(id) + "/cancel HTTP/1.1\r\nHost: x\r\n\r\n";
@@ -336,42 +371,51 @@ TEST(ServiceApi, ABodyTheApiDoesNotTakeIsReadToItsEndBeforeTheNextRequest) {
     body.replace(5000, smuggled.size(), smuggled);
     return body;
   };
-  const auto head = [](const std::string& line, const std::string& type, std::size_t length, bool expect = false) {
-    return line + " HTTP/1.1\r\nHost: x\r\nContent-Type: " + type + (expect ? "\r\nExpect: 100-continue" : "") +
-           "\r\nContent-Length: " + std::to_string(length) + "\r\n\r\n";
+  const auto head = [](const std::string& line, const std::string& headers, std::size_t length) {
+    return line + " HTTP/1.1\r\nHost: x\r\n" + headers + "Content-Length: " + std::to_string(length) + "\r\n\r\n";
   };
   const std::string small = body_of_size(9000), large = body_of_size(20000);
+  const std::string json_type = "Content-Type: application/json\r\n";
   const std::string health = "GET /v1/health HTTP/1.1\r\nHost: x\r\n\r\n";
-  // One connection each (httplib serves at most 5 requests on one): the request, then a health check.
-  struct Case {
-    std::string what;
-    std::vector<std::string> sent;
-    std::vector<int> statuses;
-  };
-  const std::vector<Case> cases = {
-      {"a PUT", {head("PUT /v1/sweeps", "application/json", small.size()) + small}, {405}},
-      {"an unknown path", {head("POST /v1/nowhere", "application/json", small.size()) + small}, {404}},
-      {"multipart", {head("POST /v1/sweeps", "multipart/form-data; boundary=b", small.size()) + small}, {400}},
-      {"multipart without a boundary", {head("POST /v1/sweeps", "multipart/form-data", small.size()) + small}, {400}},
-      {"over the limit", {head("POST /v1/sweeps", "application/json", large.size()) + large}, {413}},
-      {"over the limit, announced with Expect", {head("POST /v1/sweeps", "application/json", large.size(), true), large},
-       {100, 413}},
-  };
-  for (const Case& c : cases) {
-    std::vector<std::string> sent = c.sent;
-    sent.push_back(health);
-    const auto answers = raw_http(server.app->url(), sent);
-    ASSERT_EQ(answers.size(), sent.size()) << c.what;
-    for (std::size_t k = 0; k < c.statuses.size(); ++k)
-      EXPECT_EQ(answers[k].first, c.statuses[k]) << c.what << ": " << answers[k].second.dump();
-    EXPECT_EQ(answers.back().first, 200) << c.what << ": the health check after it";
-    EXPECT_EQ(answers.back().second["status"], "ok") << c.what;
-    if (c.what.rfind("multipart", 0) == 0) {
-      EXPECT_NE(answers[0].second["detail"].get<std::string>().find("multipart"), std::string::npos) << c.what;
-    }
+
+  // Drained: the health check after it on the same connection is answered as itself.
+  for (const auto& [what, request, status] : std::vector<std::tuple<std::string, std::string, int>>{
+           {"a PUT", head("PUT /v1/sweeps", json_type, small.size()) + small, 405},
+           {"an unknown path", head("POST /v1/nowhere", json_type, small.size()) + small, 404}}) {
+    const auto answers = raw_http(server.app->url(), {request, health});
+    ASSERT_EQ(answers.size(), 2u) << what;
+    EXPECT_EQ(answers[0].first, status) << what << ": " << answers[0].second.dump();
+    EXPECT_EQ(answers[1].first, 200) << what << ": the health check after it";
+  }
+  // Refused and closed: nothing after the answer is read.
+  std::string chunked = "DELETE /v1/sweeps/1 HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: chunked\r\n\r\n";
+  chunked += "2328\r\n" + small + "\r\n0\r\n\r\n";  // 0x2328 = 9000
+  for (const auto& [what, request, status, says] :
+       std::vector<std::tuple<std::string, std::string, int, std::string>>{
+           {"a GET with a body", head("GET /v1/health", "", small.size()) + small, 400, "takes no body"},
+           {"a chunked DELETE", chunked, 400, "takes no body"},
+           {"a length that is no number", "POST /v1/sweeps HTTP/1.1\r\nHost: x\r\nContent-Length: abc\r\n\r\n" + small,
+            400, "is not a body length"},
+           {"gzip", head("POST /v1/sweeps", json_type + "Content-Encoding: gzip\r\n", small.size()) + small, 415,
+            "'gzip' is not taken"},
+           {"multipart", head("POST /v1/sweeps", "Content-Type: multipart/form-data; boundary=b\r\n", small.size()) + small,
+            400, "multipart"},
+           {"multipart without a boundary", head("POST /v1/sweeps", "Content-Type: multipart/form-data\r\n", small.size()) + small,
+            400, "multipart"},
+           {"over the limit", head("POST /v1/sweeps", json_type, large.size()) + large, 413, "exceeds 16384 bytes"},
+           // Only the head: a server that waited for the body would leave this without an answer.
+           {"a GiB announced with Expect", head("POST /v1/sweeps", json_type + "Expect: 100-continue\r\n", std::size_t{1} << 30),
+            413, "exceeds 16384 bytes"},
+           {"over the limit, announced with Expect (and sent all the same)",
+            head("POST /v1/sweeps", json_type + "Expect: 100-continue\r\n", large.size()) + large, 413,
+            "exceeds 16384 bytes"}}) {
+    const ClosingAnswer a = answer_and_close(server.app->url(), request + health);
+    EXPECT_EQ(a.status, status) << what << ": " << a.body.dump();
+    EXPECT_TRUE(a.closed) << what << ": the connection was kept";
+    EXPECT_NE(a.body.value("detail", std::string()).find(says), std::string::npos) << what << ": " << a.body.dump();
   }
   EXPECT_EQ(server.client->get("/v1/sweeps/" + std::to_string(id))["state"], "queued") << "no leftover body was run";
-  EXPECT_EQ(server.client->get("/v1/sweeps")["sweeps"].size(), 1u) << "no multipart sweep was stored";
+  EXPECT_EQ(server.client->get("/v1/sweeps")["sweeps"].size(), 1u) << "nothing else was stored";
 }
 
 TEST(ServiceApi, OversizedBodyIs413AndStoresNothing) {
