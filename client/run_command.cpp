@@ -47,11 +47,15 @@ bool written_by_another_run(const fs::path& staging) {
 class ParentLock {
  public:
   explicit ParentLock(const fs::path& folder) {
-    fd_ = ::open(folder.empty() ? "." : folder.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+    const char* path = folder.empty() ? "." : folder.c_str();
+    fd_ = ::open(path, O_RDONLY | O_DIRECTORY | O_CLOEXEC);
     if (fd_ >= 0 && ::flock(fd_, LOCK_EX) != 0) {
       ::close(fd_);
       fd_ = -1;
     }
+    if (fd_ < 0)
+      spdlog::warn("cannot lock the folder {} ({}): two runs to the same --out that start together are not kept apart",
+                   path, std::strerror(errno));
   }
   ParentLock(const ParentLock&) = delete;
   ParentLock& operator=(const ParentLock&) = delete;
@@ -76,8 +80,11 @@ class StagingLock {
   std::optional<std::string> take(const fs::path& staging) {
     fd_ = ::open((staging / kStagingLock).c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
     if (fd_ < 0) return "cannot write in " + staging.string() + ": " + std::strerror(errno);
-    if (::flock(fd_, LOCK_EX | LOCK_NB) != 0 && errno == EWOULDBLOCK)
-      return staging.string() + " is being written by another run";
+    if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
+      if (errno == EWOULDBLOCK) return staging.string() + " is being written by another run";
+      spdlog::warn("cannot lock {} ({}): another run to the same --out would not be refused", staging.string(),
+                   std::strerror(errno));
+    }
     return std::nullopt;
   }
 

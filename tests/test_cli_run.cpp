@@ -457,6 +457,12 @@ TEST(CliRun, AnalyzeReadsARunsFinalXyzAndNamesItsFile) {
   const Outcome gone = run_cli("analyze " + out + "/final.xyz --scene " + (d / "gone.json").string(), true);
   ASSERT_EQ(gone.code, 0) << gone.out;
   EXPECT_EQ(nlohmann::json::parse(gone.out)["packing_fraction"].get<double>(), r["packing_fraction"]["final"].get<double>());
+  // Nor is a placement scene's n (the preset's 5000 would not fit this box) held against its box.
+  write(d / "placed.json", R"({"preset": "paper-fast", "box": {"lx": "20 um", "ly": "20 um", "lz": "30 um"},
+    "inner_box_margin": "2 um"})");
+  const Outcome placed = run_cli("analyze " + out + "/final.xyz --scene " + (d / "placed.json").string(), true);
+  ASSERT_EQ(placed.code, 0) << placed.out;
+  EXPECT_EQ(nlohmann::json::parse(placed.out)["packing_fraction"].get<double>(), r["packing_fraction"]["final"].get<double>());
   EXPECT_GT(r["coordination_number"]["final"].get<double>(), 2.0);  // the spheres touch
   const Outcome data = run_cli("analyze " + out + "/final.data --scene " + scene, true);
   EXPECT_EQ(data.code, 2) << data.out;

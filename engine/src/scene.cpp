@@ -465,7 +465,7 @@ Scene read_scene(const json& j, const std::string& base_dir, bool n_given, Initi
                                              format_number(s.box.lx) + " × " + format_number(s.box.ly) + " × " +
                                              format_number(s.box.lz) + " m");
 
-  if (s.initial.kind == InitialConfiguration::Kind::Placement) {
+  if (s.initial.kind == InitialConfiguration::Kind::Placement && initial_file == InitialFile::Read) {
     // Placement would search for max_tries before giving up on spheres that cannot fit: n
     // spheres of r_min at least would need more than the box's volume.
     constexpr double kPi = 3.14159265358979323846;

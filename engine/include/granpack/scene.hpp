@@ -146,7 +146,8 @@ nlohmann::json preset_json(const std::string& name);
 // stored absolute); n is then taken from the file unless the scene itself (not its preset)
 // gives n, which must match, and the file's radii must lie in [r_min, r_max].
 // InitialFile::NotRead: a scene's settings without its packing (granpack analyze measures
-// another): the file's path is resolved, not read, and n is as the scene says.
+// another): the file's path is resolved, not read, n is as the scene says, and a placement
+// scene's n is not checked against its box.
 enum class InitialFile { Read, NotRead };
 Scene parse_scene(const nlohmann::json& j, const std::string& base_dir = ".", InitialFile initial_file = InitialFile::Read);
 
