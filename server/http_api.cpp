@@ -100,23 +100,26 @@ json too_large(std::size_t limit) {
 
 // A POST route's body, read through httplib's content reader and kept up to the route's own
 // limit: memory stays bounded by the route's limit, not the transport's (the largest of all
-// routes'). A longer one is read no further: the 413 closes the connection. Read this way, a
-// form-encoded body (curl --data's default type) is taken as it is, where httplib's own
-// reading stops it at 8 KiB.
+// routes'). A longer one is read to its end and dropped: a client that is still sending would
+// otherwise meet a closed connection instead of its 413 (Python's http.client does, past a
+// few MB). Read this way, a form-encoded body (curl --data's default type) is taken as it is,
+// where httplib's own reading stops it at 8 KiB.
 httplib::Server::HandlerWithContentReader with_bounded_body(std::size_t limit, httplib::Server::Handler handler) {
   return [limit, handler = std::move(handler)](const httplib::Request& req, httplib::Response& res,
                                                const httplib::ContentReader& read) {
     std::string body;
     bool over = false;
     const bool whole = read([&](const char* data, std::size_t n) {
-      if (body.size() + n > limit) {
+      if (!over && body.size() + n > limit) {
         over = true;
-        return false;
+        std::string().swap(body);
       }
-      body.append(data, n);
+      if (!over) body.append(data, n);
       return true;
     });
-    if (over || (!whole && res.status == 413)) {  // the latter past the transport's limit
+    if (whole && over) {
+      send(res, 413, too_large(limit));
+    } else if (!whole && res.status == 413) {  // past the transport's limit: httplib skipped it
       send_and_close(res, 413, too_large(limit));
     } else if (!whole) {
       send_and_close(res, 400, error_body("HTTP 400", "", "the request body could not be read to its end"));

@@ -357,9 +357,10 @@ ClosingAnswer answer_and_close(const std::string& url, const std::string& reques
 
 // A body the API does not take is never left on the connection, where its bytes would be
 // read as the next request. Read to its end and dropped, the connection kept: another method,
-// an unknown path. Not read (httplib reads none for a GET or a DELETE without a length, takes a
-// malformed length for 0, cannot undo a Content-Encoding, stops at multipart it cannot parse),
-// or read no further than the limit: answered, and the connection closed. Each body carries a
+// an unknown path, a body over the limit (a client still sending it reads its 413). Not read
+// (httplib reads none for a GET or a DELETE without a length, takes a malformed length for 0,
+// cannot undo a Content-Encoding, stops at multipart it cannot parse), or announced over the
+// limit with Expect: answered, and the connection closed. Each body carries a
 // request past its first 4 KiB (past what httplib drops with its read buffer) that would
 // cancel the sweep if it were run.
 TEST(ServiceApi, ABodyTheApiDoesNotTakeIsNeverReadAsTheNextRequest) {
@@ -381,7 +382,8 @@ TEST(ServiceApi, ABodyTheApiDoesNotTakeIsNeverReadAsTheNextRequest) {
   // Drained: the health check after it on the same connection is answered as itself.
   for (const auto& [what, request, status] : std::vector<std::tuple<std::string, std::string, int>>{
            {"a PUT", head("PUT /v1/sweeps", json_type, small.size()) + small, 405},
-           {"an unknown path", head("POST /v1/nowhere", json_type, small.size()) + small, 404}}) {
+           {"an unknown path", head("POST /v1/nowhere", json_type, small.size()) + small, 404},
+           {"over the limit", head("POST /v1/sweeps", json_type, large.size()) + large, 413}}) {
     const auto answers = raw_http(server.app->url(), {request, health});
     ASSERT_EQ(answers.size(), 2u) << what;
     EXPECT_EQ(answers[0].first, status) << what << ": " << answers[0].second.dump();
@@ -402,7 +404,6 @@ TEST(ServiceApi, ABodyTheApiDoesNotTakeIsNeverReadAsTheNextRequest) {
             400, "multipart"},
            {"multipart without a boundary", head("POST /v1/sweeps", "Content-Type: multipart/form-data\r\n", small.size()) + small,
             400, "multipart"},
-           {"over the limit", head("POST /v1/sweeps", json_type, large.size()) + large, 413, "exceeds 16384 bytes"},
            // Only the head: a server that waited for the body would leave this without an answer.
            {"a GiB announced with Expect", head("POST /v1/sweeps", json_type + "Expect: 100-continue\r\n", std::size_t{1} << 30),
             413, "exceeds 16384 bytes"},
