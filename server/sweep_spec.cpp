@@ -316,8 +316,12 @@ SweepPlan plan_sweep(const json& spec, const SweepLimits& limits, const std::str
       json scene_json = with_d;
       if (!scene_json.contains("cohesion") || !scene_json["cohesion"].is_object()) scene_json["cohesion"] = json::object();
       scene_json["cohesion"]["epsilon"] = plan.epsilon[k];
+      // A file is read (and its radii checked against the distribution) for the first ε only:
+      // ε changes nothing the file is checked against, and a file of 1e6 spheres takes ~1 s.
+      const bool skip_file = parsed_base.initial.kind == InitialConfiguration::Kind::File && k > 0;
       try {
-        scenes[d].push_back(parse_scene(scene_json, base_dir));
+        scenes[d].push_back(parse_scene(scene_json, base_dir, skip_file ? InitialFile::NotRead : InitialFile::Read));
+        if (skip_file) scenes[d].back().n = scenes[d].front().n;
       } catch (const InputError& e) {
         const std::string field = sweep_field_for(e.field(), static_cast<int>(d), static_cast<int>(k), has_run);
         if (field.rfind("scene.", 0) != 0) throw InputError(field, e.detail());
@@ -338,10 +342,16 @@ SweepPlan plan_sweep(const json& spec, const SweepLimits& limits, const std::str
 
   // A dt the engine would refuse (paper-literal's 1 µs, or a fixed dt past the LJ limit of a
   // large ε) is refused here, before anything is stored, rather than failing every run.
-  std::optional<Packing> file_packing;  // a sweep from a file has one: read once for every ε
+  // Every limit is as tight or tighter at a larger ε (the LJ well, and the speed it adds to
+  // an impact): for a file, whose check searches its packing for overlaps (~0.2 s at 1e6
+  // spheres), the largest ε's cell stands for the others.
+  const std::size_t largest_epsilon =
+      static_cast<std::size_t>(std::max_element(plan.epsilon.begin(), plan.epsilon.end()) - plan.epsilon.begin());
+  std::optional<Packing> file_packing;  // a sweep from a file has one
   for (std::size_t d = 0; d < entries.size(); ++d) {
     for (std::size_t k = 0; k < plan.epsilon.size(); ++k) {
       const Scene& scene = scenes[d][k];
+      if (scene.initial.kind == InitialConfiguration::Kind::File && k != largest_epsilon) continue;
       try {
         if (scene.initial.kind == InitialConfiguration::Kind::Placement) {
           check_time_step_before_placement(scene);
