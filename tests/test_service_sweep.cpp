@@ -251,6 +251,11 @@ TEST(ServiceSweep, AFileSceneIsPinnedByItsDigest) {
   ASSERT_TRUE(scene["initial"].contains("sha256"));
   EXPECT_EQ(scene["initial"]["sha256"].get<std::string>().size(), 64u);
   EXPECT_EQ(parse_scene(scene).initial.sha256, scene["initial"]["sha256"]);  // the file as planned
+  // The file is read for the first ε only; every run's scene is still what reading it gives.
+  for (const auto& run : plan.runs) {
+    const json planned = json::parse(run.scene_json);
+    EXPECT_EQ(to_json(parse_scene(planned)), planned) << "ε index " << run.epsilon_index;
+  }
 
   // A dt the engine refuses for the file's packing is refused at submission, as for placement.
   json too_coarse = spec;
