@@ -281,6 +281,12 @@ SweepPlan plan_sweep(const json& spec, const SweepLimits& limits, const std::str
                                                  "path (the server may run elsewhere; granpack submit resolves a "
                                                  "sweep file's relative paths against its folder)");
   }
+  // A step count below 1 is refused the one way, whatever its sign (the scene parser would
+  // call a negative one outside [0, …], which 0, taken by a scene, is not in a sweep).
+  const json* run_spec = has_run ? &spec["run"] : base.contains("run") ? &base["run"] : nullptr;
+  if (run_spec && run_spec->is_object() && run_spec->contains("steps") && (*run_spec)["steps"].is_number_integer() &&
+      (*run_spec)["steps"].get<std::int64_t>() < 1)
+    throw InputError(has_run ? "run.steps" : "scene.run.steps", "must be at least 1 in a sweep");
   // The base scene alone first, so its own mistakes are reported as scene.* fields.
   Scene parsed_base;
   try {

@@ -166,6 +166,7 @@ TEST(ServiceSweep, EveryBadSweepNamesItsField) {
       {"two run lengths", [](json& s) { s["run"] = {{"time", "1 ms"}, {"steps", 10}}; }, "run"},
       {"no run length", [](json& s) { s["run"] = json::object(); }, "run"},
       {"zero steps", [](json& s) { s["run"] = {{"steps", 0}}; }, "run.steps"},
+      {"negative steps", [](json& s) { s["run"] = {{"steps", -5}}; }, "run.steps"},
       {"zero steps in the scene",
        [](json& s) {
          s.erase("run");
@@ -215,6 +216,16 @@ TEST(ServiceSweep, EveryBadSweepNamesItsField) {
     }
   }
   EXPECT_THROW(plan_sweep(json::array()), InputError);
+  for (const int steps : {0, -5}) {  // refused in the same words whatever the sign
+    json spec = tiny_sweep();
+    spec["run"] = {{"steps", steps}};
+    try {
+      plan_sweep(spec);
+      ADD_FAILURE() << steps << " steps accepted";
+    } catch (const InputError& e) {
+      EXPECT_EQ(e.detail(), "must be at least 1 in a sweep") << steps;
+    }
+  }
   // An integer above 2^63 is named as it was written, not as the int64 it wraps to.
   for (const char* key : {"realizations", "max_attempts"}) {
     json spec = tiny_sweep();
