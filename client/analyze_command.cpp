@@ -19,17 +19,13 @@ namespace {
 
 // The configuration's errors name CONFIG, not the scene key a run's file would have
 // ("initial.path:LINE").
-InputError naming_config(const InputError& e, const std::string& config) {
-  std::string field = e.field();
-  if (field.rfind("initial.path", 0) == 0) field = config + field.substr(std::string("initial.path").size());
-  return InputError(field, e.detail());
-}
-
 Packing read_config(const std::string& config, const Scene& scene) {
   try {
     return read_configuration_file(config, scene.box, scene.initial.length_unit, 1.0);
   } catch (const InputError& e) {
-    throw naming_config(e, config);
+    std::string field = e.field();
+    if (field.rfind("initial.path", 0) == 0) field = config + field.substr(std::string("initial.path").size());
+    throw InputError(field, e.detail());
   }
 }
 

@@ -94,6 +94,8 @@ void send_and_close(httplib::Response& res, int status, const json& body) {
                            });
 }
 
+json unreadable_body() { return error_body("HTTP 400", "", "the request body could not be read to its end"); }
+
 json too_large(std::size_t limit) {
   return error_body("payload too large", "", "the body exceeds " + std::to_string(limit) + " bytes");
 }
@@ -122,7 +124,7 @@ httplib::Server::HandlerWithContentReader with_bounded_body(std::size_t limit, h
     } else if (!whole && res.status == 413) {  // past the transport's limit: httplib skipped it
       send_and_close(res, 413, too_large(limit));
     } else if (!whole) {
-      send_and_close(res, 400, error_body("HTTP 400", "", "the request body could not be read to its end"));
+      send_and_close(res, 400, unreadable_body());
     } else {
       // httplib hands a handler a const Request it owns; the body is ours to fill.
       const_cast<httplib::Request&>(req).body = std::move(body);
@@ -136,7 +138,7 @@ httplib::Server::HandlerWithContentReader with_bounded_body(std::size_t limit, h
 httplib::Server::HandlerWithContentReader drained_not_found() {
   return [](const httplib::Request&, httplib::Response& res, const httplib::ContentReader& read) {
     if (!read([](const char*, std::size_t) { return true; })) {
-      send_and_close(res, 400, error_body("HTTP 400", "", "the request body could not be read to its end"));
+      send_and_close(res, 400, unreadable_body());
       return;
     }
     res.status = 404;
@@ -315,14 +317,15 @@ void ApiServer::install_routes() {
     auto it = handlers.find(route.method + " " + route.path);
     if (it == handlers.end()) throw std::logic_error("no handler for " + route.method + " " + route.path);
     const std::string pattern = route_regex(route.path);
-    route_methods_.emplace_back(std::regex(pattern), route.method);
+    const std::regex compiled(pattern);
+    route_methods_.emplace_back(compiled, route.method);
     if (route.method == "GET") {
       server_->Get(pattern, it->second);
     } else {
       const std::size_t limit = route.path == "/v1/runs/{id}/result" ? options_.max_result_bytes : options_.max_body_bytes;
       server_->Post(pattern, with_bounded_body(limit, it->second));
-      post_limits_.emplace_back(std::regex(pattern), limit);
-      bodiless_posts_.emplace_back(std::regex(pattern), it->second);
+      post_limits_.emplace_back(compiled, limit);
+      bodiless_posts_.emplace_back(compiled, it->second);
     }
     handlers.erase(it);
   }

@@ -358,13 +358,20 @@ SweepPlan plan_sweep(const json& spec, const SweepLimits& limits, const std::str
     for (std::size_t k = 0; k < plan.epsilon.size(); ++k) {
       const Scene& scene = scenes[d][k];
       if (scene.initial.kind == InitialConfiguration::Kind::File && k != largest_epsilon) continue;
+      // The packing of the bytes the digest was taken of (a file changed since is refused,
+      // under scene.initial.sha256), read outside the dt check so that its errors are its own.
+      if (scene.initial.kind == InitialConfiguration::Kind::File && !file_packing) {
+        try {
+          file_packing = read_configuration_file(scene.initial.path, scene.box, scene.initial.length_unit,
+                                                 scene.initial.velocity_unit, initial_digest);
+        } catch (const InputError& e) {
+          throw InputError("scene." + e.field(), e.detail());
+        }
+      }
       try {
         if (scene.initial.kind == InitialConfiguration::Kind::Placement) {
           check_time_step_before_placement(scene);
         } else {
-          if (!file_packing)
-            file_packing = read_configuration_file(scene.initial.path, scene.box, scene.initial.length_unit,
-                                                   scene.initial.velocity_unit);
           check_time_step(scene, *file_packing);
         }
       } catch (const InputError& e) {

@@ -94,10 +94,11 @@ StabilityLimits stability_limits(const Scene& scene, const Packing& initial) {
 
   lim.damping_limit = std::numeric_limits<double>::infinity();
   double hertz_limit = std::numeric_limits<double>::infinity();
+  const auto hertz_k = [E](double rbar) { return (2.0 / 3.0) * E * std::sqrt(rbar); };  // F = k δ^{3/2}
   // The Hertz and damping limits of a contact (M̄, R̄) at overlap δ. Leapfrog is stable for
   // ω dt < 2, with ω² = (dF/dδ)/M̄ at the deepest overlap.
   const auto limit_at_depth = [&](double mbar, double rbar, double delta) {
-    const double k = (2.0 / 3.0) * E * std::sqrt(rbar);  // F = k δ^{3/2}
+    const double k = hertz_k(rbar);
     const double omega = std::sqrt(1.5 * k * std::sqrt(delta) / mbar);
     hertz_limit = std::min(hertz_limit, 2.0 / omega);
     double damping = 0;
@@ -114,7 +115,7 @@ StabilityLimits stability_limits(const Scene& scene, const Packing& initial) {
   double release2 = 0;
   const auto initial_overlap = [&](double mbar, double rbar, double delta) {
     limit_at_depth(mbar, rbar, delta);
-    const double k = (2.0 / 3.0) * E * std::sqrt(rbar);
+    const double k = hertz_k(rbar);
     release2 = std::max(release2, 0.8 * k * std::pow(delta, 2.5) / mbar);
   };
   for_each_overlapping_pair(initial, scene.box, [&](std::size_t i, std::size_t j, double dist) {
@@ -150,7 +151,7 @@ StabilityLimits stability_limits(const Scene& scene, const Packing& initial) {
 
   lim.hertz_collision_time = std::numeric_limits<double>::infinity();
   for (const Case& c : {pair, wall}) {
-    const double k = (2.0 / 3.0) * E * std::sqrt(c.rbar);  // F = k δ^{3/2}
+    const double k = hertz_k(c.rbar);
     const double v = std::max(c.v, 1e-12);
     const double delta_max = std::pow(5.0 * c.mbar * v * v / (4.0 * k), 0.4);
     const double tc = 3.218 * std::pow(c.mbar / k, 0.4) * std::pow(v, -0.2);
