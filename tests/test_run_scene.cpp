@@ -122,8 +122,47 @@ TEST(RunScene, RequestedDtAboveLimitIsRefusedAndBelowIsTaken) {
   EXPECT_EQ(run_scene(scene, 1).dt, scene.dt.value);
 }
 
+// Five spheres placed from 1–7 µm radii: a fixed dt is measured against the limits of the
+// spheres placed (those "auto" takes), so a dt above the limits of a 1 µm sphere that this
+// placement does not hold is taken, and with allow_unstable a dt above them is warned of. A
+// sweep's check before placement takes the distribution's smallest sphere and refuses it,
+// saying so.
+TEST(RunScene, FixedDtIsMeasuredAgainstThePlacedSpheresAndASweepsCheckAgainstRMin) {
+  Scene scene = parse_scene(nlohmann::json{{"preset", "paper-fast"},
+                                           {"n", 5},
+                                           {"box", {{"lx", "30 um"}, {"ly", "30 um"}, {"lz", "40 um"}}},
+                                           {"run", {{"steps", 10}}}});
+  const RunResult auto_run = run_scene(scene, 1);
+  Packing probe;
+  probe.radius = {scene.size_distribution.r_min};
+  probe.position = {Vec3(scene.box.lx, scene.box.ly, scene.box.lz) / 2.0};
+  const double at_r_min = stability_limits(scene, probe).dt_max;
+  ASSERT_LT(at_r_min, 0.5 * auto_run.limits.dt_max) << "this placement's smallest sphere should be well above r_min";
+  scene.dt.automatic = false;
+  scene.dt.value = 0.9 * auto_run.limits.dt_max;
+  const RunResult fixed = run_scene(scene, 1);
+  EXPECT_EQ(fixed.dt, scene.dt.value);
+  EXPECT_TRUE(fixed.warnings.empty());
+  try {
+    check_time_step_before_placement(scene);
+    ADD_FAILURE() << "a dt above the limits of an r_min sphere passed the sweep's check";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.field(), "dt");
+    EXPECT_NE(std::string(e.what()).find("r_min = 1e-06 m), which a realization may place"), std::string::npos)
+        << e.what();
+  }
+  scene.dt.value = 1.1 * auto_run.limits.dt_max;
+  EXPECT_THROW(run_scene(scene, 1), InputError);
+  scene.dt.allow_unstable = true;
+  const RunResult unstable = run_scene(scene, 1);
+  ASSERT_FALSE(unstable.warnings.empty());
+  EXPECT_NE(unstable.warnings.back().find("allow_unstable"), std::string::npos) << unstable.warnings.back();
+}
+
 // A scene whose fall makes every limit zero has no step to take (gravity's work across its
-// box, 1e300 m/s² over 1e10 m, past a double's range); a run of more steps than
+// box, 1e300 m/s² over 1e10 m, past a double's range; the spheres are placed first, and the
+// governor's overlap search in that box, 1e10 m tall and 50 µm wide, must not ask for a cell
+// every 50 µm up it); a run of more steps than
 // 1e15 (past which an int64 step count wraps and the run was "done" at once) is refused
 // naming its field; a sampling interval longer than the run samples its ends only.
 TEST(RunScene, NoUsableStepOrTooManyStepsIsRefusedAndALongSamplingIntervalSamplesTheEnds) {

@@ -165,9 +165,6 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
   result.engine_version = engine_version();
   result.seed = seed;
 
-  if (scene.initial.kind == InitialConfiguration::Kind::Placement && control.resume_from.empty()) {
-    check_time_step_before_placement(scene);  // a bad dt is refused before anything is placed
-  }
   const bool resume = !control.resume_from.empty();
   // The driver state beside the checkpoint: read first, as it says which scene wrote the pair.
   const std::string driver_state = control.resume_from + ".json";

@@ -181,8 +181,9 @@ StabilityLimits stability_limits(const Scene& scene, const Packing& initial) {
 
 namespace {
 
-// Refuses a requested dt above any stability limit, naming each and the factor.
-void check_requested_dt(const Scene& scene, const StabilityLimits& lim, double hertz_limit) {
+// Refuses a requested dt above any stability limit of `subject`, naming each and the factor.
+void check_requested_dt(const Scene& scene, const StabilityLimits& lim, double hertz_limit,
+                        const std::string& subject = "this scene", const std::string& auto_for = "") {
   // Gravity or initial speeds near a double's range make the fastest impact infinite and the
   // limits zero: there is no step to take.
   // (A dt given by hand is measured against these limits too, so they are what is tested.)
@@ -203,10 +204,10 @@ void check_requested_dt(const Scene& scene, const StabilityLimits& lim, double h
   check("viscous damping limit 2*Mbar/c", lim.damping_limit);
   check("LJ well stability limit", lim.lj_limit);
   if (!violated.empty()) {
-    throw InputError("dt", "requested dt " + fmt_g(dt) + " s exceeds the stability limits of this scene: " + violated +
-                               ". \"dt\": \"auto\" would use " + fmt_g(scene.dt.safety_factor * lim.dt_max) +
-                               " s (safety factor " + fmt_g(scene.dt.safety_factor) +
-                               "); set \"allow_unstable\": true to run it anyway");
+    throw InputError("dt", "requested dt " + fmt_g(dt) + " s exceeds the stability limits of " + subject + ": " +
+                               violated + ". \"dt\": \"auto\" would use " +
+                               fmt_g(scene.dt.safety_factor * lim.dt_max) + " s" + auto_for + " (safety factor " +
+                               fmt_g(scene.dt.safety_factor) + "); set \"allow_unstable\": true to run it anyway");
   }
 }
 
@@ -226,7 +227,10 @@ void check_time_step_before_placement(const Scene& scene) {
   probe.radius = {scene.size_distribution.r_min};
   // At the box's centre, clear of the walls (an overlap with one would count as a contact).
   probe.position = {Vec3(scene.box.lx, scene.box.ly, scene.box.lz) / 2.0};
-  check_time_step(scene, probe);
+  check_requested_dt(scene, stability_limits(scene, probe), hertz_stability_limit(scene, probe),
+                     "the smallest sphere the size distribution allows (r_min = " +
+                         fmt_g(scene.size_distribution.r_min) + " m), which a realization may place",
+                     " for such a sphere");
 }
 
 void check_time_step(const Scene& scene, const Packing& initial) {

@@ -157,10 +157,12 @@ StabilityLimits stability_limits(const Scene& scene, const Packing& initial);
 // allow_unstable), naming each violated limit and the factor.
 void check_time_step(const Scene& scene, const Packing& initial);
 // The same check before any sphere is placed, for a scene that places its spheres: the
-// smallest sphere its distribution allows, at rest, is the stiffest case placement can produce.
+// smallest sphere its distribution allows, at rest, is the stiffest case placement can
+// produce, so a dt it passes passes check_time_step for every seed (a sweep's test). A given
+// placement's limits, those of its own smallest sphere, may be larger.
 void check_time_step_before_placement(const Scene& scene);
 
-// Runs one scene. Throws InputError before any work for bad input (including a dt the
+// Runs one scene. Throws InputError before the first step for bad input (including a dt the
 // stability governor refuses), SimulationError on a blow-up, Cancelled when asked to stop.
 RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& control = {});
 
