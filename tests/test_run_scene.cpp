@@ -203,7 +203,8 @@ TEST(RunScene, NoUsableStepOrTooManyStepsIsRefusedAndALongSamplingIntervalSample
   EXPECT_NEAR(ends.series.back().time, ends.steps * ends.dt, 1e-12);
 }
 
-// The inner box and the settle test assume a bed on the floor: gravity off −z is run, and said.
+// The inner box and the settle test assume a bed on the floor: gravity off −z, or none, is
+// run, and said.
 TEST(RunScene, GravityOffMinusZIsWarnedOf) {
   for (const Vec3& g : {Vec3(-9.81, 0, 0), Vec3(0, 0, 9.81), Vec3(0, 1e-3, -9.81)}) {
     Scene scene = small_scene();
@@ -214,6 +215,14 @@ TEST(RunScene, GravityOffMinusZIsWarnedOf) {
     ASSERT_EQ(r.warnings.size(), 1u) << g.transpose();
     EXPECT_NE(r.warnings[0].find("gravity is not along -z"), std::string::npos) << r.warnings[0];
   }
+  Scene none = small_scene();
+  none.gravity = Vec3(0, 0, -0.0);
+  none.run.kind = RunLength::Kind::Steps;
+  none.run.steps = 2;
+  const RunResult r = run_scene(none, 1);
+  ASSERT_EQ(r.warnings.size(), 1u);
+  EXPECT_NE(r.warnings[0].find("there is no gravity"), std::string::npos) << r.warnings[0];
+  EXPECT_NE(r.warnings[0].find("counts as settled"), std::string::npos) << r.warnings[0];
   Scene down = small_scene();
   down.run.kind = RunLength::Kind::Steps;
   down.run.steps = 2;
@@ -268,6 +277,24 @@ TEST(RunScene, ABlowUpUnderStrongCohesionNamesTheCohesion) {
     ADD_FAILURE() << "no blow-up";
   } catch (const SimulationError& e) {
     EXPECT_NE(std::string(e.what()).find("or the cohesion (ε = 1e-15 J)"), std::string::npos) << e.what();
+  }
+}
+
+// Gravity 1e5 g over the box: the fastest impact the governor foresees presses the smallest
+// spheres ~3× their radius into each other at paper-fast's Y = 1e5 Pa, whatever dt. The
+// blow-up says that, not that dt is too large.
+TEST(RunScene, ABlowUpOfAMaterialTooSoftForItsFallNamesTheMaterial) {
+  Scene scene = small_scene();
+  scene.gravity = Vec3(0, 0, -1e6);
+  scene.run.time = 2e-4;
+  try {
+    run_scene(scene, 1);
+    ADD_FAILURE() << "no blow-up";
+  } catch (const SimulationError& e) {
+    const std::string msg = e.what();
+    EXPECT_NE(msg.find("Young's modulus 1e+05 Pa is too small"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("a smaller dt gives the same blow-up"), std::string::npos) << msg;
+    EXPECT_EQ(msg.find("too large for this scene"), std::string::npos) << msg;
   }
 }
 

@@ -387,9 +387,11 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
   for (std::string& w : inner_box_warnings(last.inner, static_cast<std::size_t>(result.inner_box_particles),
                                            scene.inner_box_margin))
     result.warnings.push_back(std::move(w));
-  if (scene.gravity.x() != 0.0 || scene.gravity.y() != 0.0 || scene.gravity.z() > 0.0)
-    result.warnings.push_back("gravity is not along -z: the inner box (from the floor z = 0 up to the packing's "
-                              "top) and the settle test assume a bed on the floor, so phi and z may not be the bed's");
+  if (scene.gravity.x() != 0.0 || scene.gravity.y() != 0.0 || scene.gravity.z() >= 0.0)
+    result.warnings.push_back(std::string(scene.gravity.isZero() ? "there is no gravity" : "gravity is not along -z") +
+                              ": the inner box (from the floor z = 0 up to the packing's top) and the settle test "
+                              "assume a bed on the floor, so phi and z may not be the bed's" +
+                              (scene.gravity.isZero() ? " (a loose packing at rest counts as settled)" : ""));
   if (scene.dt.allow_unstable && result.dt > result.limits.dt_max)
     result.warnings.push_back("dt " + format_number(result.dt) + " s is " + format_number(result.dt / result.limits.dt_max) +
                               " times the stability limit " + format_number(result.limits.dt_max) +

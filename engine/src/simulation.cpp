@@ -154,6 +154,7 @@ StabilityLimits stability_limits(const Scene& scene, const Packing& initial) {
     const double k = hertz_k(c.rbar);
     const double v = std::max(c.v, 1e-12);
     const double delta_max = std::pow(5.0 * c.mbar * v * v / (4.0 * k), 0.4);
+    lim.impact_overlap_ratio = std::max(lim.impact_overlap_ratio, delta_max / r_min);
     const double tc = 3.218 * std::pow(c.mbar / k, 0.4) * std::pow(v, -0.2);
     lim.hertz_collision_time = std::min(lim.hertz_collision_time, tc);
     limit_at_depth(c.mbar, c.rbar, delta_max);
@@ -1044,11 +1045,23 @@ class SimulationImpl {
                               cohesion_sum.data());
   }
 
+  // The fastest impact the governor foresees presses the smallest spheres past the stop at
+  // kMaxOverlapRatio whatever dt: Y too small for the fall (or the initial speeds).
+  bool too_soft() const { return lim.impact_overlap_ratio > kMaxOverlapRatio; }
+  std::string soft_material_text() const {
+    return "the fastest impact foreseen (" + fmt_g(lim.max_impact_speed) +
+           " m/s, from the fall across the box and the initial speeds) presses the smallest spheres up to ~" +
+           fmt_g(100 * lim.impact_overlap_ratio) + "% into each other, and Young's modulus " +
+           fmt_g(scene.material.youngs_modulus) + " Pa is too small to stop them within 10%; a smaller dt gives "
+           "the same blow-up";
+  }
+
   void check_forces() const {
     if (max_overlap > kMaxOverlapRatio) {
       throw SimulationError("blow-up at step " + std::to_string(steps) + " (t = " + fmt_g(steps * dt) +
-                            " s): an overlap reached " + fmt_g(100 * max_overlap) +
-                            "% of the smaller radius (limit 10%): dt " + fmt_g(dt) + " s is too large for this scene" +
+                            " s): an overlap reached " + fmt_g(100 * max_overlap) + "% of the smaller radius (limit 10%): " +
+                            (too_soft() ? soft_material_text()
+                                        : "dt " + fmt_g(dt) + " s is too large for this scene") +
                             (cohesive && scene.cohesion.epsilon > 0
                                  ? ", or the cohesion (ε = " + fmt_g(scene.cohesion.epsilon) +
                                        " J) pulls the spheres deeper than the material's stiffness (Y = " +
@@ -1115,7 +1128,8 @@ class SimulationImpl {
       while (escaped + 1 < n && kernels::inside_box(x[escaped].data(), drift.box)) ++escaped;
       throw SimulationError("blow-up at step " + std::to_string(steps + 1) + " (t = " + fmt_g((steps + 1) * dt) +
                             " s): sphere " + std::to_string(id[escaped]) +
-                            (x[escaped].allFinite() ? " left the box" : " has a non-finite position"));
+                            (x[escaped].allFinite() ? " left the box" : " has a non-finite position") +
+                            (too_soft() ? ": " + soft_material_text() : std::string()));
     }
     sums_started = true;
     if (found.past_half_skin) rebuild();

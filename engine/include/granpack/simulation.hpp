@@ -46,6 +46,7 @@ struct StabilityLimits {
   double damping_limit = 0;         // [s] 2m/c at the largest overlap expected
   double lj_limit = 0;              // [s] LJ well curvature (inf when ε = 0)
   double max_impact_speed = 0;      // [m/s]
+  double impact_overlap_ratio = 0;  // the deepest overlap at that speed over the smaller radius
   double dt_max = 0;                // [s] smallest of the limits (before the safety factor)
   double dt_chosen = 0;             // [s]
   std::string limiting;             // which limit is the smallest
