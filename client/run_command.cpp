@@ -1,11 +1,13 @@
 // `granpack run SCENE.json --out DIR`: one scene, locally, no server.
 #include <fcntl.h>
+#include <signal.h>
 #include <spdlog/spdlog.h>
 #include <sys/file.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <cerrno>
+#include <csignal>
 #include <charconv>
 #include <cstdio>
 #include <cstring>
@@ -130,11 +132,31 @@ void run_usage(std::FILE* out) {
                "                     e.g. DIR.partial/checkpoint/checkpoint.bin (FILE.json is read too)\n"
                "  --progress-every S seconds between progress lines, 0.05 to 86400 (default 1)\n\n"
                "The run writes into DIR.partial/ beside DIR and renames it to DIR when it has finished.\n"
-               "A failed or stopped run (SIGTERM, Ctrl-C) leaves DIR.partial/ behind; a run without\n"
-               "--resume deletes it first. With \"checkpoint_every\": STEPS in the scene, the run rewrites\n"
+               "A failed or stopped run (SIGTERM, Ctrl-C) leaves DIR.partial/ behind (a stopped one says\n"
+               "how to resume, then ends by the signal); a run without --resume deletes it first. With \"checkpoint_every\": STEPS in the scene, the run rewrites\n"
                "DIR.partial/checkpoint/checkpoint.bin and checkpoint.bin.json every STEPS steps.\n\n"
                "Presets: paper-literal, paper, paper-fast. Exit codes: 0 done, 2 bad input, 1 failure.\n");
 }
+
+// SIGINT or SIGTERM during a run: the engine polls this and stops between steps, so that the
+// run can say where it stopped before the process ends by that signal, as it would have.
+volatile std::sig_atomic_t stop_signal = 0;
+extern "C" void note_stop_signal(int sig) { stop_signal = sig; }
+
+struct StopSignals {
+  struct sigaction old_int {}, old_term {};
+  StopSignals() {
+    struct sigaction sa {};
+    sa.sa_handler = note_stop_signal;
+    sigemptyset(&sa.sa_mask);
+    sigaction(SIGINT, &sa, &old_int);
+    sigaction(SIGTERM, &sa, &old_term);
+  }
+  ~StopSignals() {
+    sigaction(SIGINT, &old_int, nullptr);
+    sigaction(SIGTERM, &old_term, nullptr);
+  }
+};
 
 // One error shape for every failure: a line on stderr through spdlog, and with --json an
 // object {"error", "field", "detail"} on stdout for scripts.
@@ -279,6 +301,8 @@ int cmd_run(const Args& args) {
   if (!o.quiet) control.on_progress = [tty](const Progress& p) { print_progress(p, tty); };
   control.resume_from = o.resume;
   if (scene.checkpoint_every > 0) control.checkpoint_dir = (staging / "checkpoint").string();
+  control.cancelled = [] { return stop_signal != 0; };
+  const StopSignals stop_signals;
 
   RunResult result;
   bool made_staging = false;
@@ -327,6 +351,25 @@ int cmd_run(const Args& args) {
     if (fs::exists(out)) fs::remove_all(out);
     fs::rename(staging, out);
     fs::remove(out / kStagingLock, ec);
+  } catch (const Cancelled&) {
+    if (!o.quiet && tty) std::fprintf(stderr, "\n");
+    const int sig = stop_signal;
+    std::error_code ec;
+    const fs::path checkpoint = staging / "checkpoint" / "checkpoint.bin";
+    const std::string how =
+        fs::exists(checkpoint, ec)
+            ? "resume from its last checkpoint with the same command and --resume " + checkpoint.string()
+            : scene.checkpoint_every > 0 ? "it had written no checkpoint yet, so a new run starts again"
+                                         : "this scene writes no checkpoints (\"checkpoint_every\": STEPS), so a new "
+                                           "run starts again";
+    fail(o, 128 + sig, "stopped", "",
+         std::string("stopped by ") + (sig == SIGINT ? "SIGINT" : "SIGTERM") + "; " + staging.string() +
+             " is left as it was: " + how);
+    std::fflush(stdout);
+    // Ends by the signal, as without the handler (a shell's or Slurm's exit status).
+    signal(sig, SIG_DFL);
+    raise(sig);
+    return 128 + sig;
   } catch (const InputError& e) {
     if (!o.quiet && tty) std::fprintf(stderr, "\n");
     std::error_code ec;

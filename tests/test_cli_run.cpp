@@ -14,6 +14,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <nlohmann/json.hpp>
 #include <set>
 #include <string>
@@ -508,7 +509,7 @@ TEST(CliRun, AnalyzeReadsARunsFinalXyzAndNamesItsFile) {
 }
 
 // A run stopped by SIGTERM (a timeout, Slurm) leaves OUT.partial/ with its last checkpoint,
-// and --resume continues from it into OUT.
+// says how to resume, still ends by the signal, and --resume continues from it into OUT.
 TEST(CliRun, InterruptedRunLeavesItsCheckpointAndResumes) {
   const fs::path d = temp_dir("resume");
   const std::string scene = (d / "scene.json").string(), out = (d / "out").string();
@@ -518,11 +519,12 @@ TEST(CliRun, InterruptedRunLeavesItsCheckpointAndResumes) {
     "run": {"time": "60 ms"}, "inner_box_margin": "2 um", "checkpoint_every": 20000})");
   const fs::path checkpoint = d / "out.partial" / "checkpoint" / "checkpoint.bin";
   const fs::path driver_state = checkpoint.string() + ".json";
+  const std::string stderr_file = (d / "stderr.txt").string();
 
   const pid_t pid = fork();
   if (pid == 0) {
     std::freopen("/dev/null", "w", stdout);
-    std::freopen("/dev/null", "w", stderr);
+    std::freopen(stderr_file.c_str(), "w", stderr);
     execl(GRANPACK_BINARY, GRANPACK_BINARY, "run", scene.c_str(), "--out", out.c_str(), "--quiet", nullptr);
     _exit(127);
   }
@@ -535,6 +537,11 @@ TEST(CliRun, InterruptedRunLeavesItsCheckpointAndResumes) {
   int status = 0;
   waitpid(pid, &status, 0);
   ASSERT_TRUE(WIFSIGNALED(status) && WTERMSIG(status) == SIGTERM) << "the run ended before its first checkpoint";
+  // It says so, and how to go on, before it ends by the signal.
+  std::ifstream said(stderr_file);
+  const std::string message((std::istreambuf_iterator<char>(said)), std::istreambuf_iterator<char>());
+  EXPECT_NE(message.find("stopped by SIGTERM"), std::string::npos) << message;
+  EXPECT_NE(message.find("--resume " + checkpoint.string()), std::string::npos) << message;
   EXPECT_FALSE(fs::exists(out));
   EXPECT_TRUE(fs::exists(checkpoint));
   EXPECT_TRUE(fs::exists(driver_state));
