@@ -181,6 +181,17 @@ TEST(RunScene, NoUsableStepOrTooManyStepsIsRefusedAndALongSamplingIntervalSample
       EXPECT_NE(std::string(e.what()).find("no usable time step"), std::string::npos) << e.what();
     }
   }
+  // The same from a cohesion pulling past a double's range (1e300 J), which it names.
+  scene = small_scene();
+  scene.cohesion.epsilon = 1e300;
+  try {
+    run_scene(scene, 1);
+    ADD_FAILURE() << "a scene with no usable dt ran";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.field(), "dt");
+    EXPECT_NE(std::string(e.what()).find("the cohesion's pull into contact (2ε/M̄, ε = 1e+300 J)"), std::string::npos)
+        << e.what();
+  }
   for (const RunLength::Kind kind : {RunLength::Kind::Time, RunLength::Kind::UntilSettled}) {
     scene = small_scene();
     scene.run.kind = kind;

@@ -191,7 +191,12 @@ void check_requested_dt(const Scene& scene, const StabilityLimits& lim, double h
   if (!(lim.dt_max > 0) || !std::isfinite(lim.dt_max) || !(lim.dt_chosen > 0) || !std::isfinite(lim.dt_chosen))
     throw InputError("dt", "this scene gives no usable time step (its stability limit is " + fmt_g(lim.dt_max) +
                                " s): its fastest impact, from gravity over the box's height and the initial "
-                               "speeds, is " + fmt_g(lim.max_impact_speed) + " m/s");
+                               "speeds" +
+                               (scene.cohesion.epsilon > 0
+                                    ? ", and the cohesion's pull into contact (2ε/M̄, ε = " +
+                                          fmt_g(scene.cohesion.epsilon) + " J)"
+                                    : std::string()) +
+                               ", is " + fmt_g(lim.max_impact_speed) + " m/s");
   if (scene.dt.automatic || scene.dt.allow_unstable) return;
   const double dt = scene.dt.value;
   std::string violated;
