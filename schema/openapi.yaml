@@ -481,9 +481,9 @@ components:
               type: object
               nullable: true
               properties:
-                phi_initial: {type: number}
-                phi_initial_box: {type: number}
-                phi_final: {type: number}
+                phi_initial: {type: number, description: φ of the inner box at t = 0 (result.json's phi.initial)}
+                phi_initial_box: {type: number, description: "φ of the whole box at t = 0, sphere volume over box volume (result.json's phi.initial_whole_box); not the inner box's"}
+                phi_final: {type: number, description: φ of the inner box at the end}
                 z_final: {type: number}
                 ke_final_translational_J: {type: number}
                 ke_final_rotational_J: {type: number}
@@ -554,9 +554,9 @@ components:
         engine_version: {type: string}
         host: {type: string}
         worker: {type: string}
-        phi_initial: {type: number}
-        phi_initial_box: {type: number}
-        phi_final: {type: number}
+        phi_initial: {type: number, description: φ of the inner box at t = 0}
+        phi_initial_box: {type: number, description: "φ of the whole box at t = 0 (sphere volume over box volume); not the inner box's"}
+        phi_final: {type: number, description: φ of the inner box at the end}
         z_final: {type: number}
         ke_final_translational_J: {type: number}
         ke_final_rotational_J: {type: number}

@@ -61,6 +61,11 @@ ServerApp::DatabaseLock::DatabaseLock(const std::string& db_path) {
   const std::filesystem::path resolved = std::filesystem::weakly_canonical(db_path, ec);
   const std::string path = (ec ? std::filesystem::path(db_path) : resolved).string() + "-lock";
   fd_ = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (fd_ < 0 && errno == ENOENT) {
+    const std::filesystem::path folder = std::filesystem::path(path).parent_path();
+    throw std::runtime_error("database " + db_path + ": its folder " + (folder.empty() ? std::string(".") : folder.string()) +
+                             " does not exist; make it first, or give a path in an existing folder");
+  }
   if (fd_ < 0) {
     throw std::runtime_error("opening database " + db_path + ": its lock file " + path + ": " + std::strerror(errno));
   }

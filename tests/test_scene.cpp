@@ -271,6 +271,7 @@ TEST(SceneValidation, OtherRanges) {
       {"/run/until_settled/kinetic_energy_per_particle", "-1 zJ", "run.until_settled.kinetic_energy_per_particle",
        {"-1 zJ"}},
       {"/run/until_settled/min_time", "50 ms", "run.until_settled.min_time", {"0.05 s", "max_time = 0.04 s"}},
+      {"/run/until_settled/max_time", "0.1 ms", "run.until_settled.min_time", {"0.001 s (the default)", "max_time = 1e-04 s"}},
       {"/run/until_settled/window", "50 ms", "run.until_settled.window", {"0.05 s", "longer than max_time"}},
       {"/run/until_settled/max_time", 0, "run.until_settled.max_time", {"0 s"}},
   };

@@ -750,7 +750,8 @@ TEST(ServiceApi, ASecondServerOnTheSamePortOrDatabaseIsRefused) {
            {"file:x.db?mode=memory", "not a URI"},
            {text, "is not an SQLite database"},
            {folder, "is a directory"},
-           {fifo, "is not a regular file"}}) {
+           {fifo, "is not a regular file"},
+           {server->dir.file("no-such-folder/x.db"), "its folder " + server->dir.file("no-such-folder") + " does not exist"}}) {
     ServerApp refused(options(path, 0));
     expect_refused(refused, says);
     if (!path.empty() && path[0] == '/') {

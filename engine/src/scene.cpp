@@ -392,11 +392,12 @@ void read_run(const json& j, RunLength& run) {
     us.quantity("min_time", Dimension::Time, kNonNegative, c.min_time);
     us.quantity("max_time", Dimension::Time, kPositive, run.time);
     if (c.min_time >= run.time)
-      throw InputError(us.field("min_time"), format_number(c.min_time) + " s is not below max_time = " +
-                                                 format_number(run.time) + " s");
+      throw InputError(us.field("min_time"), format_number(c.min_time) + " s" +
+                                                 (us.has("min_time") ? "" : " (the default)") +
+                                                 " is not below max_time = " + format_number(run.time) + " s");
     if (c.window > run.time)
-      throw InputError(us.field("window"), format_number(c.window) + " s is longer than max_time = " +
-                                               format_number(run.time) + " s");
+      throw InputError(us.field("window"), format_number(c.window) + " s" + (us.has("window") ? "" : " (the default)") +
+                                               " is longer than max_time = " + format_number(run.time) + " s");
   }
 }
 
@@ -502,9 +503,9 @@ Scene read_scene(const json& j, const std::string& base_dir, bool n_given, Initi
                                            std::to_string(kMaxParticles));
     if (n_given && count != s.n)
       throw InputError("n", std::to_string(s.n) + " does not match the " + std::to_string(count) +
-                                " spheres in initial.path (a scene written out, as a sweep's runs are, names the "
-                                "count the file had then: the file has changed since; in a scene of your own, leave "
-                                "n out to take it from the file)");
+                                " spheres in initial.path: leave n out to take it from the file (a scene written "
+                                "out, as a sweep's runs are, names the count its file had then, so for such a scene "
+                                "the file has changed since)");
     s.n = static_cast<int>(count);
     double smallest = kInf, largest = 0;
     for (double r : packing.radius) {
