@@ -143,19 +143,33 @@ void run_usage(std::FILE* out) {
 volatile std::sig_atomic_t stop_signal = 0;
 extern "C" void note_stop_signal(int sig) { stop_signal = sig; }
 
-struct StopSignals {
-  struct sigaction old_int {}, old_term {};
+// Installed for the run itself (placement to the last step), not for the locks taken before
+// nor the outputs written after, where a signal ends the process as without it. A signal the
+// process was started ignoring (a background job's SIGINT) stays ignored.
+class StopSignals {
+ public:
   StopSignals() {
-    struct sigaction sa {};
-    sa.sa_handler = note_stop_signal;
-    sigemptyset(&sa.sa_mask);
-    sigaction(SIGINT, &sa, &old_int);
-    sigaction(SIGTERM, &sa, &old_term);
+    take(SIGINT, old_int_);
+    take(SIGTERM, old_term_);
   }
   ~StopSignals() {
-    sigaction(SIGINT, &old_int, nullptr);
-    sigaction(SIGTERM, &old_term, nullptr);
+    sigaction(SIGINT, &old_int_, nullptr);
+    sigaction(SIGTERM, &old_term_, nullptr);
   }
+  StopSignals(const StopSignals&) = delete;
+  StopSignals& operator=(const StopSignals&) = delete;
+
+ private:
+  static void take(int sig, struct sigaction& old) {
+    sigaction(sig, nullptr, &old);
+    if (old.sa_handler == SIG_IGN) return;
+    struct sigaction sa {};
+    sa.sa_handler = note_stop_signal;
+    sa.sa_flags = SA_RESTART;
+    sigemptyset(&sa.sa_mask);
+    sigaction(sig, &sa, nullptr);
+  }
+  struct sigaction old_int_ {}, old_term_ {};
 };
 
 // One error shape for every failure: a line on stderr through spdlog, and with --json an
@@ -302,7 +316,6 @@ int cmd_run(const Args& args) {
   control.resume_from = o.resume;
   if (scene.checkpoint_every > 0) control.checkpoint_dir = (staging / "checkpoint").string();
   control.cancelled = [] { return stop_signal != 0; };
-  const StopSignals stop_signals;
 
   RunResult result;
   bool made_staging = false;
@@ -340,7 +353,13 @@ int cmd_run(const Args& args) {
                    "CPU quota): the threads will wait for each other's time slices at every step (the results "
                    "are the same on fewer threads)",
                    scene.threads, cores);
-    result = run_scene(scene, scene.seed, control);
+    {
+      const StopSignals stop_signals;
+      result = run_scene(scene, scene.seed, control);
+      // A signal after the last step the engine polled at (the end-of-run analysis, an
+      // export's placement) stops the run as well: its outputs are not written.
+      if (stop_signal != 0) throw Cancelled();
+    }
     if (!o.quiet && tty) std::fprintf(stderr, "\n");
     for (const std::string& w : result.warnings) spdlog::warn("{}", w);
     write_run_outputs(staging, scene, result);
@@ -356,12 +375,14 @@ int cmd_run(const Args& args) {
     const int sig = stop_signal;
     std::error_code ec;
     const fs::path checkpoint = staging / "checkpoint" / "checkpoint.bin";
+    // A resumed run that has written no checkpoint of its own yet goes on from the one it
+    // was given.
+    const std::string from = fs::exists(checkpoint, ec) ? checkpoint.string() : o.resume;
     const std::string how =
-        fs::exists(checkpoint, ec)
-            ? "resume from its last checkpoint with the same command and --resume " + checkpoint.string()
-            : scene.checkpoint_every > 0 ? "it had written no checkpoint yet, so a new run starts again"
-                                         : "this scene writes no checkpoints (\"checkpoint_every\": STEPS), so a new "
-                                           "run starts again";
+        !from.empty() ? "resume from its last checkpoint with the same command and --resume " + from
+        : scene.checkpoint_every > 0 ? "it had written no checkpoint yet, so a new run starts again"
+                                     : "this scene writes no checkpoints (\"checkpoint_every\": STEPS), so a new "
+                                       "run starts again";
     fail(o, 128 + sig, "stopped", "",
          std::string("stopped by ") + (sig == SIGINT ? "SIGINT" : "SIGTERM") + "; " + staging.string() +
              " is left as it was: " + how);

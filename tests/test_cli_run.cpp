@@ -508,6 +508,39 @@ TEST(CliRun, AnalyzeReadsARunsFinalXyzAndNamesItsFile) {
   fs::remove_all(d);
 }
 
+// A background job started with SIGINT ignored keeps ignoring it during the run (a SIGTERM
+// still stops it).
+TEST(CliRun, AnIgnoredSigintStaysIgnored) {
+  const fs::path d = temp_dir("sigign");
+  const std::string scene = (d / "scene.json").string(), out = (d / "out").string();
+  write(scene, R"({"preset": "paper-fast", "n": 40,
+    "box": {"lx": "20 um", "ly": "20 um", "lz": "30 um"},
+    "size_distribution": {"type": "uniform", "r_min": "1 um", "r_max": "2 um"},
+    "run": {"time": "60 ms"}, "inner_box_margin": "2 um"})");
+  const pid_t pid = fork();
+  if (pid == 0) {
+    std::freopen("/dev/null", "w", stdout);
+    std::freopen("/dev/null", "w", stderr);
+    signal(SIGINT, SIG_IGN);
+    execl(GRANPACK_BINARY, GRANPACK_BINARY, "run", scene.c_str(), "--out", out.c_str(), "--quiet", nullptr);
+    _exit(127);
+  }
+  ASSERT_GT(pid, 0);
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+  while (!fs::exists(d / "out.partial") && std::chrono::steady_clock::now() < deadline)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  kill(pid, SIGINT);
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  int status = 0;
+  const pid_t ended = waitpid(pid, &status, WNOHANG);
+  kill(pid, SIGTERM);
+  if (ended == 0) waitpid(pid, &status, 0);
+  EXPECT_EQ(ended, 0) << "the run ended on the SIGINT it was started ignoring";
+  EXPECT_TRUE(WIFSIGNALED(status) && WTERMSIG(status) == SIGTERM);
+  fs::remove_all(d);
+}
+
 // A run stopped by SIGTERM (a timeout, Slurm) leaves OUT.partial/ with its last checkpoint,
 // says how to resume, still ends by the signal, and --resume continues from it into OUT.
 TEST(CliRun, InterruptedRunLeavesItsCheckpointAndResumes) {

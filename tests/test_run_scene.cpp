@@ -214,6 +214,46 @@ TEST(RunScene, NoUsableStepOrTooManyStepsIsRefusedAndALongSamplingIntervalSample
   EXPECT_NEAR(ends.series.back().time, ends.steps * ends.dt, 1e-12);
 }
 
+// A settle test that could never run before max_time is refused before step 1: sampled every
+// 0.5 ms in a run of at most 0.4 ms, or every 0.25 ms with a 0.4 ms window (two samples: the
+// first test at 0.5 ms). Every 0.2 ms it can, from 0.2 ms on; a sampling interval that is not
+// a whole number of steps is taken in steps, as the run samples (min_time at the 10th sample
+// of a third of it, which a division rounds up, is not the 11th).
+TEST(RunScene, ASettleTestThatCouldNeverRunIsRefused) {
+  Scene scene = small_scene();
+  scene.run.kind = RunLength::Kind::UntilSettled;
+  scene.run.time = 4e-4;
+  scene.run.settle.min_time = 0;
+  auto refused = [&](double interval, double window, const std::string& first_at) {
+    Scene s = scene;
+    s.sample_interval = interval;
+    s.run.settle.window = window;
+    try {
+      run_scene(s, 1);
+      ADD_FAILURE() << "sampled every " << interval << " s with a window of " << window << " s: ran";
+    } catch (const InputError& e) {
+      EXPECT_EQ(e.field(), "sample_interval");
+      EXPECT_NE(std::string(e.what()).find("could never settle"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("t = " + first_at), std::string::npos) << e.what();
+    }
+  };
+  refused(5e-4, 1e-4, "0.0005 s");
+  refused(2.5e-4, 4e-4, "0.0005 s");
+  Scene fine = scene;
+  fine.sample_interval = 2e-4;
+  fine.run.settle.window = 1e-4;
+  EXPECT_NO_THROW(run_scene(fine, 1));
+  // A third of the run's time, a whole number of steps: the 3rd sample is at max_time.
+  Scene thirds = scene;
+  thirds.dt.automatic = false;
+  thirds.dt.value = 1e-8;
+  thirds.run.time = 3e-6;
+  thirds.sample_interval = 1e-6;
+  thirds.run.settle.window = 1e-6;
+  thirds.run.settle.min_time = 3e-6;  // 3e-6 / 1e-6 is 2.9999999999999996 in doubles
+  EXPECT_NO_THROW(run_scene(thirds, 1));
+}
+
 // The inner box and the settle test assume a bed on the floor: gravity off −z, or none, is
 // run, and said.
 TEST(RunScene, GravityOffMinusZIsWarnedOf) {
@@ -287,7 +327,12 @@ TEST(RunScene, ABlowUpUnderStrongCohesionNamesTheCohesion) {
     run_scene(scene, 1);
     ADD_FAILURE() << "no blow-up";
   } catch (const SimulationError& e) {
-    EXPECT_NE(std::string(e.what()).find("or the cohesion (ε = 1e-15 J)"), std::string::npos) << e.what();
+    // Either as the cause beside dt, or, where the impact it speeds up is foreseen too deep for
+    // the material, in what speeds it up.
+    const std::string msg = e.what();
+    EXPECT_TRUE(msg.find("or the cohesion (ε = 1e-15 J)") != std::string::npos ||
+                msg.find("the cohesion's pull, ε = 1e-15 J") != std::string::npos)
+        << msg;
   }
 }
 
@@ -303,8 +348,8 @@ TEST(RunScene, ABlowUpOfAMaterialTooSoftForItsFallNamesTheMaterial) {
     ADD_FAILURE() << "no blow-up";
   } catch (const SimulationError& e) {
     const std::string msg = e.what();
-    EXPECT_NE(msg.find("Young's modulus 1e+05 Pa is too small"), std::string::npos) << msg;
-    EXPECT_NE(msg.find("a smaller dt gives the same blow-up"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("Young's modulus 1e+05 Pa is likely too small"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("a smaller dt then gives the same blow-up"), std::string::npos) << msg;
     EXPECT_EQ(msg.find("too large for this scene"), std::string::npos) << msg;
   }
 }

@@ -282,17 +282,6 @@ TEST(SceneValidation, OtherRanges) {
   expect_rejected(with("/run/time", "-1 ms"), "run.time", {"-1 ms"});
   expect_rejected(with("/run/steps", -1), "run.steps", {"-1 is outside"});
   EXPECT_EQ(parse_scene(with("/run/steps", 0)).run.steps, 0);  // 0 steps: export the initial packing
-  // A settle test that could never run: sampled every 50 ms in a run of at most 40 ms, or
-  // every 25 ms with a 40 ms window (two samples: the first test at 50 ms). Every 20 ms it
-  // can, from 20 ms on.
-  expect_rejected(with("/sample_interval", "50 ms"), "sample_interval", {"could never settle", "max_time = 0.04 s"});
-  json windowed = with("/sample_interval", "25 ms");
-  windowed["run"]["until_settled"]["window"] = "40 ms";
-  expect_rejected(windowed, "sample_interval", {"t = 0.05 s", "could never settle"});
-  EXPECT_EQ(parse_scene(with("/sample_interval", "20 ms")).sample_interval, 0.02);
-  json timed = with("/sample_interval", "50 ms");
-  timed["run"] = {{"time", "1 ms"}};
-  EXPECT_EQ(parse_scene(timed).sample_interval, 0.05);  // a run of fixed length samples its ends
 }
 
 TEST(SceneValidation, DistributionParameters) {

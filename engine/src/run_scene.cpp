@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -270,6 +271,32 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
   const std::int64_t cancel_every = 256;
   const SettleCriterion& settle = length.settle;
   const std::int64_t window_samples = steps_of(settle.window / (static_cast<double>(sample_every) * dt));
+  if (until_settled && sim.step_count() == 0) {
+    // The settle test runs at samples (the k-th at step k·sample_every), from min_time on and
+    // once a window of samples is there (k ≥ window_samples): the first such sample must
+    // come by the run's end, or the run could never settle.
+    const double sample_time = static_cast<double>(sample_every) * dt;
+    const double by_time = std::ceil(settle.min_time / sample_time);
+    std::int64_t k = by_time > static_cast<double>(window_samples)
+                         ? static_cast<std::int64_t>(std::min(by_time, kMaxRunSteps))
+                         : window_samples;
+    // The test's own comparison, time ≥ min_time, where the division rounded up.
+    while (k > window_samples && static_cast<double>(k - 1) * sample_time >= settle.min_time) --k;
+    if (k > end_step / sample_every)
+      throw InputError("sample_interval",
+                       format_number(scene.sample_interval) + " s: the settle test (run.until_settled) runs at "
+                       "samples, from min_time = " + format_number(settle.min_time) + " s on, once a window of " +
+                       format_number(settle.window) + " s has its samples; the first it could run at, t = " +
+                       [](double t) {
+                         std::ostringstream o;
+                         o.precision(4);
+                         o << t;
+                         return o.str();
+                       }(static_cast<double>(k) * sample_time) +
+                       " s, comes after max_time = " +
+                       format_number(length.time) + " s: the run could never settle; sample more often, or "
+                       "allow a longer max_time");
+  }
 
   auto last_progress = clock::now();
   const auto stepping_start = clock::now();

@@ -448,21 +448,6 @@ Scene read_scene(const json& j, const std::string& base_dir, bool n_given, Initi
   if (sec.has("outputs")) read_outputs(sec.get("outputs"), s.outputs);
 
   // Relations between fields.
-  if (s.run.kind == RunLength::Kind::UntilSettled) {
-    // The settle test runs at samples, from min_time on and once a window's worth of them
-    // is there: the first sample it can run at must come before max_time.
-    const SettleCriterion& c = s.run.settle;
-    const double interval = s.sample_interval;
-    const double window_samples = std::max(1.0, std::round(c.window / interval));
-    const double first_test = std::max(std::ceil(c.min_time / interval), window_samples) * interval;
-    if (first_test > s.run.time * (1.0 + 1e-9))
-      throw InputError("sample_interval",
-                       format_number(interval) + " s: the settle test (run.until_settled) runs at samples, and the "
-                       "first one it could run at, t = " + format_number(first_test) + " s (from min_time = " +
-                       format_number(c.min_time) + " s on, once a window of " + format_number(c.window) +
-                       " s has its samples), comes after max_time = " + format_number(s.run.time) +
-                       " s: the run could never settle; sample more often, or allow a longer max_time");
-  }
   const double diameter = 2.0 * s.size_distribution.r_max;
   const std::pair<const char*, double> sides[] = {{"lx", s.box.lx}, {"ly", s.box.ly}, {"lz", s.box.lz}};
   for (const auto& [key, side] : sides) {

@@ -1052,13 +1052,16 @@ class SimulationImpl {
 
   // The fastest impact the governor foresees presses the smallest spheres past the stop at
   // kMaxOverlapRatio whatever dt: Y too small for the fall (or the initial speeds).
-  bool too_soft() const { return lim.impact_overlap_ratio > kMaxOverlapRatio; }
+  // Only within the governor's limits: above them (allow_unstable) dt is the likelier cause.
+  bool too_soft() const { return lim.impact_overlap_ratio > kMaxOverlapRatio && dt <= lim.dt_max; }
   std::string soft_material_text() const {
-    return "the fastest impact foreseen (" + fmt_g(lim.max_impact_speed) +
-           " m/s, from the fall across the box and the initial speeds) presses the smallest spheres up to ~" +
-           fmt_g(100 * lim.impact_overlap_ratio) + "% into each other, and Young's modulus " +
-           fmt_g(scene.material.youngs_modulus) + " Pa is too small to stop them within 10%; a smaller dt gives "
-           "the same blow-up";
+    return "the fastest impact foreseen (" + fmt_g(lim.max_impact_speed) + " m/s, from the fall across the box" +
+           (cohesive ? ", the initial speeds and the cohesion's pull, ε = " + fmt_g(scene.cohesion.epsilon) +
+                           " J: a bare number is in J, 1 aJ = 1e-18 J"
+                     : " and the initial speeds") +
+           ") would press the smallest spheres up to ~" + fmt_g(100 * lim.impact_overlap_ratio) +
+           "% into each other: Young's modulus " + fmt_g(scene.material.youngs_modulus) +
+           " Pa is likely too small for this scene, and a smaller dt then gives the same blow-up";
   }
 
   void check_forces() const {
@@ -1067,7 +1070,7 @@ class SimulationImpl {
                             " s): an overlap reached " + fmt_g(100 * max_overlap) + "% of the smaller radius (limit 10%): " +
                             (too_soft() ? soft_material_text()
                                         : "dt " + fmt_g(dt) + " s is too large for this scene") +
-                            (cohesive && scene.cohesion.epsilon > 0
+                            (cohesive && scene.cohesion.epsilon > 0 && !too_soft()
                                  ? ", or the cohesion (ε = " + fmt_g(scene.cohesion.epsilon) +
                                        " J) pulls the spheres deeper than the material's stiffness (Y = " +
                                        fmt_g(scene.material.youngs_modulus) +
