@@ -7,8 +7,8 @@
 
 #include <algorithm>
 #include <cerrno>
-#include <csignal>
 #include <charconv>
+#include <csignal>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
@@ -133,7 +133,8 @@ void run_usage(std::FILE* out) {
                "  --progress-every S seconds between progress lines, 0.05 to 86400 (default 1)\n\n"
                "The run writes into DIR.partial/ beside DIR and renames it to DIR when it has finished.\n"
                "A failed or stopped run (SIGTERM, Ctrl-C) leaves DIR.partial/ behind (a stopped one says\n"
-               "how to resume, then ends by the signal); a run without --resume deletes it first. With \"checkpoint_every\": STEPS in the scene, the run rewrites\n"
+               "how to resume, then ends by the signal); a run without --resume deletes it first.\n"
+               "With \"checkpoint_every\": STEPS in the scene, the run rewrites\n"
                "DIR.partial/checkpoint/checkpoint.bin and checkpoint.bin.json every STEPS steps.\n\n"
                "Presets: paper-literal, paper, paper-fast. Exit codes: 0 done, 2 bad input, 1 failure.\n");
 }
@@ -372,7 +373,7 @@ int cmd_run(const Args& args) {
     fs::remove(out / kStagingLock, ec);
   } catch (const Cancelled&) {
     if (!o.quiet && tty) std::fprintf(stderr, "\n");
-    const int sig = stop_signal;
+    const int sig = stop_signal != 0 ? static_cast<int>(stop_signal) : SIGTERM;
     std::error_code ec;
     const fs::path checkpoint = staging / "checkpoint" / "checkpoint.bin";
     // A resumed run that has written no checkpoint of its own yet goes on from the one it
