@@ -508,15 +508,21 @@ TEST(CliRun, AnalyzeReadsARunsFinalXyzAndNamesItsFile) {
   fs::remove_all(d);
 }
 
+// A scene of 40 spheres for 60 ms, several seconds' run, to be stopped by a signal; `extra`
+// adds its fields.
+static void write_long_run(const std::string& path, const std::string& extra) {
+  write(path, R"({"preset": "paper-fast", "n": 40,
+    "box": {"lx": "20 um", "ly": "20 um", "lz": "30 um"},
+    "size_distribution": {"type": "uniform", "r_min": "1 um", "r_max": "2 um"},
+    "run": {"time": "60 ms"}, "inner_box_margin": "2 um")" + extra + "}");
+}
+
 // A background job started with SIGINT ignored keeps ignoring it during the run (a SIGTERM
 // still stops it).
 TEST(CliRun, AnIgnoredSigintStaysIgnored) {
   const fs::path d = temp_dir("sigign");
   const std::string scene = (d / "scene.json").string(), out = (d / "out").string();
-  write(scene, R"({"preset": "paper-fast", "n": 40,
-    "box": {"lx": "20 um", "ly": "20 um", "lz": "30 um"},
-    "size_distribution": {"type": "uniform", "r_min": "1 um", "r_max": "2 um"},
-    "run": {"time": "60 ms"}, "inner_box_margin": "2 um"})");
+  write_long_run(scene, "");
   const pid_t pid = fork();
   if (pid == 0) {
     std::freopen("/dev/null", "w", stdout);
@@ -546,10 +552,7 @@ TEST(CliRun, AnIgnoredSigintStaysIgnored) {
 TEST(CliRun, InterruptedRunLeavesItsCheckpointAndResumes) {
   const fs::path d = temp_dir("resume");
   const std::string scene = (d / "scene.json").string(), out = (d / "out").string();
-  write(scene, R"({"preset": "paper-fast", "n": 40,
-    "box": {"lx": "20 um", "ly": "20 um", "lz": "30 um"},
-    "size_distribution": {"type": "uniform", "r_min": "1 um", "r_max": "2 um"},
-    "run": {"time": "60 ms"}, "inner_box_margin": "2 um", "checkpoint_every": 20000})");
+  write_long_run(scene, R"(, "checkpoint_every": 20000)");
   const fs::path checkpoint = d / "out.partial" / "checkpoint" / "checkpoint.bin";
   const fs::path driver_state = checkpoint.string() + ".json";
   const std::string stderr_file = (d / "stderr.txt").string();

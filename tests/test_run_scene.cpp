@@ -27,6 +27,17 @@ Scene small_scene() {
   return s;
 }
 
+// The message of the SimulationError a run of `scene` ends with (a failure, and "", if none).
+std::string blow_up_message(const Scene& scene) {
+  try {
+    run_scene(scene, 1);
+  } catch (const SimulationError& e) {
+    return e.what();
+  }
+  ADD_FAILURE() << "no blow-up";
+  return "";
+}
+
 bool all_finite(const RunResult& r) {
   for (const auto& s : r.series)
     if (!std::isfinite(s.packing_fraction) || !std::isfinite(s.coordination_number) ||
@@ -323,17 +334,12 @@ TEST(RunScene, ABlowUpUnderStrongCohesionNamesTheCohesion) {
   Scene scene = small_scene();
   scene.cohesion.epsilon = 1e-15;
   scene.run.time = 2e-4;
-  try {
-    run_scene(scene, 1);
-    ADD_FAILURE() << "no blow-up";
-  } catch (const SimulationError& e) {
-    // Either as the cause beside dt, or, where the impact it speeds up is foreseen too deep for
-    // the material, in what speeds it up.
-    const std::string msg = e.what();
-    EXPECT_TRUE(msg.find("or the cohesion (ε = 1e-15 J)") != std::string::npos ||
-                msg.find("the cohesion's pull, ε = 1e-15 J") != std::string::npos)
-        << msg;
-  }
+  // Either as the cause beside dt, or, where the impact it speeds up is foreseen too deep for
+  // the material, in what speeds it up.
+  const std::string msg = blow_up_message(scene);
+  EXPECT_TRUE(msg.find("or the cohesion (ε = 1e-15 J)") != std::string::npos ||
+              msg.find("the cohesion's pull, ε = 1e-15 J") != std::string::npos)
+      << msg;
 }
 
 // Gravity 1e5 g over the box: the fastest impact the governor foresees presses the smallest
@@ -343,15 +349,10 @@ TEST(RunScene, ABlowUpOfAMaterialTooSoftForItsFallNamesTheMaterial) {
   Scene scene = small_scene();
   scene.gravity = Vec3(0, 0, -1e6);
   scene.run.time = 2e-4;
-  try {
-    run_scene(scene, 1);
-    ADD_FAILURE() << "no blow-up";
-  } catch (const SimulationError& e) {
-    const std::string msg = e.what();
-    EXPECT_NE(msg.find("Young's modulus 1e+05 Pa is likely too small"), std::string::npos) << msg;
-    EXPECT_NE(msg.find("a smaller dt then gives the same blow-up"), std::string::npos) << msg;
-    EXPECT_EQ(msg.find("too large for this scene"), std::string::npos) << msg;
-  }
+  const std::string msg = blow_up_message(scene);
+  EXPECT_NE(msg.find("Young's modulus 1e+05 Pa is likely too small"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("a smaller dt then gives the same blow-up"), std::string::npos) << msg;
+  EXPECT_EQ(msg.find("too large for this scene"), std::string::npos) << msg;
 }
 
 TEST(RunScene, ASphereThatLeavesTheBoxIsNamed) {
