@@ -15,6 +15,8 @@ set -euo pipefail
 filter=$1
 rounds=$2
 shift 2
+[[ $rounds =~ ^[1-9][0-9]*$ ]] || { echo "ab.sh: ROUNDS is a whole number from 1 up, not '$rounds'" >&2; exit 2; }
+for b in "$@"; do [[ -x $b ]] || { echo "ab.sh: $b is not an executable benchmark binary" >&2; exit 2; }; done
 export GRANPACK_BENCH_BED=${GRANPACK_BENCH_BED:-/tmp/bed2000.txt}
 min_time=${MIN_TIME:-0.2}
 out=$(mktemp)
@@ -35,6 +37,8 @@ runs = collections.defaultdict(list)
 for line in open(sys.argv[1]):
     binary, name, value = line.split()
     runs[(name, binary)].append(float(value))
+if not runs:
+    sys.exit("ab.sh: no benchmark matched the filter with a us_per_particle_step figure")
 for (name, binary), v in sorted(runs.items()):
     print(f"{name:34s} {binary:32s} min {min(v):.4f} median {statistics.median(v):.4f} n={len(v)}")
 PY

@@ -23,6 +23,7 @@ fi
 work=${1:-$(mktemp -d -t grid_estimate.XXXXXX)}
 mkdir -p "$work"
 cores=${CORES:-$(nproc)}
+[[ $cores =~ ^[1-9][0-9]*$ ]] || { echo "grid_estimate.sh: CORES is a whole number from 1 up, not '$cores'" >&2; exit 2; }
 
 echo "machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //'), load $(cut -d' ' -f1-3 /proc/loadavg)"
 echo "command: GRANPACK=$GRANPACK CORES=$cores bench/grid_estimate.sh $work"

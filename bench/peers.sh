@@ -18,13 +18,19 @@
 #     contacts (z at the end is printed). Codes alternate, ROUNDS rounds (granpack, LAMMPS,
 #     LIGGGHTS, granpack, ...); medians are quoted.
 #
-# usage: bench/peers.sh [WORKDIR]
+# Installs what it needs and lacks (lammps, liggghts, jq, python3, time) with apt-get, through
+# sudo when not root, after saying so.
+#
+# usage: bench/peers.sh [WORKDIR]   (WORKDIR and GRANPACK relative to the calling folder)
 # env:   GRANPACK (granpack binary, default build/granpack, built by deploy/build.sh if
 #        missing), STEPS (timed steps, default 20000), ROUNDS (default 3; 0 skips the
 #        speed part), SPEED_YOUNGS (Y of the timed runs, default 1e5), MU and MU_R (sliding and rolling friction of all three codes, default
 #        0.3 and 0.002; e.g. MU=0 MU_R=0 ROUNDS=0 compares frictionless beds, where the three
 #        contact models coincide)
 set -euo pipefail
+# WORKDIR and GRANPACK relative to the calling folder, as the other benchmarks take them.
+if [ -n "${1:-}" ]; then mkdir -p "$1" && set -- "$(cd "$1" && pwd)"; fi
+if [ -n "${GRANPACK:-}" ] && [ -e "$GRANPACK" ]; then GRANPACK=$(cd "$(dirname "$GRANPACK")" && pwd)/$(basename "$GRANPACK"); fi
 cd "$(dirname "$0")/.."
 root=$PWD
 templates=$root/bench/peers
@@ -50,6 +56,7 @@ SUDO=""
 if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
 if ! command -v lmp >/dev/null || ! command -v liggghts >/dev/null || ! command -v jq >/dev/null || ! command -v python3 >/dev/null || [ ! -x /usr/bin/time ]; then
   export DEBIAN_FRONTEND=noninteractive
+  echo "installing lammps liggghts jq python3 time with apt-get${SUDO:+ (sudo)} ..." >&2
   $SUDO apt-get update -qq
   $SUDO apt-get install -y -qq lammps liggghts jq python3 time >/dev/null
 fi
@@ -61,6 +68,7 @@ granpack_version=$("$gp" --version 2>/dev/null | head -1 || true)
 
 echo "machine: $cores cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //'), load $(cut -d' ' -f1-3 /proc/loadavg)"
 echo "granpack: $gp ($granpack_version); LAMMPS: $lammps_version; LIGGGHTS: $liggghts_version"
+echo "command: GRANPACK=$gp STEPS=$steps_timed ROUNDS=$rounds SPEED_YOUNGS=$speed_youngs MU=$mu MU_R=$mu_r bench/peers.sh $work"
 echo "work folder: $work"
 
 friction=".material.friction = $mu | .material.rolling_friction = $mu_r"

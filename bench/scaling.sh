@@ -36,10 +36,20 @@ WORK=${WORK:-$(mktemp -d -t scaling.XXXXXX)}
 SCENE_EXTRA=${SCENE_EXTRA:-'{}'}
 TILES=("$@")
 [[ ${#TILES[@]} -gt 0 ]] || TILES=(1 3 5 7 10 32)
+for value in "${TILES[@]}" "$N_BASE"; do
+  [[ $value =~ ^[1-9][0-9]*$ ]] || { echo "scaling.sh: tiles and N_BASE are whole numbers from 1 up, not '$value'" >&2; exit 2; }
+done
+python3 -c "import json, sys; json.loads(sys.argv[1])" "$SCENE_EXTRA" 2>/dev/null ||
+  { echo "scaling.sh: SCENE_EXTRA is not JSON: $SCENE_EXTRA" >&2; exit 2; }
 mkdir -p "$WORK"
 WORK=$(cd "$WORK" && pwd)  # the scenes name files in it by absolute path
 
 side_um=$(python3 -c "import math; print(80 * math.sqrt($N_BASE / 5000))")
+# A bed settled earlier in WORK is reused only if it has N_BASE spheres.
+if [[ -s "$WORK/base/final.xyz" && "$(head -1 "$WORK/base/final.xyz")" != "$N_BASE" ]]; then
+  echo "the bed in $WORK/base has $(head -1 "$WORK/base/final.xyz") spheres, not N_BASE = $N_BASE: settling a new one" >&2
+  rm -rf "$WORK/base"
+fi
 if [[ ! -s "$WORK/base/final.xyz" ]]; then
   echo "settling a bed of $N_BASE spheres (box ${side_um} x ${side_um} x 100 um) ..." >&2
   cat > "$WORK/base.json" <<EOF

@@ -229,6 +229,12 @@ PY
 
 sweeps=("$@")
 [[ ${#sweeps[@]} -gt 0 ]] || sweeps=(dt settle cutoff skin youngs)
+for sweep in "${sweeps[@]}"; do  # every name checked before any run
+  case $sweep in
+    dt | settle | cutoff | skin | youngs) ;;
+    *) echo "usage: bench/speed_vs_error.sh [SWEEP...], SWEEP one of dt, settle, cutoff, skin, youngs (not '$sweep')" >&2; exit 2 ;;
+  esac
+done
 echo "granpack: $GRANPACK; runs in $WORK; nproc $(nproc); load $(cut -d' ' -f1-3 /proc/loadavg)" >&2
 for sweep in "${sweeps[@]}"; do
   seeds=$SEEDS
