@@ -30,7 +30,7 @@
 set -euo pipefail
 # WORKDIR and GRANPACK relative to the calling folder, as the other benchmarks take them.
 if [ -n "${1:-}" ]; then mkdir -p "$1" && set -- "$(cd "$1" && pwd)"; fi
-if [ -n "${GRANPACK:-}" ] && [ -e "$GRANPACK" ]; then GRANPACK=$(cd "$(dirname "$GRANPACK")" && pwd)/$(basename "$GRANPACK"); fi
+if [ -n "${GRANPACK:-}" ] && [[ $GRANPACK != /* ]]; then GRANPACK=$PWD/$GRANPACK; fi
 cd "$(dirname "$0")/.."
 root=$PWD
 templates=$root/bench/peers
