@@ -27,6 +27,17 @@ Scene small_scene() {
   return s;
 }
 
+// The InputError `attempt` throws (a failure saying `not_refused`, and an empty error, if none).
+InputError refusal(const std::function<void()>& attempt, const std::string& not_refused) {
+  try {
+    attempt();
+  } catch (const InputError& e) {
+    return e;
+  }
+  ADD_FAILURE() << not_refused;
+  return InputError("", "");
+}
+
 // The message of the SimulationError a run of `scene` ends with (a failure, and "", if none).
 std::string blow_up_message(const Scene& scene) {
   try {
@@ -154,10 +165,9 @@ TEST(RunScene, FixedDtIsMeasuredAgainstThePlacedSpheresAndASweepsCheckAgainstRMi
   const RunResult fixed = run_scene(scene, 1);
   EXPECT_EQ(fixed.dt, scene.dt.value);
   EXPECT_TRUE(fixed.warnings.empty());
-  try {
-    check_time_step_before_placement(scene);
-    ADD_FAILURE() << "a dt above the limits of an r_min sphere passed the sweep's check";
-  } catch (const InputError& e) {
+  {
+    const InputError e = refusal([&] { check_time_step_before_placement(scene); },
+                                 "a dt above the limits of an r_min sphere passed the sweep's check");
     EXPECT_EQ(e.field(), "dt");
     EXPECT_NE(std::string(e.what()).find("r_min = 1e-06 m), which a realization may place"), std::string::npos)
         << e.what();
@@ -184,10 +194,8 @@ TEST(RunScene, NoUsableStepOrTooManyStepsIsRefusedAndALongSamplingIntervalSample
     scene.dt.automatic = !by_hand;
     scene.dt.value = 1e-9;
     scene.dt.allow_unstable = by_hand;
-    try {
-      run_scene(scene, 1);
-      ADD_FAILURE() << "a scene with no usable dt ran";
-    } catch (const InputError& e) {
+    {
+      const InputError e = refusal([&] { run_scene(scene, 1); }, "a scene with no usable dt ran");
       EXPECT_EQ(e.field(), "dt");
       EXPECT_NE(std::string(e.what()).find("no usable time step"), std::string::npos) << e.what();
     }
@@ -195,10 +203,8 @@ TEST(RunScene, NoUsableStepOrTooManyStepsIsRefusedAndALongSamplingIntervalSample
   // The same from a cohesion pulling past a double's range (1e300 J), which it names.
   scene = small_scene();
   scene.cohesion.epsilon = 1e300;
-  try {
-    run_scene(scene, 1);
-    ADD_FAILURE() << "a scene with no usable dt ran";
-  } catch (const InputError& e) {
+  {
+    const InputError e = refusal([&] { run_scene(scene, 1); }, "a scene with no usable dt ran");
     EXPECT_EQ(e.field(), "dt");
     EXPECT_NE(std::string(e.what()).find("the cohesion's pull into contact (2ε/M̄, ε = 1e+300 J)"), std::string::npos)
         << e.what();
@@ -207,10 +213,8 @@ TEST(RunScene, NoUsableStepOrTooManyStepsIsRefusedAndALongSamplingIntervalSample
     scene = small_scene();
     scene.run.kind = kind;
     scene.run.time = 1e9;  // ~1e18 steps of the auto dt
-    try {
-      run_scene(scene, 1);
-      ADD_FAILURE() << "a run of ~1e18 steps ran";
-    } catch (const InputError& e) {
+    {
+      const InputError e = refusal([&] { run_scene(scene, 1); }, "a run of ~1e18 steps ran");
       EXPECT_EQ(e.field(), kind == RunLength::Kind::Time ? "run.time" : "run.until_settled.max_time");
       EXPECT_NE(std::string(e.what()).find("more than 1e15"), std::string::npos) << e.what();
     }
@@ -239,10 +243,10 @@ TEST(RunScene, ASettleTestThatCouldNeverRunIsRefused) {
     Scene s = scene;
     s.sample_interval = interval;
     s.run.settle.window = window;
-    try {
-      run_scene(s, 1);
-      ADD_FAILURE() << "sampled every " << interval << " s with a window of " << window << " s: ran";
-    } catch (const InputError& e) {
+    {
+      const InputError e = refusal([&] { run_scene(s, 1); }, "sampled every " + std::to_string(interval) +
+                                                                  " s with a window of " + std::to_string(window) +
+                                                                  " s: ran");
       EXPECT_EQ(e.field(), "sample_interval");
       EXPECT_NE(std::string(e.what()).find("could never settle"), std::string::npos) << e.what();
       EXPECT_NE(std::string(e.what()).find("t = " + first_at), std::string::npos) << e.what();
@@ -440,18 +444,14 @@ TEST(RunScene, AResumeByAnotherSceneOrSeedIsRefusedNamingTheField) {
   for (const auto& [change, says] : others) {
     Scene other = scene;
     change(other);
-    try {
-      run_scene(other, 3, second);
-      ADD_FAILURE() << says << ": resumed";
-    } catch (const InputError& e) {
+    {
+      const InputError e = refusal([&] { run_scene(other, 3, second); }, std::string(says) + ": resumed");
       EXPECT_EQ(e.field(), "checkpoint");
       EXPECT_NE(std::string(e.what()).find(says), std::string::npos) << e.what();
     }
   }
-  try {
-    run_scene(scene, 4, second);
-    ADD_FAILURE() << "another seed resumed";
-  } catch (const InputError& e) {
+  {
+    const InputError e = refusal([&] { run_scene(scene, 4, second); }, "another seed resumed");
     EXPECT_NE(std::string(e.what()).find("its seed is 3, this one's 4"), std::string::npos) << e.what();
   }
   // A run that would end before the checkpoint's step: refused, naming its length.
@@ -463,10 +463,8 @@ TEST(RunScene, AResumeByAnotherSceneOrSeedIsRefusedNamingTheField) {
     } else {
       shorter.run.time = 1e-6;
     }
-    try {
-      run_scene(shorter, 3, second);
-      ADD_FAILURE() << "a shorter run resumed";
-    } catch (const InputError& e) {
+    {
+      const InputError e = refusal([&] { run_scene(shorter, 3, second); }, "a shorter run resumed");
       EXPECT_EQ(e.field(), by_steps ? "run.steps" : "run.time");
       EXPECT_NE(std::string(e.what()).find("before the checkpoint's step 500"), std::string::npos) << e.what();
     }
@@ -495,10 +493,8 @@ TEST(RunScene, ACheckpointWithoutTheSeriesIsNotResumedWithIt) {
   second.resume_from = (dir / "checkpoint.bin").string();
   Scene with_series = scene;
   with_series.outputs.series = true;
-  try {
-    run_scene(with_series, 3, second);
-    ADD_FAILURE() << "resumed with the series";
-  } catch (const InputError& e) {
+  {
+    const InputError e = refusal([&] { run_scene(with_series, 3, second); }, "resumed with the series");
     EXPECT_EQ(e.field(), "outputs.series");
     EXPECT_NE(std::string(e.what()).find("samples have no z"), std::string::npos) << e.what();
   }
@@ -550,10 +546,9 @@ TEST(RunScene, AStopBetweenTheCheckpointFilesLeavesTheSeriesAheadAndTheResumeTri
   stop_after_first_checkpoint(scene, 2000, root / "b", 3);
   fs::copy_file(root / "early.json", root / "b" / "checkpoint.bin.json", fs::copy_options::overwrite_existing);
   resume.resume_from = (root / "b" / "checkpoint.bin").string();
-  try {
-    run_scene(scene, 3, resume);
-    ADD_FAILURE() << "resumed from a driver state behind its checkpoint";
-  } catch (const InputError& e) {
+  {
+    const InputError e =
+        refusal([&] { run_scene(scene, 3, resume); }, "resumed from a driver state behind its checkpoint");
     EXPECT_EQ(e.field(), "checkpoint");
     EXPECT_NE(std::string(e.detail()).find("behind its checkpoint's step 2000"), std::string::npos) << e.detail();
   }
@@ -583,10 +578,8 @@ TEST(RunScene, ADriverStateChangedAfterItWasWrittenIsRefusedAsCorrupt) {
   resume.resume_from = (dir / "checkpoint.bin").string();
   auto refused = [&](const nlohmann::json& j, const std::string& what) {
     std::ofstream(state, std::ios::trunc) << j.dump();
-    try {
-      run_scene(scene, 3, resume);
-      ADD_FAILURE() << what << ": resumed";
-    } catch (const InputError& e) {
+    {
+      const InputError e = refusal([&] { run_scene(scene, 3, resume); }, std::string(what) + ": resumed");
       EXPECT_EQ(e.field(), "checkpoint") << what;
       EXPECT_NE(std::string(e.what()).find("is corrupt: its checksum does not match its contents"), std::string::npos)
           << what << ": " << e.what();
@@ -801,10 +794,8 @@ TEST(RunScene, AnInitialFileThatChangedBeforeTheRunOrTheResumeIsNotTakenForTheRu
     EXPECT_NE(std::string(e.what()).find("its n is 14, this one's 15"), std::string::npos) << e.what();
   }
   // The canonical scene, as a worker reads it, names n: the file's new count is refused.
-  try {
-    parse_scene(to_json(scene));
-    ADD_FAILURE() << "no error";
-  } catch (const InputError& e) {
+  {
+    const InputError e = refusal([&] { parse_scene(to_json(scene)); }, "no error");
     EXPECT_EQ(e.field(), "n");
     EXPECT_NE(std::string(e.what()).find("14 does not match the 15 spheres"), std::string::npos) << e.what();
   }

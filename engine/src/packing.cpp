@@ -3,7 +3,6 @@
 #include "granpack/neighbor_list.hpp"
 
 #include <algorithm>
-#include <array>
 #include <cmath>
 #include <cstdint>
 
@@ -22,16 +21,10 @@ void for_each_overlapping_pair(const Packing& p, const Box& box,
   // Cells of a mean diameter, but never more than ~4 cells per sphere.
   const double volume = box.lx * box.ly * box.lz;
   const double cell = std::max(2.0 * mean_r, std::cbrt(volume / (4.0 * static_cast<double>(n))));
-  const auto cells_along = [cell](double side) {
-    return static_cast<std::int64_t>(std::min(1e18, std::max(1.0, std::floor(side / cell))));
-  };
-  std::array<std::int64_t, 3> count{cells_along(box.lx), cells_along(box.ly), cells_along(box.lz)};
-  // A box far longer along one side than the others (a side given in metres where µm were
-  // meant) would have ~side/cell cells along it whatever its volume.
-  const double budget = 8.0 * static_cast<double>(n) + 64.0;
-  if (static_cast<double>(count[0]) * static_cast<double>(count[1]) * static_cast<double>(count[2]) > budget)
-    count = cells_within_budget({box.lx, box.ly, box.lz}, cell, budget);
-  const std::int64_t nx = count[0], ny = count[1], nz = count[2];
+  // Within a budget as well: a box far longer along one side than the others (a side given
+  // in metres where µm were meant) would have ~side/cell cells along it whatever its volume.
+  const auto cells = cells_within_budget({box.lx, box.ly, box.lz}, cell, 8.0 * static_cast<double>(n) + 64.0);
+  const std::int64_t nx = cells[0], ny = cells[1], nz = cells[2];
   const Vec3 size(box.lx / static_cast<double>(nx), box.ly / static_cast<double>(ny), box.lz / static_cast<double>(nz));
   const auto cell_of = [&](double x, double width, std::int64_t count) {
     return std::clamp(static_cast<std::int64_t>(std::floor(x / width)), std::int64_t{0}, count - 1);

@@ -6,7 +6,6 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
-#include <sstream>
 #include <string>
 #include <vector>
 
@@ -287,12 +286,7 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
                        format_number(scene.sample_interval) + " s: the settle test (run.until_settled) runs at "
                        "samples, from min_time = " + format_number(settle.min_time) + " s on, once a window of " +
                        format_number(settle.window) + " s has its samples; the first it could run at, t = " +
-                       [](double t) {
-                         std::ostringstream o;
-                         o.precision(4);
-                         o << t;
-                         return o.str();
-                       }(static_cast<double>(k) * sample_time) +
+                       format_rounded(static_cast<double>(k) * sample_time, 4) +
                        " s, comes after max_time = " +
                        format_number(length.time) + " s: the run could never settle; sample more often, or "
                        "allow a longer max_time");

@@ -7,7 +7,6 @@
 #include <cstring>
 #include <fstream>
 #include <limits>
-#include <sstream>
 #include <string>
 #include <thread>
 #include <unordered_map>
@@ -22,6 +21,7 @@
 #include "granpack/errors.hpp"
 #include "granpack/input_file.hpp"
 #include "granpack/neighbor_list.hpp"
+#include "granpack/units.hpp"
 #include "contact_kernels.hpp"
 
 namespace granpack {
@@ -71,13 +71,6 @@ std::size_t last_level_cache_bytes() {
 }
 
 double sphere_mass(double density, double r) { return density * (4.0 / 3.0) * kPi * r * r * r; }
-
-std::string fmt_g(double v) {
-  std::ostringstream o;
-  o.precision(3);
-  o << v;
-  return o.str();
-}
 
 }  // namespace
 
@@ -189,31 +182,31 @@ void check_requested_dt(const Scene& scene, const StabilityLimits& lim, double h
   // limits zero: there is no step to take.
   // (A dt given by hand is measured against these limits too, so they are what is tested.)
   if (!(lim.dt_max > 0) || !std::isfinite(lim.dt_max) || !(lim.dt_chosen > 0) || !std::isfinite(lim.dt_chosen))
-    throw InputError("dt", "this scene gives no usable time step (its stability limit is " + fmt_g(lim.dt_max) +
+    throw InputError("dt", "this scene gives no usable time step (its stability limit is " + format_rounded(lim.dt_max) +
                                " s): its fastest impact, from gravity over the box's height and the initial "
                                "speeds" +
                                (scene.cohesion.epsilon > 0
                                     ? ", and the cohesion's pull into contact (2ε/M̄, ε = " +
-                                          fmt_g(scene.cohesion.epsilon) + " J)"
+                                          format_rounded(scene.cohesion.epsilon) + " J)"
                                     : std::string()) +
-                               ", is " + fmt_g(lim.max_impact_speed) + " m/s");
+                               ", is " + format_rounded(lim.max_impact_speed) + " m/s");
   if (scene.dt.automatic || scene.dt.allow_unstable) return;
   const double dt = scene.dt.value;
   std::string violated;
   auto check = [&](const char* name, double limit) {
     if (std::isfinite(limit) && dt > limit) {
       if (!violated.empty()) violated += "; ";
-      violated += std::string(name) + " " + fmt_g(limit) + " s (dt is " + fmt_g(dt / limit) + "x over)";
+      violated += std::string(name) + " " + format_rounded(limit) + " s (dt is " + format_rounded(dt / limit) + "x over)";
     }
   };
   check("Hertz contact stability limit 2/omega", hertz_limit);
   check("viscous damping limit 2*Mbar/c", lim.damping_limit);
   check("LJ well stability limit", lim.lj_limit);
   if (!violated.empty()) {
-    throw InputError("dt", "requested dt " + fmt_g(dt) + " s exceeds the stability limits of " + subject + ": " +
+    throw InputError("dt", "requested dt " + format_rounded(dt) + " s exceeds the stability limits of " + subject + ": " +
                                violated + ". \"dt\": \"auto\" would use " +
-                               fmt_g(scene.dt.safety_factor * lim.dt_max) + " s" + auto_for + " (safety factor " +
-                               fmt_g(scene.dt.safety_factor) + "); set \"allow_unstable\": true to run it anyway");
+                               format_rounded(scene.dt.safety_factor * lim.dt_max) + " s" + auto_for + " (safety factor " +
+                               format_rounded(scene.dt.safety_factor) + "); set \"allow_unstable\": true to run it anyway");
   }
 }
 
@@ -235,7 +228,7 @@ void check_time_step_before_placement(const Scene& scene) {
   probe.position = {Vec3(scene.box.lx, scene.box.ly, scene.box.lz) / 2.0};
   check_requested_dt(scene, stability_limits(scene, probe), hertz_stability_limit(scene, probe),
                      "the smallest sphere the size distribution allows (r_min = " +
-                         fmt_g(scene.size_distribution.r_min) + " m), which a realization may place",
+                         format_rounded(scene.size_distribution.r_min) + " m), which a realization may place",
                      " for such a sphere");
 }
 
@@ -1055,25 +1048,25 @@ class SimulationImpl {
   // Only within the governor's limits: above them (allow_unstable) dt is the likelier cause.
   bool too_soft() const { return lim.impact_overlap_ratio > kMaxOverlapRatio && dt <= lim.dt_max; }
   std::string soft_material_text() const {
-    return "the fastest impact foreseen (" + fmt_g(lim.max_impact_speed) + " m/s, from the fall across the box" +
-           (cohesive ? ", the initial speeds and the cohesion's pull, ε = " + fmt_g(scene.cohesion.epsilon) +
+    return "the fastest impact foreseen (" + format_rounded(lim.max_impact_speed) + " m/s, from the fall across the box" +
+           (cohesive ? ", the initial speeds and the cohesion's pull, ε = " + format_rounded(scene.cohesion.epsilon) +
                            " J: a bare number is in J, 1 aJ = 1e-18 J"
                      : " and the initial speeds") +
-           ") would press the smallest spheres up to ~" + fmt_g(100 * lim.impact_overlap_ratio) +
-           "% into each other: Young's modulus " + fmt_g(scene.material.youngs_modulus) +
+           ") would press the smallest spheres up to ~" + format_rounded(100 * lim.impact_overlap_ratio) +
+           "% into each other: Young's modulus " + format_rounded(scene.material.youngs_modulus) +
            " Pa is likely too small for this scene, and a smaller dt then gives the same blow-up";
   }
 
   void check_forces() const {
     if (max_overlap > kMaxOverlapRatio) {
-      throw SimulationError("blow-up at step " + std::to_string(steps) + " (t = " + fmt_g(steps * dt) +
-                            " s): an overlap reached " + fmt_g(100 * max_overlap) + "% of the smaller radius (limit 10%): " +
+      throw SimulationError("blow-up at step " + std::to_string(steps) + " (t = " + format_rounded(steps * dt) +
+                            " s): an overlap reached " + format_rounded(100 * max_overlap) + "% of the smaller radius (limit 10%): " +
                             (too_soft() ? soft_material_text()
-                                        : "dt " + fmt_g(dt) + " s is too large for this scene") +
+                                        : "dt " + format_rounded(dt) + " s is too large for this scene") +
                             (cohesive && scene.cohesion.epsilon > 0 && !too_soft()
-                                 ? ", or the cohesion (ε = " + fmt_g(scene.cohesion.epsilon) +
+                                 ? ", or the cohesion (ε = " + format_rounded(scene.cohesion.epsilon) +
                                        " J) pulls the spheres deeper than the material's stiffness (Y = " +
-                                       fmt_g(scene.material.youngs_modulus) +
+                                       format_rounded(scene.material.youngs_modulus) +
                                        " Pa) allows; a smaller dt gives the same blow-up then (a unit slip: a bare "
                                        "number is in J, 1 aJ = 1e-18 J)"
                                  : std::string()));
@@ -1134,7 +1127,7 @@ class SimulationImpl {
       // the loop stops at one.
       std::int64_t escaped = 0;
       while (escaped + 1 < n && kernels::inside_box(x[escaped].data(), drift.box)) ++escaped;
-      throw SimulationError("blow-up at step " + std::to_string(steps + 1) + " (t = " + fmt_g((steps + 1) * dt) +
+      throw SimulationError("blow-up at step " + std::to_string(steps + 1) + " (t = " + format_rounded((steps + 1) * dt) +
                             " s): sphere " + std::to_string(id[escaped]) +
                             (x[escaped].allFinite() ? " left the box" : " has a non-finite position") +
                             (too_soft() ? ": " + soft_material_text() : std::string()));

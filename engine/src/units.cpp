@@ -4,6 +4,7 @@
 #include <array>
 #include <charconv>
 #include <cmath>
+#include <cstdio>
 #include <utility>
 
 #include "granpack/errors.hpp"
@@ -285,6 +286,12 @@ std::string format_number(double x) {
   const auto [end, ec] = std::to_chars(buf, buf + sizeof buf, x);
   if (ec != std::errc()) return "?";
   return std::string(buf, end);
+}
+
+std::string format_rounded(double x, int digits) {
+  char buf[64];
+  const int length = std::snprintf(buf, sizeof buf, "%.*g", digits, x);
+  return length > 0 ? std::string(buf, static_cast<std::size_t>(std::min<int>(length, sizeof buf - 1))) : "?";
 }
 
 std::string describe_quantity(const nlohmann::json& given, double si, Dimension d) {

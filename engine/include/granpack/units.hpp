@@ -57,6 +57,9 @@ std::optional<double> parse_scaled_number(std::string_view text, double factor);
 
 // The shortest decimal text that reads back as the same double ("0.7", "1e-06", "-inf").
 std::string format_number(double x);
+// x to `digits` significant digits, as printf's %g gives it ("3.26e-07", "1e+05"): the
+// figures a message rounds.
+std::string format_rounded(double x, int digits = 3);
 
 // How a value was given, for messages: a string verbatim with its SI value beside it
 // ("10 um (= 1e-05 m)"), a number with the SI unit ("1e-05 m"), or the JSON text otherwise.
