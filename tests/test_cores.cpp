@@ -197,5 +197,30 @@ TEST(Cores, AProcessInACgroupWithAQuotaCountsTheQuota) {
   EXPECT_GE(usable_cores(), 2) << "this process was not in the cgroup";
 }
 
+TEST(Cores, AnUnlistedCacheIsAtMostTheCap) {
+  // The C library's figure when the kernel lists no cache: what it says up to the cap (a
+  // hypervisor's CPUID may give the socket's 508 MiB), the cap where it says nothing.
+  EXPECT_EQ(usable_cache_bytes(1LL << 20), std::size_t{1} << 20);
+  EXPECT_EQ(usable_cache_bytes(static_cast<long long>(kUnlistedCacheCap)), kUnlistedCacheCap);
+  EXPECT_EQ(usable_cache_bytes(532676608), kUnlistedCacheCap);
+  EXPECT_EQ(usable_cache_bytes(0), kUnlistedCacheCap);
+  EXPECT_EQ(usable_cache_bytes(-1), kUnlistedCacheCap);
+}
+
+TEST(Cores, AMachineThatListsNoCacheGetsTheCapAtMost) {
+  // The kernel lists no level-3 cache on some virtual machines (nothing under cpu0/cache): the
+  // figure then comes from the C library and is capped. Where it lists one, that one is used.
+  bool listed = false;
+  for (int index = 0; index < 8; ++index) {
+    int level = 0;
+    std::ifstream in("/sys/devices/system/cpu/cpu0/cache/index" + std::to_string(index) + "/level");
+    if (in >> level && level >= 3) listed = true;
+  }
+  if (listed) GTEST_SKIP() << "this machine's kernel lists its last-level cache";
+  const std::size_t bytes = last_level_cache_bytes();
+  EXPECT_GT(bytes, std::size_t{0});
+  EXPECT_LE(bytes, kUnlistedCacheCap);
+}
+
 }  // namespace
 }  // namespace granpack

@@ -11,6 +11,7 @@
 #include <vector>
 #if defined(__linux__)
 #include <sched.h>
+#include <unistd.h>
 #endif
 
 namespace granpack {
@@ -204,6 +205,34 @@ int usable_cores() {
     if (const auto quota = cgroup_quota_cores(*mountinfo, *self); quota && *quota >= 1) cores = std::min(cores, *quota);
 #endif
   return cores;
+}
+
+std::size_t usable_cache_bytes(long long reported) {
+  if (reported <= 0) return kUnlistedCacheCap;
+  return std::min(static_cast<std::size_t>(reported), kUnlistedCacheCap);
+}
+
+std::size_t last_level_cache_bytes() {
+  std::size_t best = 0;
+  for (int index = 0; index < 8; ++index) {
+    const std::string dir = "/sys/devices/system/cpu/cpu0/cache/index" + std::to_string(index);
+    int level = 0;
+    if (!(std::ifstream(dir + "/level") >> level) || level < 3) continue;
+    std::ifstream in(dir + "/size");
+    std::size_t value = 0;
+    char unit = 0;
+    if (!(in >> value)) continue;
+    in >> unit;
+    const std::size_t scale = unit == 'K' ? std::size_t{1} << 10 : unit == 'M' ? std::size_t{1} << 20 : 1;
+    best = std::max(best, value * scale);
+  }
+  if (best > 0) return best;
+  long long reported = 0;
+#if defined(_SC_LEVEL3_CACHE_SIZE) && defined(_SC_LEVEL2_CACHE_SIZE)
+  reported = sysconf(_SC_LEVEL3_CACHE_SIZE);
+  if (reported <= 0) reported = sysconf(_SC_LEVEL2_CACHE_SIZE);
+#endif
+  return usable_cache_bytes(reported);
 }
 
 }  // namespace granpack

@@ -11,12 +11,10 @@
 #include <thread>
 #include <unordered_map>
 #include <omp.h>
-#if defined(__linux__)
-#include <unistd.h>
-#endif
 
 #include "granpack/configuration_file.hpp"
 #include "granpack/contact_law.hpp"
+#include "granpack/cores.hpp"
 #include "granpack/display_text.hpp"
 #include "granpack/errors.hpp"
 #include "granpack/input_file.hpp"
@@ -42,33 +40,6 @@ struct WallEntry {
   std::uint32_t wall;  // 0: x=0, 1: x=lx, 2: y=0, 3: y=ly, 4: z=0, 5: z=lz
   Vec3 history;
 };
-
-// The last-level cache's size: one instance of the largest level-3 (or higher) cache the
-// kernel lists for CPU 0 (sysfs; lscpu -C's ONE-SIZE), else what the C library reports (its
-// L3, else its L2), else 32 MiB. sysfs comes first because on the virtual machines measured
-// glibc's sysconf reports 10–15× the L3 (320 MB for a 32 MiB one, 480 MB on another).
-std::size_t last_level_cache_bytes() {
-  std::size_t best = 0;
-  for (int index = 0; index < 8; ++index) {
-    const std::string dir = "/sys/devices/system/cpu/cpu0/cache/index" + std::to_string(index);
-    int level = 0;
-    if (!(std::ifstream(dir + "/level") >> level) || level < 3) continue;
-    std::ifstream in(dir + "/size");
-    std::size_t value = 0;
-    char unit = 0;
-    if (!(in >> value)) continue;
-    in >> unit;
-    const std::size_t scale = unit == 'K' ? std::size_t{1} << 10 : unit == 'M' ? std::size_t{1} << 20 : 1;
-    best = std::max(best, value * scale);
-  }
-  if (best > 0) return best;
-  long bytes = 0;
-#if defined(_SC_LEVEL3_CACHE_SIZE) && defined(_SC_LEVEL2_CACHE_SIZE)
-  bytes = sysconf(_SC_LEVEL3_CACHE_SIZE);
-  if (bytes <= 0) bytes = sysconf(_SC_LEVEL2_CACHE_SIZE);
-#endif
-  return bytes > 0 ? static_cast<std::size_t>(bytes) : std::size_t{32} << 20;
-}
 
 double sphere_mass(double density, double r) { return density * (4.0 / 3.0) * kPi * r * r * r; }
 
