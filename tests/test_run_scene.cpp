@@ -750,6 +750,46 @@ TEST(RunScene, StreamedStoresGiveTheSameBits) {
   }
 }
 
+// The trial of memory paths over a run's first steps (MemoryPathTrial) switches prefetch and
+// streaming stores on and off from step to step: a scene whose cache is taken as 64 KiB has
+// it, on the 5184-sphere lattice, and gives the bits of one taken as 1 GiB (neither, no trial).
+TEST(RunScene, TheMemoryPathTrialChangesNoBit) {
+  Scene scene = small_scene();
+  scene.box = Box{38e-6, 38e-6, 34e-6};
+  Packing lattice;
+  std::mt19937_64 rng(777);
+  std::uniform_real_distribution<double> unit(-1.0, 1.0);
+  const double r = 1e-6, spacing = 1.99e-6;
+  for (int i = 0; i < 18; ++i)
+    for (int j = 0; j < 18; ++j)
+      for (int k = 0; k < 16; ++k) {
+        lattice.position.emplace_back(r + i * spacing, r + j * spacing, r + k * spacing);
+        lattice.radius.push_back(r);
+        lattice.velocity.emplace_back(1e-3 * unit(rng), 1e-3 * unit(rng), 1e-3 * unit(rng));
+        lattice.spin.emplace_back(1e3 * unit(rng), 1e3 * unit(rng), 1e3 * unit(rng));
+      }
+  const int steps = MemoryPathTrial::kWarmSteps + 3 * MemoryPathTrial::kRounds * MemoryPathTrial::kBlockSteps + 10;
+  for (int threads : {1, 2}) {
+    SCOPED_TRACE("threads " + std::to_string(threads));
+    scene.threads = threads;
+    scene.cache_bytes = std::size_t{1} << 16;
+    Simulation tried(scene, lattice);
+    scene.cache_bytes = std::size_t{1} << 30;
+    Simulation plain(scene, lattice);
+    tried.step(steps);
+    plain.step(steps);
+    EXPECT_TRUE(tried.tried_memory_paths().has_value());
+    EXPECT_FALSE(plain.tried_memory_paths().has_value());
+    ASSERT_GT(plain.contact_count(), 10000u);
+    const Packing a = plain.state(), b = tried.state();
+    for (std::size_t i = 0; i < a.size(); ++i) {
+      ASSERT_EQ(a.position[i], b.position[i]) << i;
+      ASSERT_EQ(a.velocity[i], b.velocity[i]) << i;
+      ASSERT_EQ(a.spin[i], b.spin[i]) << i;
+    }
+  }
+}
+
 // A run's initial file is read when its scene is read and again when it runs: a queued run
 // (whose worker reads the canonical scene, n included) refuses a file whose count has changed,
 // and a resumed run takes its spheres' radii and masses from its checkpoint, whatever the file

@@ -3,10 +3,12 @@
 #include <algorithm>
 #include <atomic>
 #include <bit>
+#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <fstream>
 #include <limits>
+#include <optional>
 #include <string>
 #include <thread>
 #include <unordered_map>
@@ -18,6 +20,7 @@
 #include "granpack/display_text.hpp"
 #include "granpack/errors.hpp"
 #include "granpack/input_file.hpp"
+#include "granpack/memory_paths.hpp"
 #include "granpack/neighbor_list.hpp"
 #include "granpack/units.hpp"
 #include "contact_kernels.hpp"
@@ -515,9 +518,10 @@ class SimulationImpl {
     h[2] = b.hz[q];
   }
 
-  // How a step meets memory, from the bytes of the arrays it passes over (set where the
-  // lists are (re)built: the sizes change only there).
-  // Streaming stores, where those outgrow the last-level cache: the rows that the
+  // How a step meets memory: first a guess from the bytes of the arrays it passes over (set
+  // where the lists are (re)built: the sizes change only there), then, where the guess would
+  // prefetch, a trial of the first steps (MemoryPathTrial).
+  // Streaming stores, guessed where those outgrow the last-level cache: the rows that the
   // drift and the kick write whole (packed rows, motion rows) go past the caches, and a store
   // no longer first reads the line it overwrites. Where the state fits, the next pass finds
   // those lines in the cache and streaming them out costs. The started sums records never
@@ -527,19 +531,31 @@ class SimulationImpl {
   // off the step at 1e6 spheres, 1.2× dearer at 1e5 and 2× on 5000 spheres; on an AMD one
   // with a 32 MiB L3 10 % off at 1e6, ~5 % at 2.9e5, nothing either way at 1e5 (~45 MB
   // counted). Without the records, on the AMD one: ~2 % off at 1e5 and 81 000 spheres
-  // (~35 MB), hence the threshold at the cache's size instead of four times it.
+  // (~35 MB), hence the guess at the cache's size instead of four times it.
   // Software prefetch (partners' and owners' rows ahead of the touch test, the kick's arrays
-  // ahead of the kick; the cohesion scatter's partners), where they outgrow a quarter of it.
-  // Measured on the AMD machine: 5–8 % dearer at 1000 and 9000 spheres (~0.5 and ~4 MB
+  // ahead of the kick; the cohesion scatter's partners), guessed where they outgrow a quarter
+  // of it. Measured on the AMD machine: 5–8 % dearer at 1000 and 9000 spheres (~0.5 and ~4 MB
   // counted), ~1.3× cheaper at 25 000 (~11 MB, where the step without it cost as much as at
-  // 1e5), ~1.3× at 1e5 and 1e6. (Prefetch distances: contact_kernels.cpp.)
+  // 1e5), ~1.3× at 1e5 and 1e6; on another, 1.07–1.10× dearer at 25 000 and 49 000 and 1.17×
+  // cheaper at 1e5. Below a quarter of the cache nothing is tried: none of the machines
+  // measured gained from either there. (Prefetch distances: contact_kernels.cpp.)
   void choose_memory_paths() {
-    const std::size_t bytes = state_bytes(), cache = last_level_cache();
-    stream_stores = scene.streaming_stores == Scene::StreamingStores::automatic
-                        ? bytes > cache
-                        : scene.streaming_stores == Scene::StreamingStores::always;
-    prefetch_ahead = bytes > cache / 4;
+    const std::size_t bytes = state_bytes(), cache = scene.cache_bytes > 0 ? scene.cache_bytes : last_level_cache();
+    const bool automatic = scene.streaming_stores == Scene::StreamingStores::automatic;
+    guessed_paths.stream = automatic ? bytes > cache : scene.streaming_stores == Scene::StreamingStores::always;
+    guessed_paths.prefetch = bytes > cache / 4;
+    if (guessed_paths.prefetch && !memory_trial) memory_trial.emplace(automatic);
+    take_memory_paths();
   }
+  // The trial's choice while there is one, else the guess; a stream the scene forces stays.
+  void take_memory_paths() {
+    MemoryPaths paths = memory_trial ? memory_trial->next() : guessed_paths;
+    if (scene.streaming_stores != Scene::StreamingStores::automatic) paths.stream = guessed_paths.stream;
+    prefetch_ahead = paths.prefetch;
+    stream_stores = paths.stream;
+  }
+  MemoryPaths guessed_paths;
+  std::optional<MemoryPathTrial> memory_trial;
   bool stream_stores = false;
   bool prefetch_ahead = false;
 
@@ -1105,7 +1121,13 @@ class SimulationImpl {
     }
     sums_started = true;
     if (found.past_half_skin) rebuild();
+    const bool timed = memory_trial && !memory_trial->done();
+    const auto start = timed ? std::chrono::steady_clock::now() : std::chrono::steady_clock::time_point{};
     const bool finite = compute_forces_and_kick(true, dt, another_follows ? &drift : nullptr);
+    if (timed && !found.past_half_skin) {
+      memory_trial->record(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+      take_memory_paths();
+    }
     check_forces();
     ++steps;
     if (!finite) throw SimulationError("blow-up at step " + std::to_string(steps) + ": a non-finite velocity or spin");
@@ -1221,6 +1243,10 @@ void Simulation::step(std::int64_t n) {
 
 double Simulation::time() const { return static_cast<double>(impl_->steps) * impl_->dt; }
 std::int64_t Simulation::step_count() const { return impl_->steps; }
+std::optional<MemoryPaths> Simulation::tried_memory_paths() const {
+  if (!impl_->memory_trial || !impl_->memory_trial->done()) return std::nullopt;
+  return impl_->memory_trial->next();
+}
 double Simulation::dt() const { return impl_->dt; }
 const StabilityLimits& Simulation::limits() const { return impl_->lim; }
 std::size_t Simulation::size() const { return impl_->x.size(); }

@@ -1,6 +1,7 @@
 #pragma once
 // The description of a scene (what to simulate), kept apart from the code that simulates it.
 // All quantities are SI. JSON input may give a number (SI) or a string with a unit ("7 um").
+#include <cstddef>
 #include <cstdint>
 #include <optional>
 #include <string>
@@ -124,10 +125,14 @@ struct Scene {
   // either way to check that both give the same bits (tests, benchmarks); not in JSON.
   enum class StreamingStores { automatic, always, never };
   StreamingStores streaming_stores = StreamingStores::automatic;
+  // The last-level cache the memory paths are guessed from (simulation.cpp), in bytes; 0:
+  // the machine's (last_level_cache_bytes). Set to check that the paths' trial changes no
+  // bit (tests); not in JSON.
+  std::size_t cache_bytes = 0;
   std::uint64_t seed = 1;
   Outputs outputs;
-  // Field by field; a scene equals parse_scene(to_json(scene)) where the two fields not in
-  // JSON (skip_unused_terms, streaming_stores) have their defaults.
+  // Field by field; a scene equals parse_scene(to_json(scene)) where the three fields not in
+  // JSON (skip_unused_terms, streaming_stores, cache_bytes) have their defaults.
   bool operator==(const Scene&) const = default;
 };
 

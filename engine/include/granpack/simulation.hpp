@@ -4,12 +4,14 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 #include <nlohmann/json.hpp>
 
 #include "granpack/observables.hpp"
 #include "granpack/packing.hpp"
+#include "granpack/memory_paths.hpp"
 #include "granpack/scene.hpp"
 
 namespace granpack {
@@ -138,6 +140,9 @@ class Simulation {
   std::size_t wall_contact_count() const;
   std::int64_t neighbor_rebuilds() const;  // neighbour-list builds so far, the first included
   double max_overlap_ratio() const;     // largest δn / min(Ri, Rj) among contacts (walls: δ/R)
+  // The memory paths the trial of the first steps chose (MemoryPathTrial), or nothing where
+  // none ran (a state that fits a quarter of the cache) or it has not ended.
+  std::optional<MemoryPaths> tried_memory_paths() const;
   EnergyBreakdown energy() const;
 
   // Exact restart: the full state (positions, half-step velocities, spins, contact
