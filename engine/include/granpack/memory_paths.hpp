@@ -2,11 +2,12 @@
 // Which memory paths a step takes once its arrays outgrow the caches: software prefetch
 // (the touch test's, the kick's, the cohesion scatter's) and streaming stores (the drift's
 // and the kick's whole rows). Neither changes a value, only how long a step takes, and where
-// each pays depends on the machine: on an AMD EPYC virtual machine whose kernel lists no
-// cache, the prefetch made the 25 000- and 49 000-sphere steps 1.07–1.10× dearer and the 1e5
-// one 1.17× cheaper, where on another the 25 000-sphere step had been 1.3× cheaper with it
-// (bench/RESULTS.md). So a run whose state is large enough for them to matter takes its
-// first steps on each choice in turn, timed, and keeps the fastest.
+// each pays depends on the machine and the hour: on an AMD EPYC virtual machine whose kernel
+// lists no cache, the prefetch made the 25 000-sphere step 1.10× dearer and the 1e5 one 1.17×
+// cheaper, and the 49 000-sphere one 1.07× dearer in one set and, with the streaming stores,
+// 1.08× cheaper in the next, ten minutes later; on another machine the 25 000-sphere step had
+// been 1.3× cheaper with it (bench/RESULTS.md). So a run whose state is large enough for them
+// to matter takes its first steps on each choice in turn, timed, and keeps the fastest.
 #include <array>
 #include <cstdint>
 
