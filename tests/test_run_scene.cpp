@@ -751,8 +751,9 @@ TEST(RunScene, StreamedStoresGiveTheSameBits) {
 }
 
 // The trial of memory paths over a run's first steps (MemoryPathTrial) switches prefetch and
-// streaming stores on and off from step to step: a scene whose cache is taken as 64 KiB has
-// it, on the 5184-sphere lattice, and gives the bits of one taken as 1 GiB (neither, no trial).
+// streaming stores on and off from step to step: a scene whose cache is taken as 1 MiB has
+// it, on the 5184-sphere lattice (~2 MB, between a quarter of that and four times it), and
+// gives the bits of one taken as 1 GiB (neither, no trial).
 TEST(RunScene, TheMemoryPathTrialChangesNoBit) {
   Scene scene = small_scene();
   scene.box = Box{38e-6, 38e-6, 34e-6};
@@ -772,7 +773,7 @@ TEST(RunScene, TheMemoryPathTrialChangesNoBit) {
   for (int threads : {1, 2}) {
     SCOPED_TRACE("threads " + std::to_string(threads));
     scene.threads = threads;
-    scene.cache_bytes = std::size_t{1} << 16;
+    scene.cache_bytes = std::size_t{1} << 20;
     Simulation tried(scene, lattice);
     scene.cache_bytes = std::size_t{1} << 30;
     Simulation plain(scene, lattice);

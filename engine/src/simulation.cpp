@@ -537,14 +537,19 @@ class SimulationImpl {
   // of it. Measured on the AMD machine: 5–8 % dearer at 1000 and 9000 spheres (~0.5 and ~4 MB
   // counted), ~1.3× cheaper at 25 000 (~11 MB, where the step without it cost as much as at
   // 1e5), ~1.3× at 1e5 and 1e6; on another, 1.07–1.10× dearer at 25 000 and 49 000 and 1.17×
-  // cheaper at 1e5. Below a quarter of the cache nothing is tried: none of the machines
-  // measured gained from either there. (Prefetch distances: contact_kernels.cpp.)
+  // cheaper at 1e5. Nothing is tried below a quarter of the cache (neither path gained there
+  // on any machine measured) nor from four times it up (both gained on all of them).
+  // (Prefetch distances: contact_kernels.cpp.)
   void choose_memory_paths() {
     const std::size_t bytes = state_bytes(), cache = scene.cache_bytes > 0 ? scene.cache_bytes : last_level_cache();
     const bool automatic = scene.streaming_stores == Scene::StreamingStores::automatic;
     guessed_paths.stream = automatic ? bytes > cache : scene.streaming_stores == Scene::StreamingStores::always;
     guessed_paths.prefetch = bytes > cache / 4;
-    if (guessed_paths.prefetch && !memory_trial) memory_trial.emplace(automatic);
+    // Far past the cache both paths pay on every machine measured (the 1e6 bed's step 1.3×
+    // cheaper on the trial's own medians), and there the trial's other choices would cost
+    // most: from four times the cache the guess stands.
+    const bool near_cache = guessed_paths.prefetch && bytes <= 4 * cache;
+    if (near_cache && !memory_trial) memory_trial.emplace(automatic);
     take_memory_paths();
   }
   // The trial's choice while there is one, else the guess; a stream the scene forces stays.

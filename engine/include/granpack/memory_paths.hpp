@@ -6,8 +6,9 @@
 // lists no cache, the prefetch made the 25 000-sphere step 1.10× dearer and the 1e5 one 1.17×
 // cheaper, and the 49 000-sphere one 1.07× dearer in one set and, with the streaming stores,
 // 1.08× cheaper in the next, ten minutes later; on another machine the 25 000-sphere step had
-// been 1.3× cheaper with it (bench/RESULTS.md). So a run whose state is large enough for them
-// to matter takes its first steps on each choice in turn, timed, and keeps the fastest.
+// been 1.3× cheaper with it (bench/RESULTS.md). So a run whose state is between a quarter of
+// the cache and four times it (simulation.cpp) takes its first steps on each choice in turn,
+// timed, and keeps the fastest.
 #include <array>
 #include <cstdint>
 
