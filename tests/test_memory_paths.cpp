@@ -27,10 +27,10 @@ std::vector<MemoryPaths> run_trial(Trial& trial, Seconds seconds) {
 }
 
 TEST(MemoryPathTrial, EachChoiceTakesBlocksInTurnAfterTheWarmSteps) {
-  Trial trial(true);
+  Trial trial(true, kBoth);
   const std::vector<MemoryPaths> taken = run_trial(trial, [](int, int) { return 1.0; });
   ASSERT_EQ(taken.size(), std::size_t(Trial::kWarmSteps + 3 * Trial::kRounds * Trial::kBlockSteps));
-  for (int s = 0; s < Trial::kWarmSteps; ++s) EXPECT_EQ(taken[s], kNeither) << s;
+  for (int s = 0; s < Trial::kWarmSteps; ++s) EXPECT_EQ(taken[s], kBoth) << s;  // the guess
   const MemoryPaths order[3] = {kNeither, kPrefetch, kBoth};
   for (std::size_t s = Trial::kWarmSteps; s < taken.size(); ++s) {
     const std::size_t block = (s - Trial::kWarmSteps) / Trial::kBlockSteps;
@@ -41,7 +41,7 @@ TEST(MemoryPathTrial, EachChoiceTakesBlocksInTurnAfterTheWarmSteps) {
 TEST(MemoryPathTrial, TheFastestChoiceIsKept) {
   for (int fastest = 0; fastest < 3; ++fastest) {
     SCOPED_TRACE(fastest);
-    Trial trial(true);
+    Trial trial(true, kBoth);
     run_trial(trial, [&](int choice, int) { return choice == fastest ? 1.0 : 1.2; });
     ASSERT_TRUE(trial.done());
     EXPECT_EQ(trial.best(), fastest);
@@ -52,7 +52,7 @@ TEST(MemoryPathTrial, TheFastestChoiceIsKept) {
 }
 
 TEST(MemoryPathTrial, WithoutStreamingOnlyTwoChoicesAreTried) {
-  Trial trial(false);
+  Trial trial(false, kPrefetch);
   const std::vector<MemoryPaths> taken = run_trial(trial, [](int choice, int) { return choice == 1 ? 0.5 : 1.0; });
   EXPECT_EQ(taken.size(), std::size_t(Trial::kWarmSteps + 2 * Trial::kRounds * Trial::kBlockSteps));
   for (const MemoryPaths& p : taken) EXPECT_FALSE(p.stream);
@@ -62,7 +62,7 @@ TEST(MemoryPathTrial, WithoutStreamingOnlyTwoChoicesAreTried) {
 TEST(MemoryPathTrial, WarmAndFirstStepsOfABlockDoNotCount) {
   // Only those steps are slow on choice 0 (the cold start, what the previous choice left in
   // the caches): choice 0 is still the fastest.
-  Trial trial(true);
+  Trial trial(true, kBoth);
   run_trial(trial, [](int choice, int step) {
     if (step < Trial::kWarmSteps) return 100.0;
     const int in_block = (step - Trial::kWarmSteps) % Trial::kBlockSteps;
@@ -74,7 +74,7 @@ TEST(MemoryPathTrial, WarmAndFirstStepsOfABlockDoNotCount) {
 
 TEST(MemoryPathTrial, OneSlowBlockDoesNotDecide) {
   // A slow spell of the machine over one of choice 1's blocks: its median is the other two.
-  Trial trial(true);
+  Trial trial(true, kBoth);
   int blocks_of_1 = 0, last_block = -1;
   run_trial(trial, [&](int choice, int step) {
     const int block = (step - Trial::kWarmSteps) / Trial::kBlockSteps;
@@ -87,8 +87,37 @@ TEST(MemoryPathTrial, OneSlowBlockDoesNotDecide) {
   EXPECT_DOUBLE_EQ(trial.median_seconds(1), 0.8);
 }
 
+TEST(MemoryPathTrial, SkippedStepsAreNotTimedButFillTheUntimedOnes) {
+  // Every block's first steps skipped (a chunk that ends and begins there, say), the other
+  // steps recorded: the trial takes no more steps than one that records them all, and the
+  // skipped steps' times (they are not given) cannot decide.
+  Trial trial(true, kBoth);
+  int steps = 0;
+  while (!trial.done() && steps < 1000) {
+    const MemoryPaths p = trial.next();
+    const int s = steps++;
+    const bool untimed = s < Trial::kWarmSteps || (s - Trial::kWarmSteps) % Trial::kBlockSteps < Trial::kUntimedSteps;
+    if (untimed) trial.skip();
+    else trial.record(p == kPrefetch ? 0.5 : 1.0);
+  }
+  EXPECT_EQ(steps, Trial::kWarmSteps + 3 * Trial::kRounds * Trial::kBlockSteps);
+  EXPECT_EQ(trial.best(), 1);
+}
+
+TEST(MemoryPathTrial, ATrialOfSkippedStepsGivesUpOnTheGuess) {
+  // A list rebuilt every step: no step is like the rest. The trial ends after kMostSteps
+  // and leaves the guess.
+  Trial trial(true, kPrefetch);
+  int steps = 0;
+  for (; !trial.done() && steps < 10 * Trial::kMostSteps; ++steps) trial.skip();
+  EXPECT_EQ(steps, Trial::kMostSteps + 1);
+  EXPECT_EQ(trial.best(), -1);
+  EXPECT_EQ(trial.next(), kPrefetch);
+  EXPECT_EQ(trial.median_seconds(0), 0.0);
+}
+
 TEST(MemoryPathTrial, NoMediansBeforeTheEnd) {
-  Trial trial(true);
+  Trial trial(true, kBoth);
   for (int s = 0; s < Trial::kWarmSteps + Trial::kBlockSteps; ++s) trial.record(1.0);
   EXPECT_FALSE(trial.done());
   EXPECT_EQ(trial.median_seconds(0), 0.0);

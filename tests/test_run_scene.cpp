@@ -750,13 +750,16 @@ TEST(RunScene, StreamedStoresGiveTheSameBits) {
   }
 }
 
-// The trial of memory paths over a run's first steps (MemoryPathTrial) switches prefetch and
-// streaming stores on and off from step to step: a scene whose cache is taken as 1 MiB has
-// it, on the 5184-sphere lattice (~2 MB, between a quarter of that and four times it), and
-// gives the bits of one taken as 1 GiB (neither, no trial).
+// The trial of memory paths (MemoryPathTrial) switches prefetch and streaming stores on and
+// off from block to block of steps: a scene whose cache is taken as 1 MiB has it, on the
+// 5184-sphere lattice (~2 MB, between a quarter of that and four times it), and gives the bits
+// of one taken as 1 GiB (neither path, no trial). With cohesion (its scatter prefetches too),
+// in uneven chunks (a chunk's ends are steps the trial does not time), on one thread and two,
+// and with a skin small enough that the lists are rebuilt during the trial.
 TEST(RunScene, TheMemoryPathTrialChangesNoBit) {
   Scene scene = small_scene();
   scene.box = Box{38e-6, 38e-6, 34e-6};
+  scene.cohesion.epsilon = 5e-18;
   Packing lattice;
   std::mt19937_64 rng(777);
   std::uniform_real_distribution<double> unit(-1.0, 1.0);
@@ -766,29 +769,67 @@ TEST(RunScene, TheMemoryPathTrialChangesNoBit) {
       for (int k = 0; k < 16; ++k) {
         lattice.position.emplace_back(r + i * spacing, r + j * spacing, r + k * spacing);
         lattice.radius.push_back(r);
-        lattice.velocity.emplace_back(1e-3 * unit(rng), 1e-3 * unit(rng), 1e-3 * unit(rng));
+        lattice.velocity.emplace_back(1e-2 * unit(rng), 1e-2 * unit(rng), 1e-2 * unit(rng));
         lattice.spin.emplace_back(1e3 * unit(rng), 1e3 * unit(rng), 1e3 * unit(rng));
       }
-  const int steps = MemoryPathTrial::kWarmSteps + 3 * MemoryPathTrial::kRounds * MemoryPathTrial::kBlockSteps + 10;
-  for (int threads : {1, 2}) {
-    SCOPED_TRACE("threads " + std::to_string(threads));
-    scene.threads = threads;
-    scene.cache_bytes = std::size_t{1} << 20;
-    Simulation tried(scene, lattice);
-    scene.cache_bytes = std::size_t{1} << 30;
-    Simulation plain(scene, lattice);
-    tried.step(steps);
-    plain.step(steps);
-    EXPECT_TRUE(tried.tried_memory_paths().has_value());
-    EXPECT_FALSE(plain.tried_memory_paths().has_value());
-    ASSERT_GT(plain.contact_count(), 10000u);
-    const Packing a = plain.state(), b = tried.state();
-    for (std::size_t i = 0; i < a.size(); ++i) {
-      ASSERT_EQ(a.position[i], b.position[i]) << i;
-      ASSERT_EQ(a.velocity[i], b.velocity[i]) << i;
-      ASSERT_EQ(a.spin[i], b.spin[i]) << i;
+  const int chunks[] = {7, 1, 11, 3, 9, 2, 5, 10, 4, 8, 6, 11, 1, 9, 3, 10, 7, 2, 11, 5, 8, 4, 6, 9, 10, 3, 7, 11};
+  for (double skin : {5e-7, 2e-8}) {
+    for (int threads : {1, 2}) {
+      SCOPED_TRACE("skin " + std::to_string(skin) + ", threads " + std::to_string(threads));
+      scene.skin = skin;
+      scene.threads = threads;
+      scene.cache_bytes = std::size_t{1} << 20;
+      Simulation tried(scene, lattice);
+      scene.cache_bytes = std::size_t{1} << 30;
+      Simulation plain(scene, lattice);
+      bool seen[2][2] = {};
+      int steps = 0;
+      for (int chunk : chunks) {
+        tried.step(chunk);
+        steps += chunk;
+        const MemoryPaths p = tried.memory_paths();
+        if (!tried.memory_paths_tried()) seen[p.prefetch][p.stream] = true;
+      }
+      plain.step(steps);
+      EXPECT_TRUE(tried.memory_paths_tried());
+      EXPECT_TRUE(seen[0][0] && seen[1][0] && seen[1][1]) << "the trial took every choice";
+      EXPECT_EQ(plain.memory_paths(), (MemoryPaths{false, false}));
+      EXPECT_FALSE(plain.memory_paths_tried());
+      if (skin < 1e-7) EXPECT_GT(tried.neighbor_rebuilds(), 2);
+      ASSERT_GT(plain.contact_count(), 10000u);
+      const Packing a = plain.state(), b = tried.state();
+      for (std::size_t i = 0; i < a.size(); ++i) {
+        ASSERT_EQ(a.position[i], b.position[i]) << i;
+        ASSERT_EQ(a.velocity[i], b.velocity[i]) << i;
+        ASSERT_EQ(a.spin[i], b.spin[i]) << i;
+      }
     }
   }
+}
+
+// A state over four times the cache takes the guess, both paths, with no trial; one under a
+// quarter of it neither.
+TEST(RunScene, OutsideTheTrialsBandTheGuessStands) {
+  Scene scene = small_scene();
+  scene.box = Box{38e-6, 38e-6, 34e-6};
+  Packing lattice;
+  const double r = 1e-6, spacing = 1.99e-6;
+  for (int i = 0; i < 18; ++i)
+    for (int j = 0; j < 18; ++j)
+      for (int k = 0; k < 16; ++k) {
+        lattice.position.emplace_back(r + i * spacing, r + j * spacing, r + k * spacing);
+        lattice.radius.push_back(r);
+      }
+  scene.cache_bytes = std::size_t{1} << 18;  // 256 KiB: ~2 MB is over four times it
+  Simulation large(scene, lattice);
+  large.step(200);
+  EXPECT_FALSE(large.memory_paths_tried());
+  EXPECT_EQ(large.memory_paths(), (MemoryPaths{true, true}));
+  scene.cache_bytes = std::size_t{1} << 30;
+  Simulation small(scene, lattice);
+  small.step(200);
+  EXPECT_FALSE(small.memory_paths_tried());
+  EXPECT_EQ(small.memory_paths(), (MemoryPaths{false, false}));
 }
 
 // A run's initial file is read when its scene is read and again when it runs: a queued run

@@ -88,8 +88,8 @@ void load_contact_lanes(const LaneSources& s, const std::uint32_t* entry, std::s
                         bool restitution, ContactBatch& b, Isa isa = Isa::best);
 
 
-// What the touch test reads (XR: per sphere x y z R, 32-byte rows), and, where the step's
-// arrays outgrow a quarter of the last-level cache (`prefetch`), what it asks the caches for
+// What the touch test reads (XR: per sphere x y z R, 32-byte rows), and, where the step
+// prefetches (`prefetch`: the memory paths chosen in simulation.cpp), what it asks the caches for
 // ahead of the later passes: both spheres' rows and motion rows, the entries 4·32 ahead and,
 // with `S` given (the engine always gives it), both spheres' sums records.
 struct TouchSources {

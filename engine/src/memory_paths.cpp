@@ -8,27 +8,48 @@ namespace {
 constexpr MemoryPaths kChoice[3] = {{false, false}, {true, false}, {true, true}};
 }
 
-MemoryPathTrial::MemoryPathTrial(bool streaming_allowed) : choices_(streaming_allowed ? 3 : 2) {}
+MemoryPathTrial::MemoryPathTrial(bool streaming_allowed, MemoryPaths guess)
+    : choices_(streaming_allowed ? 3 : 2), guess_(guess) {}
 
 MemoryPaths MemoryPathTrial::next() const {
-  if (done_) return kChoice[best_];
-  // Warm steps take the first choice; then the choices' blocks alternate, so that a slow
-  // spell of a shared machine falls on all of them alike rather than on one.
-  return kChoice[warm_ < kWarmSteps ? 0 : block_ % choices_];
+  if (done_) return best_ >= 0 ? kChoice[best_] : guess_;
+  // Warm steps take the guess; then the choices' blocks alternate, so that a slow spell of a
+  // shared machine falls on all of them alike rather than on one.
+  return warm_ < kWarmSteps ? guess_ : kChoice[block_ % choices_];
 }
 
-void MemoryPathTrial::record(double seconds) {
-  if (done_) return;
+bool MemoryPathTrial::count_step() {
+  if (++steps_ <= kMostSteps) return true;
+  done_ = true;
+  best_ = -1;
+  return false;
+}
+
+void MemoryPathTrial::skip() {
+  if (done_ || !count_step()) return;
   if (warm_ < kWarmSteps) {
     ++warm_;
     return;
   }
-  if (in_block_ >= kUntimedSteps) block_sum_ += seconds;
+  if (in_block_ < kUntimedSteps) ++in_block_;
+}
+
+void MemoryPathTrial::record(double seconds) {
+  if (done_ || !count_step()) return;
+  if (warm_ < kWarmSteps) {
+    ++warm_;
+    return;
+  }
+  if (in_block_ >= kUntimedSteps) {
+    block_sum_ += seconds;
+    ++timed_in_block_;
+  }
   if (++in_block_ < kBlockSteps) return;
   seconds_[static_cast<std::size_t>(block_ % choices_)][static_cast<std::size_t>(block_ / choices_)] =
-      block_sum_ / (kBlockSteps - kUntimedSteps);
+      block_sum_ / timed_in_block_;
   block_sum_ = 0;
   in_block_ = 0;
+  timed_in_block_ = 0;
   if (++block_ < kRounds * choices_) return;
   done_ = true;
   best_ = 0;

@@ -536,8 +536,9 @@ class SimulationImpl {
   // ahead of the kick; the cohesion scatter's partners), guessed where they outgrow a quarter
   // of it. Measured on the AMD machine: 5–8 % dearer at 1000 and 9000 spheres (~0.5 and ~4 MB
   // counted), ~1.3× cheaper at 25 000 (~11 MB, where the step without it cost as much as at
-  // 1e5), ~1.3× at 1e5 and 1e6; on another, 1.07–1.10× dearer at 25 000 and 49 000 and 1.17×
-  // cheaper at 1e5. Nothing is tried below a quarter of the cache (neither path gained there
+  // 1e5), ~1.3× at 1e5 and 1e6; on another, 1.10× dearer at 25 000, 1.07× dearer or 1.08×
+  // cheaper at 49 000 from one set to the next, and (with the streaming stores) 1.17× cheaper
+  // at 1e5. Nothing is tried below a quarter of the cache (neither path gained there
   // on any machine measured) nor from four times it up (both gained on all of them).
   // (Prefetch distances: contact_kernels.cpp.)
   void choose_memory_paths() {
@@ -548,19 +549,28 @@ class SimulationImpl {
     // Far past the cache both paths pay on every machine measured (the 1e6 bed's step 1.3×
     // cheaper on the trial's own medians), and there the trial's other choices would cost
     // most: from four times the cache the guess stands.
-    const bool near_cache = guessed_paths.prefetch && bytes <= 4 * cache;
-    if (near_cache && !memory_trial) memory_trial.emplace(automatic);
+    near_cache = guessed_paths.prefetch && bytes <= 4 * cache;
+    // A trial holds for the state it timed: one that has since grown or shrunk by a quarter
+    // (a bed that formed from a fall, whose first steps touched almost nowhere) is tried anew.
+    const bool changed = bytes > trial_bytes + trial_bytes / 4 || bytes + bytes / 4 < trial_bytes;
+    if (near_cache && (!memory_trial || (memory_trial->done() && changed))) {
+      memory_trial.emplace(automatic, guessed_paths);
+      trial_bytes = bytes;
+    }
     take_memory_paths();
   }
-  // The trial's choice while there is one, else the guess; a stream the scene forces stays.
+  // The trial's choice while the state is in its band, else the guess; a stream the scene
+  // forces stays.
   void take_memory_paths() {
-    MemoryPaths paths = memory_trial ? memory_trial->next() : guessed_paths;
+    MemoryPaths paths = near_cache && memory_trial ? memory_trial->next() : guessed_paths;
     if (scene.streaming_stores != Scene::StreamingStores::automatic) paths.stream = guessed_paths.stream;
     prefetch_ahead = paths.prefetch;
     stream_stores = paths.stream;
   }
   MemoryPaths guessed_paths;
+  bool near_cache = false;  // the state is between a quarter of the cache and four times it
   std::optional<MemoryPathTrial> memory_trial;
+  std::size_t trial_bytes = 0;  // the state the trial was started on
   bool stream_stores = false;
   bool prefetch_ahead = false;
 
@@ -1094,6 +1104,7 @@ class SimulationImpl {
     const kernels::DriftParams drift = drift_params();
     const int threads = thread_count();
     kernels::DriftCheck found = ahead;
+    const bool was_drifted_ahead = drifted_ahead;
     if (drifted_ahead) {
       drifted_ahead = false;
     } else {
@@ -1126,11 +1137,17 @@ class SimulationImpl {
     }
     sums_started = true;
     if (found.past_half_skin) rebuild();
-    const bool timed = memory_trial && !memory_trial->done();
-    const auto start = timed ? std::chrono::steady_clock::now() : std::chrono::steady_clock::time_point{};
+    const bool trial = near_cache && memory_trial && !memory_trial->done();
+    const auto start = trial ? std::chrono::steady_clock::now() : std::chrono::steady_clock::time_point{};
     const bool finite = compute_forces_and_kick(true, dt, another_follows ? &drift : nullptr);
-    if (timed && !found.past_half_skin) {
-      memory_trial->record(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+    if (trial) {
+      // Timed only where the step did what most do: its drift in the step before's pass, the
+      // next one's in its own, no rebuild (a chunk of Simulation::step ends without the drift
+      // ahead, and the next begins with a drift of its own).
+      if (was_drifted_ahead && another_follows && !found.past_half_skin)
+        memory_trial->record(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+      else
+        memory_trial->skip();
       take_memory_paths();
     }
     check_forces();
@@ -1248,9 +1265,9 @@ void Simulation::step(std::int64_t n) {
 
 double Simulation::time() const { return static_cast<double>(impl_->steps) * impl_->dt; }
 std::int64_t Simulation::step_count() const { return impl_->steps; }
-std::optional<MemoryPaths> Simulation::tried_memory_paths() const {
-  if (!impl_->memory_trial || !impl_->memory_trial->done()) return std::nullopt;
-  return impl_->memory_trial->next();
+MemoryPaths Simulation::memory_paths() const { return {impl_->prefetch_ahead, impl_->stream_stores}; }
+bool Simulation::memory_paths_tried() const {
+  return impl_->near_cache && impl_->memory_trial && impl_->memory_trial->done();
 }
 double Simulation::dt() const { return impl_->dt; }
 const StabilityLimits& Simulation::limits() const { return impl_->lim; }

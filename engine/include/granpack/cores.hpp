@@ -1,6 +1,7 @@
 #pragma once
-// What the machine gives a run. How many CPUs this process can keep busy: the worker pool's default worker count and its cap
-// on a run's threads, and `granpack run`'s warning. More of a run's threads than these make
+// What the machine gives a run: its last-level cache, and how many CPUs this process can keep
+// busy (the worker pool's default worker count and its cap on a run's threads, and `granpack
+// run`'s warning). More of a run's threads than these make
 // the threads wait for each other's time slices at every meeting, several a step.
 #include <cstddef>
 #include <optional>
@@ -44,7 +45,7 @@ std::size_t last_level_cache_bytes();
 // socket's L3: 320 and 480 MB on virtual machines with 32 MiB ones listed in sysfs, and 508 MiB
 // on an AMD EPYC one that lists none, where the state outgrew a quarter of that only past ~3e5
 // spheres and the 1e5-sphere step, without its prefetch and streaming, was 1.17× dearer than
-// with them from 32 MiB (bench/RESULTS.md). A core of AMD's Zen 2–5 works in its own 32 MiB L3.
+// with them from 32 MiB (bench/RESULTS.md). A core of AMD's Zen 3–5 works in its CCD's 32 MiB L3.
 // So the figure is taken as at most kUnlistedCacheCap; none gives the cap.
 inline constexpr std::size_t kUnlistedCacheCap = std::size_t{32} << 20;
 std::size_t usable_cache_bytes(long long reported);

@@ -3,14 +3,13 @@
 // (the touch test's, the kick's, the cohesion scatter's) and streaming stores (the drift's
 // and the kick's whole rows). Neither changes a value, only how long a step takes, and where
 // each pays depends on the machine and the hour: on an AMD EPYC virtual machine whose kernel
-// lists no cache, the prefetch made the 25 000-sphere step 1.10× dearer and the 1e5 one 1.17×
-// cheaper, and the 49 000-sphere one 1.07× dearer in one set and, with the streaming stores,
-// 1.08× cheaper in the next, ten minutes later; on another machine the 25 000-sphere step had
-// been 1.3× cheaper with it (bench/RESULTS.md). So a run whose state is between a quarter of
-// the cache and four times it (simulation.cpp) takes its first steps on each choice in turn,
-// timed, and keeps the fastest.
+// lists no cache, the prefetch made the 25 000-sphere step 1.10× dearer; the prefetch and the
+// streaming stores made the 1e5 one 1.17× cheaper, and the 49 000-sphere one 1.07× dearer in
+// one set and 1.08× cheaper in the next, ten minutes later; on another machine the 25 000-
+// sphere step had been 1.3× cheaper with the prefetch (bench/RESULTS.md). So a run whose state
+// is between a quarter of the cache and four times it (simulation.cpp) takes steps on each
+// choice in turn, timed, and keeps the fastest.
 #include <array>
-#include <cstdint>
 
 namespace granpack {
 
@@ -24,36 +23,48 @@ class MemoryPathTrial {
  public:
   // The choices tried: neither, prefetch alone, prefetch and streaming stores (the last only
   // where `streaming_allowed`: a scene may force the stores on or off). Each takes a block of
-  // kBlockSteps steps in turn, kRounds blocks each. A block's first step is not timed: what
-  // the step before left in the caches is the previous choice's (streamed rows are not
-  // there), and with choices alternating step by step the 25 000-sphere bed's steps without
-  // prefetch cost what those with it did, where in a run of its own they were 1.10× cheaper.
+  // kBlockSteps steps in turn, kRounds blocks each. A block's first kUntimedSteps steps are
+  // not timed: what the step before left in the caches is the previous choice's (streamed
+  // rows are not there), and with choices alternating step by step the 25 000-sphere bed's
+  // steps without prefetch cost what those with it did, where in a run of its own they were
+  // 1.10× cheaper.
   static constexpr int kBlockSteps = 8;
-  static constexpr int kUntimedSteps = 3;  // of each block, the first
+  static constexpr int kUntimedSteps = 3;
   static constexpr int kRounds = 3;
   static constexpr int kWarmSteps = 2;  // first steps not timed at all (lists built, caches cold)
+  // A trial whose steps are mostly not like the rest (a list rebuilt every step or so) gives
+  // up after this many and keeps the guess.
+  static constexpr int kMostSteps = 4 * (kWarmSteps + 3 * kRounds * kBlockSteps);
 
-  explicit MemoryPathTrial(bool streaming_allowed);
+  // `guess`: what warm steps take, and what stays if the trial gives up.
+  MemoryPathTrial(bool streaming_allowed, MemoryPaths guess);
   bool done() const { return done_; }
   // The choice the next step takes: during the trial the one in turn, after it the fastest.
   MemoryPaths next() const;
-  // The step just taken on next()'s choice took `seconds`. A step that rebuilt the lists (or
-  // is otherwise not like the rest) is not recorded, and the same choice goes again.
+  // The step just taken on next()'s choice took `seconds`.
   void record(double seconds);
+  // The step just taken is not like the rest (it rebuilt the lists, or did more or less of
+  // the drift than the others): it is not timed, but counts as one of its block's untimed
+  // steps where it falls among them, and towards kMostSteps.
+  void skip();
   // Of each choice, the median over its blocks of a block's mean timed step (0 until the
-  // trial is done).
+  // trial is done, or where it gave up).
   double median_seconds(int choice) const;
   int choices() const { return choices_; }
-  int best() const { return best_; }
+  int best() const { return best_; }  // -1 where the trial gave up (or is not done)
 
  private:
+  bool count_step();  // false once the trial has given up
   int choices_ = 2;
+  MemoryPaths guess_;
+  int steps_ = 0;  // steps offered, warm, skipped and timed
   int warm_ = 0;
   int block_ = 0;     // blocks completed
-  int in_block_ = 0;  // steps of the current block recorded
+  int in_block_ = 0;  // steps of the current block taken
+  int timed_in_block_ = 0;
   double block_sum_ = 0;
   std::array<std::array<double, kRounds>, 3> seconds_{};
-  int best_ = 0;
+  int best_ = -1;
   bool done_ = false;
 };
 

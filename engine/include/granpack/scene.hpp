@@ -120,9 +120,10 @@ struct Scene {
   // integration, μr = 0 the rolling term, ε = 0 the cohesion list. Off only to check that
   // each shortcut gives the same result as the full model (tests, benchmarks); not in JSON.
   bool skip_unused_terms = true;
-  // Non-temporal stores for the rows the drift and the kick write whole: automatic (where
-  // the step's arrays outgrow the last-level cache), or forced
-  // either way to check that both give the same bits (tests, benchmarks); not in JSON.
+  // Non-temporal stores for the rows the drift and the kick write whole: automatic (guessed
+  // from the state's size and the last-level cache, then tried where the guess is unsure:
+  // MemoryPathTrial), or forced either way to check that both give the same bits (tests,
+  // benchmarks); not in JSON.
   enum class StreamingStores { automatic, always, never };
   StreamingStores streaming_stores = StreamingStores::automatic;
   // The last-level cache the memory paths are guessed from (simulation.cpp), in bytes; 0:

@@ -9,9 +9,9 @@
 #include <vector>
 #include <nlohmann/json.hpp>
 
+#include "granpack/memory_paths.hpp"
 #include "granpack/observables.hpp"
 #include "granpack/packing.hpp"
-#include "granpack/memory_paths.hpp"
 #include "granpack/scene.hpp"
 
 namespace granpack {
@@ -140,9 +140,11 @@ class Simulation {
   std::size_t wall_contact_count() const;
   std::int64_t neighbor_rebuilds() const;  // neighbour-list builds so far, the first included
   double max_overlap_ratio() const;     // largest δn / min(Ri, Rj) among contacts (walls: δ/R)
-  // The memory paths the trial of the first steps chose (MemoryPathTrial), or nothing where
-  // none ran (a state that fits a quarter of the cache) or it has not ended.
-  std::optional<MemoryPaths> tried_memory_paths() const;
+  // The memory paths the next step takes (the stream a scene forces included), and whether
+  // a trial (MemoryPathTrial) chose them: false where none ran (a state under a quarter of
+  // the cache or over four times it), or it has not ended.
+  MemoryPaths memory_paths() const;
+  bool memory_paths_tried() const;
   EnergyBreakdown energy() const;
 
   // Exact restart: the full state (positions, half-step velocities, spins, contact
