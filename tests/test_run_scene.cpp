@@ -703,6 +703,27 @@ TEST(RunScene, CheckpointOfAnotherFormatOrNoneIsRefusedByName) {
   std::filesystem::remove(path);
 }
 
+// 18×18×16 spheres of 1 µm on a lattice squeezed by 0.5 % of a diameter, in a box of
+// 38 × 38 × 34 µm (~2 MB of state): every sphere touches its neighbours from the first step.
+// Velocities and spins uniform in ±speed and ±1e3 rad/s from `seed` (none where speed is 0).
+Packing squeezed_lattice(std::uint64_t seed, double speed) {
+  Packing lattice;
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> unit(-1.0, 1.0);
+  auto uniform = [&] { return unit(rng); };
+  const double r = 1e-6, spacing = 1.99e-6;
+  for (int i = 0; i < 18; ++i)
+    for (int j = 0; j < 18; ++j)
+      for (int k = 0; k < 16; ++k) {
+        lattice.position.emplace_back(r + i * spacing, r + j * spacing, r + k * spacing);
+        lattice.radius.push_back(r);
+        if (speed == 0) continue;
+        lattice.velocity.emplace_back(speed * uniform(), speed * uniform(), speed * uniform());
+        lattice.spin.emplace_back(1e3 * uniform(), 1e3 * uniform(), 1e3 * uniform());
+      }
+  return lattice;
+}
+
 TEST(RunScene, StreamedStoresGiveTheSameBits) {
   // Non-temporal stores change where the rows and records the drift and the kick write go,
   // not what they hold: forced on, a run must be bitwise the run with them off, on one
@@ -718,19 +739,7 @@ TEST(RunScene, StreamedStoresGiveTheSameBits) {
   Scene scene = small_scene();
   scene.box = Box{38e-6, 38e-6, 34e-6};
   scene.cohesion.epsilon = 5e-18;
-  Packing lattice;
-  std::mt19937_64 rng(12345);
-  std::uniform_real_distribution<double> unit(-1.0, 1.0);
-  auto uniform = [&] { return unit(rng); };
-  const double r = 1e-6, spacing = 1.99e-6;
-  for (int i = 0; i < 18; ++i)
-    for (int j = 0; j < 18; ++j)
-      for (int k = 0; k < 16; ++k) {
-        lattice.position.emplace_back(r + i * spacing, r + j * spacing, r + k * spacing);
-        lattice.radius.push_back(r);
-        lattice.velocity.emplace_back(1e-3 * uniform(), 1e-3 * uniform(), 1e-3 * uniform());
-        lattice.spin.emplace_back(1e3 * uniform(), 1e3 * uniform(), 1e3 * uniform());
-      }
+  const Packing lattice = squeezed_lattice(12345, 1e-3);
   for (int threads : {1, 2}) {
     SCOPED_TRACE("threads " + std::to_string(threads));
     scene.threads = threads;
@@ -760,18 +769,7 @@ TEST(RunScene, TheMemoryPathTrialChangesNoBit) {
   Scene scene = small_scene();
   scene.box = Box{38e-6, 38e-6, 34e-6};
   scene.cohesion.epsilon = 5e-18;
-  Packing lattice;
-  std::mt19937_64 rng(777);
-  std::uniform_real_distribution<double> unit(-1.0, 1.0);
-  const double r = 1e-6, spacing = 1.99e-6;
-  for (int i = 0; i < 18; ++i)
-    for (int j = 0; j < 18; ++j)
-      for (int k = 0; k < 16; ++k) {
-        lattice.position.emplace_back(r + i * spacing, r + j * spacing, r + k * spacing);
-        lattice.radius.push_back(r);
-        lattice.velocity.emplace_back(1e-2 * unit(rng), 1e-2 * unit(rng), 1e-2 * unit(rng));
-        lattice.spin.emplace_back(1e3 * unit(rng), 1e3 * unit(rng), 1e3 * unit(rng));
-      }
+  const Packing lattice = squeezed_lattice(777, 1e-2);
   const int chunks[] = {7, 1, 11, 3, 9, 2, 5, 10, 4, 8, 6, 11, 1, 9, 3, 10, 7, 2, 11, 5, 8, 4, 6, 9, 10, 3, 7, 11};
   for (double skin : {5e-7, 2e-8}) {
     for (int threads : {1, 2}) {
@@ -812,14 +810,7 @@ TEST(RunScene, TheMemoryPathTrialChangesNoBit) {
 TEST(RunScene, OutsideTheTrialsBandTheGuessStands) {
   Scene scene = small_scene();
   scene.box = Box{38e-6, 38e-6, 34e-6};
-  Packing lattice;
-  const double r = 1e-6, spacing = 1.99e-6;
-  for (int i = 0; i < 18; ++i)
-    for (int j = 0; j < 18; ++j)
-      for (int k = 0; k < 16; ++k) {
-        lattice.position.emplace_back(r + i * spacing, r + j * spacing, r + k * spacing);
-        lattice.radius.push_back(r);
-      }
+  const Packing lattice = squeezed_lattice(1, 0);
   scene.cache_bytes = std::size_t{1} << 18;  // 256 KiB: ~2 MB is over four times it
   Simulation large(scene, lattice);
   large.step(200);
