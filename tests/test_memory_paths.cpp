@@ -2,6 +2,7 @@
 // count, and that the fastest choice is kept, from step times given here.
 #include <gtest/gtest.h>
 
+#include <optional>
 #include <vector>
 
 #include "granpack/memory_paths.hpp"
@@ -12,13 +13,13 @@ namespace {
 using Trial = MemoryPathTrial;
 constexpr MemoryPaths kNeither{false, false}, kPrefetch{true, false}, kBoth{true, true};
 
-// Runs a trial to its end, each step taking `seconds(choice, step)`; returns the choices in
-// the order the steps took them.
+// Runs a trial to its end, each step taking `seconds(choice, step)`, the guess being both
+// paths; returns the choices in the order the steps took them.
 template <class Seconds>
 std::vector<MemoryPaths> run_trial(Trial& trial, Seconds seconds) {
   std::vector<MemoryPaths> taken;
   for (int step = 0; !trial.done() && step < 1000; ++step) {
-    const MemoryPaths paths = trial.next();
+    const MemoryPaths paths = trial.next().value_or(kBoth);
     taken.push_back(paths);
     const int choice = paths == kNeither ? 0 : paths == kPrefetch ? 1 : 2;
     trial.record(seconds(choice, step));
@@ -27,7 +28,7 @@ std::vector<MemoryPaths> run_trial(Trial& trial, Seconds seconds) {
 }
 
 TEST(MemoryPathTrial, EachChoiceTakesBlocksInTurnAfterTheWarmSteps) {
-  Trial trial(true, kBoth);
+  Trial trial(true);
   const std::vector<MemoryPaths> taken = run_trial(trial, [](int, int) { return 1.0; });
   ASSERT_EQ(taken.size(), std::size_t(Trial::kWarmSteps + 3 * Trial::kRounds * Trial::kBlockSteps));
   for (int s = 0; s < Trial::kWarmSteps; ++s) EXPECT_EQ(taken[s], kBoth) << s;  // the guess
@@ -41,28 +42,28 @@ TEST(MemoryPathTrial, EachChoiceTakesBlocksInTurnAfterTheWarmSteps) {
 TEST(MemoryPathTrial, TheFastestChoiceIsKept) {
   for (int fastest = 0; fastest < 3; ++fastest) {
     SCOPED_TRACE(fastest);
-    Trial trial(true, kBoth);
+    Trial trial(true);
     run_trial(trial, [&](int choice, int) { return choice == fastest ? 1.0 : 1.2; });
     ASSERT_TRUE(trial.done());
     EXPECT_EQ(trial.best(), fastest);
     const MemoryPaths expected[3] = {kNeither, kPrefetch, kBoth};
-    EXPECT_EQ(trial.next(), expected[fastest]);
+    EXPECT_EQ(trial.next(), std::optional<MemoryPaths>(expected[fastest]));
     EXPECT_DOUBLE_EQ(trial.median_seconds(fastest), 1.0);
   }
 }
 
 TEST(MemoryPathTrial, WithoutStreamingOnlyTwoChoicesAreTried) {
-  Trial trial(false, kPrefetch);
+  Trial trial(false);
   const std::vector<MemoryPaths> taken = run_trial(trial, [](int choice, int) { return choice == 1 ? 0.5 : 1.0; });
   EXPECT_EQ(taken.size(), std::size_t(Trial::kWarmSteps + 2 * Trial::kRounds * Trial::kBlockSteps));
-  for (const MemoryPaths& p : taken) EXPECT_FALSE(p.stream);
-  EXPECT_EQ(trial.next(), kPrefetch);
+  for (std::size_t s = Trial::kWarmSteps; s < taken.size(); ++s) EXPECT_FALSE(taken[s].stream) << s;
+  EXPECT_EQ(trial.next(), std::optional<MemoryPaths>(kPrefetch));
 }
 
 TEST(MemoryPathTrial, WarmAndFirstStepsOfABlockDoNotCount) {
   // Only those steps are slow on choice 0 (the cold start, what the previous choice left in
   // the caches): choice 0 is still the fastest.
-  Trial trial(true, kBoth);
+  Trial trial(true);
   run_trial(trial, [](int choice, int step) {
     if (step < Trial::kWarmSteps) return 100.0;
     const int in_block = (step - Trial::kWarmSteps) % Trial::kBlockSteps;
@@ -74,7 +75,7 @@ TEST(MemoryPathTrial, WarmAndFirstStepsOfABlockDoNotCount) {
 
 TEST(MemoryPathTrial, OneSlowBlockDoesNotDecide) {
   // A slow spell of the machine over one of choice 1's blocks: its median is the other two.
-  Trial trial(true, kBoth);
+  Trial trial(true);
   int blocks_of_1 = 0, last_block = -1;
   run_trial(trial, [&](int choice, int step) {
     const int block = (step - Trial::kWarmSteps) / Trial::kBlockSteps;
@@ -91,10 +92,10 @@ TEST(MemoryPathTrial, SkippedStepsAreNotTimedButFillTheUntimedOnes) {
   // Every block's first steps skipped (a chunk that ends and begins there, say), the other
   // steps recorded: the trial takes no more steps than one that records them all, and the
   // skipped steps' times (they are not given) cannot decide.
-  Trial trial(true, kBoth);
+  Trial trial(true);
   int steps = 0;
   while (!trial.done() && steps < 1000) {
-    const MemoryPaths p = trial.next();
+    const MemoryPaths p = trial.next().value_or(kBoth);
     const int s = steps++;
     const bool untimed = s < Trial::kWarmSteps || (s - Trial::kWarmSteps) % Trial::kBlockSteps < Trial::kUntimedSteps;
     if (untimed) trial.skip();
@@ -104,24 +105,42 @@ TEST(MemoryPathTrial, SkippedStepsAreNotTimedButFillTheUntimedOnes) {
   EXPECT_EQ(trial.best(), 1);
 }
 
-TEST(MemoryPathTrial, ATrialOfSkippedStepsGivesUpOnTheGuess) {
-  // A list rebuilt every step: no step is like the rest. The trial ends after kMostSteps
-  // and leaves the guess.
-  Trial trial(true, kPrefetch);
-  int steps = 0;
-  for (; !trial.done() && steps < 10 * Trial::kMostSteps; ++steps) trial.skip();
-  EXPECT_EQ(steps, Trial::kMostSteps + 1);
+TEST(MemoryPathTrial, ATrialOfSkippedStepsGivesUpOnTheGuessSoon) {
+  // A list rebuilt every step: no step is like the rest. The trial gives up at the block's
+  // kBlockSteps-th skipped step where a timed one should be, and leaves the guess (nothing).
+  Trial trial(true);
+  int steps = 0, on_trial = 0;
+  for (; !trial.done() && steps < 10 * Trial::kMostSteps; ++steps) {
+    if (trial.next().has_value()) ++on_trial;
+    trial.skip();
+  }
+  EXPECT_EQ(steps, Trial::kWarmSteps + Trial::kUntimedSteps + Trial::kBlockSteps);
+  EXPECT_EQ(on_trial, Trial::kUntimedSteps + Trial::kBlockSteps);
   EXPECT_EQ(trial.best(), -1);
-  EXPECT_EQ(trial.next(), kPrefetch);
+  EXPECT_FALSE(trial.next().has_value());
   EXPECT_EQ(trial.median_seconds(0), 0.0);
 }
 
+TEST(MemoryPathTrial, AlternatelySkippedStepsStillEndTheTrial) {
+  // Every other step skipped: never kBlockSteps in a row, so no giving up; the recorded steps
+  // close the blocks, and the trial ends within kMostSteps.
+  Trial trial(true);
+  int steps = 0;
+  for (; !trial.done() && steps < 10 * Trial::kMostSteps; ++steps) {
+    if (steps % 2 == 0) trial.skip();
+    else trial.record(1.0);
+  }
+  EXPECT_LE(steps, Trial::kMostSteps);
+  EXPECT_TRUE(trial.done());
+  EXPECT_GE(trial.best(), 0);
+}
+
 TEST(MemoryPathTrial, NoMediansBeforeTheEnd) {
-  Trial trial(true, kBoth);
+  Trial trial(true);
   for (int s = 0; s < Trial::kWarmSteps + Trial::kBlockSteps; ++s) trial.record(1.0);
   EXPECT_FALSE(trial.done());
   EXPECT_EQ(trial.median_seconds(0), 0.0);
-  EXPECT_EQ(trial.next(), kPrefetch);  // the second choice's block is next
+  EXPECT_EQ(trial.next(), std::optional<MemoryPaths>(kPrefetch));  // the second choice's block is next
 }
 
 }  // namespace

@@ -806,7 +806,7 @@ TEST(RunScene, TheMemoryPathTrialChangesNoBit) {
 }
 
 // A state over four times the cache takes the guess, both paths, with no trial; one under a
-// quarter of it neither.
+// quarter of it neither; a trial that cannot time its steps gives up on the guess.
 TEST(RunScene, OutsideTheTrialsBandTheGuessStands) {
   Scene scene = small_scene();
   scene.box = Box{38e-6, 38e-6, 34e-6};
@@ -816,6 +816,13 @@ TEST(RunScene, OutsideTheTrialsBandTheGuessStands) {
   large.step(200);
   EXPECT_FALSE(large.memory_paths_tried());
   EXPECT_EQ(large.memory_paths(), (MemoryPaths{true, true}));
+  // In the band but stepped one step at a time (no step drifts ahead or is drifted): the
+  // trial gives up within a block and leaves the guess, both paths.
+  scene.cache_bytes = std::size_t{1} << 20;
+  Simulation one_by_one(scene, lattice);
+  for (int k = 0; k < 30; ++k) one_by_one.step(1);
+  EXPECT_FALSE(one_by_one.memory_paths_tried());
+  EXPECT_EQ(one_by_one.memory_paths(), (MemoryPaths{true, true}));
   scene.cache_bytes = std::size_t{1} << 30;
   Simulation small(scene, lattice);
   small.step(200);

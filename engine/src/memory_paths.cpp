@@ -8,20 +8,24 @@ namespace {
 constexpr MemoryPaths kChoice[3] = {{false, false}, {true, false}, {true, true}};
 }
 
-MemoryPathTrial::MemoryPathTrial(bool streaming_allowed, MemoryPaths guess)
-    : choices_(streaming_allowed ? 3 : 2), guess_(guess) {}
+MemoryPathTrial::MemoryPathTrial(bool streaming_allowed) : choices_(streaming_allowed ? 3 : 2) {}
 
-MemoryPaths MemoryPathTrial::next() const {
-  if (done_) return best_ >= 0 ? kChoice[best_] : guess_;
+std::optional<MemoryPaths> MemoryPathTrial::next() const {
+  if (done_) return best_ >= 0 ? std::optional<MemoryPaths>(kChoice[best_]) : std::nullopt;
   // Warm steps take the guess; then the choices' blocks alternate, so that a slow spell of a
   // shared machine falls on all of them alike rather than on one.
-  return warm_ < kWarmSteps ? guess_ : kChoice[block_ % choices_];
+  if (warm_ < kWarmSteps) return std::nullopt;
+  return kChoice[block_ % choices_];
+}
+
+void MemoryPathTrial::give_up() {
+  done_ = true;
+  best_ = -1;
 }
 
 bool MemoryPathTrial::count_step() {
-  if (++steps_ <= kMostSteps) return true;
-  done_ = true;
-  best_ = -1;
+  if (++steps_ < kMostSteps) return true;
+  give_up();
   return false;
 }
 
@@ -31,7 +35,11 @@ void MemoryPathTrial::skip() {
     ++warm_;
     return;
   }
-  if (in_block_ < kUntimedSteps) ++in_block_;
+  if (in_block_ < kUntimedSteps) {
+    ++in_block_;
+    return;
+  }
+  if (++skipped_in_row_ >= kBlockSteps) give_up();
 }
 
 void MemoryPathTrial::record(double seconds) {
@@ -40,6 +48,7 @@ void MemoryPathTrial::record(double seconds) {
     ++warm_;
     return;
   }
+  skipped_in_row_ = 0;
   if (in_block_ >= kUntimedSteps) {
     block_sum_ += seconds;
     ++timed_in_block_;

@@ -552,9 +552,9 @@ class SimulationImpl {
     near_cache = guessed_paths.prefetch && bytes <= 4 * cache;
     // A trial holds for the state it timed: one that has since grown or shrunk by a quarter
     // (a bed that formed from a fall, whose first steps touched almost nowhere) is tried anew.
-    const bool changed = bytes > trial_bytes + trial_bytes / 4 || bytes + bytes / 4 < trial_bytes;
+    const bool changed = bytes > trial_bytes + trial_bytes / 4 || bytes < trial_bytes - trial_bytes / 4;
     if (near_cache && (!memory_trial || (memory_trial->done() && changed))) {
-      memory_trial.emplace(automatic, guessed_paths);
+      memory_trial.emplace(automatic);
       trial_bytes = bytes;
     }
     take_memory_paths();
@@ -562,7 +562,8 @@ class SimulationImpl {
   // The trial's choice while the state is in its band, else the guess; a stream the scene
   // forces stays.
   void take_memory_paths() {
-    MemoryPaths paths = near_cache && memory_trial ? memory_trial->next() : guessed_paths;
+    const std::optional<MemoryPaths> tried = near_cache && memory_trial ? memory_trial->next() : std::nullopt;
+    MemoryPaths paths = tried ? *tried : guessed_paths;
     if (scene.streaming_stores != Scene::StreamingStores::automatic) paths.stream = guessed_paths.stream;
     prefetch_ahead = paths.prefetch;
     stream_stores = paths.stream;
@@ -1267,7 +1268,7 @@ double Simulation::time() const { return static_cast<double>(impl_->steps) * imp
 std::int64_t Simulation::step_count() const { return impl_->steps; }
 MemoryPaths Simulation::memory_paths() const { return {impl_->prefetch_ahead, impl_->stream_stores}; }
 bool Simulation::memory_paths_tried() const {
-  return impl_->near_cache && impl_->memory_trial && impl_->memory_trial->done();
+  return impl_->near_cache && impl_->memory_trial && impl_->memory_trial->done() && impl_->memory_trial->best() >= 0;
 }
 double Simulation::dt() const { return impl_->dt; }
 const StabilityLimits& Simulation::limits() const { return impl_->lim; }

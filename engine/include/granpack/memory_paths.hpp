@@ -10,6 +10,7 @@
 // is between a quarter of the cache and four times it (simulation.cpp) takes steps on each
 // choice in turn, timed, and keeps the fastest.
 #include <array>
+#include <optional>
 
 namespace granpack {
 
@@ -32,20 +33,21 @@ class MemoryPathTrial {
   static constexpr int kUntimedSteps = 3;
   static constexpr int kRounds = 3;
   static constexpr int kWarmSteps = 2;  // first steps not timed at all (lists built, caches cold)
-  // A trial whose steps are mostly not like the rest (a list rebuilt every step or so) gives
-  // up after this many and keeps the guess.
+  // A trial gives up, and leaves the guess, at a block's kBlockSteps-th step in a row that is
+  // not like the rest where a timed one should be (steps of one or two at a time, a list
+  // rebuilt every step), or after kMostSteps steps in all.
   static constexpr int kMostSteps = 4 * (kWarmSteps + 3 * kRounds * kBlockSteps);
 
-  // `guess`: what warm steps take, and what stays if the trial gives up.
-  MemoryPathTrial(bool streaming_allowed, MemoryPaths guess);
+  explicit MemoryPathTrial(bool streaming_allowed);
   bool done() const { return done_; }
-  // The choice the next step takes: during the trial the one in turn, after it the fastest.
-  MemoryPaths next() const;
+  // The choice the next step takes: during the trial the one in turn, after it the fastest;
+  // nothing where the guess (the caller's) goes: warm steps, and after a trial gave up.
+  std::optional<MemoryPaths> next() const;
   // The step just taken on next()'s choice took `seconds`.
   void record(double seconds);
   // The step just taken is not like the rest (it rebuilt the lists, or did more or less of
   // the drift than the others): it is not timed, but counts as one of its block's untimed
-  // steps where it falls among them, and towards kMostSteps.
+  // steps where it falls among them, and towards giving up.
   void skip();
   // Of each choice, the median over its blocks of a block's mean timed step (0 until the
   // trial is done, or where it gave up).
@@ -55,9 +57,10 @@ class MemoryPathTrial {
 
  private:
   bool count_step();  // false once the trial has given up
+  void give_up();
   int choices_ = 2;
-  MemoryPaths guess_;
   int steps_ = 0;  // steps offered, warm, skipped and timed
+  int skipped_in_row_ = 0;  // where timed steps should be
   int warm_ = 0;
   int block_ = 0;     // blocks completed
   int in_block_ = 0;  // steps of the current block taken

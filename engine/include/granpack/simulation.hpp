@@ -142,7 +142,7 @@ class Simulation {
   double max_overlap_ratio() const;     // largest δn / min(Ri, Rj) among contacts (walls: δ/R)
   // The memory paths the next step takes (the stream a scene forces included), and whether
   // a trial (MemoryPathTrial) chose them: false where none ran (a state under a quarter of
-  // the cache or over four times it), or it has not ended.
+  // the cache or over four times it), it has not ended, or it gave up on the guess.
   MemoryPaths memory_paths() const;
   bool memory_paths_tried() const;
   EnergyBreakdown energy() const;
