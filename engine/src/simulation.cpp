@@ -519,8 +519,8 @@ class SimulationImpl {
   }
 
   // How a step meets memory: first a guess from the bytes of the arrays it passes over (set
-  // where the lists are (re)built: the sizes change only there), then, where the guess would
-  // prefetch, a trial of the first steps (MemoryPathTrial).
+  // where the lists are (re)built: the sizes change only there), then, where the state is
+  // between a quarter of the cache and four times it, a trial of its steps (MemoryPathTrial).
   // Streaming stores, guessed where those outgrow the last-level cache: the rows that the
   // drift and the kick write whole (packed rows, motion rows) go past the caches, and a store
   // no longer first reads the line it overwrites. Where the state fits, the next pass finds
@@ -546,8 +546,8 @@ class SimulationImpl {
     const bool automatic = scene.streaming_stores == Scene::StreamingStores::automatic;
     guessed_paths.stream = automatic ? bytes > cache : scene.streaming_stores == Scene::StreamingStores::always;
     guessed_paths.prefetch = bytes > cache / 4;
-    // Far past the cache both paths pay on every machine measured (the 1e6 bed's step 1.3×
-    // cheaper on the trial's own medians), and there the trial's other choices would cost
+    // Far past the cache both paths pay on every machine measured (the 1e6 bed's step 1.28×
+    // cheaper on a trial's medians), and there the trial's other choices would cost
     // most: from four times the cache the guess stands.
     near_cache = guessed_paths.prefetch && bytes <= 4 * cache;
     // A trial holds for the state it timed: one that has since grown or shrunk by a quarter
