@@ -135,6 +135,18 @@ TEST(MemoryPathTrial, AlternatelySkippedStepsStillEndTheTrial) {
   EXPECT_GE(trial.best(), 0);
 }
 
+TEST(MemoryPathTrial, AStateGrownOrShrunkByAQuarterIsTriedAnew) {
+  EXPECT_FALSE(outgrew_its_trial(1000, 1000));
+  EXPECT_FALSE(outgrew_its_trial(1250, 1000));
+  EXPECT_TRUE(outgrew_its_trial(1251, 1000));
+  EXPECT_FALSE(outgrew_its_trial(750, 1000));
+  EXPECT_TRUE(outgrew_its_trial(749, 1000));
+  // Sizes near a size_t's end do not wrap.
+  const std::size_t big = std::size_t{1} << 60;
+  EXPECT_FALSE(outgrew_its_trial(big, big));
+  EXPECT_TRUE(outgrew_its_trial(big + big / 2, big));
+}
+
 TEST(MemoryPathTrial, NoMediansBeforeTheEnd) {
   Trial trial(true);
   for (int s = 0; s < Trial::kWarmSteps + Trial::kBlockSteps; ++s) trial.record(1.0);

@@ -8,6 +8,10 @@ namespace {
 constexpr MemoryPaths kChoice[3] = {{false, false}, {true, false}, {true, true}};
 }
 
+bool outgrew_its_trial(std::size_t bytes, std::size_t tried_bytes) {
+  return bytes > tried_bytes + tried_bytes / 4 || bytes < tried_bytes - tried_bytes / 4;
+}
+
 MemoryPathTrial::MemoryPathTrial(bool streaming_allowed) : choices_(streaming_allowed ? 3 : 2) {}
 
 std::optional<MemoryPaths> MemoryPathTrial::next() const {

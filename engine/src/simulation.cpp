@@ -550,10 +550,7 @@ class SimulationImpl {
     // cheaper on a trial's medians), and there the trial's other choices would cost
     // most: from four times the cache the guess stands.
     near_cache = guessed_paths.prefetch && bytes <= 4 * cache;
-    // A trial holds for the state it timed: one that has since grown or shrunk by a quarter
-    // (a bed that formed from a fall, whose first steps touched almost nowhere) is tried anew.
-    const bool changed = bytes > trial_bytes + trial_bytes / 4 || bytes < trial_bytes - trial_bytes / 4;
-    if (near_cache && (!memory_trial || (memory_trial->done() && changed))) {
+    if (near_cache && (!memory_trial || (memory_trial->done() && outgrew_its_trial(bytes, trial_bytes)))) {
       memory_trial.emplace(automatic);
       trial_bytes = bytes;
     }

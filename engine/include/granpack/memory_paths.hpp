@@ -10,6 +10,7 @@
 // is between a quarter of the cache and four times it (simulation.cpp) takes steps on each
 // choice in turn, timed, and keeps the fastest.
 #include <array>
+#include <cstddef>
 #include <optional>
 
 namespace granpack {
@@ -19,6 +20,11 @@ struct MemoryPaths {
   bool stream = false;
   bool operator==(const MemoryPaths&) const = default;
 };
+
+// Whether a state of `bytes` is to be tried anew after a trial started on `tried_bytes`: a
+// trial holds for the state it timed, and one grown or shrunk by a quarter since (a bed that
+// formed from a fall, whose first steps touched almost nowhere) is no longer that state.
+bool outgrew_its_trial(std::size_t bytes, std::size_t tried_bytes);
 
 class MemoryPathTrial {
  public:
