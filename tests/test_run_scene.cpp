@@ -724,6 +724,16 @@ Packing squeezed_lattice(std::uint64_t seed, double speed) {
   return lattice;
 }
 
+// Two runs' states bit for bit: every sphere's position, velocity and spin; the first that
+// differs is named.
+::testing::AssertionResult same_motion(const Packing& a, const Packing& b) {
+  if (a.size() != b.size()) return ::testing::AssertionFailure() << a.size() << " against " << b.size() << " spheres";
+  for (std::size_t i = 0; i < a.size(); ++i)
+    if (a.position[i] != b.position[i] || a.velocity[i] != b.velocity[i] || a.spin[i] != b.spin[i])
+      return ::testing::AssertionFailure() << "sphere " << i << " differs";
+  return ::testing::AssertionSuccess();
+}
+
 TEST(RunScene, StreamedStoresGiveTheSameBits) {
   // Non-temporal stores change where the rows and records the drift and the kick write go,
   // not what they hold: forced on, a run must be bitwise the run with them off, on one
@@ -750,12 +760,7 @@ TEST(RunScene, StreamedStoresGiveTheSameBits) {
     plain.step(60);
     streamed.step(60);
     ASSERT_GT(plain.contact_count(), 10000u);  // the lanes ran on most neighbour pairs
-    const Packing a = plain.state(), b = streamed.state();
-    for (std::size_t i = 0; i < a.size(); ++i) {
-      ASSERT_EQ(a.position[i], b.position[i]) << i;
-      ASSERT_EQ(a.velocity[i], b.velocity[i]) << i;
-      ASSERT_EQ(a.spin[i], b.spin[i]) << i;
-    }
+    ASSERT_TRUE(same_motion(plain.state(), streamed.state()));
   }
 }
 
@@ -795,12 +800,7 @@ TEST(RunScene, TheMemoryPathTrialChangesNoBit) {
       EXPECT_FALSE(plain.memory_paths_tried());
       if (skin < 1e-7) EXPECT_GT(tried.neighbor_rebuilds(), 2);
       ASSERT_GT(plain.contact_count(), 10000u);
-      const Packing a = plain.state(), b = tried.state();
-      for (std::size_t i = 0; i < a.size(); ++i) {
-        ASSERT_EQ(a.position[i], b.position[i]) << i;
-        ASSERT_EQ(a.velocity[i], b.velocity[i]) << i;
-        ASSERT_EQ(a.spin[i], b.spin[i]) << i;
-      }
+      ASSERT_TRUE(same_motion(plain.state(), tried.state()));
     }
   }
 }

@@ -28,17 +28,20 @@ void MemoryPathTrial::give_up() {
 }
 
 bool MemoryPathTrial::count_step() {
-  if (++steps_ < kMostSteps) return true;
-  give_up();
-  return false;
+  if (done_) return false;
+  if (++steps_ >= kMostSteps) {
+    give_up();
+    return false;
+  }
+  if (warm_ < kWarmSteps) {
+    ++warm_;
+    return false;
+  }
+  return true;
 }
 
 void MemoryPathTrial::skip() {
-  if (done_ || !count_step()) return;
-  if (warm_ < kWarmSteps) {
-    ++warm_;
-    return;
-  }
+  if (!count_step()) return;
   if (in_block_ < kUntimedSteps) {
     ++in_block_;
     return;
@@ -47,11 +50,7 @@ void MemoryPathTrial::skip() {
 }
 
 void MemoryPathTrial::record(double seconds) {
-  if (done_ || !count_step()) return;
-  if (warm_ < kWarmSteps) {
-    ++warm_;
-    return;
-  }
+  if (!count_step()) return;
   skipped_in_row_ = 0;
   if (in_block_ >= kUntimedSteps) {
     block_sum_ += seconds;

@@ -62,7 +62,7 @@ class MemoryPathTrial {
   int best() const { return best_; }  // -1 where the trial gave up (or is not done)
 
  private:
-  bool count_step();  // false once the trial has given up
+  bool count_step();  // a step taken; false where it has no more to do (done, given up, warm)
   void give_up();
   int choices_ = 2;
   int steps_ = 0;  // steps offered, warm, skipped and timed
