@@ -703,24 +703,32 @@ TEST(RunScene, CheckpointOfAnotherFormatOrNoneIsRefusedByName) {
   std::filesystem::remove(path);
 }
 
-// 18×18×16 spheres of 1 µm on a lattice squeezed by 0.5 % of a diameter, in a box of
-// 38 × 38 × 34 µm (~2 MB of state): every sphere touches its neighbours from the first step.
-// Velocities and spins uniform in ±speed and ±1e3 rad/s from `seed` (none where speed is 0).
-Packing squeezed_lattice(std::uint64_t seed, double speed) {
+// 18×18×16 spheres of 1 µm on a cubic lattice, `spacing` apart centre to centre, the first
+// `offset` from the walls (x, y, z; k, the z layer, runs fastest).
+Packing cubic_lattice(double spacing, double offset) {
   Packing lattice;
-  std::mt19937_64 rng(seed);
-  std::uniform_real_distribution<double> unit(-1.0, 1.0);
-  auto uniform = [&] { return unit(rng); };
-  const double r = 1e-6, spacing = 1.99e-6;
   for (int i = 0; i < 18; ++i)
     for (int j = 0; j < 18; ++j)
       for (int k = 0; k < 16; ++k) {
-        lattice.position.emplace_back(r + i * spacing, r + j * spacing, r + k * spacing);
-        lattice.radius.push_back(r);
-        if (speed == 0) continue;
-        lattice.velocity.emplace_back(speed * uniform(), speed * uniform(), speed * uniform());
-        lattice.spin.emplace_back(1e3 * uniform(), 1e3 * uniform(), 1e3 * uniform());
+        lattice.position.emplace_back(offset + i * spacing, offset + j * spacing, offset + k * spacing);
+        lattice.radius.push_back(1e-6);
       }
+  return lattice;
+}
+
+// That lattice squeezed by 0.5 % of a diameter, in a box of 38 × 38 × 34 µm (~2 MB of
+// state): every sphere touches its neighbours from the first step. Velocities and spins
+// uniform in ±speed and ±1e3 rad/s from `seed` (none where speed is 0).
+Packing squeezed_lattice(std::uint64_t seed, double speed) {
+  Packing lattice = cubic_lattice(1.99e-6, 1e-6);
+  if (speed == 0) return lattice;
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> unit(-1.0, 1.0);
+  auto uniform = [&] { return unit(rng); };
+  for (std::size_t i = 0; i < lattice.size(); ++i) {
+    lattice.velocity.emplace_back(speed * uniform(), speed * uniform(), speed * uniform());
+    lattice.spin.emplace_back(1e3 * uniform(), 1e3 * uniform(), 1e3 * uniform());
+  }
   return lattice;
 }
 
@@ -798,7 +806,9 @@ TEST(RunScene, TheMemoryPathTrialChangesNoBit) {
       EXPECT_TRUE(seen[0][0] && seen[1][0] && seen[1][1]) << "the trial took every choice";
       EXPECT_EQ(plain.memory_paths(), (MemoryPaths{false, false}));
       EXPECT_FALSE(plain.memory_paths_tried());
-      if (skin < 1e-7) EXPECT_GT(tried.neighbor_rebuilds(), 2);
+      if (skin < 1e-7) {
+        EXPECT_GT(tried.neighbor_rebuilds(), 2);
+      }
       ASSERT_GT(plain.contact_count(), 10000u);
       ASSERT_TRUE(same_motion(plain.state(), tried.state()));
     }
@@ -815,6 +825,7 @@ TEST(RunScene, OutsideTheTrialsBandTheGuessStands) {
   Simulation large(scene, lattice);
   large.step(200);
   EXPECT_FALSE(large.memory_paths_tried());
+  EXPECT_EQ(large.memory_path_trials(), 0);
   EXPECT_EQ(large.memory_paths(), (MemoryPaths{true, true}));
   // In the band but stepped one step at a time (no step drifts ahead or is drifted): the
   // trial gives up within a block and leaves the guess, both paths.
@@ -822,12 +833,76 @@ TEST(RunScene, OutsideTheTrialsBandTheGuessStands) {
   Simulation one_by_one(scene, lattice);
   for (int k = 0; k < 30; ++k) one_by_one.step(1);
   EXPECT_FALSE(one_by_one.memory_paths_tried());
+  EXPECT_EQ(one_by_one.memory_path_trials(), 1);
   EXPECT_EQ(one_by_one.memory_paths(), (MemoryPaths{true, true}));
   scene.cache_bytes = std::size_t{1} << 30;
   Simulation small(scene, lattice);
   small.step(200);
   EXPECT_FALSE(small.memory_paths_tried());
+  EXPECT_EQ(small.memory_path_trials(), 0);
   EXPECT_EQ(small.memory_paths(), (MemoryPaths{false, false}));
+}
+
+// A trial holds for the state it timed. The lattice above, 2.6 µm apart and drawn together
+// uniformly (v = −rate·(x − centre), no gravity: no sphere touches another or a wall before
+// the test ends), has no pair within Ri + Rj + skin = 2.5 µm at first and ~14 600 (the six
+// nearest neighbours) once its spacing is under that: at the next list build its state has
+// grown by ~0.4 (1.56 → 2.14 MB counted), and is tried anew where that is still in the band
+// (a cache taken as 1 MiB) and takes the guess, both paths, where it has left the band
+// (0.45 MiB: four times it, 1.89 MB, lies between). Either way the bits stay those of a run
+// with no trial.
+TEST(RunScene, AStateThatGrowsByAQuarterIsTriedAnewOrLeavesTheBand) {
+  Scene scene = small_scene();
+  scene.box = Box{50e-6, 50e-6, 46e-6};
+  scene.gravity = Vec3::Zero();
+  scene.skin = 5e-7;
+  const double spacing0 = 2.6e-6, offset = 3e-6, listed = 2.5e-6;
+  Packing lattice = cubic_lattice(spacing0, offset);
+  const Vec3 centre(offset + 8.5 * spacing0, offset + 8.5 * spacing0, offset + 7.5 * spacing0);
+  // About 300 steps of dt to come within the skin (dt: a run with the same speeds; the
+  // governor's dt depends on them, ~linearly on the largest): `rate` found by iterating.
+  double rate = 1e4;
+  for (int k = 0; k < 4; ++k) {
+    lattice.velocity.clear();
+    for (const Vec3& x : lattice.position) lattice.velocity.push_back(-rate * (x - centre));
+    rate = (1.0 - listed / spacing0) / (300.0 * Simulation(scene, lattice).dt());
+  }
+  lattice.velocity.clear();
+  for (const Vec3& x : lattice.position) lattice.velocity.push_back(-rate * (x - centre));
+
+  for (std::size_t cache : {std::size_t{1} << 20, std::size_t{471859}}) {
+    const bool stays_in_band = cache == std::size_t{1} << 20;
+    SCOPED_TRACE(stays_in_band ? "cache 1 MiB" : "cache 0.45 MiB");
+    scene.cache_bytes = cache;
+    Simulation sim(scene, lattice);
+    EXPECT_EQ(sim.memory_path_trials(), 1);
+    const auto spacing = [&] { return spacing0 * (1.0 - rate * sim.time()); };
+    // In chunks of 16 steps, whose ends the trial does not time.
+    while (spacing() > listed) sim.step(16);
+    EXPECT_GT(sim.step_count(), 150);
+    EXPECT_TRUE(sim.memory_paths_tried()) << "the first trial ended before the lattice came within the skin";
+    EXPECT_EQ(sim.memory_path_trials(), 1);
+    const std::int64_t builds = sim.neighbor_rebuilds();
+    while (sim.neighbor_rebuilds() == builds) sim.step(16);  // the build that lists the neighbours
+    if (stays_in_band) {
+      EXPECT_EQ(sim.memory_path_trials(), 2);
+      EXPECT_FALSE(sim.memory_paths_tried()) << "the second trial has not ended";
+      while (!sim.memory_paths_tried() && sim.step_count() < 2000) sim.step(16);
+      EXPECT_TRUE(sim.memory_paths_tried());
+      EXPECT_EQ(sim.memory_path_trials(), 2);
+    } else {
+      EXPECT_EQ(sim.memory_path_trials(), 1);
+      EXPECT_FALSE(sim.memory_paths_tried());
+      EXPECT_EQ(sim.memory_paths(), (MemoryPaths{true, true}));
+    }
+    ASSERT_GT(spacing(), 2.05e-6);
+    EXPECT_EQ(sim.contact_count(), 0u);
+    scene.cache_bytes = std::size_t{1} << 30;
+    Simulation plain(scene, lattice);
+    plain.step(sim.step_count());
+    EXPECT_EQ(plain.memory_path_trials(), 0);
+    ASSERT_TRUE(same_motion(plain.state(), sim.state()));
+  }
 }
 
 // A run's initial file is read when its scene is read and again when it runs: a queued run

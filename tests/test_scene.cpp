@@ -482,7 +482,7 @@ TEST(ConfigurationFile, MalformedLineGivesItsLineNumber) {
     const InputError e = expect_rejected(file_scene(path), "initial.path:2", {"'xxxxxxxxxx", "...' is not a number"});
     EXPECT_LT(std::string(e.what()).size(), 200u) << e.what();
     std::ofstream(path) << "10 10 10 2\n\xff\xfe 10 10 2\n20 20 20 1e-400\n";
-    expect_rejected(file_scene(path), "initial.path:2", {"'??' is not a number"});
+    expect_rejected(file_scene(path), "initial.path:2", {"'?\?' is not a number"});
     std::ofstream(path) << "10 10 10 2\n20 20 20 1e-400\n";
     expect_rejected(file_scene(path), "initial.path:2", {"'1e-400' is beyond a double's range"});
     std::filesystem::remove(path);

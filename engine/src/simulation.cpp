@@ -553,6 +553,7 @@ class SimulationImpl {
     if (near_cache && (!memory_trial || (memory_trial->done() && outgrew_its_trial(bytes, trial_bytes)))) {
       memory_trial.emplace(automatic);
       trial_bytes = bytes;
+      ++memory_trials;
     }
     take_memory_paths();
   }
@@ -569,6 +570,7 @@ class SimulationImpl {
   bool near_cache = false;  // the state is between a quarter of the cache and four times it
   std::optional<MemoryPathTrial> memory_trial;
   std::size_t trial_bytes = 0;  // the state the trial was started on
+  int memory_trials = 0;         // trials started
   bool stream_stores = false;
   bool prefetch_ahead = false;
 
@@ -1264,6 +1266,7 @@ void Simulation::step(std::int64_t n) {
 double Simulation::time() const { return static_cast<double>(impl_->steps) * impl_->dt; }
 std::int64_t Simulation::step_count() const { return impl_->steps; }
 MemoryPaths Simulation::memory_paths() const { return {impl_->prefetch_ahead, impl_->stream_stores}; }
+int Simulation::memory_path_trials() const { return impl_->memory_trials; }
 bool Simulation::memory_paths_tried() const {
   return impl_->near_cache && impl_->memory_trial && impl_->memory_trial->done() && impl_->memory_trial->best() >= 0;
 }
