@@ -20,7 +20,8 @@
 # missing), N_BASE (default 1000), STEPS (the fewest steps a tiled run takes, default 400),
 # PARTICLE_STEPS (each tiled run takes at least this many particle-steps, default 4e8), WORK
 # (default a fresh temporary folder), SCENE_EXTRA (JSON merged into every stepped scene, e.g.
-# '{"cohesion":{"epsilon":"5 aJ"}}').
+# '{"cohesion":{"epsilon":"5 aJ"}}'), PREPARE_ONLY (1: write the beds and their scenes in
+# WORK, run none of them; bench/flatness.sh runs them side by side).
 set -euo pipefail
 
 # The repository's own build unless GRANPACK names a binary (relative to the calling folder).
@@ -34,6 +35,8 @@ STEPS=${STEPS:-400}
 PARTICLE_STEPS=${PARTICLE_STEPS:-400000000}
 WORK=${WORK:-$(mktemp -d -t scaling.XXXXXX)}
 SCENE_EXTRA=${SCENE_EXTRA:-'{}'}
+PREPARE_ONLY=${PREPARE_ONLY:-0}
+[[ $PREPARE_ONLY == 0 || $PREPARE_ONLY == 1 ]] || { echo "scaling.sh: PREPARE_ONLY is 0 or 1, not '$PREPARE_ONLY'" >&2; exit 2; }
 TILES=("$@")
 [[ ${#TILES[@]} -gt 0 ]] || TILES=(1 3 5 7 10 32)
 for value in "${TILES[@]}" "$N_BASE"; do
@@ -60,9 +63,9 @@ EOF
   "$GRANPACK" run "$WORK/base.json" --out "$WORK/base" --force --quiet < /dev/null > /dev/null
 fi
 
-echo "machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //'), load $(cut -d' ' -f1-3 /proc/loadavg)"
-echo "command: GRANPACK=$GRANPACK N_BASE=$N_BASE STEPS=$STEPS PARTICLE_STEPS=$PARTICLE_STEPS SCENE_EXTRA='$SCENE_EXTRA' bench/scaling.sh ${TILES[*]} (work folder $WORK)"
-printf '%-9s %-26s %-12s %-10s %-12s %-10s %-8s\n' "N" "box (um)" "us/p-step" "steps/s" "peak RSS MB" "B/sphere" "z"
+[[ $PREPARE_ONLY == 1 ]] || echo "machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //'), load $(cut -d' ' -f1-3 /proc/loadavg)"
+[[ $PREPARE_ONLY == 1 ]] || echo "command: GRANPACK=$GRANPACK N_BASE=$N_BASE STEPS=$STEPS PARTICLE_STEPS=$PARTICLE_STEPS SCENE_EXTRA='$SCENE_EXTRA' bench/scaling.sh ${TILES[*]} (work folder $WORK)"
+[[ $PREPARE_ONLY == 1 ]] || printf '%-9s %-26s %-12s %-10s %-12s %-10s %-8s\n' "N" "box (um)" "us/p-step" "steps/s" "peak RSS MB" "B/sphere" "z"
 for k in "${TILES[@]}"; do
   dir="$WORK/tile$k"
   mkdir -p "$dir"
@@ -89,6 +92,7 @@ scene = {"preset": "paper-fast", "box": {"lx": k * lx, "ly": k * ly, "lz": lz},
 scene.update(json.loads(extra))
 json.dump(scene, open(scene_path, "w"))
 PY
+  [[ $PREPARE_ONLY == 1 ]] && continue
   /usr/bin/time -f '%M %U' -o "$dir/time.txt" \
     "$GRANPACK" run "$dir/scene.json" --out "$dir/run" --force --quiet < /dev/null > /dev/null
   python3 - "$dir" <<'PY'
