@@ -9,7 +9,6 @@
 #include "granpack/configuration_file.hpp"
 #include "granpack/display_text.hpp"
 #include "granpack/errors.hpp"
-#include "granpack/input_file.hpp"
 #include "granpack/rng.hpp"
 #include "granpack/scene.hpp"
 #include "granpack/simulation.hpp"
@@ -287,10 +286,24 @@ SweepPlan plan_sweep(const json& spec, const SweepLimits& limits, const std::str
   if (run_spec && run_spec->is_object() && run_spec->contains("steps") && (*run_spec)["steps"].is_number_integer() &&
       (*run_spec)["steps"].get<std::int64_t>() < 1)
     throw InputError(has_run ? "run.steps" : "scene.run.steps", "must be at least 1 in a sweep");
+  // A file the scenes start from is read once, here (a file of 1e6 spheres takes ~3 s to read
+  // and check): the packing, and the digest of the same bytes, which pins it for the runs.
+  std::optional<Packing> file_packing;
+  std::string initial_digest;
+  // parse_scene, with the file's checks made on that packing.
+  auto parse_with_file = [&](const json& scene_json) {
+    Scene scene = parse_scene(scene_json, base_dir, InitialFile::Checked);
+    if (scene.initial.kind != InitialConfiguration::Kind::File) return scene;
+    if (!file_packing)
+      file_packing = read_configuration_file(scene.initial.path, scene.box, scene.initial.length_unit,
+                                             scene.initial.velocity_unit, scene.initial.sha256, &initial_digest);
+    check_initial_packing(scene, *file_packing, scene_json.contains("n"));
+    return scene;
+  };
   // The base scene alone first, so its own mistakes are reported as scene.* fields.
   Scene parsed_base;
   try {
-    parsed_base = parse_scene(base, base_dir);
+    parsed_base = parse_with_file(base);
   } catch (const InputError& e) {
     const bool run_field = e.field() == "run" || e.field().rfind("run.", 0) == 0;
     const bool preset_field = e.field() == "preset" && spec.contains("preset");
@@ -299,7 +312,6 @@ SweepPlan plan_sweep(const json& spec, const SweepLimits& limits, const std::str
   // A file a sweep starts from is pinned by its digest. Its packing is the runs' whatever
   // the grid's distribution or seed (the seed only places spheres), so more than one of
   // either would repeat one run.
-  std::string initial_digest;
   if (parsed_base.initial.kind == InitialConfiguration::Kind::File) {
     if (entries.size() > 1)
       throw InputError("grid.distributions", "the base scene starts from a file, whose spheres every run takes "
@@ -307,7 +319,6 @@ SweepPlan plan_sweep(const json& spec, const SweepLimits& limits, const std::str
     if (plan.realizations > 1)
       throw InputError("grid.realizations", "the base scene starts from a file: with no spheres to place, every "
                                             "realization would repeat the same run; give 1");
-    initial_digest = sha256_hex(read_input_file(parsed_base.initial.path, "scene.initial.path"));
   }
   // A scene of 0 steps only exports its placed packing (granpack run); a sweep of them would
   // fit φ(ε) to the initial packings.
@@ -322,12 +333,8 @@ SweepPlan plan_sweep(const json& spec, const SweepLimits& limits, const std::str
       json scene_json = with_d;
       if (!scene_json.contains("cohesion") || !scene_json["cohesion"].is_object()) scene_json["cohesion"] = json::object();
       scene_json["cohesion"]["epsilon"] = plan.epsilon[k];
-      // A file is read (and its radii checked against the distribution) for the first ε only:
-      // ε changes nothing the file is checked against, and a file of 1e6 spheres takes ~1 s.
-      const bool skip_file = parsed_base.initial.kind == InitialConfiguration::Kind::File && k > 0;
       try {
-        scenes[d].push_back(parse_scene(scene_json, base_dir, skip_file ? InitialFile::NotRead : InitialFile::Read));
-        if (skip_file) scenes[d].back().n = scenes[d].front().n;
+        scenes[d].push_back(parse_with_file(scene_json));
       } catch (const InputError& e) {
         const std::string field = sweep_field_for(e.field(), static_cast<int>(d), static_cast<int>(k), has_run);
         if (field.rfind("scene.", 0) != 0) throw InputError(field, e.detail());
@@ -335,7 +342,7 @@ SweepPlan plan_sweep(const json& spec, const SweepLimits& limits, const std::str
         // distribution if the scene fails with it alone, else the ε.
         bool distribution_alone_fails = false;
         try {
-          (void)parse_scene(with_d, base_dir);
+          (void)parse_with_file(with_d);
         } catch (const InputError&) {
           distribution_alone_fails = true;
         }
@@ -353,21 +360,10 @@ SweepPlan plan_sweep(const json& spec, const SweepLimits& limits, const std::str
   // spheres), the largest ε's cell stands for the others.
   const std::size_t largest_epsilon =
       static_cast<std::size_t>(std::max_element(plan.epsilon.begin(), plan.epsilon.end()) - plan.epsilon.begin());
-  std::optional<Packing> file_packing;  // a sweep from a file has one
   for (std::size_t d = 0; d < entries.size(); ++d) {
     for (std::size_t k = 0; k < plan.epsilon.size(); ++k) {
       const Scene& scene = scenes[d][k];
       if (scene.initial.kind == InitialConfiguration::Kind::File && k != largest_epsilon) continue;
-      // The packing of the bytes the digest was taken of (a file changed since is refused,
-      // under scene.initial.sha256), read outside the dt check so that its errors are its own.
-      if (scene.initial.kind == InitialConfiguration::Kind::File && !file_packing) {
-        try {
-          file_packing = read_configuration_file(scene.initial.path, scene.box, scene.initial.length_unit,
-                                                 scene.initial.velocity_unit, initial_digest);
-        } catch (const InputError& e) {
-          throw InputError("scene." + e.field(), e.detail());
-        }
-      }
       try {
         if (scene.initial.kind == InitialConfiguration::Kind::Placement) {
           check_time_step_before_placement(scene);

@@ -239,15 +239,16 @@ bool is_lammps_data(const std::string& contents) {
 }
 
 Packing read_configuration_file(const std::string& path, const Box& box, double length_unit, double velocity_unit,
-                                const std::string& sha256) {
+                                const std::string& sha256, std::string* digest_of_contents) {
   if (!(length_unit > 0 && std::isfinite(length_unit)))
     throw InputError("initial.length_unit", format_number(length_unit) + " is outside the allowed range (0, inf) m");
   if (!(velocity_unit > 0 && std::isfinite(velocity_unit)))
     throw InputError("initial.velocity_unit", format_number(velocity_unit) + " is outside the allowed range (0, inf) m/s");
   std::string contents = read_input_file(path, "initial.path");
-  if (!sha256.empty()) {
+  if (!sha256.empty() || digest_of_contents) {
     const std::string digest = sha256_hex(contents);
-    if (digest != sha256)
+    if (digest_of_contents) *digest_of_contents = digest;
+    if (!sha256.empty() && digest != sha256)
       throw InputError("initial.sha256", "'" + path + "' has changed since this scene was written (its SHA-256 is " +
                                              digest + ", not " + sha256 +
                                              "): a sweep's runs keep to the file it was submitted with; submit it "

@@ -28,11 +28,13 @@ inline constexpr double kConfigurationOverlapTolerance = 0.10;
 // its Origin is taken off the positions; one whose Lattice is not the box is refused (field
 // "initial.path:2"), as is an atom count other than its first line's (one frame is read).
 // With `sha256` given, the contents must have that SHA-256 (InputError "initial.sha256"
-// otherwise: the file has changed since a scene pinned it).
+// otherwise: the file has changed since a scene pinned it). With `digest` given, it is set to
+// the SHA-256 of the bytes read, those the packing returned is of.
 // A LAMMPS data file (granpack writes one, final.data, for the peers) is refused as such,
 // naming the file to give instead.
 Packing read_configuration_file(const std::string& path, const Box& box, double length_unit = 1.0,
-                                double velocity_unit = 1.0, const std::string& sha256 = "");
+                                double velocity_unit = 1.0, const std::string& sha256 = "",
+                                std::string* digest = nullptr);
 
 // Whether `contents` is a LAMMPS data file: a header line "N atoms" and one ending "xlo xhi".
 bool is_lammps_data(const std::string& contents);
