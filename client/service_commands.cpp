@@ -684,7 +684,10 @@ int cmd_submit(const Args& args) {
   }
   ApiClient client(p.value("--server", service::default_server_url()));
   try {
-    const json created = client.post("/v1/sweeps", spec);
+    // The server checks a sweep before it answers, and one from a file reads it (~5 s for a
+    // file of 1e6 spheres): its answer is given up to 10 minutes, not the 30 s of the other
+    // requests (a connection still 5 s).
+    const json created = ApiClient(client.url(), 600.0).post("/v1/sweeps", spec);
     const std::int64_t id = created.at("id").get<std::int64_t>();
     if (p.has("--quiet")) {
       std::printf("%lld\n", static_cast<long long>(id));
