@@ -14,9 +14,12 @@
 #
 # Environment: WORK (the beds' folder, default /tmp/granpack-scaling; beds missing there are
 # written by `PREPARE_ONLY=1 bench/scaling.sh`, which settles the 1000-sphere base bed first,
-# a few minutes), TILES (as above), and scaling.sh's N_BASE, STEPS and PARTICLE_STEPS for
-# the beds it writes.
+# a few minutes; beds already there are taken as they are, so a WORK whose beds came from
+# another N_BASE or SCENE_EXTRA keeps them), TILES (as above), and scaling.sh's N_BASE, STEPS,
+# PARTICLE_STEPS and SCENE_EXTRA for the beds it writes. Each run's figure is kept, as it
+# comes, in WORK/flatness-DATE.txt (round, tile, binary's index, N, µs), whose path is printed.
 set -euo pipefail
+export LC_ALL=C
 [[ $# -ge 2 ]] || { echo "usage: bench/flatness.sh ROUNDS BINARY..." >&2; exit 2; }
 rounds=$1
 shift
@@ -26,7 +29,7 @@ for b in "$@"; do
   [[ -x $b && -f $b ]] || { echo "flatness.sh: $b is not an executable file" >&2; exit 2; }
   binaries+=("$(cd "$(dirname "$b")" && pwd)/$(basename "$b")")
 done
-read -r -a tiles <<< "${TILES:-1 3 10 32}"
+read -r -a tiles <<< "${TILES-1 3 10 32}"
 [[ ${#tiles[@]} -gt 0 ]] || { echo "flatness.sh: TILES is empty" >&2; exit 2; }
 for k in "${tiles[@]}"; do
   [[ $k =~ ^[1-9][0-9]*$ ]] || { echo "flatness.sh: tiles are whole numbers from 1 up, not '$k'" >&2; exit 2; }
@@ -41,8 +44,8 @@ if [[ ${#missing[@]} -gt 0 ]]; then
   GRANPACK=${binaries[0]} WORK=$WORK PREPARE_ONLY=1 bash "$(dirname "$0")/scaling.sh" "${missing[@]}"
 fi
 
-out=$(mktemp)
-trap 'rm -f "$out"' EXIT
+out=$WORK/flatness-$(date -u +%Y%m%dT%H%M%SZ).txt
+: > "$out"
 echo "machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //'), load $(cut -d' ' -f1-3 /proc/loadavg)"
 echo "command: WORK=$WORK TILES='${tiles[*]}' bench/flatness.sh $rounds $*"
 nb=${#binaries[@]}
@@ -61,7 +64,7 @@ for r in $(seq "$rounds"); do
     echo "$line"
   done
 done
-echo "load after: $(cut -d' ' -f1-3 /proc/loadavg)"
+echo "load after: $(cut -d' ' -f1-3 /proc/loadavg); the runs' figures: $out"
 python3 - "$out" "${binaries[@]}" <<'PY'
 import collections, statistics, sys
 runs = collections.defaultdict(list)            # (binary, tile) -> [us]

@@ -286,19 +286,24 @@ SweepPlan plan_sweep(const json& spec, const SweepLimits& limits, const std::str
   if (run_spec && run_spec->is_object() && run_spec->contains("steps") && (*run_spec)["steps"].is_number_integer() &&
       (*run_spec)["steps"].get<std::int64_t>() < 1)
     throw InputError(has_run ? "run.steps" : "scene.run.steps", "must be at least 1 in a sweep");
-  // A file the scenes start from is read once, here (a file of 1e6 spheres takes ~3 s to read
-  // and check): the packing, and the digest of the same bytes, which pins it for the runs.
+  // A file the scenes start from is read once, here (a sweep from a file of 1e6 spheres took
+  // 14 s to submit with a read for each check, 5 s with one): the packing, and the digest of the same bytes, which pins it for the runs.
+  // Read again only for a scene that would read it otherwise (another path, box or units:
+  // not a grid's cells, which change the distribution and ε alone).
   std::optional<Packing> file_packing;
   std::string initial_digest;
-  // parse_scene, with the file's checks made on that packing.
+  std::optional<InitialConfiguration> file_read_as;
+  Box file_box;
   auto parse_with_file = [&](const json& scene_json) {
-    Scene scene = parse_scene(scene_json, base_dir, InitialFile::Checked);
-    if (scene.initial.kind != InitialConfiguration::Kind::File) return scene;
-    if (!file_packing)
+    const Scene scene = parse_scene(scene_json, base_dir, InitialFile::NotRead);
+    if (scene.initial.kind != InitialConfiguration::Kind::File) return parse_scene(scene_json, base_dir);
+    if (!file_packing || *file_read_as != scene.initial || file_box != scene.box) {
       file_packing = read_configuration_file(scene.initial.path, scene.box, scene.initial.length_unit,
                                              scene.initial.velocity_unit, scene.initial.sha256, &initial_digest);
-    check_initial_packing(scene, *file_packing, scene_json.contains("n"));
-    return scene;
+      file_read_as = scene.initial;
+      file_box = scene.box;
+    }
+    return parse_scene(scene_json, base_dir, *file_packing);
   };
   // The base scene alone first, so its own mistakes are reported as scene.* fields.
   Scene parsed_base;

@@ -860,7 +860,7 @@ TEST(RunScene, AStateThatGrowsByAQuarterIsTriedAnewOrLeavesTheBand) {
   Packing lattice = cubic_lattice(spacing0, offset);
   const Vec3 centre(offset + 8.5 * spacing0, offset + 8.5 * spacing0, offset + 7.5 * spacing0);
   // About 300 steps of dt to come within the skin (dt: a run with the same speeds; the
-  // governor's dt depends on them, ~linearly on the largest): `rate` found by iterating.
+  // governor's dt depends on them weakly, as v^-0.2 to v^-0.4): `rate` found by iterating.
   double rate = 1e4;
   for (int k = 0; k < 4; ++k) {
     lattice.velocity.clear();
@@ -878,23 +878,29 @@ TEST(RunScene, AStateThatGrowsByAQuarterIsTriedAnewOrLeavesTheBand) {
     EXPECT_EQ(sim.memory_path_trials(), 1);
     const auto spacing = [&] { return spacing0 * (1.0 - rate * sim.time()); };
     // In chunks of 16 steps, whose ends the trial does not time.
-    while (spacing() > listed) sim.step(16);
+    while (spacing() > listed && sim.step_count() < 1200) sim.step(16);
     EXPECT_GT(sim.step_count(), 150);
-    EXPECT_TRUE(sim.memory_paths_tried()) << "the first trial ended before the lattice came within the skin";
+    EXPECT_TRUE(sim.memory_paths_tried()) << "the first trial had not ended when the lattice came within the skin";
     EXPECT_EQ(sim.memory_path_trials(), 1);
-    const std::int64_t builds = sim.neighbor_rebuilds();
-    while (sim.neighbor_rebuilds() == builds) sim.step(16);  // the build that lists the neighbours
+    // The first list build from here lists the neighbours (one comes every ~50 steps): a second
+    // trial begins there, or the state leaves the band. A chunk later the second trial has
+    // taken at most 16 of its 74 steps.
+    const auto grown = [&] { return stays_in_band ? sim.memory_path_trials() > 1 : !sim.memory_paths_tried(); };
+    while (!grown() && sim.step_count() < 1200) sim.step(16);
+    ASSERT_TRUE(grown()) << "nothing changed by step " << sim.step_count() << ", spacing " << spacing();
+    EXPECT_LT(spacing(), listed);
     if (stays_in_band) {
       EXPECT_EQ(sim.memory_path_trials(), 2);
-      EXPECT_FALSE(sim.memory_paths_tried()) << "the second trial has not ended";
-      while (!sim.memory_paths_tried() && sim.step_count() < 2000) sim.step(16);
+      EXPECT_FALSE(sim.memory_paths_tried()) << "the second trial had ended a chunk after it began";
+      while (!sim.memory_paths_tried() && sim.step_count() < 1200) sim.step(16);
       EXPECT_TRUE(sim.memory_paths_tried());
       EXPECT_EQ(sim.memory_path_trials(), 2);
     } else {
       EXPECT_EQ(sim.memory_path_trials(), 1);
-      EXPECT_FALSE(sim.memory_paths_tried());
       EXPECT_EQ(sim.memory_paths(), (MemoryPaths{true, true}));
     }
+    // Nothing touched: the motion is free flight, so the comparison below checks only that the
+    // trial's switches change no step (TheMemoryPathTrialChangesNoBit checks the bits of contacts).
     ASSERT_GT(spacing(), 2.05e-6);
     EXPECT_EQ(sim.contact_count(), 0u);
     scene.cache_bytes = std::size_t{1} << 30;

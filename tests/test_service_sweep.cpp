@@ -262,7 +262,8 @@ TEST(ServiceSweep, AFileSceneIsPinnedByItsDigest) {
   ASSERT_TRUE(scene["initial"].contains("sha256"));
   EXPECT_EQ(scene["initial"]["sha256"].get<std::string>().size(), 64u);
   EXPECT_EQ(parse_scene(scene).initial.sha256, scene["initial"]["sha256"]);  // the file as planned
-  // The file is read for the first ε only; every run's scene is still what reading it gives.
+  // The file is read once, every cell checked on that packing; every run's scene is still what
+  // reading it gives.
   for (const auto& run : plan.runs) {
     const json planned = json::parse(run.scene_json);
     EXPECT_EQ(to_json(parse_scene(planned)), planned) << "ε index " << run.epsilon_index;
@@ -289,6 +290,11 @@ TEST(ServiceSweep, AFileSceneIsPinnedByItsDigest) {
     EXPECT_NE(std::string(e.what()).find("has changed since this scene was written"), std::string::npos) << e.what();
   }
 
+  json counted = spec;
+  counted["scene"]["n"] = 2;  // the file's count, given
+  EXPECT_EQ(plan_sweep(counted).runs.size(), 3u);
+  const std::string malformed = (dir / "malformed.txt").string();
+  std::ofstream(malformed) << "10e-6 10e-6 10e-6 2e-6\n20e-6 20e-6 z 2e-6\n";
   const struct {
     const char* what;
     std::function<void(json&)> change;
@@ -301,6 +307,26 @@ TEST(ServiceSweep, AFileSceneIsPinnedByItsDigest) {
       {"two distributions", [](json& s) { s["grid"]["distributions"] = {"uniform", "gaussian"}; }, "grid.distributions",
        "give one distribution"},
       {"two realizations", [](json& s) { s["grid"]["realizations"] = 2; }, "grid.realizations", "give 1"},
+      // The file's checks, made on the one packing read: each cell's distribution against its
+      // radii, n against its count, its lines, its pin; and a bad file before the grid's rules.
+      {"a distribution below the file's radii",
+       [](json& s) {
+         s["grid"]["distributions"] = json::array(
+             {{{"label", "small"}, {"type", "uniform"}, {"r_min", "0.5 um"}, {"r_max", "1.5 um"}}});
+       },
+       "grid.distributions[0].r_max", "below the largest radius in initial.path"},
+      {"n not the file's count", [](json& s) { s["scene"]["n"] = 3; }, "scene.n", "does not match the 2 spheres"},
+      {"a pin the file does not match",
+       [](json& s) { s["scene"]["initial"]["sha256"] = std::string(64, '0'); }, "scene.initial.sha256",
+       "has changed since"},
+      {"a malformed file", [&](json& s) { s["scene"]["initial"]["path"] = malformed; }, "scene.initial.path:2",
+       "is not a number"},
+      {"a malformed file and two distributions",
+       [&](json& s) {
+         s["scene"]["initial"]["path"] = malformed;
+         s["grid"]["distributions"] = {"uniform", "gaussian"};
+       },
+       "scene.initial.path:2", "is not a number"},
   };
   for (const auto& c : bad) {
     json b = spec;

@@ -420,7 +420,37 @@ const std::vector<std::string> kSceneKeys{
     "run",      "sample_interval", "skin",        "inner_box_margin", "contact_tolerance", "rdf",
     "checkpoint_every", "threads", "seed",        "outputs"};
 
-Scene read_scene(const json& j, const std::string& base_dir, bool n_given, InitialFile initial_file) {
+// What is checked of a scene's initial file once read: its count against n where the scene
+// gives n (else n is the file's), its radii within [r_min, r_max].
+void check_initial_packing(Scene& s, const Packing& packing, bool n_given) {
+  const auto count = static_cast<std::int64_t>(packing.size());
+  if (count > kMaxParticles)
+    throw InputError("initial.path", "holds " + std::to_string(count) + " spheres, more than the allowed " +
+                                         std::to_string(kMaxParticles));
+  if (n_given && count != s.n)
+    throw InputError("n", std::to_string(s.n) + " does not match the " + std::to_string(count) +
+                              " spheres in initial.path: leave n out to take it from the file (a scene written "
+                              "out, as a sweep's runs are, names the count its file had then, so for such a scene "
+                              "the file has changed since)");
+  s.n = static_cast<int>(count);
+  double smallest = kInf, largest = 0;
+  for (double r : packing.radius) {
+    smallest = std::min(smallest, r);
+    largest = std::max(largest, r);
+  }
+  // The rest of the engine sizes its grids from [r_min, r_max]: it must bound the file's radii.
+  if (largest > s.size_distribution.r_max)
+    throw InputError("size_distribution.r_max", format_number(s.size_distribution.r_max) +
+                                                    " m is below the largest radius in initial.path, " +
+                                                    format_number(largest) + " m");
+  if (smallest < s.size_distribution.r_min)
+    throw InputError("size_distribution.r_min", format_number(s.size_distribution.r_min) +
+                                                    " m is above the smallest radius in initial.path, " +
+                                                    format_number(smallest) + " m");
+}
+
+Scene read_scene(const json& j, const std::string& base_dir, bool n_given, InitialFile initial_file,
+                 const Packing* given) {
   const Section sec(j, "", kSceneKeys);
   Scene s;
   // A sweep names its runs' scenes "NAME/LABEL/epsK/rR", from a name and a label of up to
@@ -466,7 +496,7 @@ Scene read_scene(const json& j, const std::string& base_dir, bool n_given, Initi
                                              format_number(s.box.lx) + " × " + format_number(s.box.ly) + " × " +
                                              format_number(s.box.lz) + " m");
 
-  if (s.initial.kind == InitialConfiguration::Kind::Placement && initial_file != InitialFile::NotRead) {
+  if (s.initial.kind == InitialConfiguration::Kind::Placement && initial_file == InitialFile::Read) {
     // Placement would search for max_tries before giving up on spheres that cannot fit: n
     // spheres of r_min at least would need more than the box's volume.
     constexpr double kPi = 3.14159265358979323846;
@@ -479,46 +509,21 @@ Scene read_scene(const json& j, const std::string& base_dir, bool n_given, Initi
   }
   if (s.initial.kind == InitialConfiguration::Kind::File) {
     s.initial.path = resolve_input_path(s.initial.path, base_dir);
-    if (initial_file != InitialFile::Read) return s;
-    check_initial_packing(s, read_configuration_file(s.initial.path, s.box, s.initial.length_unit,
-                                                     s.initial.velocity_unit, s.initial.sha256),
-                          n_given);
+    if (initial_file == InitialFile::NotRead) return s;
+    if (given) {
+      check_initial_packing(s, *given, n_given);
+    } else {
+      check_initial_packing(s, read_configuration_file(s.initial.path, s.box, s.initial.length_unit,
+                                                       s.initial.velocity_unit, s.initial.sha256),
+                            n_given);
+    }
   }
   return s;
 }
 
-}  // namespace
-
-void check_initial_packing(Scene& s, const Packing& packing, bool n_given) {
-  const auto count = static_cast<std::int64_t>(packing.size());
-  if (count > kMaxParticles)
-    throw InputError("initial.path", "holds " + std::to_string(count) + " spheres, more than the allowed " +
-                                         std::to_string(kMaxParticles));
-  if (n_given && count != s.n)
-    throw InputError("n", std::to_string(s.n) + " does not match the " + std::to_string(count) +
-                              " spheres in initial.path: leave n out to take it from the file (a scene written "
-                              "out, as a sweep's runs are, names the count its file had then, so for such a scene "
-                              "the file has changed since)");
-  s.n = static_cast<int>(count);
-  double smallest = kInf, largest = 0;
-  for (double r : packing.radius) {
-    smallest = std::min(smallest, r);
-    largest = std::max(largest, r);
-  }
-  // The rest of the engine sizes its grids from [r_min, r_max]: it must bound the file's radii.
-  if (largest > s.size_distribution.r_max)
-    throw InputError("size_distribution.r_max", format_number(s.size_distribution.r_max) +
-                                                    " m is below the largest radius in initial.path, " +
-                                                    format_number(largest) + " m");
-  if (smallest < s.size_distribution.r_min)
-    throw InputError("size_distribution.r_min", format_number(s.size_distribution.r_min) +
-                                                    " m is above the smallest radius in initial.path, " +
-                                                    format_number(smallest) + " m");
-}
-
-Scene parse_scene(const json& j, const std::string& base_dir, InitialFile initial_file) {
+Scene parse_scene_with(const json& j, const std::string& base_dir, InitialFile initial_file, const Packing* given) {
   if (!j.is_object()) throw InputError("scene", type_error("a JSON object", j));
-  if (!j.contains("preset")) return read_scene(j, base_dir, j.contains("n"), initial_file);
+  if (!j.contains("preset")) return read_scene(j, base_dir, j.contains("n"), initial_file, given);
   const json& name = j.at("preset");
   if (!name.is_string()) throw InputError("preset", type_error("a preset name", name));
   // An empty run would merge into the preset's and leave it as it is.
@@ -528,7 +533,17 @@ Scene parse_scene(const json& j, const std::string& base_dir, InitialFile initia
   json overrides = j;
   overrides.erase("preset");
   merge_scene(merged, overrides);
-  return read_scene(merged, base_dir, j.contains("n"), initial_file);
+  return read_scene(merged, base_dir, j.contains("n"), initial_file, given);
+}
+
+}  // namespace
+
+Scene parse_scene(const json& j, const std::string& base_dir, InitialFile initial_file) {
+  return parse_scene_with(j, base_dir, initial_file, nullptr);
+}
+
+Scene parse_scene(const json& j, const std::string& base_dir, const Packing& initial_file) {
+  return parse_scene_with(j, base_dir, InitialFile::Read, &initial_file);
 }
 
 json to_json(const Scene& s) {

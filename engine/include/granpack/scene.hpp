@@ -155,17 +155,13 @@ nlohmann::json preset_json(const std::string& name);
 // gives n, which must match, and the file's radii must lie in [r_min, r_max].
 // InitialFile::NotRead: a scene's settings without its packing (granpack analyze measures
 // another): the file's path is resolved, not read, n is as the scene says, and a placement
-// scene's n is not checked against its box. InitialFile::Checked: every check of Read, but the
-// file, whose path is resolved, is left to the caller, who has read it and checks the packing
-// with check_initial_packing (several scenes starting from one file: a sweep's).
-enum class InitialFile { Read, NotRead, Checked };
+// scene's n is not checked against its box.
+enum class InitialFile { Read, NotRead };
 Scene parse_scene(const nlohmann::json& j, const std::string& base_dir = ".", InitialFile initial_file = InitialFile::Read);
-// What parse_scene checks of a scene's initial file once read, on a packing the caller read
-// from it (read_configuration_file with the scene's path, box and units), so that a file is
-// read once where several scenes start from it: its count against `n` where the scene's JSON
-// gives one (`n_given`; else n is set to it), and its radii within the size distribution.
-// InputError with parse_scene's fields.
-void check_initial_packing(Scene& scene, const Packing& packing, bool n_given);
+// As InitialFile::Read, with the file's checks (n, the radii) made on `initial_file`, which the
+// caller has read from the scene's file (read_configuration_file with its path, box and
+// units): several scenes that start from one file read it once (a sweep's cells).
+Scene parse_scene(const nlohmann::json& j, const std::string& base_dir, const Packing& initial_file);
 
 // The canonical JSON of a parsed scene: every field explicit, SI numbers. parse_scene of it
 // gives the same scene; its dump is what run hashes are made from.

@@ -145,8 +145,9 @@ class Simulation {
   // the cache or over four times it), it has not ended, or it gave up on the guess.
   MemoryPaths memory_paths() const;
   bool memory_paths_tried() const;
-  // Trials started so far: at the first list build in the band, and at a later one where the
-  // state has grown or shrunk by a quarter since the last began (outgrew_its_trial).
+  // Trials started so far: at the first list build whose state is in the band, and at a later
+  // build whose state is in the band and has grown or shrunk by a quarter since the last trial
+  // began, once that trial has ended (outgrew_its_trial).
   int memory_path_trials() const;
   EnergyBreakdown energy() const;
 
