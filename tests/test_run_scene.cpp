@@ -180,6 +180,27 @@ TEST(RunScene, FixedDtIsMeasuredAgainstThePlacedSpheresAndASweepsCheckAgainstRMi
   EXPECT_NE(unstable.warnings.back().find("allow_unstable"), std::string::npos) << unstable.warnings.back();
 }
 
+// A restitution given with the viscoelastic damping model, which does not read it, is run as
+// the model has it and said to be unused; under the restitution model it is the model's.
+TEST(RunScene, ARestitutionTheViscoelasticModelDoesNotUseIsSaidToBeUnused) {
+  nlohmann::json j{{"preset", "paper-fast"},
+                   {"n", 5},
+                   {"box", {{"lx", "30 um"}, {"ly", "30 um"}, {"lz", "40 um"}}},
+                   {"run", {{"steps", 10}}}};
+  EXPECT_TRUE(run_scene(parse_scene(j), 1).warnings.empty());
+  j["material"] = {{"restitution", 0.9}};
+  const RunResult unused = run_scene(parse_scene(j), 1);
+  ASSERT_EQ(unused.warnings.size(), 1u);
+  EXPECT_NE(unused.warnings[0].find("material.restitution 0.9 is not used: the damping model is viscoelastic"),
+            std::string::npos)
+      << unused.warnings[0];
+  nlohmann::json plain = j;
+  plain.erase("material");
+  EXPECT_EQ(unused.ke_final_translational, run_scene(parse_scene(plain), 1).ke_final_translational);
+  j["material"] = {{"restitution", 0.9}, {"damping_model", "restitution"}};
+  EXPECT_TRUE(run_scene(parse_scene(j), 1).warnings.empty());
+}
+
 // A scene whose fall makes every limit zero has no step to take (gravity's work across its
 // box, 1e300 m/s² over 1e10 m, past a double's range; the spheres are placed first, and the
 // governor's overlap search in that box, 1e10 m tall and 50 µm wide, must not ask for a cell
