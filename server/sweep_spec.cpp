@@ -369,15 +369,25 @@ SweepPlan plan_sweep(const json& spec, const SweepLimits& limits, const std::str
     for (std::size_t k = 0; k < plan.epsilon.size(); ++k) {
       const Scene& scene = scenes[d][k];
       if (scene.initial.kind == InitialConfiguration::Kind::File && k != largest_epsilon) continue;
+      const std::string cell =
+          "distribution '" + entries[d].label + "' at ε = " + format_number(plan.epsilon[k]) + " J: ";
+      StabilityLimits limits;
       try {
-        if (scene.initial.kind == InitialConfiguration::Kind::Placement) {
-          check_time_step_before_placement(scene);
-        } else {
-          check_time_step(scene, *file_packing);
-        }
+        limits = scene.initial.kind == InitialConfiguration::Kind::Placement ? check_time_step_before_placement(scene)
+                                                                             : check_time_step(scene, *file_packing);
       } catch (const InputError& e) {
-        throw InputError("scene.dt", "distribution '" + entries[d].label + "' at ε = " + format_number(plan.epsilon[k]) +
-                                         " J: " + e.detail());
+        throw InputError("scene.dt", cell + e.detail());
+      }
+      // A run until settled whose settle test could never run is refused before its first
+      // step, and so would every run of the cell be. Checked at the dt found above, the
+      // smallest a run of the cell takes (its smallest sphere is r_min at the least; for a
+      // file, the largest ε's); a larger dt rounds the sampling interval to its steps
+      // differently, by at most half a step, which changes the outcome only where max_time
+      // lies within that of the first test's time.
+      try {
+        check_settle_test_can_run(scene, limits.dt_chosen);
+      } catch (const InputError& e) {
+        throw InputError("scene." + e.field(), cell + e.detail());
       }
     }
   }

@@ -239,6 +239,26 @@ TEST(ServiceSweep, EveryBadSweepNamesItsField) {
   }
 }
 
+// Every run of a sweep whose settle test could never run would fail before its first step
+// (run_scene's check): sampled every 0.5 ms, the test could first run at 0.5 ms, after the
+// runs' max_time of 0.4 ms. The sweep is refused at submission, naming the first such cell;
+// sampled every 0.2 ms, it is accepted.
+TEST(ServiceSweep, ASettleTestThatCouldNeverRunIsRefusedAtSubmission) {
+  json spec = tiny_sweep();
+  spec["run"] = {{"until_settled", {{"max_time", "0.4 ms"}, {"min_time", 0}, {"window", "0.1 ms"}}}};
+  spec["scene"]["sample_interval"] = "0.2 ms";
+  EXPECT_EQ(plan_sweep(spec).runs.size(), 18u);
+  spec["scene"]["sample_interval"] = "0.5 ms";
+  try {
+    plan_sweep(spec);
+    ADD_FAILURE() << "accepted";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.field(), "scene.sample_interval");
+    EXPECT_NE(std::string(e.what()).find("distribution 'gaussian' at ε = 0 J: "), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("could never settle"), std::string::npos) << e.what();
+  }
+}
+
 // A sweep that starts from a file: named by an absolute path, one distribution and one
 // realization (the file's spheres are every run's, and nothing is placed), and pinned by the
 // file's SHA-256 in the canonical scene, so that a changed file is a new parameter set and a

@@ -28,6 +28,14 @@ constexpr double kMaxRunSteps = 1e15;
 
 constexpr double kPi = 3.14159265358979323846;
 
+// The steps of dt a run of `time` takes (the whole steps that reach it; a rounding error of a
+// part in 1e9 does not add one).
+double steps_in(double time, double dt) { return std::ceil(time / dt - 1e-9); }
+
+// Steps between samples or in a window (`ratio` of the interval to dt, or of the window to a
+// sample's interval): at least 1; one longer than any run is that of a run's ends only.
+std::int64_t steps_of(double ratio) { return std::max<std::int64_t>(1, std::llround(std::min(ratio, kMaxRunSteps))); }
+
 double whole_box_fraction(const Packing& p, const Box& box) {
   double v = 0;
   for (double r : p.radius) v += (4.0 / 3.0) * kPi * r * r * r;
@@ -158,6 +166,33 @@ SeriesSample sample_from_json(const nlohmann::json& j) {
 
 }  // namespace
 
+void check_settle_test_can_run(const Scene& scene, double dt) {
+  if (scene.run.kind != RunLength::Kind::UntilSettled) return;
+  const SettleCriterion& settle = scene.run.settle;
+  const double steps = steps_in(scene.run.time, dt);
+  if (!(steps <= kMaxRunSteps)) return;  // a run too long to end at all, refused as such by run_scene
+  const auto end_step = static_cast<std::int64_t>(steps);
+  const std::int64_t sample_every = steps_of(scene.sample_interval / dt);
+  const std::int64_t window_samples = steps_of(settle.window / (static_cast<double>(sample_every) * dt));
+  // The settle test runs at samples (the k-th at step k·sample_every), from min_time on and
+  // once a window of samples is there (k ≥ window_samples): the first such sample must come by
+  // the run's end, or the run could never settle.
+  const double sample_time = static_cast<double>(sample_every) * dt;
+  const double by_time = std::ceil(settle.min_time / sample_time);
+  std::int64_t k = by_time > static_cast<double>(window_samples) ? static_cast<std::int64_t>(std::min(by_time, kMaxRunSteps))
+                                                                 : window_samples;
+  // The test's own comparison, time ≥ min_time, where the division rounded up.
+  while (k > window_samples && static_cast<double>(k - 1) * sample_time >= settle.min_time) --k;
+  if (k > end_step / sample_every)
+    throw InputError("sample_interval",
+                     format_number(scene.sample_interval) + " s: the settle test (run.until_settled) runs at "
+                     "samples, from min_time = " + format_number(settle.min_time) + " s on, once a window of " +
+                     format_number(settle.window) + " s has its samples; the first it could run at, t = " +
+                     format_rounded(static_cast<double>(k) * sample_time, 4) + " s, comes after max_time = " +
+                     format_number(scene.run.time) + " s: the run could never settle; sample more often, or "
+                     "allow a longer max_time");
+}
+
 RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& control) {
   using clock = std::chrono::steady_clock;
   const auto wall_start = clock::now();
@@ -247,7 +282,7 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
   } else {
     // Beyond a step count an int64 holds the run would be "done" at once; far below that it
     // could not end anyway (1e15 steps are decades of any machine's time).
-    const double steps = std::ceil(length.time / dt - 1e-9);
+    const double steps = steps_in(length.time, dt);
     if (!(steps <= kMaxRunSteps))
       throw InputError(length.kind == RunLength::Kind::Time ? "run.time" : "run.until_settled.max_time",
                        format_number(length.time) + " s is " + format_number(steps) + " steps of dt = " +
@@ -262,35 +297,11 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
                                 std::to_string(sim.step_count()) + ": a resumed run may be longer than the one "
                                 "that wrote the checkpoint, not shorter");
   }
-  // A sampling interval or settle window longer than any run is that of a run's ends only.
-  auto steps_of = [](double ratio) {
-    return std::max<std::int64_t>(1, std::llround(std::min(ratio, kMaxRunSteps)));
-  };
   const std::int64_t sample_every = steps_of(scene.sample_interval / dt);
   const std::int64_t cancel_every = 256;
   const SettleCriterion& settle = length.settle;
   const std::int64_t window_samples = steps_of(settle.window / (static_cast<double>(sample_every) * dt));
-  if (until_settled && sim.step_count() == 0) {
-    // The settle test runs at samples (the k-th at step k·sample_every), from min_time on and
-    // once a window of samples is there (k ≥ window_samples): the first such sample must
-    // come by the run's end, or the run could never settle.
-    const double sample_time = static_cast<double>(sample_every) * dt;
-    const double by_time = std::ceil(settle.min_time / sample_time);
-    std::int64_t k = by_time > static_cast<double>(window_samples)
-                         ? static_cast<std::int64_t>(std::min(by_time, kMaxRunSteps))
-                         : window_samples;
-    // The test's own comparison, time ≥ min_time, where the division rounded up.
-    while (k > window_samples && static_cast<double>(k - 1) * sample_time >= settle.min_time) --k;
-    if (k > end_step / sample_every)
-      throw InputError("sample_interval",
-                       format_number(scene.sample_interval) + " s: the settle test (run.until_settled) runs at "
-                       "samples, from min_time = " + format_number(settle.min_time) + " s on, once a window of " +
-                       format_number(settle.window) + " s has its samples; the first it could run at, t = " +
-                       format_rounded(static_cast<double>(k) * sample_time, 4) +
-                       " s, comes after max_time = " +
-                       format_number(length.time) + " s: the run could never settle; sample more often, or "
-                       "allow a longer max_time");
-  }
+  if (until_settled && sim.step_count() == 0) check_settle_test_can_run(scene, dt);
 
   auto last_progress = clock::now();
   const auto stepping_start = clock::now();

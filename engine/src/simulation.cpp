@@ -195,19 +195,23 @@ double hertz_stability_limit(const Scene& scene, const Packing& initial) {
 
 }  // namespace
 
-void check_time_step_before_placement(const Scene& scene) {
+StabilityLimits check_time_step_before_placement(const Scene& scene) {
   Packing probe;
   probe.radius = {scene.size_distribution.r_min};
   // At the box's centre, clear of the walls (an overlap with one would count as a contact).
   probe.position = {Vec3(scene.box.lx, scene.box.ly, scene.box.lz) / 2.0};
-  check_requested_dt(scene, stability_limits(scene, probe), hertz_stability_limit(scene, probe),
+  const StabilityLimits lim = stability_limits(scene, probe);
+  check_requested_dt(scene, lim, hertz_stability_limit(scene, probe),
                      "the smallest sphere the size distribution allows (r_min = " +
                          format_rounded(scene.size_distribution.r_min) + " m), which a realization may place",
                      " for such a sphere");
+  return lim;
 }
 
-void check_time_step(const Scene& scene, const Packing& initial) {
-  check_requested_dt(scene, stability_limits(scene, initial), hertz_stability_limit(scene, initial));
+StabilityLimits check_time_step(const Scene& scene, const Packing& initial) {
+  const StabilityLimits lim = stability_limits(scene, initial);
+  check_requested_dt(scene, lim, hertz_stability_limit(scene, initial));
+  return lim;
 }
 
 class SimulationImpl {

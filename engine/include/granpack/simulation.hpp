@@ -167,12 +167,17 @@ class Simulation {
 StabilityLimits stability_limits(const Scene& scene, const Packing& initial);
 // Throws InputError when the scene asks for a dt above one of those limits (and does not set
 // allow_unstable), naming each violated limit and the factor.
-void check_time_step(const Scene& scene, const Packing& initial);
+StabilityLimits check_time_step(const Scene& scene, const Packing& initial);
 // The same check before any sphere is placed, for a scene that places its spheres: the
 // smallest sphere its distribution allows, at rest, is the stiffest case placement can
 // produce, so a dt it passes passes check_time_step for every seed (a sweep's test). A given
 // placement's limits, those of its own smallest sphere, may be larger.
-void check_time_step_before_placement(const Scene& scene);
+StabilityLimits check_time_step_before_placement(const Scene& scene);
+// Throws InputError (field sample_interval) where a scene run until settled could never test
+// whether it has, at dt: the settle test runs at samples, from min_time on, once a window of
+// samples is there, and the first such sample would come after max_time. run_scene checks it
+// before step 1, a sweep for every cell at submission.
+void check_settle_test_can_run(const Scene& scene, double dt);
 
 // Runs one scene. Throws InputError before the first step for bad input (including a dt the
 // stability governor refuses), SimulationError on a blow-up, Cancelled when asked to stop.
