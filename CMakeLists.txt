@@ -1,5 +1,5 @@
 cmake_minimum_required(VERSION 3.20)
-project(granpack VERSION 0.3.2 LANGUAGES CXX)
+project(granpack VERSION 0.3.3 LANGUAGES CXX)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)

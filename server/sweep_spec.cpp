@@ -325,6 +325,12 @@ SweepPlan plan_sweep(const json& spec, const SweepLimits& limits, const std::str
       throw InputError("grid.realizations", "the base scene starts from a file: with no spheres to place, every "
                                             "realization would repeat the same run; give 1");
   }
+  // A run says so in its warnings, which the service does not keep: its sweep would hold
+  // figures that seem to be of that restitution.
+  if (parsed_base.material.restitution_unused())
+    throw InputError("scene.material.restitution",
+                     format_number(parsed_base.material.restitution) + " is not used by the viscoelastic damping model, "
+                     "whose damping is damping_time: leave it out, or set material.damping_model to \"restitution\"");
   // A scene of 0 steps only exports its placed packing (granpack run); a sweep of them would
   // fit φ(ε) to the initial packings.
   if (parsed_base.run.kind == RunLength::Kind::Steps && parsed_base.run.steps == 0)
@@ -379,15 +385,26 @@ SweepPlan plan_sweep(const json& spec, const SweepLimits& limits, const std::str
         throw InputError("scene.dt", cell + e.detail());
       }
       // A run until settled whose settle test could never run is refused before its first
-      // step, and so would every run of the cell be. Checked at the dt found above, the
-      // smallest a run of the cell takes (its smallest sphere is r_min at the least; for a
-      // file, the largest ε's); a larger dt rounds the sampling interval to its steps
-      // differently, by at most half a step, which changes the outcome only where max_time
-      // lies within that of the first test's time.
+      // step (run_scene), and so would every run of the cell be. The test's times are whole
+      // steps of dt, so its outcome near max_time depends on dt: a fixed dt, and a file's
+      // automatic one (of its largest ε's cell, as above), are the runs'; a placement's lies
+      // between the dt of an r_min sphere and that of an r_max one, and the cell is refused
+      // only where the test could run at neither (the runs between decide for themselves).
       try {
         check_settle_test_can_run(scene, limits.dt_chosen);
       } catch (const InputError& e) {
-        throw InputError("scene." + e.field(), cell + e.detail());
+        bool runs_at_r_max = false;
+        if (scene.initial.kind == InitialConfiguration::Kind::Placement && scene.dt.automatic) {
+          try {
+            check_settle_test_can_run(scene,
+                                      stability_limits_before_placement(scene, scene.size_distribution.r_max).dt_chosen);
+            runs_at_r_max = true;
+          } catch (const InputError&) {
+          }
+        }
+        if (!runs_at_r_max)
+          throw InputError(sweep_field_for(e.field(), static_cast<int>(d), static_cast<int>(k), has_run),
+                           cell + e.detail());
       }
     }
   }

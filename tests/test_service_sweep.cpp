@@ -191,6 +191,8 @@ TEST(ServiceSweep, EveryBadSweepNamesItsField) {
       {"an invalid run length in the scene, which the sweep's replaces",
        [](json& s) { s["scene"]["run"] = {{"time", "-1 ms"}}; }, "scene.run.time"},
       {"a seed in the scene, which every run's would replace", [](json& s) { s["scene"]["seed"] = 5; }, "scene.seed"},
+      {"a restitution the viscoelastic model does not use", [](json& s) { s["scene"]["material"] = {{"restitution", 0.9}}; },
+       "scene.material.restitution"},
       // Every run would fail at once: the engine refuses a dt above its stability limits.
       {"a preset whose dt the engine refuses (paper-literal's 1 µs)",
        [](json& s) { s["scene"]["preset"] = "paper-literal"; }, "scene.dt"},
@@ -257,6 +259,61 @@ TEST(ServiceSweep, ASettleTestThatCouldNeverRunIsRefusedAtSubmission) {
     EXPECT_NE(std::string(e.what()).find("distribution 'gaussian' at ε = 0 J: "), std::string::npos) << e.what();
     EXPECT_NE(std::string(e.what()).find("could never settle"), std::string::npos) << e.what();
   }
+}
+
+// Near max_time the settle test's outcome depends on dt (its times are whole steps), and a
+// placement's dt lies between those of an r_min and of an r_max sphere: a cell whose test
+// could not run at the first but could at the second is left to its runs. Found here: a
+// sampling interval of j steps of the r_max dt whose test, with max_time a quarter of such a
+// step short of it, could run at that dt and not at the r_min one. Half as long a max_time
+// misses at both, and is refused.
+TEST(ServiceSweep, ASettleTestOnlyTheDtOfAnRMinSphereMissesIsLeftToTheRuns) {
+  json spec = tiny_sweep();
+  spec["grid"]["distributions"] = {"gaussian"};
+  spec["grid"]["epsilon"] = {0};
+  spec["grid"]["realizations"] = 1;
+  spec.erase("run");
+  json scene_json = spec["scene"];
+  scene_json["size_distribution"] = {{"type", "gaussian"}};
+  Scene scene = parse_scene(scene_json);
+  scene.run.kind = RunLength::Kind::UntilSettled;
+  scene.run.settle.min_time = 0;
+  scene.run.settle.window = 1e-12;  // one sample
+  const double dt_lo = stability_limits_before_placement(scene, scene.size_distribution.r_min).dt_chosen;
+  const double dt_hi = stability_limits_before_placement(scene, scene.size_distribution.r_max).dt_chosen;
+  ASSERT_LT(dt_lo, dt_hi);
+  const auto runs_at = [&](double dt) {
+    try {
+      check_settle_test_can_run(scene, dt);
+      return true;
+    } catch (const InputError&) {
+      return false;
+    }
+  };
+  int j = 1000;
+  for (; j < 2000; ++j) {
+    scene.sample_interval = j * dt_hi;
+    scene.run.time = scene.sample_interval - dt_hi / 4;
+    if (runs_at(dt_hi) && !runs_at(dt_lo)) break;
+  }
+  ASSERT_LT(j, 2000) << "no such interval found";
+  spec["scene"]["sample_interval"] = scene.sample_interval;
+  spec["run"] = {{"until_settled", {{"max_time", scene.run.time}, {"min_time", 0}, {"window", 1e-12}}}};
+  EXPECT_EQ(plan_sweep(spec).runs.size(), 1u);
+  spec["run"]["until_settled"]["max_time"] = scene.sample_interval / 2;
+  try {
+    plan_sweep(spec);
+    ADD_FAILURE() << "a settle test that could run at neither dt accepted";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.field(), "scene.sample_interval") << e.what();
+  }
+}
+
+// With the restitution model, the restitution is the model's.
+TEST(ServiceSweep, ARestitutionIsTakenWithTheRestitutionModel) {
+  json spec = tiny_sweep();
+  spec["scene"]["material"] = {{"restitution", 0.9}, {"damping_model", "restitution"}};
+  EXPECT_EQ(plan_sweep(spec).runs.size(), 18u);
 }
 
 // A sweep that starts from a file: named by an absolute path, one distribution and one

@@ -424,9 +424,8 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
                               ": the inner box (from the floor z = 0 up to the packing's top) and the settle test "
                               "assume a bed on the floor, so phi and z may not be the bed's" +
                               (scene.gravity.isZero() ? " (a loose packing at rest counts as settled)" : ""));
-  // The viscoelastic model's damping is damping_time; a restitution given with it would be
-  // taken for the one the run has.
-  if (scene.material.damping_model == Material::Damping::Viscoelastic && scene.material.restitution != Material{}.restitution)
+  // A restitution given with the viscoelastic model would be taken for the one the run has.
+  if (scene.material.restitution_unused())
     result.warnings.push_back("material.restitution " + format_number(scene.material.restitution) +
                               " is not used: the damping model is viscoelastic, whose damping is damping_time (" +
                               format_number(scene.material.damping_time) +

@@ -195,11 +195,23 @@ double hertz_stability_limit(const Scene& scene, const Packing& initial) {
 
 }  // namespace
 
-StabilityLimits check_time_step_before_placement(const Scene& scene) {
+namespace {
+// One sphere at rest at the box's centre, clear of the walls (an overlap with one would count
+// as a contact): the stiffest case a placement whose smallest sphere has `radius` holds.
+Packing one_sphere(const Scene& scene, double radius) {
   Packing probe;
-  probe.radius = {scene.size_distribution.r_min};
-  // At the box's centre, clear of the walls (an overlap with one would count as a contact).
+  probe.radius = {radius};
   probe.position = {Vec3(scene.box.lx, scene.box.ly, scene.box.lz) / 2.0};
+  return probe;
+}
+}  // namespace
+
+StabilityLimits stability_limits_before_placement(const Scene& scene, double smallest_radius) {
+  return stability_limits(scene, one_sphere(scene, smallest_radius));
+}
+
+StabilityLimits check_time_step_before_placement(const Scene& scene) {
+  const Packing probe = one_sphere(scene, scene.size_distribution.r_min);
   const StabilityLimits lim = stability_limits(scene, probe);
   check_requested_dt(scene, lim, hertz_stability_limit(scene, probe),
                      "the smallest sphere the size distribution allows (r_min = " +

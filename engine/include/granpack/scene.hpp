@@ -44,6 +44,9 @@ struct Material {
   Damping damping_model = Damping::Viscoelastic;
   double restitution = 0.5;           // e, used by Damping::Restitution
   bool operator==(const Material&) const = default;
+  // A restitution other than the default given with the viscoelastic model, which does not read
+  // it (its damping is damping_time): a run says so in its warnings, a sweep refuses it.
+  bool restitution_unused() const { return damping_model == Damping::Viscoelastic && restitution != Material{}.restitution; }
 };
 
 struct Cohesion {

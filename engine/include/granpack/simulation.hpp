@@ -173,6 +173,10 @@ StabilityLimits check_time_step(const Scene& scene, const Packing& initial);
 // produce, so a dt it passes passes check_time_step for every seed (a sweep's test). A given
 // placement's limits, those of its own smallest sphere, may be larger.
 StabilityLimits check_time_step_before_placement(const Scene& scene);
+// The limits, and the dt, of a placement whose smallest sphere has `smallest_radius`, taken as
+// check_time_step_before_placement takes r_min: a realization's dt lies between those of r_min
+// and of r_max.
+StabilityLimits stability_limits_before_placement(const Scene& scene, double smallest_radius);
 // Throws InputError (field sample_interval) where a scene run until settled could never test
 // whether it has, at dt: the settle test runs at samples, from min_time on, once a window of
 // samples is there, and the first such sample would come after max_time. run_scene checks it
