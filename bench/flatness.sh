@@ -14,7 +14,7 @@
 #
 # Environment: WORK (the beds' folder, default /tmp/granpack-scaling; beds missing there are
 # written by `PREPARE_ONLY=1 bench/scaling.sh`, which settles the 1000-sphere base bed first,
-# a few minutes; beds already there are taken as they are, so a WORK whose beds came from
+# ~10 s here; beds already there are taken as they are, so a WORK whose beds came from
 # another N_BASE or SCENE_EXTRA keeps them), TILES (as above), and scaling.sh's N_BASE, STEPS,
 # PARTICLE_STEPS and SCENE_EXTRA for the beds it writes. Each run's figure is kept, as it
 # comes, in WORK/flatness-DATE.txt (round, tile, binary's index, N, µs), whose path is printed.
