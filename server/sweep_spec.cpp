@@ -287,9 +287,10 @@ SweepPlan plan_sweep(const json& spec, const SweepLimits& limits, const std::str
       (*run_spec)["steps"].get<std::int64_t>() < 1)
     throw InputError(has_run ? "run.steps" : "scene.run.steps", "must be at least 1 in a sweep");
   // A file the scenes start from is read once, here (a sweep from a file of 1e6 spheres took
-  // 14 s to submit with a read for each check, 5 s with one): the packing, and the digest of the same bytes, which pins it for the runs.
-  // Read again only for a scene that would read it otherwise (another path, box or units:
-  // not a grid's cells, which change the distribution and ε alone).
+  // 14 s to submit with a read for each check, 5 s with one): the packing, and the digest of
+  // the same bytes, which pins it for the runs. Read again only for a scene that would read it
+  // otherwise (another path, box or units: not a grid's cells, which change the distribution
+  // and ε alone).
   std::optional<Packing> file_packing;
   std::string initial_digest;
   std::optional<InitialConfiguration> file_read_as;
