@@ -385,6 +385,18 @@ SweepPlan plan_sweep(const json& spec, const SweepLimits& limits, const std::str
       } catch (const InputError& e) {
         throw InputError("scene.dt", cell + e.detail());
       }
+      // A run of more than 1e15 steps is refused before its first (run_scene): so is the cell
+      // where even its fewest steps, at the largest dt a run of it takes, are more.
+      const bool placed_at_auto_dt = scene.initial.kind == InitialConfiguration::Kind::Placement && scene.dt.automatic;
+      const double largest_dt =
+          placed_at_auto_dt ? stability_limits_before_placement(scene, scene.size_distribution.r_max).dt_chosen
+                            : limits.dt_chosen;
+      try {
+        (void)run_end_step(scene, largest_dt);
+      } catch (const InputError& e) {
+        throw InputError(sweep_field_for(e.field(), static_cast<int>(d), static_cast<int>(k), has_run),
+                         cell + e.detail());
+      }
       // A run until settled whose settle test could never run is refused before its first
       // step (run_scene), and so would every run of the cell be. The test's times are whole
       // steps of dt, so its outcome near max_time depends on dt: a fixed dt, and a file's
@@ -395,10 +407,9 @@ SweepPlan plan_sweep(const json& spec, const SweepLimits& limits, const std::str
         check_settle_test_can_run(scene, limits.dt_chosen);
       } catch (const InputError& e) {
         bool runs_at_r_max = false;
-        if (scene.initial.kind == InitialConfiguration::Kind::Placement && scene.dt.automatic) {
+        if (placed_at_auto_dt) {
           try {
-            check_settle_test_can_run(scene,
-                                      stability_limits_before_placement(scene, scene.size_distribution.r_max).dt_chosen);
+            check_settle_test_can_run(scene, largest_dt);
             runs_at_r_max = true;
           } catch (const InputError&) {
           }

@@ -196,6 +196,8 @@ TEST(ServiceSweep, EveryBadSweepNamesItsField) {
       // Every run would fail at once: the engine refuses a dt above its stability limits.
       {"a preset whose dt the engine refuses (paper-literal's 1 µs)",
        [](json& s) { s["scene"]["preset"] = "paper-literal"; }, "scene.dt"},
+      // Every run would be refused before its first step: more than 1e15 steps of its dt.
+      {"a run of more than 1e15 steps", [](json& s) { s["run"] = {{"time", "1e9 s"}}; }, "run.time"},
       {"a fixed dt over the LJ limit of the largest ε only",
        [](json& s) {
          s["scene"]["dt"] = "2e-9 s";

@@ -166,12 +166,23 @@ SeriesSample sample_from_json(const nlohmann::json& j) {
 
 }  // namespace
 
+std::int64_t run_end_step(const Scene& scene, double dt) {
+  const RunLength& length = scene.run;
+  if (length.kind == RunLength::Kind::Steps) return length.steps;
+  // Beyond a step count an int64 holds the run would be "done" at once; far below that it
+  // could not end anyway (1e15 steps are decades of any machine's time).
+  const double steps = steps_in(length.time, dt);
+  if (!(steps <= kMaxRunSteps))
+    throw InputError(length.kind == RunLength::Kind::Time ? "run.time" : "run.until_settled.max_time",
+                     format_number(length.time) + " s is " + format_number(steps) + " steps of dt = " +
+                         format_number(dt) + " s, more than 1e15");
+  return static_cast<std::int64_t>(steps);
+}
+
 void check_settle_test_can_run(const Scene& scene, double dt) {
   if (scene.run.kind != RunLength::Kind::UntilSettled) return;
   const SettleCriterion& settle = scene.run.settle;
-  const double steps = steps_in(scene.run.time, dt);
-  if (!(steps <= kMaxRunSteps)) return;  // a run too long to end at all, refused as such by run_scene
-  const auto end_step = static_cast<std::int64_t>(steps);
+  const std::int64_t end_step = run_end_step(scene, dt);
   const std::int64_t sample_every = steps_of(scene.sample_interval / dt);
   const std::int64_t window_samples = steps_of(settle.window / (static_cast<double>(sample_every) * dt));
   // The settle test runs at samples (the k-th at step k·sample_every), from min_time on and
@@ -276,19 +287,7 @@ RunResult run_scene(const Scene& scene, std::uint64_t seed, const RunControl& co
 
   const RunLength& length = scene.run;
   const double dt = sim.dt();
-  std::int64_t end_step;
-  if (length.kind == RunLength::Kind::Steps) {
-    end_step = length.steps;
-  } else {
-    // Beyond a step count an int64 holds the run would be "done" at once; far below that it
-    // could not end anyway (1e15 steps are decades of any machine's time).
-    const double steps = steps_in(length.time, dt);
-    if (!(steps <= kMaxRunSteps))
-      throw InputError(length.kind == RunLength::Kind::Time ? "run.time" : "run.until_settled.max_time",
-                       format_number(length.time) + " s is " + format_number(steps) + " steps of dt = " +
-                           format_number(dt) + " s, more than 1e15");
-    end_step = static_cast<std::int64_t>(steps);
-  }
+  const std::int64_t end_step = run_end_step(scene, dt);
   if (resume && end_step < sim.step_count()) {
     const char* field = length.kind == RunLength::Kind::Steps  ? "run.steps"
                         : length.kind == RunLength::Kind::Time ? "run.time"

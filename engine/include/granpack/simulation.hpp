@@ -177,11 +177,14 @@ StabilityLimits check_time_step_before_placement(const Scene& scene);
 // check_time_step_before_placement takes r_min: a realization's dt lies between those of r_min
 // and of r_max.
 StabilityLimits stability_limits_before_placement(const Scene& scene, double smallest_radius);
-// Throws InputError (field sample_interval) where a scene run until settled could never test
-// whether it has, at dt: the settle test runs at samples, from min_time on, once a window of
-// samples is there, and the first such sample would come after max_time. run_scene checks it
-// before step 1, a sweep for every cell at submission.
+// Throws InputError (field sample_interval; run_end_step's for a run too long) where a scene
+// run until settled could never test whether it has, at dt: the settle test runs at samples,
+// from min_time on, once a window of samples is there, and the first such sample would come
+// after max_time. run_scene checks it before step 1, a sweep for every cell at submission.
 void check_settle_test_can_run(const Scene& scene, double dt);
+// The step a run of the scene ends by at dt (one until settled may end before); InputError
+// (run.time, run.until_settled.max_time) where that is more than 1e15 steps.
+std::int64_t run_end_step(const Scene& scene, double dt);
 
 // Runs one scene. Throws InputError before the first step for bad input (including a dt the
 // stability governor refuses), SimulationError on a blow-up, Cancelled when asked to stop.
