@@ -24,6 +24,18 @@ json read_json(const std::string& path) {
   return json::parse(in);
 }
 
+// The InputError plan_sweep refuses `spec` with (a failure saying `what` was accepted, and an
+// empty error, if none).
+InputError refusal_of(const json& spec, const std::string& what) {
+  try {
+    plan_sweep(spec);
+  } catch (const InputError& e) {
+    return e;
+  }
+  ADD_FAILURE() << what << ": accepted";
+  return InputError("", "");
+}
+
 json tiny_sweep() {
   return json::parse(R"({
     "name": "tiny",
@@ -211,35 +223,22 @@ TEST(ServiceSweep, EveryBadSweepNamesItsField) {
   for (const auto& c : cases) {
     json spec = tiny_sweep();
     c.change(spec);
-    try {
-      plan_sweep(spec);
-      ADD_FAILURE() << c.what << ": accepted";
-    } catch (const InputError& e) {
-      EXPECT_EQ(e.field(), c.field) << c.what << ": " << e.what();
-      EXPECT_FALSE(e.detail().empty()) << c.what;
-    }
+    const InputError e = refusal_of(spec, c.what);
+    EXPECT_EQ(e.field(), c.field) << c.what << ": " << e.what();
+    EXPECT_FALSE(e.detail().empty()) << c.what;
   }
   EXPECT_THROW(plan_sweep(json::array()), InputError);
   for (const int steps : {0, -5}) {  // refused in the same words whatever the sign
     json spec = tiny_sweep();
     spec["run"] = {{"steps", steps}};
-    try {
-      plan_sweep(spec);
-      ADD_FAILURE() << steps << " steps accepted";
-    } catch (const InputError& e) {
-      EXPECT_EQ(e.detail(), "must be at least 1 in a sweep") << steps;
-    }
+    EXPECT_EQ(refusal_of(spec, std::to_string(steps) + " steps").detail(), "must be at least 1 in a sweep") << steps;
   }
   // An integer above 2^63 is named as it was written, not as the int64 it wraps to.
   for (const char* key : {"realizations", "max_attempts"}) {
     json spec = tiny_sweep();
     (std::string(key) == "realizations" ? spec["grid"][key] : spec[key]) = std::uint64_t{18446744073709551615u};
-    try {
-      plan_sweep(spec);
-      ADD_FAILURE() << key << " 2^64 - 1: accepted";
-    } catch (const InputError& e) {
-      EXPECT_NE(std::string(e.what()).find("18446744073709551615 is outside"), std::string::npos) << e.what();
-    }
+    const InputError e = refusal_of(spec, std::string(key) + " 2^64 - 1");
+    EXPECT_NE(std::string(e.what()).find("18446744073709551615 is outside"), std::string::npos) << e.what();
   }
 }
 
@@ -253,14 +252,10 @@ TEST(ServiceSweep, ASettleTestThatCouldNeverRunIsRefusedAtSubmission) {
   spec["scene"]["sample_interval"] = "0.2 ms";
   EXPECT_EQ(plan_sweep(spec).runs.size(), 18u);
   spec["scene"]["sample_interval"] = "0.5 ms";
-  try {
-    plan_sweep(spec);
-    ADD_FAILURE() << "accepted";
-  } catch (const InputError& e) {
-    EXPECT_EQ(e.field(), "scene.sample_interval");
-    EXPECT_NE(std::string(e.what()).find("distribution 'gaussian' at ε = 0 J: "), std::string::npos) << e.what();
-    EXPECT_NE(std::string(e.what()).find("could never settle"), std::string::npos) << e.what();
-  }
+  const InputError e = refusal_of(spec, "a settle test first possible after max_time");
+  EXPECT_EQ(e.field(), "scene.sample_interval");
+  EXPECT_NE(std::string(e.what()).find("distribution 'gaussian' at ε = 0 J: "), std::string::npos) << e.what();
+  EXPECT_NE(std::string(e.what()).find("could never settle"), std::string::npos) << e.what();
 }
 
 // Near max_time the settle test's outcome depends on dt (its times are whole steps), and a
@@ -303,12 +298,7 @@ TEST(ServiceSweep, ASettleTestOnlyTheDtOfAnRMinSphereMissesIsLeftToTheRuns) {
   spec["run"] = {{"until_settled", {{"max_time", scene.run.time}, {"min_time", 0}, {"window", 1e-12}}}};
   EXPECT_EQ(plan_sweep(spec).runs.size(), 1u);
   spec["run"]["until_settled"]["max_time"] = scene.sample_interval / 2;
-  try {
-    plan_sweep(spec);
-    ADD_FAILURE() << "a settle test that could run at neither dt accepted";
-  } catch (const InputError& e) {
-    EXPECT_EQ(e.field(), "scene.sample_interval") << e.what();
-  }
+  EXPECT_EQ(refusal_of(spec, "a settle test that could run at neither dt").field(), "scene.sample_interval");
 }
 
 // With the restitution model, the restitution is the model's.
@@ -351,10 +341,8 @@ TEST(ServiceSweep, AFileSceneIsPinnedByItsDigest) {
   // A dt the engine refuses for the file's packing is refused at submission, as for placement.
   json too_coarse = spec;
   too_coarse["scene"]["dt"] = "10 us";  // the limits of these 2 µm spheres are ~1.3 µs
-  try {
-    plan_sweep(too_coarse);
-    ADD_FAILURE() << "a dt over the limits accepted";
-  } catch (const InputError& e) {
+  {
+    const InputError e = refusal_of(too_coarse, "a dt over the limits");
     EXPECT_EQ(e.field(), "scene.dt");
     EXPECT_NE(std::string(e.what()).find("exceeds the stability limits"), std::string::npos) << e.what();
   }
@@ -410,13 +398,9 @@ TEST(ServiceSweep, AFileSceneIsPinnedByItsDigest) {
   for (const auto& c : bad) {
     json b = spec;
     c.change(b);
-    try {
-      plan_sweep(b);
-      ADD_FAILURE() << c.what << ": accepted";
-    } catch (const InputError& e) {
-      EXPECT_EQ(e.field(), c.field) << c.what << ": " << e.what();
-      EXPECT_NE(std::string(e.what()).find(c.says), std::string::npos) << c.what << ": " << e.what();
-    }
+    const InputError e = refusal_of(b, c.what);
+    EXPECT_EQ(e.field(), c.field) << c.what << ": " << e.what();
+    EXPECT_NE(std::string(e.what()).find(c.says), std::string::npos) << c.what << ": " << e.what();
   }
   std::filesystem::remove_all(dir);
 }
