@@ -78,8 +78,17 @@ nlohmann::json parse_json_text(const std::string& text, const std::string& field
       o.last = parsed.get<std::string>();
       if (!o.keys.insert(o.last).second) {
         std::string at;  // as grid.distributions[1].label
-        for (const Open& c : open)
-          at += c.array ? "[" + std::to_string(c.elements - 1) + "]" : (at.empty() ? "" : ".") + c.last;
+        // Appended piece by piece: `"[" + std::to_string(…)` here draws GCC 12's false -Wrestrict.
+        for (const Open& c : open) {
+          if (c.array) {
+            at += '[';
+            at += std::to_string(c.elements - 1);
+            at += ']';
+          } else {
+            if (!at.empty()) at += '.';
+            at += c.last;
+          }
+        }
         throw InputError(field, what + " gives \"" + printable_ascii(at) + "\" twice; a key may appear once in an object");
       }
     }
