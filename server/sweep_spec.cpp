@@ -385,6 +385,11 @@ SweepPlan plan_sweep(const json& spec, const SweepLimits& limits, const std::str
       } catch (const InputError& e) {
         throw InputError("scene.dt", cell + e.detail());
       }
+      if (scene.run.kind == RunLength::Kind::Steps) continue;  // its length is its steps
+      const auto refuse = [&](const InputError& e) {
+        throw InputError(sweep_field_for(e.field(), static_cast<int>(d), static_cast<int>(k), has_run),
+                         cell + e.detail());
+      };
       // A run of more than 1e15 steps is refused before its first (run_scene): so is the cell
       // where even its fewest steps, at the largest dt a run of it takes, are more.
       const bool placed_at_auto_dt = scene.initial.kind == InitialConfiguration::Kind::Placement && scene.dt.automatic;
@@ -394,8 +399,7 @@ SweepPlan plan_sweep(const json& spec, const SweepLimits& limits, const std::str
       try {
         (void)run_end_step(scene, largest_dt);
       } catch (const InputError& e) {
-        throw InputError(sweep_field_for(e.field(), static_cast<int>(d), static_cast<int>(k), has_run),
-                         cell + e.detail());
+        refuse(e);
       }
       // A run until settled whose settle test could never run is refused before its first
       // step (run_scene), and so would every run of the cell be. The test's times are whole
@@ -403,20 +407,18 @@ SweepPlan plan_sweep(const json& spec, const SweepLimits& limits, const std::str
       // automatic one (of its largest ε's cell, as above), are the runs'; a placement's lies
       // between the dt of an r_min sphere and that of an r_max one, and the cell is refused
       // only where the test could run at neither (the runs between decide for themselves).
+      const auto settle_test_runs_at = [&](double dt) {
+        try {
+          check_settle_test_can_run(scene, dt);
+          return true;
+        } catch (const InputError&) {
+          return false;
+        }
+      };
       try {
         check_settle_test_can_run(scene, limits.dt_chosen);
       } catch (const InputError& e) {
-        bool runs_at_r_max = false;
-        if (placed_at_auto_dt) {
-          try {
-            check_settle_test_can_run(scene, largest_dt);
-            runs_at_r_max = true;
-          } catch (const InputError&) {
-          }
-        }
-        if (!runs_at_r_max)
-          throw InputError(sweep_field_for(e.field(), static_cast<int>(d), static_cast<int>(k), has_run),
-                           cell + e.detail());
+        if (!placed_at_auto_dt || !settle_test_runs_at(largest_dt)) refuse(e);
       }
     }
   }
